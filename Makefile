@@ -1,0 +1,38 @@
+# Every target installs what is missing first (scripts/setup.sh is idempotent).
+PY := .venv/bin/python
+SEED ?= 0
+WORKERS ?= 2
+DATA ?= data
+
+.PHONY: install test test-all demo datasets static bench lint assets clean
+
+install:
+	@bash scripts/setup.sh
+
+test: install
+	LP_NUM_THREADS=1 $(PY) -m pytest
+
+test-all: install
+	$(PY) -m pytest -m ""
+
+lint: install
+	$(PY) -m ruff check .
+
+demo: install
+	LP_NUM_THREADS=1 $(PY) -m synth demo --out $(DATA)/demo
+
+datasets: install static
+
+static: install
+	LP_NUM_THREADS=1 $(PY) -m synth generate configs/synth_hope_static.yaml --out $(DATA)/SynthHOPEStatic \
+		--seed $(SEED) --workers $(WORKERS)
+	$(PY) -m synth validate $(DATA)/SynthHOPEStatic
+
+bench: install
+	$(PY) benchmarks/bench_render.py
+
+assets: install
+	$(PY) -m synth build-assets
+
+clean:
+	rm -rf $(DATA)/demo .pytest_cache .ruff_cache build *.egg-info

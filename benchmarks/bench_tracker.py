@@ -1,0 +1,66 @@
+"""Tracker latency benchmark: per-update median / p99 with N tracked objects, predict cost per track, flatness.
+
+Run: ``PYTHONPATH=. .venv/bin/python benchmarks/bench_tracker.py [--frames 3000] [--objects 10]``. Prints a
+Markdown table (times in ms, predict in microseconds per track).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from tracker.config import load_preset
+from tracker.covariance import measurement_cov
+from tracker.motion import exp_se3
+from tracker.tracker import Tracker
+from tracker.types import Detection
+
+
+def run(preset: str, n_obj: int, n_frames: int, seed: int = 0) -> dict:
+    rng = np.random.default_rng(seed)
+    cfg = load_preset(preset)
+    tr = Tracker(cfg, {1: 0.05})
+    T0 = [exp_se3(np.r_[rng.normal(size=3), 0.25 * i - 1.2, 0.0, 1.0]) for i in range(n_obj)]
+    tw = [np.r_[rng.normal(0, 0.2, 3), rng.normal(0, 0.05, 3)] for _ in range(n_obj)]
+    upd = np.empty(n_frames)
+    for k in range(n_frames):
+        t = k / 30.0
+        dets = []
+        for T, w in zip(T0, tw, strict=True):
+            T_true = T @ exp_se3(w * (t % 2.0 - 1.0))  # bounded back-and-forth motion
+            xi = rng.multivariate_normal(np.zeros(6), measurement_cov(T_true, 40000.0, cfg.covariance))
+            dets.append(Detection(1, T_true @ exp_se3(xi), 40000.0))
+        a = time.perf_counter()
+        tr.update(t, np.eye(4), dets)
+        upd[k] = time.perf_counter() - a
+    n_pred = 2000
+    a = time.perf_counter()
+    for i in range(n_pred):
+        tr.predict(n_frames / 30.0 + i * 1e-3)
+    pred_us = (time.perf_counter() - a) / n_pred / max(tr.n_tracks, 1) * 1e6
+    blocks = [float(np.median(b)) * 1e3 for b in np.array_split(upd, 5)]
+    return dict(preset=preset, tracks=tr.n_tracks, median=float(np.median(upd)) * 1e3,
+                p99=float(np.percentile(upd, 99)) * 1e3, predict_us=pred_us, blocks=blocks,
+                created=tr.stats["tracks_created"])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--frames", type=int, default=3000)
+    ap.add_argument("--objects", type=int, default=10)
+    ap.add_argument("--presets", nargs="*", default=["const-velocity-recall", "const-pose-recall", "short-horizon"])
+    args = ap.parse_args()
+    print(f"{args.objects} objects, {args.frames} frames at 30 fps, H = horizon of each preset\n")
+    print("| preset | tracks | update median (ms) | update p99 (ms) | predict (us/track) | "
+          "median per fifth of the stream (ms) |")
+    print("|---|---|---|---|---|---|")
+    for p in args.presets:
+        r = run(p, args.objects, args.frames)
+        print(f"| {r['preset']} | {r['tracks']} | {r['median']:.2f} | {r['p99']:.2f} | {r['predict_us']:.1f} | "
+              f"{' / '.join(f'{b:.2f}' for b in r['blocks'])} |")
+
+
+if __name__ == "__main__":
+    main()

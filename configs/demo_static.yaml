@@ -1,0 +1,8 @@
+# The README demo: two short static scenes at full resolution.
+name: DemoStatic
+scenes: 2
+seed: 7
+scene:
+  frames: 30
+  objects:
+    count: [5, 7]

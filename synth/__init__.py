@@ -1,0 +1,1 @@
+"""Synthetic HOPE video datasets rendered with MuJoCo (the generator half)."""

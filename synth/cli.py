@@ -1,0 +1,134 @@
+"""``synth``: generate, validate and inspect synthetic BOP video datasets. Thin: parsing and printing only."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from synth.schema import ConfigError
+
+EXIT_BAD_INPUT = 2
+
+
+def _overrides(args: argparse.Namespace) -> list[str]:
+    sets = list(args.set or [])
+    for flag, key in (("seed", "seed"), ("scenes", "scenes"), ("frames", "scene.frames"),
+                      ("models_dir", "models_dir")):
+        value = getattr(args, flag, None)
+        if value is not None:
+            sets.append(f"{key}={value}")
+    return sets
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    from synth.config import load_config
+
+    cfg = load_config(Path(args.config), _overrides(args))
+    if args.backend:
+        from render.backend import select_backend
+
+        select_backend(args.backend)
+    elif cfg.scene.render.backend != "auto":
+        from render.backend import select_backend
+
+        select_backend(cfg.scene.render.backend)
+    from synth.generate import generate_dataset, resolve_object_ids
+    from synth.objects.library import load_models
+
+    models = load_models(cfg.models_dir)  # fail on a bad models folder before anything is written
+    try:
+        resolve_object_ids(cfg, list(models), {i: m.name for i, m in models.items()})
+    except ValueError as exc:
+        raise ConfigError(f"{args.config}: {exc}") from None
+    report = generate_dataset(cfg, Path(args.out), workers=args.workers, overwrite=args.overwrite,
+                              progress=not args.quiet)
+    print(report)
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from synth.validate import validate_dataset
+
+    report = validate_dataset(Path(args.dataset), split=args.split, geometry=not args.format_only,
+                              every=args.every)
+    print(report)
+    return 0 if report.ok else 1
+
+
+def cmd_build_assets(args: argparse.Namespace) -> int:
+    from synth.objects.build import build_assets
+
+    written = build_assets(Path(args.out) if args.out else None)
+    print(f"wrote {len(written)} files of the HOPE stand-in assets to {args.out or 'assets/hope'}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """A small end-to-end run: a tiny static dataset, generated and validated."""
+    from synth.config import load_config
+    from synth.generate import generate_dataset
+    from synth.validate import validate_dataset
+
+    cfg_path = Path(__file__).resolve().parent.parent / "configs" / "demo_static.yaml"
+    cfg = load_config(cfg_path, args.set or [])
+    out = Path(args.out)
+    print(f"demo: generating {cfg.scenes} static scene(s) x {cfg.scene.frames} frames into {out / 'static'}")
+    print(generate_dataset(cfg, out / "static", workers=args.workers, progress=not args.quiet))
+    report = validate_dataset(out / "static", split=cfg.split)
+    print(report)
+    return 0 if report.ok else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="synth", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    g = sub.add_parser("generate", help="render a dataset described by a YAML config")
+    g.add_argument("config", help="YAML file (see docs/config.md and configs/)")
+    g.add_argument("--out", required=True, help="dataset folder (created; finished scenes are kept)")
+    g.add_argument("--seed", type=int)
+    g.add_argument("--scenes", type=int)
+    g.add_argument("--frames", type=int)
+    g.add_argument("--models-dir", dest="models_dir", help="a BOP models/ folder to use instead of the bundled")
+    g.add_argument("--workers", type=int, default=1, help="processes, one scene each (default 1)")
+    g.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (repeatable)")
+    g.add_argument("--overwrite", action="store_true", help="re-render scenes that are already finished")
+    g.add_argument("--backend", choices=("egl", "osmesa"), help="force the GL backend")
+    g.add_argument("--quiet", action="store_true", help="no progress bars")
+    g.set_defaults(func=cmd_generate)
+
+    v = sub.add_parser("validate", help="check a BOP dataset's files and their consistency")
+    v.add_argument("dataset")
+    v.add_argument("--split", default="test")
+    v.add_argument("--format-only", action="store_true", help="skip the pose/mask/depth consistency checks")
+    v.add_argument("--every", type=int, default=1, help="check geometry on every n-th image")
+    v.set_defaults(func=cmd_validate)
+
+    b = sub.add_parser("build-assets", help="rebuild the bundled HOPE stand-in models (deterministic)")
+    b.add_argument("--out", help="output folder (default assets/hope)")
+    b.set_defaults(func=cmd_build_assets)
+
+    d = sub.add_parser("demo", help="small end-to-end demo")
+    d.add_argument("--out", default="data/demo")
+    d.add_argument("--workers", type=int, default=2)
+    d.add_argument("--set", action="append", metavar="KEY=VALUE")
+    d.add_argument("--quiet", action="store_true")
+    d.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("interrupted: finished scenes are kept; rerun the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

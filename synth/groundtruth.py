@@ -1,0 +1,109 @@
+"""Masks and ``scene_gt_info`` exactly as bop_toolkit defines them (calc_gt_info.py / calc_gt_masks.py):
+
+- ``mask``: the object rendered alone (occlusion ignored), ``dist_gt > 0``;
+- ``mask_visib``: bop19 visibility, ``dist_gt > 0 and (dist_gt - dist_scene <= 15 mm or dist_scene == 0)``,
+  with distance images (along the ray, not planar depth) and the scene depth as stored in the PNG;
+- ``px_count_all``: the alone-silhouette on a canvas 3x the image (so truncated parts count);
+- ``px_count_valid``: silhouette pixels with a valid scene depth; ``visib_fract = px_count_visib / px_count_all``;
+- boxes ``[x, y, w, h]`` with ``w = max - min`` as bop_toolkit's calc_2d_bbox computes them.
+
+The object-alone depth is rendered only inside the object's projected bounding box (an exact crop), never at
+full size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bop.scene import GtInfo
+from render.renderer import OffscreenRenderer, Window
+
+VISIB_DELTA = 0.015  # m, bop_toolkit's delta for visibility
+
+
+@dataclass(frozen=True)
+class InstanceGt:
+    """Ground truth of one instance in one frame: full-image masks and its gt_info record."""
+
+    mask: np.ndarray
+    mask_visib: np.ndarray
+    info: GtInfo
+
+
+def ray_norms(K: np.ndarray, width: int, height: int, u0: int = 0, v0: int = 0) -> np.ndarray:
+    """Per-pixel factor that turns planar depth into distance along the ray: ``sqrt(1 + x^2 + y^2)``."""
+    u = np.arange(u0, u0 + width, dtype=np.float64)
+    v = np.arange(v0, v0 + height, dtype=np.float64)
+    x = (u - K[0, 2]) / K[0, 0]
+    y = (v - K[1, 2]) / K[1, 1]
+    return np.sqrt(1.0 + x[None, :] ** 2 + y[:, None] ** 2)
+
+
+def _bbox(xs: np.ndarray, ys: np.ndarray) -> tuple[int, int, int, int]:
+    return int(xs.min()), int(ys.min()), int(xs.max() - xs.min()), int(ys.max() - ys.min())
+
+
+def projection_window(vertices_c: np.ndarray, K: np.ndarray, width: int, height: int, pad: int = 2) -> Window | None:
+    """The pixel window covering the projected vertices, clipped to bop_toolkit's 3x canvas
+    ``[-W, 2W) x [-H, 2H)``; the whole canvas when a vertex is at or behind the camera plane; None when the
+    object is entirely behind the camera."""
+    z = vertices_c[:, 2]
+    if np.all(z <= 1e-6):
+        return None
+    if np.any(z <= 1e-6):
+        return Window(-width, -height, 3 * width, 3 * height)
+    u = K[0, 0] * vertices_c[:, 0] / z + K[0, 2]
+    v = K[1, 1] * vertices_c[:, 1] / z + K[1, 2]
+    u0 = max(int(np.floor(u.min())) - pad, -width)
+    v0 = max(int(np.floor(v.min())) - pad, -height)
+    u1 = min(int(np.ceil(u.max())) + pad + 1, 2 * width)
+    v1 = min(int(np.ceil(v.max())) + pad + 1, 2 * height)
+    if u1 <= u0 or v1 <= v0:
+        return Window(0, 0, 0, 0)
+    return Window(u0, v0, u1 - u0, v1 - v0)
+
+
+def instance_ground_truth(renderer: OffscreenRenderer, data, geom_ids: np.ndarray, vertices_o: np.ndarray,
+                          T_co: np.ndarray, scene_depth: np.ndarray, K: np.ndarray,
+                          scene_dist: np.ndarray | None = None) -> InstanceGt:
+    """Masks and gt_info of one instance. ``scene_depth`` (H, W, metres, 0 = none) is the stored depth;
+    ``scene_dist`` (optional) its distance image, to share across instances."""
+    H, W = scene_depth.shape
+    if scene_dist is None:
+        scene_dist = scene_depth * ray_norms(K, W, H)
+    vertices_c = vertices_o @ T_co[:3, :3].T + T_co[:3, 3]
+    window = projection_window(vertices_c, K, W, H)
+    mask = np.zeros((H, W), bool)
+    visib = np.zeros((H, W), bool)
+    empty = (-1, -1, -1, -1)
+    if window is None or window.w == 0 or window.h == 0:
+        return InstanceGt(mask, visib, GtInfo(empty, empty, 0, 0, 0, 0.0))
+    depth_large = renderer.render_alone_depth(data, geom_ids, window)
+    sil_large = depth_large > 0
+    px_all = int(sil_large.sum())
+    # the part of the window inside the image
+    iu0, iv0 = max(window.u0, 0), max(window.v0, 0)
+    iu1, iv1 = min(window.u0 + window.w, W), min(window.v0 + window.h, H)
+    px_valid = px_visib = 0
+    bbox_visib = empty
+    if iu1 > iu0 and iv1 > iv0:
+        sub = depth_large[iv0 - window.v0:iv1 - window.v0, iu0 - window.u0:iu1 - window.u0]
+        dist_gt = sub * ray_norms(K, iu1 - iu0, iv1 - iv0, iu0, iv0)
+        dist_sc = scene_dist[iv0:iv1, iu0:iu1]
+        m = dist_gt > 0
+        vis = m & ((dist_gt - dist_sc <= VISIB_DELTA) | (dist_sc == 0))
+        mask[iv0:iv1, iu0:iu1] = m
+        visib[iv0:iv1, iu0:iu1] = vis
+        px_valid = int(np.count_nonzero(dist_sc[m] > 0))
+        px_visib = int(vis.sum())
+        if px_visib:
+            ys, xs = np.nonzero(vis)
+            bbox_visib = _bbox(xs + iu0, ys + iv0)
+    bbox_obj = empty
+    if px_all:
+        ys, xs = np.nonzero(sil_large)
+        bbox_obj = _bbox(xs + window.u0, ys + window.v0)
+    fract = px_visib / px_all if px_all else 0.0
+    return InstanceGt(mask, visib, GtInfo(bbox_obj, bbox_visib, px_all, px_valid, px_visib, float(fract)))

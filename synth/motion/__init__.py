@@ -1,0 +1,1 @@
+"""Trajectories: camera paths (and, in later modules, object motion)."""

@@ -1,0 +1,179 @@
+"""``synth validate``: checks that a folder is a complete, self-consistent BOP dataset.
+
+Format: every file present and parseable, fields and types right, image sizes and K as in camera.json, one
+mask pair and one gt_info record per GT instance. Consistency: ``mask_visib`` inside ``mask``; gt_info pixel
+counts equal the masks; model vertices projected with the GT pose land in the mask; visible vertices agree with
+the depth image (nothing in front of the observed surface, some vertex on it), which catches a wrong pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from bop.errors import BopFormatError
+from bop.images import read_depth, read_mask, read_rgb
+from bop.layout import SCENE_FILES, DatasetLayout
+from bop.models import model_path, read_models_info, read_ply
+from bop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info, read_targets
+
+DEPTH_TOL = 0.003  # m
+MASK_FRACTION_MIN = 0.98
+
+
+@dataclass
+class ValidationReport:
+    root: Path
+    problems: list[str] = field(default_factory=list)
+    scenes: int = 0
+    images: int = 0
+    instances: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def add(self, msg: str) -> None:
+        self.problems.append(msg)
+
+    def __str__(self) -> str:
+        head = (f"{self.root}: {self.scenes} scene(s), {self.images} image(s), {self.instances} GT instance(s): "
+                + ("OK" if self.ok else f"{len(self.problems)} problem(s)"))
+        shown = self.problems[:50]
+        more = [f"... and {len(self.problems) - 50} more"] if len(self.problems) > 50 else []
+        return "\n".join([head, *("  - " + p for p in shown), *more])
+
+
+def _check_instance(report: ValidationReport, where: str, verts: np.ndarray, T_co: np.ndarray, K: np.ndarray,
+                    mask: np.ndarray, visib: np.ndarray, depth: np.ndarray) -> None:
+    H, W = mask.shape
+    vc = verts @ T_co[:3, :3].T + T_co[:3, 3]
+    front = vc[:, 2] > 1e-3
+    if not front.any():
+        if mask.any():
+            report.add(f"{where}: mask is not empty but the object is behind the camera")
+        return
+    vc = vc[front]
+    u = np.round(K[0, 0] * vc[:, 0] / vc[:, 2] + K[0, 2]).astype(int)
+    v = np.round(K[1, 1] * vc[:, 1] / vc[:, 2] + K[1, 2]).astype(int)
+    inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
+    if inside.sum() >= 3:
+        grown = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        frac = grown[v[inside], u[inside]].mean()
+        if frac < MASK_FRACTION_MIN:
+            report.add(f"{where}: only {frac:.0%} of the projected model vertices fall in the mask (pose and "
+                       "mask disagree)")
+    core = cv2.erode(visib.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    sel = inside.copy()
+    sel[inside] = core[v[inside], u[inside]]
+    if sel.sum() >= 3:
+        # nearest surface around each vertex's pixel (3x3): never behind the vertex when the pose is right
+        near = depth.copy()
+        near[near <= 0] = np.inf
+        near = -cv2.dilate(-near.astype(np.float32), np.ones((3, 3), np.uint8)).astype(np.float64)
+        d, z = near[v[sel], u[sel]], vc[sel, 2]
+        ok = np.isfinite(d)
+        if ok.sum() >= 3:
+            behind = float(np.max(d[ok] - z[ok]))
+            closest = float(np.min(np.abs(d[ok] - z[ok])))
+            if behind > 0.01 or closest > DEPTH_TOL:
+                report.add(f"{where}: depth image and GT pose disagree (a visible vertex lies {1000 * behind:.1f} "
+                           f"mm in front of the surface; the closest is {1000 * closest:.1f} mm off it)")
+
+
+def validate_dataset(root: Path, split: str = "test", geometry: bool = True, every: int = 1) -> ValidationReport:
+    """Check a BOP dataset; ``every`` checks geometry on every n-th image (format is always fully checked)."""
+    layout = DatasetLayout(Path(root), split)
+    report = ValidationReport(layout.root)
+    try:
+        cam = read_camera_json(layout.camera_json)
+    except BopFormatError as exc:
+        report.add(str(exc))
+        return report
+    try:
+        infos = read_models_info(layout.models_dir / "models_info.json")
+    except BopFormatError as exc:
+        report.add(str(exc))
+        infos = {}
+    verts: dict[int, np.ndarray] = {}
+    for obj_id in infos:
+        try:
+            verts[obj_id] = read_ply(model_path(layout.models_dir, obj_id)).vertices
+        except BopFormatError as exc:
+            report.add(str(exc))
+    stray = [p.name for p in layout.split_dir.iterdir() if not p.name.isdigit()] if layout.split_dir.is_dir() else []
+    for name in stray:
+        report.add(f"{layout.split_dir / name}: not a scene folder (an unfinished scene?)")
+    scene_ids = layout.scene_ids()
+    if not scene_ids:
+        report.add(f"{layout.split_dir}: no scenes")
+    for sid in scene_ids:
+        report.scenes += 1
+        try:
+            for name in SCENE_FILES:
+                if not layout.scene_file(sid, name).is_file():
+                    raise BopFormatError(f"{layout.scene_file(sid, name)}: file is missing")
+            gt = read_scene_gt(layout.scene_file(sid, "scene_gt.json"))
+            cams = read_scene_camera(layout.scene_file(sid, "scene_camera.json"))
+            gti = read_scene_gt_info(layout.scene_file(sid, "scene_gt_info.json"))
+        except BopFormatError as exc:
+            report.add(str(exc))
+            continue
+        if set(gt) != set(cams) or set(gt) != set(gti):
+            report.add(f"{layout.scene_dir(sid)}: scene_gt, scene_camera and scene_gt_info list different images")
+        for n_im, im_id in enumerate(sorted(gt)):
+            report.images += 1
+            where_im = f"scene {sid} image {im_id}"
+            insts = gt[im_id]
+            info = gti.get(im_id, [])
+            if len(info) != len(insts):
+                report.add(f"{where_im}: {len(insts)} GT instances but {len(info)} gt_info records")
+                continue
+            try:
+                rgb = read_rgb(layout.rgb(sid, im_id))
+                depth = read_depth(layout.depth(sid, im_id), cams[im_id].depth_scale)
+            except BopFormatError as exc:
+                report.add(str(exc))
+                continue
+            if rgb.shape[:2] != (cam.height, cam.width) or depth.shape != (cam.height, cam.width):
+                report.add(f"{where_im}: image size differs from camera.json ({cam.width}x{cam.height})")
+                continue
+            if not np.allclose(cams[im_id].K, cam.K, atol=1e-6):
+                report.add(f"{where_im}: cam_K differs from camera.json")
+            check_geometry = geometry and n_im % every == 0
+            for gt_id, (inst, inf) in enumerate(zip(insts, info, strict=True)):
+                report.instances += 1
+                where = f"{where_im} gt {gt_id} (obj {inst.obj_id})"
+                if inst.obj_id not in infos:
+                    report.add(f"{where}: object id not in models_info.json")
+                try:
+                    mask = read_mask(layout.mask(sid, im_id, gt_id))
+                    visib = read_mask(layout.mask_visib(sid, im_id, gt_id))
+                except BopFormatError as exc:
+                    report.add(str(exc))
+                    continue
+                if mask.shape != depth.shape or visib.shape != depth.shape:
+                    report.add(f"{where}: mask size differs from the image")
+                    continue
+                if np.any(visib & ~mask):
+                    report.add(f"{where}: mask_visib has pixels outside mask")
+                if int(visib.sum()) != inf.px_count_visib:
+                    report.add(f"{where}: px_count_visib {inf.px_count_visib} but mask_visib has {visib.sum()}")
+                if int(mask.sum()) > inf.px_count_all:
+                    report.add(f"{where}: px_count_all {inf.px_count_all} is below the in-image mask {mask.sum()}")
+                expect = inf.px_count_visib / inf.px_count_all if inf.px_count_all else 0.0
+                if abs(inf.visib_fract - expect) > 1e-6:
+                    report.add(f"{where}: visib_fract {inf.visib_fract} != px_count_visib / px_count_all")
+                if check_geometry and inst.obj_id in verts:
+                    _check_instance(report, where, verts[inst.obj_id], inst.T_co, cam.K, mask, visib, depth)
+    if layout.targets_json.is_file():
+        try:
+            read_targets(layout.targets_json)
+        except BopFormatError as exc:
+            report.add(str(exc))
+    else:
+        report.add(f"{layout.targets_json}: file is missing")
+    return report

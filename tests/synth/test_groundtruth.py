@@ -1,0 +1,92 @@
+"""Ground truth agrees with the rendering: poses, masks, depth, visibility (bop_toolkit definitions)."""
+
+import numpy as np
+
+from bop.images import read_depth, read_mask
+from bop.layout import DatasetLayout
+from bop.models import model_path, read_ply
+from bop.scene import read_camera_json, read_scene_gt, read_scene_gt_info
+
+
+def _frames(root):
+    lay = DatasetLayout(root)
+    cam = read_camera_json(lay.camera_json)
+    gt = read_scene_gt(lay.scene_file(0, "scene_gt.json"))
+    info = read_scene_gt_info(lay.scene_file(0, "scene_gt_info.json"))
+    return lay, cam, gt, info
+
+
+def test_projected_vertices_land_in_mask_and_depth_matches_pose_within_1mm(tiny_dataset):
+    lay, cam, gt, _ = _frames(tiny_dataset)
+    K = cam.K
+    errors = []
+    for im_id, insts in gt.items():
+        depth = read_depth(lay.depth(0, im_id), cam.depth_scale)
+        for gt_id, inst in enumerate(insts):
+            verts = read_ply(model_path(lay.models_dir, inst.obj_id)).vertices
+            vc = verts @ inst.T_co[:3, :3].T + inst.T_co[:3, 3]
+            u = K[0, 0] * vc[:, 0] / vc[:, 2] + K[0, 2]
+            v = K[1, 1] * vc[:, 1] / vc[:, 2] + K[1, 2]
+            ui, vi = np.round(u).astype(int), np.round(v).astype(int)
+            inside = (ui >= 1) & (ui < cam.width - 1) & (vi >= 1) & (vi < cam.height - 1)
+            mask = read_mask(lay.mask(0, im_id, gt_id))
+            grown = mask | np.roll(mask, 1, 0) | np.roll(mask, -1, 0) | np.roll(mask, 1, 1) | np.roll(mask, -1, 1)
+            assert grown[vi[inside], ui[inside]].all(), "a projected vertex falls outside the object's mask"
+            # unoccluded vertices: rendered depth equals the vertex depth. Sample the depth bilinearly at the
+            # exact projection, on vertices whose 2x2 neighbourhood is all on this object's visible surface,
+            # and keep those that are in front (the nearest surface along the ray).
+            visib = read_mask(lay.mask_visib(0, im_id, gt_id))
+            for x, y, z in zip(u[inside], v[inside], vc[inside, 2], strict=True):
+                x0, y0 = int(np.floor(x)), int(np.floor(y))
+                if not visib[y0:y0 + 2, x0:x0 + 2].all():
+                    continue
+                fx, fy = x - x0, y - y0
+                d = depth[y0:y0 + 2, x0:x0 + 2]
+                sample = (d[0, 0] * (1 - fx) * (1 - fy) + d[0, 1] * fx * (1 - fy) + d[1, 0] * (1 - fx) * fy
+                          + d[1, 1] * fx * fy)
+                # at a convex corner the interpolated surface lies behind the vertex by up to the local relief
+                relief = np.ptp(d)
+                assert sample < z + 0.001 + relief, "the surface seen lies behind a model vertex"
+                if abs(sample - z) < 0.005 and relief < 0.002:  # a vertex on the visible surface, locally flat
+                    errors.append(abs(sample - z))
+    errors = np.array(errors)
+    assert len(errors) > 20
+    assert np.median(errors) < 0.0003 and np.percentile(errors, 95) < 0.001
+
+
+def test_mask_visib_inside_mask_and_visib_fract_matches_masks(tiny_dataset):
+    lay, _, gt, info = _frames(tiny_dataset)
+    for im_id, insts in gt.items():
+        for gt_id in range(len(insts)):
+            mask = read_mask(lay.mask(0, im_id, gt_id))
+            visib = read_mask(lay.mask_visib(0, im_id, gt_id))
+            inf = info[im_id][gt_id]
+            assert not np.any(visib & ~mask)
+            assert inf.px_count_visib == visib.sum()
+            assert inf.px_count_all >= mask.sum()
+            if inf.px_count_all:
+                assert inf.visib_fract == inf.px_count_visib / inf.px_count_all
+
+
+def test_truncated_unoccluded_object_has_visib_fract_below_one(tmp_path):
+    """One object alone, half outside the image: px_count_all counts the outside part (3x canvas)."""
+    from synth.generate import plan_scene, render_scene
+    from synth.objects.library import load_models
+    from tests.synth.conftest import tiny_config
+
+    cfg = tiny_config("scene.objects.ids=[1]", "scene.objects.count=[1, 1]", "scene.frames=1")
+    models = load_models(None)
+    plan = plan_scene(cfg, 0, models)
+    # move the object along the camera's x axis so that its centre projects onto the image's last column
+    T_wc = plan.T_wc[0]
+    T_co = np.linalg.inv(T_wc) @ plan.T_wo[0, 0]
+    intr = cfg.scene.camera.intrinsics
+    T_co[0, 3] = (intr.width - 1 - intr.cx) * T_co[2, 3] / intr.fx
+    T_co[1, 3] = 0.0
+    plan.T_wo[0, 0] = T_wc @ T_co
+    render_scene(cfg, plan, models, tmp_path)
+    info = read_scene_gt_info(tmp_path / "scene_gt_info.json")[0][0]
+    mask = read_mask(tmp_path / "mask" / "000000_000000.png")
+    assert info.px_count_visib == mask.sum() > 0  # nothing occludes it: everything in the image is visible
+    assert 0.3 < info.visib_fract < 0.7
+    assert info.bbox_obj[0] + info.bbox_obj[2] >= intr.width  # the full silhouette reaches past the border

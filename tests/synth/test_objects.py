@@ -1,0 +1,370 @@
+"""HOPE stand-ins: catalog, meshes, textures, the asset builder and BOP model loading."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from synth.objects import build, catalog, library, shapes, textures
+from synth.objects.catalog import HOPE_OBJECTS, by_id, by_name
+from synth.objects.library import ObjectModel, default_models_dir, load_models
+
+EXPECTED_NAMES = [
+    "AlphabetSoup",
+    "BBQSauce",
+    "Butter",
+    "Cherries",
+    "ChocolatePudding",
+    "Cookies",
+    "Corn",
+    "CreamCheese",
+    "GranolaBars",
+    "GreenBeans",
+    "Ketchup",
+    "MacaroniAndCheese",
+    "Mayo",
+    "Milk",
+    "Mushrooms",
+    "Mustard",
+    "OrangeJuice",
+    "Parmesan",
+    "Peaches",
+    "PeasAndCarrots",
+    "Pineapple",
+    "Popcorn",
+    "Raisins",
+    "SaladDressing",
+    "Spaghetti",
+    "TomatoSauce",
+    "Tuna",
+    "Yogurt",
+]
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A fresh build of all 28 objects in a temporary folder."""
+    out = tmp_path_factory.mktemp("hope_a")
+    build.build_assets(out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def models(built: Path) -> dict[int, ObjectModel]:
+    return load_models(built / "models")
+
+
+def test_catalog_has_the_28_hope_objects_in_bop_order() -> None:
+    assert [o.obj_id for o in HOPE_OBJECTS] == list(range(1, 29))
+    assert [o.name for o in HOPE_OBJECTS] == EXPECTED_NAMES
+    assert {o.kind for o in HOPE_OBJECTS} == set(catalog.KINDS)
+    assert by_name("ketchup").obj_id == 11 and by_name(" TUNA ").obj_id == 27
+    assert by_id(25).name == "Spaghetti"
+    with pytest.raises(ValueError, match="1..28"):
+        by_id(29)
+    with pytest.raises(ValueError, match="unknown HOPE object"):
+        by_name("Nutella")
+
+
+def test_catalog_sizes_follow_the_dope_axis_order_per_kind() -> None:
+    assert by_name("Cookies").size_mm == (167.2, 40.2, 122.7)  # box: width, depth, height
+    assert by_name("Spaghetti").size_mm[2] == 249.9
+    assert by_name("Tuna").size_mm == (70.8, 70.8, 32.6)  # can: height first in DOPE
+    assert by_name("Ketchup").size_mm == (64.5, 43.4, 148.6)  # bottle: tall, flattened
+    assert by_name("Milk").size_mm[2] == 190.4 and by_name("Parmesan").size_mm[2] == 102.9
+    assert by_name("Yogurt").size_mm[2] == 53.7
+
+
+def test_rest_rotations_are_rotations_with_matching_rest_heights() -> None:
+    for obj in HOPE_OBJECTS:
+        rots = obj.rest_rotations()
+        assert np.allclose(rots[0], np.eye(3))
+        for R in rots:
+            assert np.allclose(R @ R.T, np.eye(3)) and math.isclose(np.linalg.det(R), 1.0)
+            V = shapes.build_mesh(obj)[0] @ R.T
+            assert math.isclose(-V[:, 2].min(), obj.rest_height(R), abs_tol=1e-9)
+        expected = {"box": 3, "can": 2, "bottle": 2}.get(obj.kind, 1)
+        assert len(rots) == expected, obj.name
+    R_back = by_name("Butter").rest_rotations()[2]  # lying on the back: the front (-y) face looks up
+    assert np.allclose(R_back @ [0, -1, 0], [0, 0, 1])
+
+
+@pytest.mark.parametrize("obj", HOPE_OBJECTS, ids=lambda o: o.name)
+def test_mesh_bbox_equals_catalog_size_and_mesh_is_closed(obj: catalog.HopeObject) -> None:
+    V, F, UV = shapes.build_mesh(obj)
+    assert V.dtype == np.float64 and V.shape[1] == 3 and F.shape[1] == 3 and UV.shape == (len(V), 2)
+    assert 200 <= len(V) <= 3000
+    assert np.allclose(V.max(axis=0) - V.min(axis=0), obj.size, atol=1e-6, rtol=0)
+    assert np.allclose(V.max(axis=0) + V.min(axis=0), 0.0, atol=1e-9)
+    assert UV.min() >= 0.0 and UV.max() <= 1.0
+    assert F.min() == 0 and F.max() == len(V) - 1
+    merged = trimesh.Trimesh(V, F, process=False)
+    merged.merge_vertices(merge_tex=True, merge_norm=True)
+    assert merged.is_watertight and merged.is_winding_consistent
+    assert merged.volume > 0.3 * np.prod(obj.size)  # outward normals, plausible fill of the bbox
+    N = shapes.vertex_normals(V, F)
+    assert np.allclose(np.linalg.norm(N, axis=1), 1.0)
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    assert (np.einsum("ij,ij->i", fn, N[F].sum(axis=1)) > 0).all()  # vertex normals agree with the winding
+
+
+def test_meshes_and_textures_are_deterministic() -> None:
+    for obj in (by_name("Cookies"), by_name("Ketchup"), by_name("Milk")):
+        a, b = shapes.build_mesh(obj), shapes.build_mesh(obj)
+        assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+        ta, tb = textures.make_texture(obj), textures.make_texture(obj)
+        assert ta.shape == (512, 512, 3) and ta.dtype == np.uint8 and np.array_equal(ta, tb)
+
+
+def test_textures_differ_between_objects_and_break_symmetries() -> None:
+    tex = {
+        o.obj_id: textures.make_texture(o) for o in (by_name("Corn"), by_name("Cherries"), by_name("Butter"))
+    }
+    assert not np.array_equal(tex[7], tex[4])  # same can shape, different labels
+    c0, r0, c1, r1 = shapes.cell_pixels(shapes.BOX_CELLS["-y"])
+    front = tex[3][r0:r1, c0:c1].astype(float)
+    c0, r0, c1, r1 = shapes.cell_pixels(shapes.BOX_CELLS["+y"])
+    back = tex[3][r0:r1, c0:c1].astype(float)
+    assert np.abs(front - back).mean() > 20  # a 180-degree turn about z shows a different face
+    assert np.abs(front - front[::-1, ::-1]).mean() > 20  # the front is not point-symmetric
+    c0, r0, c1, r1 = shapes.cell_pixels(shapes.REV_CELLS["side"])
+    band = tex[7][r0:r1, c0:c1].astype(float)
+    assert np.abs(band - np.roll(band, band.shape[1] // 2, axis=1)).mean() > 20  # turn about the can's axis
+
+
+def test_ply_round_trip_keeps_vertices_faces_and_uvs(models: dict[int, ObjectModel]) -> None:
+    assert sorted(models) == list(range(1, 29))
+    for obj in HOPE_OBJECTS:
+        m = models[obj.obj_id]
+        V, F, UV = shapes.build_mesh(obj)
+        assert m.name == obj.name
+        assert np.allclose(m.vertices, V, atol=1e-7, rtol=0)  # float32 mm in the file
+        assert np.array_equal(m.faces, F)
+        assert m.uv is not None and np.allclose(m.uv, UV, atol=1e-6, rtol=0)
+        assert m.texture is not None and m.texture.shape == (512, 512, 3) and m.texture.dtype == np.uint8
+        assert m.normals is not None and np.allclose(np.linalg.norm(m.normals, axis=1), 1.0, atol=1e-5)
+        assert len(m.rgba) == 4 and all(0.0 <= c <= 1.0 for c in m.rgba)
+
+
+def test_ply_header_matches_bop_style(built: Path) -> None:
+    head = (built / "models" / "obj_000001.ply").read_bytes()[:600].split(b"end_header")[0].decode()
+    assert head.startswith("ply\nformat binary_little_endian 1.0\ncomment TextureFile obj_000001.png\n")
+    for prop in ("x", "y", "z", "nx", "ny", "nz", "texture_u", "texture_v"):
+        assert f"property float {prop}\n" in head
+    assert "property list uchar int vertex_indices" in head
+    assert (built / "models" / "obj_000001.png").is_file()
+
+
+def test_models_info_matches_the_meshes(built: Path, models: dict[int, ObjectModel]) -> None:
+    info = json.loads((built / "models" / "models_info.json").read_text())
+    geo = json.loads((built / "models" / build.GEOMETRIC_INFO_NAME).read_text())
+    assert sorted(info, key=int) == [str(i) for i in range(1, 29)]
+    for obj in HOPE_OBJECTS:
+        e = info[str(obj.obj_id)]
+        assert "symmetries_discrete" not in e and "symmetries_continuous" not in e  # as BOP lists for HOPE
+        V = models[obj.obj_id].vertices * 1000.0
+        brute = math.sqrt(
+            max(float(((V[i : i + 256, None] - V[None]) ** 2).sum(-1).max()) for i in range(0, len(V), 256))
+        )
+        assert math.isclose(e["diameter"], brute, abs_tol=1e-6)
+        assert math.isclose(models[obj.obj_id].diameter, brute / 1000.0, abs_tol=1e-9)
+        for k, a in enumerate("xyz"):
+            assert math.isclose(e[f"size_{a}"], obj.size[k] * 1000.0, abs_tol=1e-6)
+            assert math.isclose(e[f"min_{a}"], V[:, k].min(), abs_tol=1e-4)
+        assert geo[str(obj.obj_id)]["diameter"] == e["diameter"]
+
+
+def test_geometric_symmetries_map_the_shape_onto_itself(built: Path, models: dict[int, ObjectModel]) -> None:
+    from scipy.spatial import cKDTree
+
+    geo = json.loads((built / "models" / build.GEOMETRIC_INFO_NAME).read_text())
+    for obj in HOPE_OBJECTS:
+        e = geo[str(obj.obj_id)]
+        assert e.get("symmetries_discrete") or e.get("symmetries_continuous"), obj.name
+        if obj.is_revolution and obj.size[0] == obj.size[1]:
+            assert e["symmetries_continuous"] == [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]
+        V = models[obj.obj_id].vertices
+        tree = cKDTree(V)
+        for S in e.get("symmetries_discrete", []):
+            S = np.asarray(S).reshape(4, 4)
+            assert np.allclose(S[3], [0, 0, 0, 1]) and np.allclose(S[:3, :3] @ S[:3, :3].T, np.eye(3))
+            moved = V @ S[:3, :3].T + S[:3, 3] / 1000.0
+            assert tree.query(moved)[0].max() < 1e-6, obj.name
+
+
+def test_build_is_byte_identical_on_rebuild(built: Path, tmp_path: Path) -> None:
+    build.build_assets(tmp_path)
+    files_a = sorted(p.relative_to(built) for p in built.rglob("*") if p.is_file())
+    files_b = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
+    assert files_a == files_b and len(files_a) == 28 * 5 + 2
+    for rel in files_a:
+        assert (built / rel).read_bytes() == (tmp_path / rel).read_bytes(), rel
+    assert sum((built / rel).stat().st_size for rel in files_a) < 15e6
+
+
+def test_bundled_assets_are_up_to_date(built: Path) -> None:
+    """The committed assets/hope geometry equals a fresh build (textures depend on the Pillow version)."""
+    bundled = default_models_dir()
+    if not bundled.is_dir():
+        pytest.skip("assets/hope not generated")
+    for name in ["models_info.json", build.GEOMETRIC_INFO_NAME] + [f"obj_{i:06d}.ply" for i in range(1, 29)]:
+        assert (bundled / name).read_bytes() == (built / "models" / name).read_bytes(), name
+    assert len(load_models(obj_ids=[3])[3].vertices) == len(shapes.build_mesh(by_id(3))[0])
+
+
+def test_mujoco_obj_matches_the_ply(built: Path, models: dict[int, ObjectModel]) -> None:
+    lines = (built / "mujoco" / "obj_000011.obj").read_text().splitlines()
+    v = np.array([[float(t) for t in ln.split()[1:]] for ln in lines if ln.startswith("v ")])
+    vt = np.array([[float(t) for t in ln.split()[1:]] for ln in lines if ln.startswith("vt ")])
+    assert np.allclose(v, models[11].vertices, atol=1e-6) and np.allclose(vt, models[11].uv, atol=1e-6)
+    assert sum(ln.startswith("f ") for ln in lines) == len(models[11].faces)
+
+
+def test_load_models_reads_a_vertex_coloured_ascii_folder(tmp_path: Path) -> None:
+    box = trimesh.creation.box(extents=(40.0, 20.0, 10.0))  # mm
+    colors = np.tile(np.array([[200, 100, 50, 255]], dtype=np.uint8), (len(box.vertices), 1))
+    colors[0, :3] = (0, 0, 0)
+    box.visual = trimesh.visual.ColorVisuals(box, vertex_colors=colors)
+    (tmp_path / "obj_000005.ply").write_bytes(box.export(file_type="ply", encoding="ascii"))
+    assert b"format ascii" in (tmp_path / "obj_000005.ply").read_bytes()[:100]
+    info = {
+        "5": {
+            "diameter": 46.0,
+            "min_x": -20.0,
+            "min_y": -10.0,
+            "min_z": -5.0,
+            "size_x": 40.0,
+            "size_y": 20.0,
+            "size_z": 10.0,
+        }
+    }
+    (tmp_path / "models_info.json").write_text(json.dumps(info))
+    m = load_models(tmp_path, names={5: "brick"})[5]
+    assert m.name == "brick" and m.texture is None and m.uv is None
+    assert np.allclose(m.vertices, np.asarray(box.vertices) / 1000.0) and np.array_equal(m.faces, box.faces)
+    expected = colors[:, :3].mean(axis=0) / 255.0
+    assert np.allclose(m.rgba[:3], expected) and m.rgba[3] == 1.0
+    assert math.isclose(m.diameter, 0.046)
+    assert library.model_ids(tmp_path) == [5]
+
+
+def test_load_models_handles_per_face_texcoords_and_plain_meshes(tmp_path: Path) -> None:
+    verts = ["0 0 0", "10 0 0", "0 10 0", "0 0 10"]
+    faces = [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)]
+    tc = [[0, 0, 0, 1, 1, 0], [0, 0, 1, 0, 1, 1], [0, 0, 0.5, 0.5, 1, 1], [1, 0, 0, 1, 1, 1]]
+    header = [
+        "ply",
+        "format ascii 1.0",
+        "comment TextureFile tex.png",
+        "element vertex 4",
+        "property float x",
+        "property float y",
+        "property float z",
+        "element face 4",
+        "property list uchar int vertex_indices",
+        "property list uchar float texcoord",
+        "end_header",
+    ]
+    body = [
+        f"3 {a} {b} {c} 6 " + " ".join(str(t) for t in uv) for (a, b, c), uv in zip(faces, tc, strict=True)
+    ]
+    (tmp_path / "obj_000001.ply").write_text("\n".join(header + verts + body) + "\n")
+    (tmp_path / "obj_000002.ply").write_text(
+        "\n".join(
+            [h for h in header if "texcoord" not in h and "TextureFile" not in h]
+            + verts
+            + [f"3 {a} {b} {c}" for a, b, c in faces]
+        )
+        + "\n"
+    )
+    from PIL import Image
+
+    Image.fromarray(np.full((4, 4, 3), 90, np.uint8)).save(tmp_path / "tex.png")
+    (tmp_path / "models_info.json").write_text(json.dumps({"1": {"diameter": 14.142}, "2": {}}))
+    ms = load_models(tmp_path)
+    m = ms[1]
+    assert m.uv is not None and len(m.uv) == len(m.vertices) and m.texture is not None
+    corners = m.vertices[m.faces] * 1000.0  # every face corner keeps its position and its own uv
+    src = np.array([[float(t) for t in verts[i].split()] for f in faces for i in f]).reshape(4, 3, 3)
+    assert np.allclose(corners, src)
+    assert np.allclose(m.uv[m.faces].reshape(4, 6), tc)
+    assert np.allclose(m.rgba[:3], 90 / 255.0)
+    plain = ms[2]
+    assert plain.uv is None and plain.texture is None and plain.rgba == library.DEFAULT_RGBA
+    assert math.isclose(plain.diameter, math.sqrt(200) / 1000.0)  # computed: not in models_info.json
+
+
+def test_load_models_errors_name_the_path(tmp_path: Path) -> None:
+    missing = tmp_path / "nope"
+    with pytest.raises(ValueError, match="nope.*not found"):
+        load_models(missing)
+    with pytest.raises(ValueError, match="models_info.json"):
+        load_models(tmp_path)
+    (tmp_path / "models_info.json").write_text(json.dumps({"1": {"diameter": 1.0}}))
+    with pytest.raises(ValueError, match="obj_000001.ply"):
+        load_models(tmp_path)
+    (tmp_path / "obj_000001.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 3\n")
+    with pytest.raises(ValueError, match="obj_000001.ply"):
+        load_models(tmp_path)
+
+
+def test_default_models_dir_is_next_to_the_package() -> None:
+    d = default_models_dir()
+    assert d.parts[-3:] == ("assets", "hope", "models")
+    assert (d.parents[2] / "synth" / "objects" / "library.py").is_file()
+    assert build.default_assets_dir() == d.parent
+
+
+def test_mujoco_spec_takes_model_arrays_and_texture(models: dict[int, ObjectModel]) -> None:
+    """MjSpec mesh from arrays (texcoord v flipped) + texture from pixel data; the label renders upright."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    mujoco = pytest.importorskip("mujoco")
+    m = models[3]  # Butter, a box: its front (-y) face is drawn by the test's own texture below
+    tex = np.zeros((512, 512, 3), np.uint8)
+    c0, r0, c1, r1 = shapes.cell_pixels(shapes.BOX_CELLS["-y"])
+    tex[r0 : (r0 + r1) // 2, c0:c1] = (255, 0, 0)  # upper half of the front cell: red
+    tex[(r0 + r1) // 2 : r1, c0:c1] = (0, 0, 255)  # lower half: blue
+    spec = mujoco.MjSpec()
+    uv = m.uv.copy()
+    uv[:, 1] = 1.0 - uv[:, 1]  # MuJoCo's texcoord v runs down the image
+    spec.add_mesh(
+        name="butter",
+        uservert=m.vertices.ravel().tolist(),
+        userface=m.faces.ravel().tolist(),
+        usertexcoord=uv.ravel().tolist(),
+        usernormal=m.normals.ravel().tolist(),
+    )
+    spec.add_texture(
+        name="label", type=mujoco.mjtTexture.mjTEXTURE_2D, width=512, height=512, nchannel=3, data=tex.ravel()
+    )
+    mat = spec.add_material(name="label", emission=1.0)
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "label"
+    body = spec.worldbody.add_body(name="butter", pos=[0.0, 0.0, 0.1])
+    body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname="butter", material="label")
+    spec.worldbody.add_camera(name="front", pos=[0.0, -0.4, 0.1], xyaxes=[1, 0, 0, 0, 0, 1], fovy=30)
+    model = spec.compile()
+    assert model.nmesh == 1 and model.mesh_vertnum[0] == len(m.vertices) and model.ntex == 1
+    assert np.array_equal(model.tex_data[: 512 * 512 * 3].reshape(512, 512, 3), tex)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    # MuJoCo re-centres the mesh but the geom frame compensates: world vertices = body pose * model vertices
+    Vw = data.geom_xpos[0] + model.mesh_vert @ data.geom_xmat[0].reshape(3, 3).T
+    assert np.allclose(Vw.min(0), m.vertices.min(0) + [0, 0, 0.1], atol=1e-6)
+    try:
+        renderer = mujoco.Renderer(model, 120, 160)
+    except Exception as exc:  # no OpenGL on this machine
+        pytest.skip(f"no MuJoCo rendering: {exc}")
+    renderer.update_scene(data, camera="front")
+    img = renderer.render()
+    renderer.close()
+    h = 0.4 * math.tan(math.radians(15))  # half the visible height at the box's front
+    row = lambda z: int(round(60 - 60 * z / h))  # noqa: E731 - image row of height z (m) above the centre
+    top, bottom = img[row(0.025), 80].astype(int), img[row(-0.025), 80].astype(int)
+    assert top[0] > 150 and top[2] < 80, top  # upper half red: v not flipped upside down
+    assert bottom[2] > 150 and bottom[0] < 80, bottom

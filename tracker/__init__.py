@@ -1,0 +1,13 @@
+"""The paper's temporally consistent pose tracker: a GTSAM factor graph per track on a fixed horizon.
+
+Importing this package needs numpy, scipy, gtsam and pyyaml only (no MuJoCo, no OpenCV): a robot computer that
+only tracks can use it. Conventions (see ``docs/conventions.md``): metres, radians, seconds; poses ``T_ab`` are
+4x4 arrays mapping frame b to frame a; tangent vectors and 6x6 covariances are in GTSAM order ``[omega; v]``
+(rotation first), expressed in the body frame of the pose they perturb (``T * Exp(xi)``).
+"""
+
+from tracker.config import TrackerConfig, load_config, load_preset, preset_names
+from tracker.tracker import Tracker
+from tracker.types import Detection, TrackState
+
+__all__ = ["Detection", "TrackState", "Tracker", "TrackerConfig", "load_config", "load_preset", "preset_names"]

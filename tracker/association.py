@@ -1,0 +1,76 @@
+"""Data association per label: hard gates, Mahalanobis distance with the measurement covariance, assignment.
+
+Errors between a predicted track pose ``T_p`` and a measurement ``T_m`` (both 4x4 in the world, metres) are
+decoupled like the paper's motion model: ``e = [rotvec(R_p^T R_m); R_p^T (t_m - t_p)]`` (``[omega; v]``, object
+frame), the same order and frame as the measurement covariance.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.spatial.transform import Rotation
+
+GATED = np.inf
+
+
+def pose_errors(T_pred: np.ndarray, T_meas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairwise errors of n predictions (n, 4, 4) and m measurements (m, 4, 4).
+
+    Returns ``e`` (m, n, 6) ``[omega; v]`` in each prediction's frame, translation distances (m, n) in metres
+    and rotation angles (m, n) in radians.
+    """
+    Rp = T_pred[:, :3, :3]
+    Rm = T_meas[:, :3, :3]
+    R_rel = np.einsum("nji,mjk->mnik", Rp, Rm)  # R_p^T R_m
+    m, n = R_rel.shape[:2]
+    rotvec = Rotation.from_matrix(R_rel.reshape(-1, 3, 3)).as_rotvec().reshape(m, n, 3)
+    dp = T_meas[:, None, :3, 3] - T_pred[None, :, :3, 3]
+    v = np.einsum("nji,mnj->mni", Rp, dp)
+    e = np.concatenate([rotvec, v], axis=2)
+    return e, np.linalg.norm(dp, axis=2), np.linalg.norm(rotvec, axis=2)
+
+
+def gated_costs(T_pred: np.ndarray, T_meas: np.ndarray, info_meas: np.ndarray, gate_t: float,
+                gate_r: float) -> np.ndarray:
+    """(m, n) squared Mahalanobis distances ``e^T Sigma_m^-1 e`` with ``info_meas`` (m, 6, 6) the measurement
+    information matrices; pairs outside the translation gate (m) or the rotation gate (rad) are ``inf``."""
+    if len(T_pred) == 0 or len(T_meas) == 0:
+        return np.full((len(T_meas), len(T_pred)), GATED)
+    e, dist, ang = pose_errors(T_pred, T_meas)
+    cost = np.einsum("mni,mij,mnj->mn", e, info_meas, e)
+    cost[(dist > gate_t) | (ang > gate_r) | ~np.isfinite(cost)] = GATED
+    return cost
+
+
+def assign(cost: np.ndarray, method: str = "hungarian") -> list[tuple[int, int]]:
+    """One-to-one (measurement, track) pairs among finite costs: globally minimal total cost (Hungarian) or
+    nearest-first (greedy)."""
+    if cost.size == 0:
+        return []
+    finite = np.isfinite(cost)
+    if not finite.any():
+        return []
+    if method == "greedy":
+        pairs = []
+        used_m: set[int] = set()
+        used_n: set[int] = set()
+        for flat in np.argsort(cost, axis=None):
+            i, j = divmod(int(flat), cost.shape[1])
+            if not finite[i, j]:
+                break
+            if i in used_m or j in used_n:
+                continue
+            pairs.append((i, j))
+            used_m.add(i)
+            used_n.add(j)
+        return pairs
+    big = 1e6 * (float(cost[finite].max()) + 1.0)
+    rows, cols = linear_sum_assignment(np.where(finite, cost, big))
+    return [(int(i), int(j)) for i, j in zip(rows, cols, strict=True) if finite[i, j]]
+
+
+def deg(x: float) -> float:
+    return math.radians(x)

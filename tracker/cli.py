@@ -1,0 +1,113 @@
+"""``tracker`` command line: thin wrappers over the library (``run``, ``replay``, ``presets``; ``eval`` when
+``tracker.eval`` is installed)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from tracker.config import ConfigError, load_config, preset_names
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("dataset", type=Path, help="BOP dataset root")
+    p.add_argument("--detections", type=Path, required=True, help="BOP results CSV or a folder of them")
+    p.add_argument("--preset", required=True, help="preset name (see 'tracker presets')")
+    p.add_argument("--config", type=Path, default=None, help="YAML overriding preset values")
+    p.add_argument("--fps", type=float, default=30.0, help="frame rate: t = im_id / fps")
+    p.add_argument("--split", default="test")
+    p.add_argument("--scenes", type=int, nargs="*", default=None, help="scene ids (default: all)")
+
+
+def _cmd_presets(args: argparse.Namespace) -> int:
+    for name in preset_names():
+        cfg = load_config(preset=name)
+        print(f"{name:28s} method={cfg.method} motion={cfg.motion.model} horizon={cfg.graph.horizon} "
+              f"marginalize={cfg.graph.marginalize} tau_t={cfg.output.tau_t:g} tau_r={cfg.output.tau_r:g}")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from tracker.offline import run_dataset
+
+    cfg = load_config(args.config, args.preset)
+    s = run_dataset(args.dataset, args.detections, cfg, args.out, fps=args.fps, split=args.split,
+                    scene_ids=args.scenes)
+    ut = np.asarray(s.update_times) * 1e3
+    print(f"{s.frames} frames, {s.estimates_in} estimates in, {s.estimates_out} out -> {args.out} "
+          f"(+ {Path(args.out).with_suffix('.h5')})")
+    if ut.size:
+        print(f"update: median {np.median(ut):.3f} ms, p99 {np.percentile(ut, 99):.3f} ms")
+    for sid, st in s.stats.items():
+        bad = {k: v for k, v in st.items() if k.startswith(("rejected", "repaired", "dropped", "graph"))}
+        if bad:
+            print(f"scene {sid}: {bad}")
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from bop.layout import DatasetLayout
+    from bop.models import read_models_info
+    from bop.scene import read_camera_json
+    from tracker.offline import PixelCounter, load_detections, scene_frames
+    from tracker.replay import replay
+
+    cfg = load_config(args.config, args.preset)
+    layout = DatasetLayout(args.dataset, args.split)
+    infos = read_models_info(layout.models_dir / "models_info.json")
+    cam = read_camera_json(layout.camera_json)
+    pixels = PixelCounter(layout.models_dir, cam.width, cam.height)
+    dets = load_detections(args.detections)
+    for sid in args.scenes if args.scenes is not None else layout.scene_ids():
+        frames = list(scene_frames(layout, sid, dets, args.fps, pixels))
+        if args.max_frames:
+            frames = frames[: args.max_frames]
+        r = replay(frames, cfg, infos, predict_hz=args.predict_hz, speed=args.speed)
+        print(f"scene {sid}: {r.frames} frames in {r.duration_s:.2f} s")
+        for name, st in (("update", r.update), ("predict", r.predict), ("predict period", r.predict_period)):
+            print(f"  {name:15s} n={st.n:7d} median {st.median * 1e6:9.1f} us  p99 {st.p99 * 1e6:9.1f} us  "
+                  f"max {st.max * 1e6:9.1f} us")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="tracker", description=__doc__)
+    parser.add_argument("-v", "--verbose", action="store_true")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("run", help="track a BOP dataset's per-frame estimates offline")
+    _add_common(p)
+    p.add_argument("--out", type=Path, required=True, help="BOP results CSV to write (HDF5 goes next to it)")
+    p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("replay", help="replay a scene in real time: update at fps, predict at 1 kHz")
+    _add_common(p)
+    p.add_argument("--predict-hz", type=float, default=1000.0)
+    p.add_argument("--speed", type=float, default=1.0, help="replay speed factor")
+    p.add_argument("--max-frames", type=int, default=0)
+    p.set_defaults(func=_cmd_replay)
+    p = sub.add_parser("presets", help="list the parameter presets")
+    p.set_defaults(func=_cmd_presets)
+    try:
+        from tracker.eval import cli as eval_cli
+    except ImportError:
+        eval_cli = None
+    if eval_cli is not None and hasattr(eval_cli, "add_parser"):
+        eval_cli.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s")
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

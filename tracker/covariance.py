@@ -1,0 +1,124 @@
+"""The paper's measurement covariance model, as pure functions.
+
+All 6x6 covariances are in GTSAM Pose3 tangent order ``[omega; v]`` (rad, m) for the right perturbation
+``T * Exp(xi)`` of the pose they belong to, i.e. expressed in that pose's body frame.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from tracker.config import ConfigError, CovarianceConfig
+
+
+def sigma_of_pixels(a: float, b: float, n_px: float) -> float:
+    """sigma(n_px) = a * exp(-b * n_px); negative or non-finite pixel counts count as 0 (largest sigma)."""
+    if not math.isfinite(n_px) or n_px < 0:
+        n_px = 0.0
+    return a * math.exp(-b * n_px)
+
+
+def ray_direction(t_co: np.ndarray) -> np.ndarray:
+    """Unit z axis of frame C' (camera origin, z towards the object centre ``t_co``, metres), in the camera
+    frame. An object at the camera origin (undefined ray) uses the optical axis."""
+    n = float(np.linalg.norm(t_co))
+    if not math.isfinite(n) or n < 1e-9:
+        return np.array([0.0, 0.0, 1.0])
+    return np.asarray(t_co, dtype=np.float64) / n
+
+
+def translation_cov_camera(t_co: np.ndarray, sigma_xy: float, sigma_z: float) -> np.ndarray:
+    """R_cc' diag(s_xy^2, s_xy^2, s_z^2) R_cc'^T in the camera frame (m^2).
+
+    Because the C' model is isotropic across the ray, this equals s_xy^2 I + (s_z^2 - s_xy^2) z z^T with z the
+    ray direction: no choice of C' x/y axes is needed, so the object on the optical axis is not a special case.
+    """
+    z = ray_direction(t_co)
+    return sigma_xy**2 * np.eye(3) + (sigma_z**2 - sigma_xy**2) * np.outer(z, z)
+
+
+def measurement_cov(T_co: np.ndarray, n_px: float, cfg: CovarianceConfig) -> np.ndarray:
+    """6x6 covariance ``[omega; v]`` of a measured ``T_co`` in the object frame (right perturbation).
+
+    Translation: the C' model rotated into the object frame, ``R_oc Sigma_c R_oc^T``; rotation: isotropic
+    ``sigma_r^2 I``; no correlation between them (the paper's model).
+    """
+    s_xy = max(sigma_of_pixels(cfg.xy_a, cfg.xy_b, n_px), cfg.min_sigma_t)
+    s_z = max(sigma_of_pixels(cfg.z_a, cfg.z_b, n_px), cfg.min_sigma_t)
+    s_r = max(sigma_of_pixels(cfg.rot_a, cfg.rot_b, n_px), cfg.min_sigma_r)
+    R_oc = np.asarray(T_co, dtype=np.float64)[:3, :3].T
+    cov = np.zeros((6, 6))
+    cov[:3, :3] = s_r**2 * np.eye(3)
+    cov[3:, 3:] = R_oc @ translation_cov_camera(T_co[:3, 3], s_xy, s_z) @ R_oc.T
+    return cov
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """The 3x3 matrix with skew(w) @ x == cross(w, x)."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def adjoint(T: np.ndarray) -> np.ndarray:
+    """Adjoint of the SE(3) element ``T`` for ``[omega; v]`` twists: [[R, 0], [skew(t) R, R]] (GTSAM's)."""
+    R = T[:3, :3]
+    Ad = np.zeros((6, 6))
+    Ad[:3, :3] = R
+    Ad[3:, 3:] = R
+    Ad[3:, :3] = skew(T[:3, 3]) @ R
+    return Ad
+
+
+def camera_cov(sigma_t: float, sigma_r: float) -> np.ndarray:
+    """Diagonal 6x6 covariance ``[omega; v]`` of the measured camera pose (camera frame)."""
+    return np.diag([sigma_r**2] * 3 + [sigma_t**2] * 3)
+
+
+def world_measurement_cov(T_co: np.ndarray, cov_obj: np.ndarray, cov_cam: np.ndarray) -> np.ndarray:
+    """Covariance (object frame) of the world-frame measurement ``T_wc T_co`` when both are uncertain.
+
+    With ``T_wc = T~_wc Exp(e_c)`` and ``T_co = T~_co Exp(e_o)``: ``T_wo = T~_wo Exp(Ad(T~_co^-1) e_c + e_o)``,
+    so the camera factor of the paper, marginalised per track, adds ``Ad(T_oc) Sigma_C Ad(T_oc)^T``.
+    """
+    T_oc = np.eye(4)
+    T_oc[:3, :3] = T_co[:3, :3].T
+    T_oc[:3, 3] = -T_co[:3, :3].T @ T_co[:3, 3]
+    Ad = adjoint(T_oc)
+    return cov_obj + Ad @ cov_cam @ Ad.T
+
+
+def ellipsoid_volumes(cov: np.ndarray) -> tuple[float, float]:
+    """sqrt(det) of the translation and rotation 3x3 blocks of a ``[omega; v]`` covariance: (m^3, rad^3)."""
+    dt = float(np.linalg.det(cov[3:, 3:]))
+    dr = float(np.linalg.det(cov[:3, :3]))
+    return math.sqrt(max(dt, 0.0)), math.sqrt(max(dr, 0.0))
+
+
+_YAML_KEYS = ("xy_a", "xy_b", "z_a", "z_b", "rot_a", "rot_b")
+
+
+def save_covariance_yaml(path: Path, cfg: CovarianceConfig) -> None:
+    """Write the model constants (sigma = a exp(-b n_px); a in m or rad, b per pixel) as YAML."""
+    data = {k: float(getattr(cfg, k)) for k in _YAML_KEYS}
+    data.update(min_sigma_t=float(cfg.min_sigma_t), min_sigma_r=float(cfg.min_sigma_r))
+    Path(path).write_text(yaml.safe_dump(data, sort_keys=False))
+
+
+def load_covariance_yaml(path: Path) -> CovarianceConfig:
+    """Read constants written by ``save_covariance_yaml`` (or ``tracker fit-covariance``); unknown keys fail."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: file is missing")
+    data = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping")
+    allowed = set(_YAML_KEYS) | {"min_sigma_t", "min_sigma_r"}
+    for k, v in data.items():
+        if k not in allowed:
+            raise ConfigError(f"{path}: unknown key '{k}'")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise ConfigError(f"{path}: '{k}' must be a finite number >= 0")
+    return CovarianceConfig(**{k: float(v) for k, v in data.items()})

@@ -1,0 +1,6 @@
+# The paper's short-horizon baseline: the same method (constant pose, recall-oriented) on the last 3 states,
+# older information forgotten rather than marginalised.
+method: factor_graph
+motion: {model: constant_pose, pose_noise_t: 1.0e-8, pose_noise_r: 1.0e-7}
+graph: {horizon: 3, marginalize: false}
+output: {tau_t: 2.5e-5, tau_r: 1.2e-4}

@@ -1,0 +1,317 @@
+"""The online tracker: ``update`` at measurement rate, ``predict`` at any rate from any thread.
+
+Thread safety: ``update`` builds a new immutable snapshot (a tuple of frozen records with read-only arrays) and
+publishes it with one reference assignment, which is atomic in CPython. ``predict`` reads that reference once
+and computes from it, so it never waits for a lock and never sees a half-updated tracker. Concurrent ``update``
+calls are serialised by a lock that ``predict`` never takes.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from collections import Counter
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from tracker.association import assign, gated_costs
+from tracker.config import TrackerConfig
+from tracker.covariance import camera_cov, ellipsoid_volumes, measurement_cov, world_measurement_cov
+from tracker.graph import GraphError, SmootherGraph, WindowGraph, make_graph
+from tracker.motion import extrapolate_cov, extrapolate_pose
+from tracker.output import confidence_score, is_confident, suppress
+from tracker.types import Detection, TrackState
+
+log = logging.getLogger("tracker")
+
+
+def _readonly(a: np.ndarray | None) -> np.ndarray | None:
+    if a is None:
+        return None
+    a = np.array(a, dtype=np.float64)
+    a.setflags(write=False)
+    return a
+
+
+def clean_pose(T: object, tol: float = 1e-3) -> np.ndarray | None:
+    """A 4x4 float64 rigid transform with an exactly orthonormal rotation, or None when ``T`` is not finite, not
+    4x4, has a bad last row, or its rotation is more than ``tol`` from a rotation matrix."""
+    try:
+        T = np.asarray(T, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        return None
+    if np.abs(T[3] - np.array([0.0, 0.0, 0.0, 1.0])).max() > tol:
+        return None
+    R = T[:3, :3]
+    if max(np.abs(R.T @ R - np.eye(3)).max(), abs(np.linalg.det(R) - 1.0)) > tol:
+        return None
+    U, _, Vt = np.linalg.svd(R)
+    out = np.eye(4)
+    out[:3, :3] = U @ Vt
+    out[:3, 3] = T[:3, 3]
+    return out
+
+
+@dataclass(frozen=True)
+class _Snap:
+    """Immutable newest state of one track (what ``predict`` extrapolates)."""
+
+    track_id: int
+    obj_id: int
+    t: float
+    T_wo: np.ndarray
+    cov: np.ndarray
+    twist: np.ndarray | None
+    cov_twist: np.ndarray | None
+    n_meas: int
+    score: float | None = None  # passthrough only: the detection's score
+
+
+class _Track:
+    def __init__(self, track_id: int, obj_id: int, graph: SmootherGraph | WindowGraph, n_meas: int = 1):
+        self.track_id = track_id
+        self.obj_id = obj_id
+        self.graph = graph
+        self.n_meas = n_meas
+
+    @property
+    def t_last(self) -> float:
+        return self.graph.estimate.t
+
+
+class Tracker:
+    """Multi-object pose tracker (the paper's method).
+
+    ``config``: a ``TrackerConfig`` (e.g. ``load_preset("const-pose-recall")``). ``models_info``: obj_id ->
+    ``bop.models.ModelInfo`` (or anything with ``bounding_sphere_radius`` in metres, or a float radius); ids
+    outside it are rejected. ``None`` accepts every id and disables same-label suppression.
+
+    ``stats``: counters of what was processed and of every rejected or repaired input.
+    """
+
+    def __init__(self, config: TrackerConfig, models_info: Mapping[int, object] | None = None):
+        self.config = config
+        self._radius: dict[int, float] | None = None
+        if models_info is not None:
+            self._radius = {int(k): float(getattr(v, "bounding_sphere_radius", v)) for k, v in models_info.items()}
+        self.stats: Counter = Counter()
+        self._tracks: dict[int, _Track] = {}
+        self._next_id = 1
+        self._t_last: float | None = None
+        self._snapshot: tuple[_Snap, ...] = ()
+        self._update_lock = threading.Lock()
+        self._cam_cov = camera_cov(config.camera.sigma_t, config.camera.sigma_r)
+        self._warned: set[str] = set()
+
+    # ----------------------------------------------------------------- bookkeeping
+    def _count(self, key: str, n: int = 1, msg: str = "") -> None:
+        """Count a rejected or repaired input; log a warning the first time each kind happens."""
+        self.stats[key] += n
+        if key not in self._warned:
+            self._warned.add(key)
+            log.warning("tracker: %s%s (further ones are only counted in Tracker.stats)", key,
+                        f": {msg}" if msg else "")
+
+    @property
+    def last_update_time(self) -> float | None:
+        return self._t_last
+
+    @property
+    def n_tracks(self) -> int:
+        return len(self._snapshot)
+
+    # ----------------------------------------------------------------- validation
+    def _valid_detections(self, detections: Iterable[Detection]) -> list[tuple[Detection, np.ndarray, float]]:
+        out = []
+        for d in detections:
+            self.stats["detections"] += 1
+            try:
+                obj_id = int(d.obj_id)
+            except (TypeError, ValueError, AttributeError):
+                self._count("rejected_detection_bad_id")
+                continue
+            if self._radius is not None and obj_id not in self._radius:
+                self._count("rejected_detection_unknown_id", msg=f"obj_id {obj_id}")
+                continue
+            T_co = clean_pose(d.T_co)
+            if T_co is None:
+                self._count("rejected_detection_bad_pose", msg="NaN/inf or not a rigid transform")
+                continue
+            if T_co[2, 3] <= 0.0:
+                self._count("rejected_detection_behind_camera")
+                continue
+            try:
+                score = float(d.score)
+                n_px = float(d.n_px)
+            except (TypeError, ValueError):
+                self._count("rejected_detection_bad_score")
+                continue
+            if not math.isfinite(score):
+                self._count("rejected_detection_bad_score")
+                continue
+            if not math.isfinite(n_px) or n_px < 0:
+                self._count("repaired_detection_bad_n_px", msg="n_px not finite or negative, using 0")
+                n_px = 0.0
+            out.append((Detection(obj_id, T_co, n_px, score), T_co, n_px))
+        cap = self.config.tracks.max_detections_per_frame
+        if len(out) > cap:
+            self._count("dropped_detections_over_cap", len(out) - cap, msg=f"more than {cap} in one frame")
+            out.sort(key=lambda x: -x[0].score)
+            out = out[:cap]
+        return out
+
+    # ----------------------------------------------------------------- update
+    def update(self, t: float, T_wc: np.ndarray, detections: Sequence[Detection]) -> None:
+        """Process one frame: time ``t`` (s, strictly increasing, >= 0), measured camera pose ``T_wc`` (4x4, m),
+        and the frame's detections (``T_co`` in this camera). Bad frames and detections are rejected and
+        counted in ``stats``; nothing here raises for bad data."""
+        with self._update_lock:
+            self.stats["frames"] += 1
+            try:
+                t = float(t)
+            except (TypeError, ValueError):
+                self._count("rejected_frame_bad_time")
+                return
+            if not math.isfinite(t) or t < 0.0:
+                self._count("rejected_frame_bad_time", msg=f"t = {t}")
+                return
+            if self._t_last is not None and t <= self._t_last:
+                key = "rejected_frame_repeated_time" if t == self._t_last else "rejected_frame_out_of_order"
+                self._count(key, msg=f"t = {t} after {self._t_last}")
+                return
+            T_wc = clean_pose(T_wc)
+            if T_wc is None:
+                self._count("rejected_frame_bad_camera", msg="camera pose NaN/inf or not a rigid transform")
+                return
+            self._t_last = t
+            dets = self._valid_detections(detections if detections is not None else ())
+            if not dets:
+                self.stats["empty_frames"] += 1
+            if self.config.method == "passthrough":
+                self._passthrough(t, T_wc, dets)
+                return
+            self._associate_and_update(t, T_wc, dets)
+            self._drop_old(t)
+            self._publish()
+
+    def _passthrough(self, t: float, T_wc: np.ndarray, dets) -> None:
+        snaps = []
+        for d, T_co, n_px in dets:
+            cov = world_measurement_cov(T_co, measurement_cov(T_co, n_px, self.config.covariance), self._cam_cov)
+            snaps.append(_Snap(self._next_id, d.obj_id, t, _readonly(T_wc @ T_co), _readonly(cov), None, None, 1,
+                               d.score))
+            self._next_id += 1
+        self._snapshot = tuple(snaps)
+
+    def _associate_and_update(self, t: float, T_wc: np.ndarray, dets) -> None:
+        cfg = self.config
+        by_label: dict[int, list[int]] = {}
+        for i, (d, _, _) in enumerate(dets):
+            by_label.setdefault(d.obj_id, []).append(i)
+        tracks_by_label: dict[int, list[_Track]] = {}
+        for tr in self._tracks.values():
+            tracks_by_label.setdefault(tr.obj_id, []).append(tr)
+        gate_r = math.radians(cfg.association.gate_r_deg)
+        for obj_id, idx in by_label.items():
+            T_meas = np.stack([T_wc @ dets[i][1] for i in idx])
+            covs = [world_measurement_cov(dets[i][1], measurement_cov(dets[i][1], dets[i][2], cfg.covariance),
+                                          self._cam_cov) for i in idx]
+            tracks = tracks_by_label.get(obj_id, [])
+            pairs: list[tuple[int, int]] = []
+            if tracks:
+                T_pred = np.stack([extrapolate_pose(tr.graph.estimate.T_wo, tr.graph.estimate.twist, t - tr.t_last)
+                                   for tr in tracks])
+                info = np.linalg.inv(np.stack(covs))
+                cost = gated_costs(T_pred, T_meas, info, cfg.association.gate_t, gate_r)
+                pairs = assign(cost, cfg.association.assignment)
+            matched = set()
+            for mi, ti in pairs:
+                matched.add(mi)
+                self._add_to_track(tracks[ti], t, T_meas[mi], covs[mi])
+            for mi in range(len(idx)):
+                if mi not in matched:
+                    self._new_track(obj_id, t, T_meas[mi], covs[mi])
+
+    def _add_to_track(self, tr: _Track, t: float, T_wo: np.ndarray, cov: np.ndarray) -> None:
+        try:
+            tr.graph.add(t, T_wo, cov)
+            tr.n_meas += 1
+            self.stats["associated"] += 1
+        except GraphError as exc:
+            self._count("graph_failures_track_reset", msg=str(exc).splitlines()[0] if str(exc) else "")
+            try:
+                tr.graph = make_graph(self.config, t, T_wo, cov)
+                tr.n_meas = 1
+            except GraphError:
+                self._count("graph_failures_track_dropped")
+                del self._tracks[tr.track_id]
+
+    def _new_track(self, obj_id: int, t: float, T_wo: np.ndarray, cov: np.ndarray) -> None:
+        if len(self._tracks) >= self.config.tracks.max_tracks:
+            self._count("rejected_new_track_over_cap", msg=f"{self.config.tracks.max_tracks} tracks")
+            return
+        try:
+            graph = make_graph(self.config, t, T_wo, cov)
+        except GraphError as exc:
+            self._count("graph_failures_new_track", msg=str(exc).splitlines()[0] if str(exc) else "")
+            return
+        self._tracks[self._next_id] = _Track(self._next_id, obj_id, graph)
+        self._next_id += 1
+        self.stats["tracks_created"] += 1
+
+    def _drop_old(self, t: float) -> None:
+        max_age = self.config.tracks.max_unseen_s
+        for tid in [tid for tid, tr in self._tracks.items() if t - tr.t_last > max_age]:
+            del self._tracks[tid]
+            self.stats["tracks_dropped"] += 1
+
+    def _publish(self) -> None:
+        snaps = []
+        for tr in self._tracks.values():
+            e = tr.graph.estimate
+            snaps.append(_Snap(tr.track_id, tr.obj_id, e.t, _readonly(e.T_wo), _readonly(e.cov), _readonly(e.twist),
+                               _readonly(e.cov_twist), tr.n_meas))
+        self._snapshot = tuple(snaps)  # atomic publication
+
+    # ----------------------------------------------------------------- predict
+    def predict(self, t: float) -> list[TrackState]:
+        """Every live track extrapolated to time ``t`` (s) with its motion model: pose, covariance (grown for
+        the time since its last measurement), confidence, validity after suppression and score. Times before a
+        track's last state are not extrapolated backwards. Lock-free; safe from any thread."""
+        snaps = self._snapshot
+        if not snaps:
+            return []
+        cfg = self.config
+        t = float(t)
+        poses, covs, vols, conf, scores = [], [], [], [], []
+        for s in snaps:
+            dt = t - s.t if t > s.t else 0.0
+            if s.score is not None:  # passthrough
+                T, cov = s.T_wo, s.cov
+            else:
+                T = extrapolate_pose(s.T_wo, s.twist, dt)
+                cov = extrapolate_cov(cfg.motion, s.cov, s.cov_twist, dt)
+            vt, vr = ellipsoid_volumes(cov)
+            poses.append(T)
+            covs.append(cov)
+            vols.append((vt, vr))
+            if s.score is not None:
+                conf.append(True)
+                scores.append(float(s.score))
+            else:
+                conf.append(is_confident(vt, vr, cfg.output))
+                scores.append(confidence_score(vt, vr, cfg.output.tau_t, cfg.output.tau_r))
+        if cfg.output.suppress and self._radius is not None and cfg.method != "passthrough":
+            valid = suppress(np.array([s.obj_id for s in snaps]), np.array([T[:3, 3] for T in poses]),
+                             np.array(scores), np.array(conf), self._radius, cfg.output.suppress_radius_scale)
+        else:
+            valid = np.array(conf, dtype=bool)
+        zero = np.zeros(6)
+        return [TrackState(s.track_id, s.obj_id, t, poses[i], covs[i], vols[i][0], vols[i][1], bool(conf[i]),
+                           bool(valid[i]), scores[i], s.t, s.n_meas, zero if s.twist is None else s.twist)
+                for i, s in enumerate(snaps)]
