@@ -26,7 +26,7 @@ datasets: install static
 static: install
 	LP_NUM_THREADS=1 $(PY) -m synth generate configs/synth_hope_static.yaml --out $(DATA)/SynthHOPEStatic \
 		--seed $(SEED) --workers $(WORKERS)
-	$(PY) -m synth validate $(DATA)/SynthHOPEStatic
+	$(PY) -m synth validate $(DATA)/SynthHOPEStatic --workers $(WORKERS)
 
 bench: install
 	$(PY) benchmarks/bench_render.py

@@ -51,7 +51,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from synth.validate import validate_dataset
 
     report = validate_dataset(Path(args.dataset), split=args.split, geometry=not args.format_only,
-                              every=args.every)
+                              every=args.every, workers=args.workers, progress=not args.quiet)
     print(report)
     return 0 if report.ok else 1
 
@@ -75,7 +75,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     print(f"demo: generating {cfg.scenes} static scene(s) x {cfg.scene.frames} frames into {out / 'static'}")
     print(generate_dataset(cfg, out / "static", workers=args.workers, progress=not args.quiet))
-    report = validate_dataset(out / "static", split=cfg.split)
+    report = validate_dataset(out / "static", split=cfg.split, workers=args.workers, progress=not args.quiet)
     print(report)
     return 0 if report.ok else 1
 
@@ -103,6 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--split", default="test")
     v.add_argument("--format-only", action="store_true", help="skip the pose/mask/depth consistency checks")
     v.add_argument("--every", type=int, default=1, help="check geometry on every n-th image")
+    v.add_argument("--workers", type=int, default=1, help="processes, one scene each")
+    v.add_argument("--quiet", action="store_true", help="no progress bar")
     v.set_defaults(func=cmd_validate)
 
     b = sub.add_parser("build-assets", help="rebuild the bundled HOPE stand-in models (deterministic)")

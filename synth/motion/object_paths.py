@@ -1,0 +1,152 @@
+"""Object trajectories for the dynamic dataset: random SE(3) waypoints in a workspace box joined by Cartesian DMP
+segments (``synth.motion.dmp``), continuous in pose and velocity at the waypoints.
+
+Construction (all draws from the ``rng`` passed in, in a fixed order, so a seed gives the same path):
+
+1. Waypoints every ``segment_s`` seconds: positions uniform in the workspace box (world frame, metres), orientations
+   uniform on SO(3), world-frame linear / angular velocities with uniform random directions and magnitudes uniform in
+   ``[0, max_speed]`` / ``[0, max_angular_speed]``.
+2. Segment k is a DMP from waypoint k (pose and velocity) to waypoint k+1 (pose and velocity): segment k's goal
+   velocity is segment k+1's start velocity, and the DMP honours both exactly (terminal correction, see
+   ``dmp.py``), so the path is C1 in pose (position, orientation) at every waypoint. Accelerations jump there.
+   Segment k+1 starts from segment k's actual end quaternion, so quaternion signs never flip.
+3. Weights are uniform in ``+-weight_scale`` (the paper's 500) times ``position_scale`` (m) for position and
+   ``rotation_scale`` (rad) for orientation. The authors generated DMPs in unit space and then *scaled the
+   trajectories by 0.25 and lifted them by 0.55 m*; scaling a DMP trajectory by ``s`` is the same as scaling its
+   start, goal, velocities and weights by ``s``, so ``position_scale = 0.25`` with waypoints drawn directly in a
+   world box reproduces their motion statistics (their lift is the box centre's height: the caller places the box).
+   With the defaults a 1 s segment deviates from the straight line by ~0.2 m (median) at ~1 m/s RMS speed, like the
+   authors' data; lower ``position_scale`` for calmer motion. ``rotation_scale`` is our choice (0.25: ~0.9 rad/s RMS).
+4. A segment whose positions leave the box by more than ``margin`` is redrawn (new weights; after half of
+   ``max_tries`` the weights are also shrunk by 0.7 per try; the last try has zero weights), so objects stay in the
+   box up to ``margin`` (the straight moving-target motion with zero weights stays within a few cm of the box).
+
+Collisions between objects (and with the table) are ignored, as in the paper.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from synth.motion.dmp import CartesianDMP, DmpRollout
+from synth.motion.se3 import pose_from_pq, quat_normalize, quat_to_matrix, random_quaternion
+
+
+@dataclass(frozen=True)
+class DmpPathConfig:
+    """DMP object motion. Gains and bases as in the paper (10 bases per dimension, alpha 25, beta 6.25, 1 s
+    segments, weights uniform in +-500); ``position_scale`` m and ``rotation_scale`` rad per DMP unit scale the
+    weights (the authors' trajectory scale 0.25); waypoint velocity magnitudes are uniform up to ``max_speed`` m/s and
+    ``max_angular_speed`` rad/s; segments leaving the workspace box by more than ``margin`` m are redrawn up to
+    ``max_tries`` times; ``dt`` s is the DMP integration step."""
+
+    n_basis: int = 10
+    alpha: float = 25.0
+    beta: float = 6.25
+    segment_s: float = 1.0
+    weight_scale: float = 500.0
+    position_scale: float = 0.25
+    rotation_scale: float = 0.25
+    max_speed: float = 0.3
+    max_angular_speed: float = 1.0
+    margin: float = 0.05
+    max_tries: int = 20
+    dt: float = 1e-3
+
+
+@dataclass(frozen=True)
+class ObjectPath:
+    """A DMP object path over ``[t_start, t_start + len(segments) * segment_s]`` (s). ``waypoints`` (k+1, 4, 4)
+    ``T_wo`` at ``waypoint_times`` (k+1,); ``segments`` hold each DMP segment densely sampled (1 ms)."""
+
+    t_start: float
+    segment_s: float
+    segments: tuple[DmpRollout, ...]
+    waypoint_times: np.ndarray
+    waypoints: np.ndarray
+
+    @property
+    def t_end(self) -> float:
+        return self.t_start + len(self.segments) * self.segment_s
+
+    def at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(T_wo (n, 4, 4), twist_b (n, 6))`` at ``times`` (s; clipped to the path's span): object poses in the
+        world and body-frame twists ``[omega_b; v_b]`` (rad/s, m/s; ``T(t + dt) ~= T(t) @ se3_exp(twist_b dt)``).
+        Interpolates the dense (1 ms) segment samples linearly (quaternions: normalised linear)."""
+        times = np.atleast_1d(np.asarray(times, float))
+        local = np.clip(times - self.t_start, 0.0, len(self.segments) * self.segment_s)
+        k = np.minimum((local // self.segment_s).astype(int), len(self.segments) - 1)
+        p = np.empty((len(times), 3))
+        q = np.empty((len(times), 4))
+        v = np.empty((len(times), 3))
+        w = np.empty((len(times), 3))
+        for j in np.unique(k):
+            sel = k == j
+            seg = self.segments[j]
+            u = (local[sel] - j * self.segment_s) / (seg.t[1] - seg.t[0])
+            i = np.clip(np.floor(u).astype(int), 0, len(seg.t) - 2)
+            fr = (u - i)[:, None]
+            p[sel] = seg.p[i] * (1 - fr) + seg.p[i + 1] * fr
+            v[sel] = seg.v[i] * (1 - fr) + seg.v[i + 1] * fr
+            w[sel] = seg.omega[i] * (1 - fr) + seg.omega[i + 1] * fr
+            q[sel] = quat_normalize(seg.q[i] * (1 - fr) + seg.q[i + 1] * fr)
+        R = quat_to_matrix(q)
+        twist = np.concatenate([np.einsum("nji,nj->ni", R, w), np.einsum("nji,nj->ni", R, v)], axis=1)
+        return pose_from_pq(p, q), twist
+
+
+def _random_vector(rng: np.random.Generator, max_norm: float) -> np.ndarray:
+    d = rng.standard_normal(3)
+    d /= max(np.linalg.norm(d), 1e-12)
+    return d * rng.uniform(0.0, max_norm)
+
+
+def _workspace(workspace) -> tuple[np.ndarray, np.ndarray]:
+    ws = np.asarray(workspace, float)
+    if ws.shape != (2, 3) or np.any(ws[1] < ws[0]):
+        raise ValueError(f"workspace must be [[xmin, ymin, zmin], [xmax, ymax, zmax]] (m), got {ws.tolist()}")
+    return ws[0], ws[1]
+
+
+def dmp_object_path(rng: np.random.Generator, t_end: float, workspace, cfg: DmpPathConfig = DmpPathConfig(),
+                    t_start: float = 0.0) -> ObjectPath:
+    """A random DMP path covering ``[t_start, t_end]`` (s) in the world-frame box ``workspace`` =
+    ``[[xmin, ymin, zmin], [xmax, ymax, zmax]]`` (m). See the module docstring."""
+    lo, hi = _workspace(workspace)
+    T = float(cfg.segment_s)
+    n_seg = max(1, math.ceil((t_end - t_start) / T - 1e-9))
+    dmp = CartesianDMP(cfg.n_basis, cfg.alpha, cfg.beta, dt=cfg.dt)
+    wp_p = rng.uniform(lo, hi, (n_seg + 1, 3))
+    wp_q = np.stack([random_quaternion(rng) for _ in range(n_seg + 1)])
+    wp_v = np.stack([_random_vector(rng, cfg.max_speed) for _ in range(n_seg + 1)])
+    wp_w = np.stack([_random_vector(rng, cfg.max_angular_speed) for _ in range(n_seg + 1)])
+    segs = []
+    q_start = wp_q[0]
+    for k in range(n_seg):
+        for attempt in range(cfg.max_tries):
+            W = dmp.sample_weights(rng, cfg.weight_scale * cfg.position_scale, cfg.weight_scale * cfg.rotation_scale)
+            half = cfg.max_tries // 2
+            shrink = 0.0 if attempt == cfg.max_tries - 1 else (1.0 if attempt < half else 0.7 ** (attempt - half + 1))
+            if shrink != 1.0:
+                W = type(W)(W.position * shrink, W.orientation * shrink)
+            seg = dmp.rollout(wp_p[k], q_start, wp_p[k + 1], wp_q[k + 1], T, W, v0=wp_v[k], omega0=wp_w[k],
+                              v_goal=wp_v[k + 1], omega_goal=wp_w[k + 1])
+            if np.all(seg.p >= lo - cfg.margin) and np.all(seg.p <= hi + cfg.margin):
+                break
+        segs.append(seg)
+        q_start = seg.q[-1]
+    wp_times = t_start + T * np.arange(n_seg + 1)
+    qs = np.concatenate([[segs[0].q[0]], [s.q[-1] for s in segs]])
+    return ObjectPath(float(t_start), T, tuple(segs), wp_times, pose_from_pq(wp_p, qs))
+
+
+def dmp_object_trajectory(rng: np.random.Generator, n_frames: int, fps: float, workspace,
+                          cfg: DmpPathConfig = DmpPathConfig()) -> tuple[np.ndarray, np.ndarray]:
+    """``(T_wo (n_frames, 4, 4), twist_b (n_frames, 6))`` at frame times ``k / fps``: a :func:`dmp_object_path`
+    over ``[0, (n_frames - 1) / fps]`` sampled at the frames (body twists ``[omega_b; v_b]``, rad/s and m/s)."""
+    times = np.arange(n_frames) / float(fps)
+    path = dmp_object_path(rng, float(times[-1]) if n_frames > 1 else cfg.segment_s, workspace, cfg)
+    return path.at(times)

@@ -1,0 +1,147 @@
+"""Cartesian DMP: goal reached, start/goal velocities honoured, imitation, unit and continuous quaternions."""
+
+import numpy as np
+import pytest
+
+from synth.motion.dmp import CartesianDMP
+from synth.motion.se3 import (
+    make_continuous,
+    matrix_to_quat,
+    quat_conj,
+    quat_from_rotvec,
+    quat_mul,
+    quat_to_matrix,
+    quat_to_rotvec,
+    random_quaternion,
+    rotation_angle,
+    se3_exp,
+    se3_log,
+)
+
+
+def _angle(qa, qb):
+    return rotation_angle(np.swapaxes(quat_to_matrix(qa), -1, -2) @ quat_to_matrix(qb))
+
+
+def test_se3_helpers_roundtrip():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = random_quaternion(rng)
+        assert np.allclose(matrix_to_quat(quat_to_matrix(q)), q)
+        r = rng.normal(size=3)
+        assert np.allclose(quat_to_rotvec(quat_from_rotvec(r * 0.9)), r * 0.9)
+        xi = rng.normal(size=6) * 0.5
+        assert np.allclose(se3_log(se3_exp(xi)), xi)
+    # w-first Hamilton product composes like matrices
+    a, b = random_quaternion(rng), random_quaternion(rng)
+    assert np.allclose(quat_to_matrix(quat_mul(a, b)), quat_to_matrix(a) @ quat_to_matrix(b))
+    q = np.array([[1.0, 0, 0, 0], [-1.0, 0, 0, 0], [-0.9, 0.1, 0, 0]])
+    assert np.all(np.sum(make_continuous(q)[1:] * make_continuous(q)[:-1], axis=1) > 0)
+
+
+@pytest.fixture
+def rollout_case():
+    rng = np.random.default_rng(7)
+    dmp = CartesianDMP()
+    W = dmp.sample_weights(rng, 125.0, 125.0)
+    case = dict(p0=np.array([0.0, 0.1, 0.4]), q0=random_quaternion(rng), p_goal=np.array([0.2, -0.1, 0.6]),
+                q_goal=-random_quaternion(rng), v0=np.array([0.2, -0.1, 0.05]), omega0=np.array([0.0, 1.0, -0.5]),
+                v_goal=np.array([0.0, 0.3, -0.2]), omega_goal=np.array([0.7, 0.0, 0.2]))
+    return dmp, W, case
+
+
+def test_reaches_goal_and_honours_velocities(rollout_case):
+    dmp, W, c = rollout_case
+    r = dmp.rollout(c["p0"], c["q0"], c["p_goal"], c["q_goal"], 1.0, W, v0=c["v0"], omega0=c["omega0"],
+                    v_goal=c["v_goal"], omega_goal=c["omega_goal"])
+    # start state exact
+    assert np.allclose(r.p[0], c["p0"], atol=1e-12) and _angle(r.q[0], c["q0"]) < 1e-9
+    assert np.allclose(r.v[0], c["v0"], atol=1e-12) and np.allclose(r.omega[0], c["omega0"], atol=1e-12)
+    # end state exact (to float precision)
+    assert np.allclose(r.p[-1], c["p_goal"], atol=1e-10) and _angle(r.q[-1], c["q_goal"]) < 1e-7
+    assert np.allclose(r.v[-1], c["v_goal"], atol=1e-9) and np.allclose(r.omega[-1], c["omega_goal"], atol=1e-9)
+    # the raw moving-target DMP already comes close; the correction only fixes a small residual
+    assert np.abs(r.residual[0]).max() < 0.03 and np.abs(r.residual[2]).max() < 0.03
+    # finite differences of the dense samples agree with the reported velocities (1 ms step -> O(h a))
+    h = r.t[1] - r.t[0]
+    v_fd = (r.p[2:] - r.p[:-2]) / (2 * h)
+    assert np.abs(v_fd - r.v[1:-1]).max() < 0.2
+    # near the ends (low acceleration) much tighter: velocity at t=0 and t=T seen in the positions
+    assert np.allclose((r.p[-1] - r.p[-11]) / (10 * h), c["v_goal"], atol=0.02)
+    rv_end = quat_to_rotvec(quat_mul(r.q[-1], quat_conj(r.q[-11]))) / (10 * h)
+    assert np.allclose(rv_end, c["omega_goal"], atol=0.02)
+    # at the start the acceleration is large (~100 m/s^2, ~300 rad/s^2): one-step FD is off by h * a; with a
+    # 0.1 ms step the positions themselves show the start velocity
+    fine = CartesianDMP(dt=1e-4).rollout(c["p0"], c["q0"], c["p_goal"], c["q_goal"], 1.0, W, v0=c["v0"],
+                                         omega0=c["omega0"], v_goal=c["v_goal"], omega_goal=c["omega_goal"])
+    hf = fine.t[1] - fine.t[0]
+    assert np.allclose((fine.p[1] - fine.p[0]) / hf, c["v0"], atol=0.03)
+    rv_start = quat_to_rotvec(quat_mul(fine.q[1], quat_conj(fine.q[0]))) / hf
+    assert np.allclose(rv_start, c["omega0"], atol=0.05)
+
+
+def test_quaternions_unit_and_continuous(rollout_case):
+    dmp, W, c = rollout_case
+    for scale in (1.0, 4.0):  # also with large rotational forcing (full turns)
+        Wb = type(W)(W.position, W.orientation * scale)
+        r = dmp.rollout(c["p0"], c["q0"], c["p_goal"], c["q_goal"], 1.0, Wb, omega0=c["omega0"])
+        assert np.allclose(np.linalg.norm(r.q, axis=1), 1.0, atol=1e-12)
+        assert np.min(np.sum(r.q[1:] * r.q[:-1], axis=1)) > 0.99
+        assert _angle(r.q[-1], c["q_goal"]) < 1e-7
+
+
+def test_sampling_at_given_times(rollout_case):
+    dmp, W, c = rollout_case
+    dense = dmp.rollout(c["p0"], c["q0"], c["p_goal"], c["q_goal"], 1.0, W)
+    t = np.arange(101) / 100.0  # on the 1 ms grid: identical samples
+    s = dmp.rollout(c["p0"], c["q0"], c["p_goal"], c["q_goal"], 1.0, W, times=t)
+    idx = np.rint(t * 1000).astype(int)
+    assert np.allclose(s.p, dense.p[idx], atol=1e-9) and np.allclose(s.q, dense.q[idx], atol=1e-9)
+    t30 = np.arange(31) / 30.0  # between grid points: linear interpolation of 1 ms samples
+    s30 = dmp.rollout(c["p0"], c["q0"], c["p_goal"], c["q_goal"], 1.0, W, times=t30)
+    p_ref = np.stack([np.interp(t30, dense.t, dense.p[:, j]) for j in range(3)], axis=1)
+    assert np.allclose(s30.p, p_ref, atol=1e-9)
+    assert s30.poses().shape == (31, 4, 4) and s30.body_twists().shape == (31, 6)
+
+
+def test_zero_weights_without_velocity_is_classical_dmp():
+    dmp = CartesianDMP()
+    r = dmp.rollout(np.zeros(3), [1, 0, 0, 0], [0.3, 0, 0], quat_from_rotvec([0, 0, 1.0]), 1.0)
+    assert np.all(np.diff(r.p[:, 0]) >= -1e-12)  # critically damped: monotone approach
+    assert np.abs(r.residual).max() < 1e-3
+
+
+def _demo():
+    """A smooth demonstration (1 ms samples): a DMP-free analytic curve."""
+    t = np.linspace(0.0, 1.5, 1501)
+    s = t / t[-1]
+    p = np.stack([0.3 * s**2 * (3 - 2 * s), 0.1 * np.sin(2 * np.pi * s), 0.05 * s + 0.04 * np.sin(np.pi * s)], 1)
+    r = np.stack([1.2 * s, 0.4 * np.sin(np.pi * s), -0.3 * s**2], 1)
+    q = quat_from_rotvec(r)
+    return t, p, q
+
+
+def test_imitation_reproduces_demo_by_dmp():
+    rng = np.random.default_rng(11)
+    dmp = CartesianDMP()
+    W = dmp.sample_weights(rng, 100.0, 100.0)
+    demo = dmp.rollout([0, 0, 0], [1, 0, 0, 0], [0.2, 0.1, 0.0], quat_from_rotvec([0.5, 0.2, 1.0]), 1.0, W,
+                       v0=[0.1, 0, 0], v_goal=[0, 0.2, 0], omega_goal=[0, 0, 0.5], terminal_correction=False)
+    W2 = dmp.fit(demo.t, demo.p, demo.q)
+    rep = dmp.rollout(demo.p[0], demo.q[0], demo.p[-1], demo.q[-1], 1.0, W2, v0=demo.v[0], omega0=demo.omega[0],
+                      v_goal=demo.v[-1], omega_goal=demo.omega[-1])
+    assert np.abs(rep.p - demo.p).max() < 1e-3
+    assert np.degrees(_angle(rep.q, demo.q)).max() < 0.5
+
+
+def test_imitation_reproduces_analytic_demo():
+    t, p, q = _demo()
+    dmp = CartesianDMP(n_basis=30)
+    W = dmp.fit(t, p, q)
+    v = np.gradient(p, t, axis=0, edge_order=2)
+    dq = np.gradient(q, t, axis=0, edge_order=2)
+    om = 2.0 * quat_mul(dq, quat_conj(q))[:, 1:]
+    rep = dmp.rollout(p[0], q[0], p[-1], q[-1], t[-1], W, v0=v[0], omega0=om[0], v_goal=v[-1], omega_goal=om[-1],
+                      times=t)
+    assert np.abs(rep.p - p).max() < 1e-3
+    assert np.degrees(_angle(rep.q, q)).max() < 0.5

@@ -1,0 +1,57 @@
+"""DMP object paths: C1 at waypoints, inside the workspace, deterministic per seed."""
+
+import numpy as np
+
+from synth.motion.object_paths import DmpPathConfig, dmp_object_path, dmp_object_trajectory
+from synth.motion.se3 import matrix_to_quat, quat_conj, quat_mul, quat_to_rotvec, rotation_angle
+
+WS = np.array([[-0.2, -0.2, 0.3], [0.2, 0.2, 0.7]])
+
+
+def test_deterministic_and_shapes():
+    a = dmp_object_trajectory(np.random.default_rng(5), 100, 30.0, WS)
+    b = dmp_object_trajectory(np.random.default_rng(5), 100, 30.0, WS)
+    c = dmp_object_trajectory(np.random.default_rng(6), 100, 30.0, WS)
+    assert a[0].shape == (100, 4, 4) and a[1].shape == (100, 6)
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    assert not np.allclose(a[0], c[0])
+    R = a[0][:, :3, :3]
+    assert np.allclose(R @ np.swapaxes(R, 1, 2), np.eye(3), atol=1e-9)
+
+
+def test_c1_at_waypoints_and_in_workspace():
+    cfg = DmpPathConfig()
+    path = dmp_object_path(np.random.default_rng(1), 4.0, WS, cfg)
+    assert len(path.segments) == 4
+    for k in range(1, len(path.segments)):
+        prev, nxt = path.segments[k - 1], path.segments[k]
+        # pose and velocity exactly continuous (world-frame velocities)
+        assert np.allclose(prev.p[-1], nxt.p[0], atol=1e-10)
+        assert prev.q[-1] @ nxt.q[0] > 1 - 1e-12  # same quaternion, same sign
+        assert np.allclose(prev.v[-1], nxt.v[0], atol=1e-9) and np.allclose(prev.omega[-1], nxt.omega[0], atol=1e-9)
+    # finite-difference velocity across a waypoint (1 ms either side) vs inside a segment: no jump
+    h = 1e-3
+    for tw in path.waypoint_times[1:-1]:
+        T, _ = path.at(np.array([tw - 2 * h, tw - h, tw, tw + h, tw + 2 * h]))
+        v = np.diff(T[:, :3, 3], axis=0) / h
+        assert np.abs(np.diff(v, axis=0)).max() < 0.5  # |a| h with |a| < 500 m/s^2: no velocity step
+        qs = matrix_to_quat(T[:, :3, :3])
+        qs *= np.sign(np.sum(qs * qs[2], axis=1))[:, None]
+        w = np.stack([quat_to_rotvec(quat_mul(qs[i + 1], quat_conj(qs[i]))) / h for i in range(4)])
+        assert np.abs(np.diff(w, axis=0)).max() < 1.0
+    # waypoint poses are hit
+    T, _ = path.at(path.waypoint_times)
+    assert np.allclose(T[:, :3, 3], path.waypoints[:, :3, 3], atol=1e-9)
+    assert rotation_angle(np.swapaxes(T[:, :3, :3], 1, 2) @ path.waypoints[:, :3, :3]).max() < 1e-6
+    # positions stay within the box up to the margin
+    p = np.concatenate([s.p for s in path.segments])
+    assert np.all(p >= WS[0] - cfg.margin - 1e-9) and np.all(p <= WS[1] + cfg.margin + 1e-9)
+
+
+def test_twists_match_finite_differences():
+    T, tw = dmp_object_trajectory(np.random.default_rng(2), 61, 30.0, WS, DmpPathConfig(position_scale=0.05,
+                                                                                       rotation_scale=0.05))
+    # body-frame linear velocity: R^T dp/dt; compare centrally at 30 fps (smooth, slow settings)
+    dp = (T[2:, :3, 3] - T[:-2, :3, 3]) * 15.0
+    v_b = np.einsum("nji,nj->ni", T[1:-1, :3, :3], dp)
+    assert np.median(np.abs(v_b - tw[1:-1, 3:])) < 0.05
