@@ -1,10 +1,10 @@
 # Every target installs what is missing first (scripts/setup.sh is idempotent).
 PY := .venv/bin/python
-SEED ?= 0
+SEED ?=
 WORKERS ?= 2
 DATA ?= data
 
-.PHONY: install test test-all demo datasets static bench lint assets clean
+.PHONY: install test test-all demo datasets static dynamic bench lint assets clean
 
 install:
 	@bash scripts/setup.sh
@@ -21,12 +21,17 @@ lint: install
 demo: install
 	LP_NUM_THREADS=1 $(PY) -m synth demo --out $(DATA)/demo
 
-datasets: install static
+datasets: install static dynamic
 
 static: install
 	LP_NUM_THREADS=1 $(PY) -m synth generate configs/synth_hope_static.yaml --out $(DATA)/SynthHOPEStatic \
-		--seed $(SEED) --workers $(WORKERS)
+		$(if $(SEED),--seed $(SEED)) --workers $(WORKERS)
 	$(PY) -m synth validate $(DATA)/SynthHOPEStatic --workers $(WORKERS)
+
+dynamic: install
+	LP_NUM_THREADS=1 $(PY) -m synth generate configs/synth_hope_dynamic.yaml --out $(DATA)/SynthHOPEDynamic \
+		$(if $(SEED),--seed $(SEED)) --workers $(WORKERS)
+	$(PY) -m synth validate $(DATA)/SynthHOPEDynamic --workers $(WORKERS)
 
 bench: install
 	$(PY) benchmarks/bench_render.py

@@ -1,5 +1,6 @@
-"""Static pipeline speed: complete frames per second (RGB, depth, masks, gt_info written) vs a bare RGB render
-of the same scene in the same run, at 640x480 with 10 objects; and the 2-worker dataset throughput.
+"""Generation speed at 640x480 with 10 objects: complete frames per second (RGB, depth, masks, gt_info written)
+of the static and the dynamic pipeline (DMP motion, blur on 20 % of frames with 8 sub-frames, an occluder),
+against a bare RGB render of the same static scene in the same run; and the 2-worker dataset throughput.
 
     .venv/bin/python benchmarks/bench_render.py [--frames 60] [--repeats 3]
 """
@@ -21,9 +22,25 @@ BACKEND = select_backend()
 
 from render.renderer import OffscreenRenderer  # noqa: E402
 from synth.config import load_config  # noqa: E402
-from synth.generate import generate_dataset, intrinsics_matrix, plan_scene, render_scene  # noqa: E402
-from synth.objects.library import load_models  # noqa: E402
+from synth.generate import generate_dataset, intrinsics_matrix, load_scene_models, render_scene  # noqa: E402
+from synth.plan import plan_scene  # noqa: E402
 from synth.scene import BuiltScene, SceneSpec  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _pipeline_fps(cfg, models, frames: int) -> float:
+    plan = plan_scene(cfg, 0, models)
+    with tempfile.TemporaryDirectory() as tmp:
+        t = time.perf_counter()
+        render_scene(cfg, plan, models, Path(tmp))
+        return frames / (time.perf_counter() - t)
+
+
+def _dataset_fps(cfg) -> float:
+    with tempfile.TemporaryDirectory() as tmp:
+        rep = generate_dataset(cfg, Path(tmp) / "d", workers=2, progress=False)
+        return rep.frames / rep.seconds
 
 
 def main() -> None:
@@ -31,37 +48,37 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
-    cfg = load_config(None, ["scene.objects.count=[10, 10]", f"scene.frames={args.frames}", "scenes=2"])
-    models = load_models(None)
-    plan = plan_scene(cfg, 0, models)
-    W, H = cfg.scene.camera.intrinsics.width, cfg.scene.camera.intrinsics.height
-    built = BuiltScene(SceneSpec([models[i] for i in plan.obj_ids], intrinsics_matrix(cfg), W, H))
+    common = ["scene.objects.count=[10, 10]", f"scene.frames={args.frames}", "scenes=2"]
+    static = load_config(ROOT / "configs/synth_hope_static.yaml", common)
+    dynamic = load_config(ROOT / "configs/synth_hope_dynamic.yaml", common)
+    models = load_scene_models(static)
+    plan = plan_scene(static, 0, models)
+    W, H = static.scene.camera.intrinsics.width, static.scene.camera.intrinsics.height
+    built = BuiltScene(SceneSpec([models[i] for i in plan.obj_ids], intrinsics_matrix(static), W, H))
     renderer = OffscreenRenderer(built.model, W, H)
-    bare, full = [], []
+    rows: dict[str, list[float]] = {k: [] for k in ("bare", "static", "dynamic", "static2", "dynamic2")}
     for _ in range(args.repeats):
         t = time.perf_counter()
         for k in range(args.frames):
             built.set_poses(plan.T_wc[k], list(plan.T_wo[k]))
             renderer.render_rgb(built.data)
-        bare.append(args.frames / (time.perf_counter() - t))
-        with tempfile.TemporaryDirectory() as tmp:
-            t = time.perf_counter()
-            render_scene(cfg, plan, models, Path(tmp))
-            full.append(args.frames / (time.perf_counter() - t))
+        rows["bare"].append(args.frames / (time.perf_counter() - t))
+        rows["static"].append(_pipeline_fps(static, models, args.frames))
+        rows["dynamic"].append(_pipeline_fps(dynamic, models, args.frames))
+        rows["static2"].append(_dataset_fps(static))
+        rows["dynamic2"].append(_dataset_fps(dynamic))
     renderer.close()
-    workers = []
-    for _ in range(args.repeats):
-        with tempfile.TemporaryDirectory() as tmp:
-            rep = generate_dataset(cfg, Path(tmp) / "d", workers=2, progress=False)
-            workers.append(rep.frames / rep.seconds)
-    mb, mf, mw = statistics.median(bare), statistics.median(full), statistics.median(workers)
-    print(f"backend {BACKEND}, {os.cpu_count()} cores, 640x480, 10 objects, {args.frames} frames, "
+    med = {k: statistics.median(v) for k, v in rows.items()}
+    print(f"backend {BACKEND}, {os.cpu_count()} cores, 640x480, 10 objects, {args.frames} frames per scene, "
           f"median of {args.repeats}")
-    print("| what | frames/s | ratio to bare RGB |")
-    print("|---|---|---|")
-    print(f"| bare RGB render, 1 process | {mb:.1f} | 1.00 |")
-    print(f"| complete static pipeline, 1 process | {mf:.1f} | {mf / mb:.2f} |")
-    print(f"| complete static pipeline, 2 workers x 1 scene each (dataset throughput) | {mw:.1f} | {mw / mb:.2f} |")
+    print("| what | frames/s | ratio to bare RGB | ratio to static |")
+    print("|---|---|---|---|")
+    for key, label in (("bare", "bare RGB render, 1 process"), ("static", "static pipeline, 1 process"),
+                       ("dynamic", "dynamic pipeline (blur 20 % x 8, occluder), 1 process"),
+                       ("static2", "static dataset, 2 workers"), ("dynamic2", "dynamic dataset, 2 workers")):
+        base = med["static2"] if key.endswith("2") else med["static"]
+        ratio = "" if key == "bare" else f"{med[key] / base:.2f}"
+        print(f"| {label} | {med[key]:.1f} | {med[key] / med['bare']:.2f} | {ratio} |")
 
 
 if __name__ == "__main__":

@@ -229,3 +229,36 @@ def read_ply(path: Path | str) -> PlyMesh:
             colors = colors[src] if colors is not None else None
     tex_path = (path.parent / tex_name) if tex_name else None
     return PlyMesh(V, F, normals, uv, colors, tex_path)
+
+
+def ply_bytes(
+    vertices_mm: np.ndarray,
+    normals: np.ndarray,
+    uv: np.ndarray | None,
+    faces: np.ndarray,
+    texture_file: str | None = None,
+) -> bytes:
+    """A BOP-style binary little-endian PLY (float32 vertex properties, ``uchar int`` face lists)."""
+    n, m = len(vertices_mm), len(faces)
+    props = ["x", "y", "z", "nx", "ny", "nz"] + (["texture_u", "texture_v"] if uv is not None else [])
+    header = ["ply", "format binary_little_endian 1.0"]
+    if texture_file:
+        header.append(f"comment TextureFile {texture_file}")
+    header.append(f"element vertex {n}")
+    header += [f"property float {p}" for p in props]
+    header += [f"element face {m}", "property list uchar int vertex_indices", "end_header"]
+    cols = [vertices_mm, normals] + ([uv] if uv is not None else [])
+    vdata = np.ascontiguousarray(np.concatenate(cols, axis=1), dtype="<f4")
+    fdata = np.zeros(m, dtype=[("n", "u1"), ("idx", "<i4", (3,))])
+    fdata["n"] = 3
+    fdata["idx"] = faces
+    return ("\n".join(header) + "\n").encode("ascii") + vdata.tobytes() + fdata.tobytes()
+
+
+def write_ply(path: Path, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None,
+              uv: np.ndarray | None = None, texture_file: str | None = None) -> None:
+    """Write a model PLY from metres (stored in millimetres, as BOP models are)."""
+    if normals is None:
+        normals = np.zeros_like(np.asarray(vertices, dtype=np.float64))
+    Path(path).write_bytes(ply_bytes(np.asarray(vertices, dtype=np.float64) * 1000.0, normals, uv, faces,
+                                     texture_file))

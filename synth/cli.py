@@ -33,12 +33,12 @@ def cmd_generate(args: argparse.Namespace) -> int:
         from render.backend import select_backend
 
         select_backend(cfg.scene.render.backend)
-    from synth.generate import generate_dataset, resolve_object_ids
-    from synth.objects.library import load_models
+    from synth.generate import generate_dataset, load_scene_models
+    from synth.plan import plan_scene
 
-    models = load_models(cfg.models_dir)  # fail on a bad models folder before anything is written
-    try:
-        resolve_object_ids(cfg, list(models), {i: m.name for i, m in models.items()})
+    try:  # fail on bad models, meshes or trajectory files before anything is written
+        models = load_scene_models(cfg)
+        plan_scene(cfg, 0, models)
     except ValueError as exc:
         raise ConfigError(f"{args.config}: {exc}") from None
     report = generate_dataset(cfg, Path(args.out), workers=args.workers, overwrite=args.overwrite,

@@ -9,9 +9,9 @@ import multiprocessing as mp
 import os
 import shutil
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,68 +35,14 @@ from bop.scene import (
     write_targets,
 )
 from synth.config import DatasetConfig, config_to_dict
+from synth.plan import ScenePlan, plan_scene, scene_seed
 
 TMP_PREFIX = ".tmp-"
-
-
-def scene_seed(dataset_seed: int, scene_id: int) -> np.random.SeedSequence:
-    """The seed of one scene: independent of how many scenes there are and of which worker renders it."""
-    return np.random.SeedSequence(dataset_seed, spawn_key=(scene_id,))
 
 
 def intrinsics_matrix(cfg: DatasetConfig) -> np.ndarray:
     i = cfg.scene.camera.intrinsics
     return np.array([[i.fx, 0.0, i.cx], [0.0, i.fy, i.cy], [0.0, 0.0, 1.0]])
-
-
-@dataclass
-class ScenePlan:
-    """Everything drawn from a scene's seed: which objects, where, and the camera path (world frame, m)."""
-
-    scene_id: int
-    obj_ids: list[int]
-    T_wo: np.ndarray  # (frames, instances, 4, 4)
-    T_wc: np.ndarray  # (frames, 4, 4)
-    timestamps: np.ndarray  # (frames,) s
-    seed_entropy: int
-    extra: dict = field(default_factory=dict)
-
-
-def resolve_object_ids(cfg: DatasetConfig, available: Sequence[int], names: dict[int, str]) -> list[int]:
-    """The pool of ids a scene draws from (``all`` = every model in the models folder)."""
-    ids = cfg.scene.objects.ids
-    if ids == "all":
-        return sorted(available)
-    by_name = {n.lower(): i for i, n in names.items()}
-    out = []
-    for ref in ids:
-        if isinstance(ref, int):
-            if ref not in available:
-                raise ValueError(f"scene.objects.ids: object id {ref} is not in the models folder")
-            out.append(ref)
-        else:
-            if ref.lower() not in by_name:
-                raise ValueError(f"scene.objects.ids: unknown object name '{ref}' (known: "
-                                 f"{', '.join(sorted(names.values()))})")
-            out.append(by_name[ref.lower()])
-    return out
-
-
-def plan_static_scene(cfg: DatasetConfig, scene_id: int, models: dict) -> ScenePlan:
-    """Static scene: objects drawn with replacement, resting on the table; camera on a hemisphere walk."""
-    from synth.motion.camera_paths import hemisphere_walk
-    from synth.placement import place_on_table
-
-    ss = scene_seed(cfg.seed, scene_id)
-    rng = np.random.default_rng(ss)
-    sc = cfg.scene
-    pool = resolve_object_ids(cfg, list(models), {i: m.name for i, m in models.items()})
-    n = int(rng.integers(sc.objects.count[0], sc.objects.count[1] + 1))
-    obj_ids = [int(pool[k]) for k in rng.integers(len(pool), size=n)]
-    poses = place_on_table([models[i] for i in obj_ids], rng, sc.objects.spacing, sc.objects.gap)
-    T_wc = hemisphere_walk(sc.camera.trajectory, sc.frames, sc.fps, rng)
-    T_wo = np.broadcast_to(np.stack(poses)[None], (sc.frames, n, 4, 4)).copy()
-    return ScenePlan(scene_id, obj_ids, T_wo, T_wc, np.arange(sc.frames) / sc.fps, int(ss.entropy))
 
 
 def body_twists(T: np.ndarray, dt: float) -> np.ndarray:
@@ -125,19 +71,26 @@ def _write_h5(path: Path, cfg: DatasetConfig, plan: ScenePlan) -> None:
         kw = dict(track_times=False)
         f.attrs["seed"] = int(cfg.seed)
         f.attrs["scene_id"] = int(plan.scene_id)
-        f.attrs["scene_seed_entropy"] = str(plan.seed_entropy)
+        f.attrs["scene_seed_entropy"] = str(scene_seed(cfg.seed, plan.scene_id).entropy)
         f.attrs["config_yaml"] = yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
         f.attrs["conventions"] = ("T_ab maps frame b to frame a, metres; OpenCV camera; twists [omega; v] in the "
                                   "body frame, v = origin velocity in body axes")
         f.create_dataset("timestamps", data=plan.timestamps, **kw)
         f.create_dataset("obj_ids", data=np.asarray(plan.obj_ids, dtype=np.int64), **kw)
         f.create_dataset("T_wc", data=plan.T_wc, **kw)
+        f.create_dataset("T_wc_measured", data=plan.T_wc_measured, **kw)
+        f.create_dataset("blurred", data=plan.exposure > 0, **kw)
+        f.create_dataset("exposure_s", data=plan.exposure, **kw)
+        if plan.boxes:
+            f.create_dataset("occluder_T_wb", data=plan.T_wb, **kw)
+            f.create_dataset("occluder_present", data=plan.box_present, **kw)
+            f.create_dataset("occluder_half_size", data=np.array([b.half_size for b in plan.boxes]), **kw)
         f.create_dataset("T_wo", data=plan.T_wo, **kw)
         f.create_dataset("camera_twist", data=body_twists(plan.T_wc, dt), **kw)
         f.create_dataset("object_twist", data=np.stack([body_twists(plan.T_wo[:, i], dt)
                                                         for i in range(plan.T_wo.shape[1])], axis=1), **kw)
         for key, value in plan.extra.items():
-            f.create_dataset(key, data=value, **kw)
+            f.create_dataset(key, data=np.asarray(value), **kw)
 
 
 def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: Path,
@@ -152,8 +105,10 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
     W, H = intr.width, intr.height
     K = intrinsics_matrix(cfg)
     objs = [models[i] for i in plan.obj_ids]
+    appearance = {} if plan.lights is None else {"lights": plan.lights}
     built = BuiltScene(SceneSpec(objects=objs, K=K, width=W, height=H, shadows=sc.render.shadows,
-                                 ambient=sc.render.ambient))
+                                 ambient=sc.render.ambient, boxes=plan.boxes, table_texture=plan.table_texture,
+                                 background=plan.background, **appearance))
     renderer = OffscreenRenderer(built.model, W, H, shadows=sc.render.shadows)
     rays = ray_norms(K, W, H)
     scale = sc.render.depth_scale
@@ -167,8 +122,12 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
         with ThreadPoolExecutor(max_workers=io_threads) as pool:
             for k in range(sc.frames):
                 T_wc = plan.T_wc[k]
-                built.set_poses(T_wc, list(plan.T_wo[k]))
+                boxes = _boxes_at(plan, k)
+                built.set_poses(T_wc, list(plan.T_wo[k]), boxes)
                 rgb, depth = renderer.render_rgbd(built.data)
+                if k in plan.subframes:
+                    rgb = _blurred_rgb(built, renderer, plan, k)
+                    built.set_poses(T_wc, list(plan.T_wo[k]), boxes)  # ground truth at mid-exposure
                 depth_png = depth_to_png(depth, scale)
                 depth_q = depth_png.astype(np.float64) * (scale / 1000.0)
                 scene_dist = depth_q * rays
@@ -204,8 +163,22 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
     _write_h5(scene_dir / "scene_extra.h5", cfg, plan)
 
 
-def plan_scene(cfg: DatasetConfig, scene_id: int, models: dict) -> ScenePlan:
-    return plan_static_scene(cfg, scene_id, models)
+def _boxes_at(plan: ScenePlan, k: int, T_wb: np.ndarray | None = None) -> list[np.ndarray | None]:
+    """Scenery box poses of frame k (``T_wb`` overrides the frame's poses, e.g. at a sub-frame); None = absent."""
+    if not plan.boxes:
+        return []
+    poses = plan.T_wb[k] if T_wb is None else T_wb
+    return [poses[j] if plan.box_present[k, j] else None for j in range(len(plan.boxes))]
+
+
+def _blurred_rgb(built, renderer, plan: ScenePlan, k: int) -> np.ndarray:
+    """The mean of the sub-frame renders of frame k (object, camera and occluder motion over the exposure)."""
+    T_wc_sub, T_wo_sub, T_wb_sub = plan.subframes[k]
+    acc = np.zeros((renderer.height, renderer.width, 3))
+    for i in range(len(T_wc_sub)):
+        built.set_poses(T_wc_sub[i], list(T_wo_sub[i]), _boxes_at(plan, k, T_wb_sub[i]))
+        acc += renderer.render_rgb(built.data)
+    return np.clip(np.round(acc / len(T_wc_sub)), 0, 255).astype(np.uint8)
 
 
 # --- dataset level --------------------------------------------------------------------------------------------
@@ -213,16 +186,24 @@ def plan_scene(cfg: DatasetConfig, scene_id: int, models: dict) -> ScenePlan:
 _WORKER: dict = {}
 
 
-def _load_models(cfg: DatasetConfig) -> dict:
+def load_scene_models(cfg: DatasetConfig) -> dict:
+    """The models folder's models plus the config's user meshes, keyed by obj_id."""
     from synth.objects.library import load_models
+    from synth.objects.user_meshes import load_user_mesh
 
-    return load_models(cfg.models_dir)
+    models = load_models(cfg.models_dir)
+    for mesh_cfg in cfg.scene.objects.meshes:
+        if mesh_cfg.obj_id in models:
+            raise ValueError(f"scene.objects.meshes: obj_id {mesh_cfg.obj_id} ({mesh_cfg.path}) is already used by "
+                             "the models folder")
+        models[mesh_cfg.obj_id] = load_user_mesh(mesh_cfg)
+    return models
 
 
 def _worker_init(cfg: DatasetConfig, queue) -> None:
     os.environ.setdefault("LP_NUM_THREADS", "1")
     _WORKER["cfg"] = cfg
-    _WORKER["models"] = _load_models(cfg)
+    _WORKER["models"] = load_scene_models(cfg)
     _WORKER["queue"] = queue
 
 
@@ -265,7 +246,7 @@ class GenerateReport:
                 f"one(s); {self.frames} frames in {self.seconds:.1f} s ({fps:.1f} frames/s)")
 
 
-def write_dataset_files(cfg: DatasetConfig, layout: DatasetLayout, models_src: Path) -> None:
+def write_dataset_files(cfg: DatasetConfig, layout: DatasetLayout, models_src: Path, models: dict) -> None:
     """camera.json and models/ (with the chosen symmetry annotation as models_info.json)."""
     intr = cfg.scene.camera.intrinsics
     layout.root.mkdir(parents=True, exist_ok=True)
@@ -281,6 +262,11 @@ def write_dataset_files(cfg: DatasetConfig, layout: DatasetLayout, models_src: P
         if not geo.is_file():
             raise FileNotFoundError(f"{models_src}: symmetries=geometric needs models_info_geometric.json")
         os.replace(geo, tmp / "models_info.json")
+    user = [models[m.obj_id] for m in cfg.scene.objects.meshes]
+    if user:
+        from synth.objects.user_meshes import add_models_to_folder
+
+        add_models_to_folder(tmp, user)
     if dst.exists():
         shutil.rmtree(dst)
     os.replace(tmp, dst)
@@ -306,11 +292,11 @@ def generate_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, overwrite:
     out = Path(out)
     layout = DatasetLayout(out, cfg.split)
     models_src = Path(cfg.models_dir) if cfg.models_dir is not None else default_models_dir()
-    models = _load_models(cfg)
+    models = load_scene_models(cfg)
     layout.split_dir.mkdir(parents=True, exist_ok=True)
     for stale in layout.split_dir.glob(f"{TMP_PREFIX}*"):
         shutil.rmtree(stale, ignore_errors=True)  # left by an interrupted run
-    write_dataset_files(cfg, layout, models_src)
+    write_dataset_files(cfg, layout, models_src, models)
     todo, skipped = [], []
     for sid in range(cfg.scenes):
         final = layout.scene_dir(sid)

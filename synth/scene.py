@@ -53,13 +53,32 @@ class SceneSpec:
     table_rgb: tuple[float, float, float] = (0.55, 0.42, 0.3)
     boxes: Sequence[BoxSpec] = field(default_factory=tuple)
     shadows: bool = False
+    background: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
 
 def wood_texture(size: int = 256, rgb: tuple[float, float, float] = (0.55, 0.42, 0.3)) -> np.ndarray:
     """A deterministic wood-grain-like table texture (size x size x 3, uint8)."""
     y, x = np.mgrid[0:size, 0:size] / size
-    grain = 0.5 + 0.5 * np.sin(2 * np.pi * (14 * x + 1.5 * np.sin(2 * np.pi * 2 * y) + 0.4 * np.sin(2 * np.pi * 7 * y)))
-    shade = 0.75 + 0.25 * grain
+    warp = 0.6 * np.sin(2 * np.pi * 1.5 * y) + 0.15 * np.sin(2 * np.pi * 5 * y)
+    grain = 0.5 + 0.5 * np.sin(2 * np.pi * (5 * x + warp))
+    shade = 0.82 + 0.18 * grain
+    img = np.stack([shade * c for c in rgb], axis=-1)
+    return np.clip(img * 255, 0, 255).astype(np.uint8)
+
+
+def random_table_texture(rng: np.random.Generator, size: int = 256) -> np.ndarray:
+    """A random table appearance for detector training: a random colour with wood grain, checks or noise."""
+    rgb = tuple(rng.uniform(0.15, 0.9, 3))
+    kind = rng.integers(3)
+    if kind == 0:
+        return wood_texture(size, rgb)
+    y, x = np.mgrid[0:size, 0:size]
+    if kind == 1:
+        n = int(rng.integers(2, 9))
+        shade = 0.7 + 0.3 * (((x * n // size) + (y * n // size)) % 2)
+    else:
+        coarse = rng.uniform(0.6, 1.0, (16, 16))
+        shade = np.kron(coarse, np.ones((size // 16, size // 16)))
     img = np.stack([shade * c for c in rgb], axis=-1)
     return np.clip(img * 255, 0, 255).astype(np.uint8)
 
@@ -100,6 +119,10 @@ class BuiltScene:
         s.visual.quality.shadowsize = 2048 if spec.shadows else 0
         s.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
         world = s.worldbody
+        if spec.background is not None:
+            s.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                          builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=64, height=64,
+                          rgb1=list(spec.background[0]), rgb2=list(spec.background[1]))
         for i, light in enumerate(spec.lights):
             d = np.asarray(light.direction, dtype=float)
             d = d / np.linalg.norm(d)
@@ -109,7 +132,7 @@ class BuiltScene:
         if spec.table:
             _add_texture(s, "table_tex", spec.table_texture if spec.table_texture is not None
                          else wood_texture(rgb=spec.table_rgb))
-            _add_material(s, "table_mat", "table_tex", texrepeat=(3, 3))
+            _add_material(s, "table_mat", "table_tex", texrepeat=(2, 2))
             world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(TABLE_HALF),
                            pos=[0, 0, -TABLE_HALF[2]], material="table_mat", group=GROUP_SCENERY,
                            contype=0, conaffinity=0)

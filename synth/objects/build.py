@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from bop.models import ply_bytes
 from synth.objects.catalog import HOPE_OBJECTS, HopeObject, by_id
 from synth.objects.shapes import build_mesh, vertex_normals
 from synth.objects.textures import make_texture
@@ -33,30 +34,6 @@ GEOMETRIC_INFO_NAME = "models_info_geometric.json"
 def default_assets_dir() -> Path:
     """``assets/hope`` at the repository root (the folder that holds the ``synth`` package)."""
     return Path(__file__).resolve().parents[2] / "assets" / "hope"
-
-
-def ply_bytes(
-    vertices_mm: np.ndarray,
-    normals: np.ndarray,
-    uv: np.ndarray | None,
-    faces: np.ndarray,
-    texture_file: str | None = None,
-) -> bytes:
-    """A BOP-style binary little-endian PLY (float32 vertex properties, ``uchar int`` face lists)."""
-    n, m = len(vertices_mm), len(faces)
-    props = ["x", "y", "z", "nx", "ny", "nz"] + (["texture_u", "texture_v"] if uv is not None else [])
-    header = ["ply", "format binary_little_endian 1.0"]
-    if texture_file:
-        header.append(f"comment TextureFile {texture_file}")
-    header.append(f"element vertex {n}")
-    header += [f"property float {p}" for p in props]
-    header += [f"element face {m}", "property list uchar int vertex_indices", "end_header"]
-    cols = [vertices_mm, normals] + ([uv] if uv is not None else [])
-    vdata = np.ascontiguousarray(np.concatenate(cols, axis=1), dtype="<f4")
-    fdata = np.zeros(m, dtype=[("n", "u1"), ("idx", "<i4", (3,))])
-    fdata["n"] = 3
-    fdata["idx"] = faces
-    return ("\n".join(header) + "\n").encode("ascii") + vdata.tobytes() + fdata.tobytes()
 
 
 def obj_text(

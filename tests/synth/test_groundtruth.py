@@ -23,35 +23,43 @@ def test_projected_vertices_land_in_mask_and_depth_matches_pose_within_1mm(tiny_
     for im_id, insts in gt.items():
         depth = read_depth(lay.depth(0, im_id), cam.depth_scale)
         for gt_id, inst in enumerate(insts):
-            verts = read_ply(model_path(lay.models_dir, inst.obj_id)).vertices
-            vc = verts @ inst.T_co[:3, :3].T + inst.T_co[:3, 3]
-            u = K[0, 0] * vc[:, 0] / vc[:, 2] + K[0, 2]
-            v = K[1, 1] * vc[:, 1] / vc[:, 2] + K[1, 2]
+            mesh = read_ply(model_path(lay.models_dir, inst.obj_id))
+            R, t = inst.T_co[:3, :3], inst.T_co[:3, 3]
+            vc = mesh.vertices @ R.T + t
+            u, v = K[0, 0] * vc[:, 0] / vc[:, 2] + K[0, 2], K[1, 1] * vc[:, 1] / vc[:, 2] + K[1, 2]
             ui, vi = np.round(u).astype(int), np.round(v).astype(int)
             inside = (ui >= 1) & (ui < cam.width - 1) & (vi >= 1) & (vi < cam.height - 1)
             mask = read_mask(lay.mask(0, im_id, gt_id))
             grown = mask | np.roll(mask, 1, 0) | np.roll(mask, -1, 0) | np.roll(mask, 1, 1) | np.roll(mask, -1, 1)
             assert grown[vi[inside], ui[inside]].all(), "a projected vertex falls outside the object's mask"
-            # unoccluded vertices: rendered depth equals the vertex depth. Sample the depth bilinearly at the
-            # exact projection, on vertices whose 2x2 neighbourhood is all on this object's visible surface,
-            # and keep those that are in front (the nearest surface along the ray).
+            # depth: at the pixel nearest the projected centroid of every face that faces the camera, when that
+            # pixel centre lies inside the face's projection, the face's plane gives the exact depth along the
+            # pixel's ray. Nothing visible of this object lies behind it; where unoccluded, the depth matches.
             visib = read_mask(lay.mask_visib(0, im_id, gt_id))
-            for x, y, z in zip(u[inside], v[inside], vc[inside, 2], strict=True):
-                x0, y0 = int(np.floor(x)), int(np.floor(y))
-                if not visib[y0:y0 + 2, x0:x0 + 2].all():
+            tri = vc[mesh.faces]
+            centre = tri.mean(axis=1)
+            normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            normal /= np.linalg.norm(normal, axis=1, keepdims=True) + 1e-12
+            facing = np.einsum("fi,fi->f", normal, -centre / np.linalg.norm(centre, axis=1, keepdims=True)) > 0.3
+            for f in np.nonzero(facing)[0]:
+                px = np.round(K[0, 0] * centre[f, 0] / centre[f, 2] + K[0, 2]).astype(int)
+                py = np.round(K[1, 1] * centre[f, 1] / centre[f, 2] + K[1, 2]).astype(int)
+                if not (0 <= px < cam.width and 0 <= py < cam.height and visib[py, px]):
                     continue
-                fx, fy = x - x0, y - y0
-                d = depth[y0:y0 + 2, x0:x0 + 2]
-                sample = (d[0, 0] * (1 - fx) * (1 - fy) + d[0, 1] * fx * (1 - fy) + d[1, 0] * (1 - fx) * fy
-                          + d[1, 1] * fx * fy)
-                # at a convex corner the interpolated surface lies behind the vertex by up to the local relief
-                relief = np.ptp(d)
-                assert sample < z + 0.001 + relief, "the surface seen lies behind a model vertex"
-                if abs(sample - z) < 0.005 and relief < 0.002:  # a vertex on the visible surface, locally flat
-                    errors.append(abs(sample - z))
+                ray = np.array([(px - K[0, 2]) / K[0, 0], (py - K[1, 2]) / K[1, 1], 1.0])
+                p2 = tri[f, :, :2] / tri[f, :, 2:]  # the triangle in normalised image coordinates
+                T = np.array([p2[1] - p2[0], p2[2] - p2[0]]).T
+                b1, b2 = np.linalg.solve(T, ray[:2] - p2[0])
+                if min(b1, b2, 1 - b1 - b2) < 0.02:  # the pixel centre is not well inside this face
+                    continue
+                z = normal[f] @ centre[f] / (normal[f] @ ray)
+                d = depth[py, px]
+                assert d < z + 0.001, "the surface seen lies behind a front-facing face of the object"
+                if d > z - 0.005:  # unoccluded (not hidden behind another part of the scene)
+                    errors.append(abs(d - z))
     errors = np.array(errors)
-    assert len(errors) > 20
-    assert np.median(errors) < 0.0003 and np.percentile(errors, 95) < 0.001
+    assert len(errors) > 50
+    assert np.median(errors) < 0.0003 and np.percentile(errors, 99) < 0.001
 
 
 def test_mask_visib_inside_mask_and_visib_fract_matches_masks(tiny_dataset):
@@ -83,6 +91,9 @@ def test_truncated_unoccluded_object_has_visib_fract_below_one(tmp_path):
     intr = cfg.scene.camera.intrinsics
     T_co[0, 3] = (intr.width - 1 - intr.cx) * T_co[2, 3] / intr.fx
     T_co[1, 3] = 0.0
+    # slide it along its viewing ray towards the camera until it floats above the table (nothing occludes it)
+    while ((T_wc @ T_co)[:3, :3] @ models[1].vertices.T)[2].min() + (T_wc @ T_co)[2, 3] < 0.005:
+        T_co[:3, 3] *= 0.95
     plan.T_wo[0, 0] = T_wc @ T_co
     render_scene(cfg, plan, models, tmp_path)
     info = read_scene_gt_info(tmp_path / "scene_gt_info.json")[0][0]
