@@ -20,7 +20,9 @@ from bop.layout import SCENE_FILES, DatasetLayout
 from bop.models import model_path, read_models_info, read_ply
 from bop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info, read_targets
 
-DEPTH_TOL = 0.005  # m
+# A visible point may lie up to bop_toolkit's visibility delta (15 mm) behind the surface that is seen (e.g. where
+# two moving objects interpenetrate), so "some visible point is on the seen surface" is checked with that delta.
+DEPTH_TOL = 0.015  # m
 MIN_POINTS = 20  # visible surface points needed before the depth checks say anything
 MASK_FRACTION_MIN = 0.98
 
