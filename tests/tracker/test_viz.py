@@ -1,0 +1,59 @@
+"""Pictures: software silhouettes agree with the rendered masks; overlays, videos and plots are written."""
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from bop.images import read_mask
+from bop.layout import DatasetLayout
+from bop.models import model_path, read_ply
+from bop.results import Estimate
+from bop.scene import read_camera_json, read_scene_gt
+from tracker.viz import AngleSeries, angle_series, plot_angle_series, plot_pr_curves, silhouette, write_scene_overlays
+
+
+def _tiny(tmp_path: Path) -> Path:
+    from synth.generate import generate_dataset
+    from tests.synth.conftest import tiny_config
+
+    out = tmp_path / "viz"
+    generate_dataset(tiny_config("scene.objects.count=[2, 2]"), out, progress=False)
+    return out
+
+
+def test_silhouette_matches_the_rendered_mask_and_overlays_are_written(tmp_path):
+    root = _tiny(tmp_path)
+    lay = DatasetLayout(root)
+    cam = read_camera_json(lay.camera_json)
+    gt = read_scene_gt(lay.scene_file(0, "scene_gt.json"))
+    for gt_id, g in enumerate(gt[0]):
+        sil = silhouette(read_ply(model_path(lay.models_dir, g.obj_id)), g.T_co, cam.K, cam.width, cam.height)
+        mask = read_mask(lay.mask(0, 0, gt_id))
+        iou = (sil & mask).sum() / max((sil | mask).sum(), 1)
+        assert iou > 0.9
+    est = [Estimate(0, im, g.obj_id, 1.0, g.T_co) for im, insts in gt.items() for g in insts]
+    shifted = []
+    for e in est:
+        T = e.T_co.copy()
+        T[0, 3] += 0.02
+        shifted.append(Estimate(e.scene_id, e.im_id, e.obj_id, 1.0, T))
+    files = write_scene_overlays(root, 0, shifted, est, tmp_path / "ov", every=1)
+    pngs = [f for f in files if f.suffix == ".png"]
+    assert len(pngs) == 3 and any(f.suffix == ".mp4" and f.stat().st_size > 1000 for f in files)
+    img = cv2.cvtColor(cv2.imread(str(pngs[0])), cv2.COLOR_BGR2RGB).astype(int)
+    red = (img[..., 0] > 200) & (img[..., 1] < 80) & (img[..., 2] < 80)
+    green = (img[..., 1] > 180) & (img[..., 0] < 100) & (img[..., 2] < 120)
+    assert red.sum() > 20 and green.sum() > 20
+
+
+def test_angle_series_and_plots(tmp_path):
+    root = _tiny(tmp_path)
+    gt = read_scene_gt(DatasetLayout(root).scene_file(0, "scene_gt.json"))
+    est = [Estimate(0, im, insts[0].obj_id, 1.0, insts[0].T_co) for im, insts in gt.items()]
+    s = angle_series(root, 0, 0, est, "ground truth")
+    assert len(s.t) == 3 and np.allclose(s.angle_deg, 0.0, atol=1e-4)  # static object: no rotation in the world
+    out = plot_angle_series([s, AngleSeries("x", s.t, s.angle_deg + 1.0)], tmp_path / "fig1.png")
+    assert out.stat().st_size > 5000
+    pr = plot_pr_curves({"a": ([0.1, 0.5], [0.9, 0.6])}, tmp_path / "pr.png", points={"per-frame": (0.4, 0.7)})
+    assert pr.stat().st_size > 5000
