@@ -52,11 +52,12 @@ class MotionConfig:
     """Motion model. ``model``: ``constant_pose`` or ``constant_velocity``.
 
     constant_pose: pose random walk, covariance diag(pose_noise_r x3, pose_noise_t x3) * dt (rad^2/s, m^2/s).
-    constant_velocity: body twist [omega; v] in the state; velocity random walk with accel_noise_r / _t
-    (rad^2/s^3, m^2/s^3) * dt; pose by integration T_k = T_{k-1} Exp(V_k dt) with the integrated noise
-    accel_noise * dt^3 / 3 plus the pose random walk (never a stiff constraint). ``init_velocity_sigma_*``: prior
-    on a new track's velocity (rad/s, m/s). ``min_dt``: floor on dt (s) so repeated stamps cannot make a zero
-    covariance.
+    constant_velocity: the body twist [omega; v] (rad/s, m/s, object frame) is in the state; white noise on
+    acceleration with intensity accel_noise_r / accel_noise_t (rad^2/s^3, m^2/s^3: the velocity random walk,
+    twist covariance growing by accel_noise * dt); the pose follows by integration, T_k = T_{k-1} Exp(V dt), with
+    the integrated noise accel_noise * dt^3 / 3 (GTSAM's WNOA motion prior; never a stiff constraint).
+    pose_noise_* is not used by constant_velocity. ``init_velocity_sigma_*``: prior on a new track's twist
+    (rad/s, m/s). ``min_dt``: floor on dt (s) so repeated stamps cannot make a zero covariance.
     """
 
     model: str = "constant_pose"
@@ -75,12 +76,16 @@ class GraphConfig:
     at 30 fps without dropouts). ``marginalize``: true = proper marginalisation of states leaving the window
     (iSAM2 fixed-lag smoother); false = states leaving the window are forgotten (the paper's short-horizon
     baseline). ``reseed_every``: states after which a track's smoother is rebuilt from its current marginal,
-    so memory stays bounded over hours."""
+    so memory stays bounded over hours. ``relinearize_threshold``: iSAM2 relinearises a variable whose linear
+    step exceeds it (max-norm of the tangent step); ``relinearize_skip``: every how many updates of a track
+    this check runs, over the newest ``relinearize_skip`` states (each track with its own phase, so that tracks
+    do not relinearise together)."""
 
     horizon: int = 30
     marginalize: bool = True
     reseed_every: int = 2000
     relinearize_threshold: float = 0.01
+    relinearize_skip: int = 10
 
 
 @dataclass(frozen=True)
@@ -161,6 +166,8 @@ def validate(cfg: TrackerConfig, source: str = "<config>") -> None:
                 raise ConfigError(f"{source}: '{section}.{f.name}' must be a finite number >= 0, got {v!r}")
     if cfg.graph.horizon < 1:
         raise ConfigError(f"{source}: 'graph.horizon' must be >= 1")
+    if cfg.graph.relinearize_skip < 1:
+        raise ConfigError(f"{source}: 'graph.relinearize_skip' must be >= 1")
 
 
 def _coerce(value: Any, default: Any, key: str, source: str) -> Any:

@@ -50,10 +50,15 @@ def measurement_cov(T_co: np.ndarray, n_px: float, cfg: CovarianceConfig) -> np.
     s_xy = max(sigma_of_pixels(cfg.xy_a, cfg.xy_b, n_px), cfg.min_sigma_t)
     s_z = max(sigma_of_pixels(cfg.z_a, cfg.z_b, n_px), cfg.min_sigma_t)
     s_r = max(sigma_of_pixels(cfg.rot_a, cfg.rot_b, n_px), cfg.min_sigma_r)
-    R_oc = np.asarray(T_co, dtype=np.float64)[:3, :3].T
+    T_co = np.asarray(T_co, dtype=np.float64)
+    u = T_co[:3, :3].T @ ray_direction(T_co[:3, 3])  # the ray in the object frame
     cov = np.zeros((6, 6))
-    cov[:3, :3] = s_r**2 * np.eye(3)
-    cov[3:, 3:] = R_oc @ translation_cov_camera(T_co[:3, 3], s_xy, s_z) @ R_oc.T
+    cov[0, 0] = cov[1, 1] = cov[2, 2] = s_r**2
+    # R_oc (s_xy^2 I + (s_z^2 - s_xy^2) z z^T) R_oc^T, see translation_cov_camera
+    cov[3:, 3:] = (s_z**2 - s_xy**2) * np.outer(u, u)
+    cov[3, 3] += s_xy**2
+    cov[4, 4] += s_xy**2
+    cov[5, 5] += s_xy**2
     return cov
 
 
@@ -83,10 +88,12 @@ def world_measurement_cov(T_co: np.ndarray, cov_obj: np.ndarray, cov_cam: np.nda
     With ``T_wc = T~_wc Exp(e_c)`` and ``T_co = T~_co Exp(e_o)``: ``T_wo = T~_wo Exp(Ad(T~_co^-1) e_c + e_o)``,
     so the camera factor of the paper, marginalised per track, adds ``Ad(T_oc) Sigma_C Ad(T_oc)^T``.
     """
-    T_oc = np.eye(4)
-    T_oc[:3, :3] = T_co[:3, :3].T
-    T_oc[:3, 3] = -T_co[:3, :3].T @ T_co[:3, 3]
-    Ad = adjoint(T_oc)
+    R_oc = T_co[:3, :3].T
+    t_oc = -R_oc @ T_co[:3, 3]
+    Ad = np.zeros((6, 6))  # adjoint(T_oc)
+    Ad[:3, :3] = R_oc
+    Ad[3:, 3:] = R_oc
+    Ad[3:, :3] = skew(t_oc) @ R_oc
     return cov_obj + Ad @ cov_cam @ Ad.T
 
 

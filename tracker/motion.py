@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+import gtsam
 import numpy as np
 
 from tracker.config import MotionConfig
@@ -46,31 +47,40 @@ def pose_noise(cfg: MotionConfig, dt: float) -> np.ndarray:
     return np.diag([cfg.pose_noise_r] * 3 + [cfg.pose_noise_t] * 3) * dt
 
 
+def wnoa_psd(cfg: MotionConfig) -> np.ndarray:
+    """(6,) velocity random-walk intensity ``[accel_noise_r x3, accel_noise_t x3]`` (rad^2/s^3, m^2/s^3; the
+    power spectral density of the white acceleration, ``[omega; v]``), floored at 1e-12 so that zero cannot
+    make a singular noise model."""
+    return np.maximum(np.array([cfg.accel_noise_r] * 3 + [cfg.accel_noise_t] * 3, dtype=np.float64), 1e-12)
+
+
 def velocity_noise(cfg: MotionConfig, dt: float) -> np.ndarray:
-    """6x6 velocity random-walk covariance diag(accel_noise_r x3, accel_noise_t x3) * dt ([omega; v])."""
-    return np.diag([cfg.accel_noise_r] * 3 + [cfg.accel_noise_t] * 3) * dt
+    """6x6 velocity random-walk covariance over dt: diag(accel_noise_r x3, accel_noise_t x3) * dt ([omega; v])
+    (the velocity block of the constant-velocity motion factor)."""
+    return np.diag(wnoa_psd(cfg)) * max(dt, cfg.min_dt)
 
 
 def integration_noise(cfg: MotionConfig, dt: float) -> np.ndarray:
-    """Covariance of the pose-integration factor of the constant-velocity model: the velocity random walk
-    integrated over dt (q dt^3 / 3) plus the pose random walk. Never near zero thanks to ``min_dt``."""
+    """6x6 pose block of the constant-velocity motion factor: the velocity random walk integrated over dt,
+    ``Q dt^3 / 3`` ([omega; v]). Never near zero thanks to ``min_dt``."""
     dt = max(dt, cfg.min_dt)
-    return np.diag([cfg.accel_noise_r] * 3 + [cfg.accel_noise_t] * 3) * dt**3 / 3.0 + pose_noise(cfg, dt)
+    return np.diag(wnoa_psd(cfg)) * dt**3 / 3.0
 
 
 def extrapolate_pose(T: np.ndarray, twist: np.ndarray | None, dt: float) -> np.ndarray:
     """Pose after ``dt`` seconds: unchanged without a twist (constant pose), ``T Exp(twist dt)`` otherwise."""
     if twist is None or dt <= 0.0:
         return T
-    return T @ exp_se3(twist * dt)
+    return T @ gtsam.Pose3.Expmap(np.asarray(twist, dtype=np.float64) * dt).matrix()  # = exp_se3, in C++
 
 
 def extrapolate_cov(cfg: MotionConfig, cov_pose: np.ndarray, cov_twist: np.ndarray | None, dt: float) -> np.ndarray:
-    """Covariance growth while unseen. Constant pose: ``Q + Q_drift dt``; constant velocity:
-    ``Q + Q_v dt^2 + Q_drift dt^3 / 3 + Q_pose dt`` (the paper's form; pose-velocity correlation neglected)."""
+    """Covariance growth while unseen (6x6, ``[omega; v]``, object frame). Constant pose: ``Q + Q_drift dt``;
+    constant velocity: ``Q + Q_v dt^2 + Q_drift dt^3 / 3`` with ``Q_v`` the twist covariance and ``Q_drift`` the
+    velocity random-walk intensity (the paper's form and the motion factor's pose block; pose-velocity
+    correlation neglected)."""
     if dt <= 0.0:
         return cov_pose
     if cov_twist is None:
         return cov_pose + pose_noise(cfg, dt)
-    return (cov_pose + cov_twist * dt * dt + np.diag([cfg.accel_noise_r] * 3 + [cfg.accel_noise_t] * 3) * dt**3 / 3.0
-            + pose_noise(cfg, dt))
+    return cov_pose + cov_twist * (dt * dt) + np.diag(wnoa_psd(cfg)) * (dt**3 / 3.0)

@@ -15,6 +15,7 @@ from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
+import gtsam
 import numpy as np
 
 from tracker.association import assign, gated_costs
@@ -26,6 +27,9 @@ from tracker.output import confidence_score, is_confident, suppress
 from tracker.types import Detection, TrackState
 
 log = logging.getLogger("tracker")
+
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+_I3 = np.eye(3)
 
 
 def _readonly(a: np.ndarray | None) -> np.ndarray | None:
@@ -43,16 +47,18 @@ def clean_pose(T: object, tol: float = 1e-3) -> np.ndarray | None:
         T = np.asarray(T, dtype=np.float64)
     except (TypeError, ValueError):
         return None
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+    if T.shape != (4, 4) or not np.isfinite(T).all():
         return None
-    if np.abs(T[3] - np.array([0.0, 0.0, 0.0, 1.0])).max() > tol:
+    if np.abs(T[3] - _LAST_ROW).max() > tol:
         return None
     R = T[:3, :3]
-    if max(np.abs(R.T @ R - np.eye(3)).max(), abs(np.linalg.det(R) - 1.0)) > tol:
+    E = R.T @ R - _I3
+    det = (R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1]) - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
+           + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0]))
+    if max(np.abs(E).max(), abs(det - 1.0)) > tol:
         return None
-    U, _, Vt = np.linalg.svd(R)
     out = np.eye(4)
-    out[:3, :3] = U @ Vt
+    out[:3, :3] = gtsam.Rot3.ClosestTo(R).matrix()  # nearest rotation (SVD, in C++)
     out[:3, 3] = T[:3, 3]
     return out
 
@@ -245,7 +251,7 @@ class Tracker:
         except GraphError as exc:
             self._count("graph_failures_track_reset", msg=str(exc).splitlines()[0] if str(exc) else "")
             try:
-                tr.graph = make_graph(self.config, t, T_wo, cov)
+                tr.graph = make_graph(self.config, t, T_wo, cov, phase=tr.track_id)
                 tr.n_meas = 1
             except GraphError:
                 self._count("graph_failures_track_dropped")
@@ -256,7 +262,7 @@ class Tracker:
             self._count("rejected_new_track_over_cap", msg=f"{self.config.tracks.max_tracks} tracks")
             return
         try:
-            graph = make_graph(self.config, t, T_wo, cov)
+            graph = make_graph(self.config, t, T_wo, cov, phase=self._next_id)
         except GraphError as exc:
             self._count("graph_failures_new_track", msg=str(exc).splitlines()[0] if str(exc) else "")
             return

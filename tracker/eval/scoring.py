@@ -278,6 +278,63 @@ def _union(wins):
     return (u0, v0, u1 - u0, v1 - v0)
 
 
+@dataclass
+class _ImageEval:
+    """Per-image state of the error computation: the scene depth (read once) and GT renders (made once)."""
+
+    ds: EvalDataset
+    scene: object
+    scene_id: int
+    im_id: int
+    K: np.ndarray
+    ren: object
+    settings: EvalSettings
+    ths: dict
+    mspd_scale: float
+    depth_mm: np.ndarray | None = None
+    gt_renders: dict = field(default_factory=dict)
+
+    def error_row(self, m: str, obj_id: int, model: EvalModel, valid_ids: list[int], T_co: np.ndarray) -> np.ndarray:
+        """Errors of one estimate ``T_co`` (m) against every valid GT instance of this (image, object)."""
+        th, tau_idx = self.ths[m]
+        gts = self.scene.gt[self.im_id]
+        T_gs = [_mm(gts[g].T_co) for g in valid_ids]
+        diam = model.diameter_mm
+        K = self.K
+        Te = _mm(T_co)
+        if m == "vsd":
+            if self.depth_mm is None:
+                self.depth_mm = _read_depth_mm(self.ds.layout.depth(self.scene_id, self.im_id),
+                                               self.scene.camera[self.im_id].depth_scale)
+            row = np.ones((len(T_gs), len(E.VSD_TAUS)))
+            est_render = None
+            for b, (g, Tg) in enumerate(zip(valid_ids, T_gs, strict=True)):
+                if not E.overlapping_sphere_projections(0.5 * diam, Te[:3, 3], Tg[:3, 3]):
+                    continue
+                if g not in self.gt_renders:
+                    self.gt_renders[g] = self.ren.render_cropped(obj_id, gts[g].T_co, K)
+                if est_render is None:
+                    est_render = (self.ren.render_cropped(obj_id, T_co, K),)
+                re_, rg = est_render[0], self.gt_renders[g]
+                if re_ is None and rg is None:
+                    continue  # union empty: error 1
+                win = _union([r[1] for r in (re_, rg) if r is not None])
+                u0, v0, w, h = win
+                row[b] = E.vsd(_paste(win, re_, win) * 1000.0, _paste(win, rg, win) * 1000.0,
+                               self.depth_mm[v0:v0 + h, u0:u0 + w], K, self.settings.vsd_delta_mm, E.VSD_TAUS,
+                               diam, (u0, v0))
+            return row[:, tau_idx]
+        if m == "mssd":
+            row = np.full(len(T_gs), np.inf)
+            cap = float(th.max()) * diam * (1 + 1e-9)
+            for b, Tg in enumerate(T_gs):
+                if np.linalg.norm(Te[:3, 3] - Tg[:3, 3]) < diam:
+                    row[b] = E.mssd(Te, Tg, model.hull_mm, model.syms_mm, cap) / diam
+            return row
+        cap = float(th.max()) / self.mspd_scale * (1 + 1e-9)
+        return np.array([self.mspd_scale * E.mspd(Te, Tg, K, model.pts_mm, model.syms_mm, cap) for Tg in T_gs])
+
+
 def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[EstimateSet],
                    settings: EvalSettings) -> list[SceneTally]:
     """Tallies of each results file (``files``, estimates of this scene) for one scene."""
@@ -322,8 +379,8 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
         inst = inst_by_im.get(im_id, {})
         valid = valid_gt_mask(gt_objs, visib, inst)
         K = scene.camera[im_id].K
-        depth_mm = None
-        gt_renders: dict[int, object] = {}
+        img = _ImageEval(ds, scene, scene_id, im_id, K, ren, settings, ths, mspd_scale)
+        row_cache: dict[tuple, np.ndarray] = {}
         objs_with_targets = {o for o in inst if any(valid[g] for g in range(len(gts)) if gt_objs[g] == o)}
         for fi, f in enumerate(files):
             by_obj = grouped[fi].get(im_id, {})
@@ -346,47 +403,16 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
                 if not len(evaluated) or not valid_ids:
                     continue
                 model = models[obj_id]
-                diam = model.diameter_mm
-                T_es = [_mm(f.T_co[i]) for i in evaluated]
-                T_gs = [_mm(gts[g].T_co) for g in valid_ids]
                 for m in metrics:
-                    th, tau_idx = ths[m]
-                    if m == "vsd":
-                        if depth_mm is None:
-                            depth_mm = _read_depth_mm(ds.layout.depth(scene_id, im_id),
-                                                      scene.camera[im_id].depth_scale)
-                        err = np.ones((len(T_es), len(T_gs), len(E.VSD_TAUS)))
-                        est_renders: dict[int, object] = {}
-                        for a, Te in enumerate(T_es):
-                            for b, (g, Tg) in enumerate(zip(valid_ids, T_gs, strict=True)):
-                                if not E.overlapping_sphere_projections(0.5 * diam, Te[:3, 3], Tg[:3, 3]):
-                                    continue
-                                if g not in gt_renders:
-                                    gt_renders[g] = ren.render_cropped(obj_id, gts[g].T_co, K)
-                                if a not in est_renders:
-                                    est_renders[a] = ren.render_cropped(obj_id, f.T_co[evaluated[a]], K)
-                                re_, rg = est_renders[a], gt_renders[g]
-                                if re_ is None and rg is None:
-                                    continue  # union empty: error 1
-                                win = _union([r[1] for r in (re_, rg) if r is not None])
-                                u0, v0, w, h = win
-                                err[a, b] = E.vsd(_paste(win, re_, win) * 1000.0, _paste(win, rg, win) * 1000.0,
-                                                  depth_mm[v0:v0 + h, u0:u0 + w], K, settings.vsd_delta_mm,
-                                                  E.VSD_TAUS, diam, (u0, v0))
-                        err = err[:, :, tau_idx]
-                    elif m == "mssd":
-                        err = np.full((len(T_es), len(T_gs)), np.inf)
-                        cap = float(th.max()) * diam * (1 + 1e-9)
-                        for a, Te in enumerate(T_es):
-                            for b, Tg in enumerate(T_gs):
-                                if np.linalg.norm(Te[:3, 3] - Tg[:3, 3]) < diam:
-                                    err[a, b] = E.mssd(Te, Tg, model.hull_mm, model.syms_mm, cap) / diam
-                    else:
-                        err = np.empty((len(T_es), len(T_gs)))
-                        cap = float(th.max()) / mspd_scale * (1 + 1e-9)
-                        for a, Te in enumerate(T_es):
-                            for b, Tg in enumerate(T_gs):
-                                err[a, b] = mspd_scale * E.mspd(Te, Tg, K, model.pts_mm, model.syms_mm, cap)
+                    th, _ = ths[m]
+                    rows = []
+                    for i in evaluated:
+                        # files often share estimates (operating points of one tracker run): compute each once
+                        key = (obj_id, m, f.T_co[i].tobytes())
+                        if key not in row_cache:
+                            row_cache[key] = img.error_row(m, obj_id, model, valid_ids, f.T_co[i])
+                        rows.append(row_cache[key])
+                    err = np.stack(rows)
                     matched = match_greedy(err, th)
                     t.tp[m] += (matched >= 0).sum(axis=0)
     return out
