@@ -29,7 +29,7 @@ def run(preset: str, n_obj: int, n_frames: int, seed: int = 0) -> dict:
         t = k / 30.0
         dets = []
         for T, w in zip(T0, tw, strict=True):
-            T_true = T @ exp_se3(w * (t % 2.0 - 1.0))  # bounded back-and-forth motion
+            T_true = T @ exp_se3(w * 2.0 * np.sin(0.5 * t))  # smooth, bounded back-and-forth motion
             xi = rng.multivariate_normal(np.zeros(6), measurement_cov(T_true, 40000.0, cfg.covariance))
             dets.append(Detection(1, T_true @ exp_se3(xi), 40000.0))
         a = time.perf_counter()
