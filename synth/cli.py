@@ -1,4 +1,5 @@
-"""``synth``: generate, validate and inspect synthetic BOP video datasets. Thin: parsing and printing only."""
+"""``synth``: generate, validate, inspect and measure (simulated estimator) synthetic BOP video datasets.
+Thin: parsing and printing only."""
 
 from __future__ import annotations
 
@@ -80,6 +81,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0 if report.ok else 1
 
 
+def cmd_measure(args: argparse.Namespace) -> int:
+    from synth.measure import load_profile, measure_dataset
+
+    profile = load_profile(args.profile, args.set or [])
+    report = measure_dataset(Path(args.dataset), profile, Path(args.out), seed=args.seed, split=args.split,
+                             scene_ids=args.scenes, progress=not args.quiet)
+    print(report)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="synth", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -110,6 +121,17 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("build-assets", help="rebuild the bundled HOPE stand-in models (deterministic)")
     b.add_argument("--out", help="output folder (default assets/hope)")
     b.set_defaults(func=cmd_build_assets)
+
+    m = sub.add_parser("measure", help="simulate a per-frame pose estimator (BOP results CSV + sidecar)")
+    m.add_argument("dataset", help="BOP dataset with ground truth (scene_gt.json, scene_gt_info.json)")
+    m.add_argument("--profile", default="cosypose", help="bundled profile name or a YAML file (default cosypose)")
+    m.add_argument("--out", required=True, help="output folder for {method}_{dataset}-{split}.csv + sidecar")
+    m.add_argument("--seed", type=int, default=0)
+    m.add_argument("--split", default="test")
+    m.add_argument("--scenes", type=int, nargs="*", default=None, help="scene ids (default: all)")
+    m.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a profile key (repeatable)")
+    m.add_argument("--quiet", action="store_true", help="no progress bar")
+    m.set_defaults(func=cmd_measure)
 
     d = sub.add_parser("demo", help="small end-to-end demo")
     d.add_argument("--out", default="data/demo")

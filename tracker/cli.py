@@ -1,5 +1,5 @@
-"""``tracker`` command line: thin wrappers over the library (``run``, ``replay``, ``presets``; ``eval`` when
-``tracker.eval`` is installed)."""
+"""``tracker`` command line: thin wrappers over the library (``run``, ``replay``, ``fit-covariance``,
+``presets``; ``eval`` when ``tracker.eval`` is installed)."""
 
 from __future__ import annotations
 
@@ -40,6 +40,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     ut = np.asarray(s.update_times) * 1e3
     print(f"{s.frames} frames, {s.estimates_in} estimates in, {s.estimates_out} out -> {args.out} "
           f"(+ {Path(args.out).with_suffix('.h5')})")
+    m = s.measurements
+    if m is not None:
+        src = "sidecar" if m.with_sidecar else "derived (no sidecar: n_px from the model projection)"
+        print(f"input: {m.rows} rows, {m.skipped_rows} bad rows skipped; n_px/t/T_wc: {src}")
+        if m.unknown_objects:
+            print("skipped estimates of objects missing from models_info.json: "
+                  + ", ".join(f"obj_id {o} ({n})" for o, n in sorted(m.unknown_objects.items())))
     if ut.size:
         print(f"update: median {np.median(ut):.3f} ms, p99 {np.percentile(ut, 99):.3f} ms")
     for sid, st in s.stats.items():
@@ -52,18 +59,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from bop.layout import DatasetLayout
     from bop.models import read_models_info
-    from bop.scene import read_camera_json
-    from tracker.offline import PixelCounter, load_detections, scene_frames
+    from tracker.measurements import read_measurements
     from tracker.replay import replay
 
     cfg = load_config(args.config, args.preset)
     layout = DatasetLayout(args.dataset, args.split)
     infos = read_models_info(layout.models_dir / "models_info.json")
-    cam = read_camera_json(layout.camera_json)
-    pixels = PixelCounter(layout.models_dir, cam.width, cam.height)
-    dets = load_detections(args.detections)
-    for sid in args.scenes if args.scenes is not None else layout.scene_ids():
-        frames = list(scene_frames(layout, sid, dets, args.fps, pixels))
+    by_scene, _ = read_measurements(args.dataset, args.detections, split=args.split, fps=args.fps,
+                                    scene_ids=args.scenes)
+    for sid, frames in by_scene.items():
         if args.max_frames:
             frames = frames[: args.max_frames]
         r = replay(frames, cfg, infos, predict_hz=args.predict_hz, speed=args.speed)
@@ -71,6 +75,26 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         for name, st in (("update", r.update), ("predict", r.predict), ("predict period", r.predict_period)):
             print(f"  {name:15s} n={st.n:7d} median {st.median * 1e6:9.1f} us  p99 {st.p99 * 1e6:9.1f} us  "
                   f"max {st.max * 1e6:9.1f} us")
+    return 0
+
+
+def _cmd_fit_covariance(args: argparse.Namespace) -> int:
+    from tracker.fit_covariance import fit_errors, matched_errors, plot_fit, write_covariance
+
+    err = matched_errors(args.dataset, args.detections, split=args.split, gate_t=args.gate, scene_ids=args.scenes,
+                         fps=args.fps)
+    if len(err.n_px) < 10:
+        raise ConfigError(f"{args.detections}: only {len(err.n_px)} detections match a GT instance within "
+                          f"{args.gate} m; cannot fit")
+    fit = fit_errors(err, trim=args.trim)
+    write_covariance(args.out, fit, args.format)
+    for name, f in (("xy", fit.xy), ("z", fit.z), ("rot", fit.rot)):
+        unit = "rad" if name == "rot" else "m"
+        print(f"{name:4s} a = {f.a:.4g} {unit}, b = {f.b:.4g} /px  ({f.n_inliers} of {f.n_total} components inliers)")
+    print(f"{fit.matched} matched, {fit.unmatched} unmatched detections -> {args.out}")
+    if args.plot:
+        plot_fit(args.plot, err, fit)
+        print(f"plot -> {args.plot}")
     return 0
 
 
@@ -88,6 +112,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", type=float, default=1.0, help="replay speed factor")
     p.add_argument("--max-frames", type=int, default=0)
     p.set_defaults(func=_cmd_replay)
+    p = sub.add_parser("fit-covariance", help="fit sigma(n_px) = a exp(-b n_px) (xy, z, rotation) to an "
+                                              "estimator's errors against GT")
+    p.add_argument("dataset", type=Path, help="BOP dataset root with GT")
+    p.add_argument("detections", type=Path, help="BOP results CSV (sidecar used when present) or a folder")
+    p.add_argument("--out", type=Path, required=True, help="YAML of the covariance constants")
+    p.add_argument("--plot", type=Path, default=None, help="PNG of the fit")
+    p.add_argument("--format", choices=("covariance", "config"), default="covariance",
+                   help="covariance: flat keys (tracker.covariance.load_covariance_yaml); config: under "
+                        "'covariance:' for 'tracker run --config'")
+    p.add_argument("--gate", type=float, default=0.15, help="match gate on the translation distance (m)")
+    p.add_argument("--trim", type=float, default=3.0, help="inliers: |error| < trim * sigma(n_px)")
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--split", default="test")
+    p.add_argument("--scenes", type=int, nargs="*", default=None)
+    p.set_defaults(func=_cmd_fit_covariance)
     p = sub.add_parser("presets", help="list the parameter presets")
     p.set_defaults(func=_cmd_presets)
     try:

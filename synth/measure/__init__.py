@@ -1,0 +1,10 @@
+"""Simulated per-frame pose measurements (a CosyPose-like estimator) from a dataset's ground truth.
+
+``load_profile`` reads an estimator profile (``synth/profiles/*.yaml``), ``measure_dataset`` writes a BOP
+results CSV plus its sidecar (docs/measurements.md)."""
+
+from synth.measure.dataset import MeasureReport, measure_dataset, results_name, sidecar_path
+from synth.measure.profile import Profile, load_profile, profile_names
+
+__all__ = ["MeasureReport", "Profile", "load_profile", "measure_dataset", "profile_names", "results_name",
+           "sidecar_path"]

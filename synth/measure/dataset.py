@@ -1,0 +1,191 @@
+"""``measure_dataset``: simulated per-frame estimates for every scene of a BOP dataset with ground truth, written
+as a BOP results CSV plus a JSON sidecar keyed to its rows (format: docs/measurements.md)."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from bop.layout import DatasetLayout
+from bop.models import read_models_info
+from bop.poses import invert
+from bop.results import Estimate, write_results
+from bop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info
+from synth.measure.profile import Profile
+from synth.measure.simulator import ERROR_NAMES, FrameInput, SceneSimulator, SimDetection
+from synth.schema import ConfigError
+
+SIDECAR_FORMAT = "pose-measurements-sidecar"
+SIDECAR_VERSION = 1
+
+
+def sidecar_path(csv_path: Path) -> Path:
+    """The sidecar of a results CSV: same folder, ``{stem}.sidecar.json``."""
+    csv_path = Path(csv_path)
+    return csv_path.with_name(csv_path.stem + ".sidecar.json")
+
+
+def results_name(method: str, dataset: str, split: str) -> str:
+    """``{method}_{dataset}-{split}.csv`` with '_' and '-' removed from method and dataset (BOP convention)."""
+    clean = [str(x).replace("_", "").replace("-", "") for x in (method, dataset)]
+    return f"{clean[0]}_{clean[1]}-{split}.csv"
+
+
+@dataclass
+class SceneData:
+    """Per-frame inputs of one scene: simulator frames, timestamps (s) and measured camera poses ``T_wc`` (m)."""
+
+    scene_id: int
+    frames: list[FrameInput]
+    t: np.ndarray
+    T_wc: np.ndarray
+
+
+def load_scene(layout: DatasetLayout, scene_id: int, width: int, height: int, fps: float = 30.0) -> SceneData:
+    """Read GT, visibility, cameras and ``scene_extra.h5`` (measured camera, timestamps, blur) of a scene.
+
+    Without ``scene_extra.h5`` the camera pose is the true one of ``scene_camera.json``, ``t = im_id / fps`` and
+    no frame is blurred. ConfigError when GT files are missing."""
+    for name in ("scene_gt.json", "scene_gt_info.json", "scene_camera.json"):
+        if not layout.scene_file(scene_id, name).is_file():
+            raise ConfigError(f"{layout.scene_file(scene_id, name)}: missing; 'synth measure' needs ground truth "
+                              "(scene_gt.json and scene_gt_info.json): it simulates an estimator from the GT, "
+                              "so a dataset without GT (real data) cannot be measured")
+    gt = read_scene_gt(layout.scene_file(scene_id, "scene_gt.json"))
+    info = read_scene_gt_info(layout.scene_file(scene_id, "scene_gt_info.json"))
+    cams = read_scene_camera(layout.scene_file(scene_id, "scene_camera.json"))
+    im_ids = sorted(gt)
+    n = len(im_ids)
+    T_wc = np.array([np.eye(4) if cams[k].T_cw is None else invert(cams[k].T_cw) for k in im_ids])
+    t = np.array(im_ids, dtype=np.float64) / fps
+    blurred = np.zeros(n, dtype=bool)
+    exposure = np.zeros(n)
+    h5p = layout.scene_h5(scene_id)
+    if h5p.is_file():
+        import h5py
+
+        with h5py.File(h5p, "r") as h5:
+            if "T_wc_measured" in h5 and len(h5["T_wc_measured"]) >= n:
+                T_wc = np.asarray(h5["T_wc_measured"][:n], dtype=np.float64)
+            if "timestamps" in h5 and len(h5["timestamps"]) >= n:
+                t = np.asarray(h5["timestamps"][:n], dtype=np.float64)
+            if "blurred" in h5:
+                blurred = np.asarray(h5["blurred"][:n], dtype=bool)
+            if "exposure_s" in h5:
+                exposure = np.asarray(h5["exposure_s"][:n], dtype=np.float64)
+    frames = []
+    prev_uv = None
+    for k, im_id in enumerate(im_ids):
+        insts, infs = gt[im_id], info[im_id]
+        T_co = np.array([g.T_co for g in insts]).reshape(-1, 4, 4)
+        K = cams[im_id].K
+        ctr = T_co[:, :3, 3]
+        uv = (ctr @ K.T)[:, :2] / np.maximum(ctr[:, 2:3], 1e-6)
+        speed = np.zeros(len(insts))
+        if blurred[k] and prev_uv is not None and len(prev_uv) == len(uv) and k > 0:
+            dt = max(float(t[k] - t[k - 1]), 1e-6)
+            speed = np.linalg.norm(uv - prev_uv, axis=1) / dt * exposure[k]
+        prev_uv = uv
+        px_all = np.array([max(i.px_count_all, 1) for i in infs], dtype=np.float64)
+        frames.append(FrameInput(
+            im_id=im_id, T_co=T_co, obj_ids=np.array([g.obj_id for g in insts], dtype=np.int64),
+            visib=np.array([i.visib_fract for i in infs], dtype=np.float64),
+            px=np.array([i.px_count_visib for i in infs], dtype=np.float64),
+            trunc=1.0 - np.array([i.px_count_valid for i in infs], dtype=np.float64) / px_all,
+            bbox=np.array([i.bbox_visib for i in infs], dtype=np.int64).reshape(-1, 4),
+            speed_px=speed, blurred=bool(blurred[k]), K=K, width=width, height=height))
+    return SceneData(scene_id, frames, t, T_wc)
+
+
+@dataclass
+class MeasureReport:
+    """What ``measure_dataset`` wrote: files, row count and the count of each error kind."""
+
+    csv: Path
+    sidecar: Path
+    rows: int = 0
+    scenes: int = 0
+    frames: int = 0
+    kinds: dict = field(default_factory=dict)
+
+    def __str__(self) -> str:
+        kinds = ", ".join(f"{k} {v}" for k, v in self.kinds.items())
+        return (f"{self.rows} estimates over {self.scenes} scenes / {self.frames} frames -> {self.csv} "
+                f"(+ {self.sidecar.name}); {kinds}")
+
+
+def measure_dataset(dataset: Path, profile: Profile, out_dir: Path, seed: int = 0, split: str = "test",
+                    scene_ids: Sequence[int] | None = None, dataset_name: str | None = None,
+                    progress: bool = True) -> MeasureReport:
+    """Simulate ``profile``'s estimator on every (or the given) scene of ``dataset`` and write
+    ``out_dir/{method}_{dataset}-{split}.csv`` (BOP results, t in mm, ``time`` = simulated seconds per image)
+    and its sidecar ``*.sidecar.json``. Deterministic: the same seed gives the same bytes.
+
+    ConfigError (the CLI's exit 2) for a folder that is not a BOP dataset with ground truth."""
+    from tqdm import tqdm
+
+    dataset = Path(dataset)
+    layout = DatasetLayout(dataset, split)
+    if not layout.camera_json.is_file() or not (layout.models_dir / "models_info.json").is_file():
+        raise ConfigError(f"{dataset}: not a BOP dataset (needs camera.json and models/models_info.json)")
+    all_ids = layout.scene_ids()
+    if not all_ids:
+        raise ConfigError(f"{layout.split_dir}: no scenes")
+    ids = list(all_ids if scene_ids is None else scene_ids)
+    missing = sorted(set(ids) - set(all_ids))
+    if missing:
+        raise ConfigError(f"{dataset}: no scene(s) {missing} in split '{split}' (has {all_ids})")
+    for sid in ids:
+        for name in ("scene_gt.json", "scene_gt_info.json"):
+            if not layout.scene_file(sid, name).is_file():
+                raise ConfigError(f"{dataset}: scene {sid} has no {name}: 'synth measure' simulates an estimator "
+                                  "from ground truth and cannot measure a dataset without GT (use a real "
+                                  "estimator's BOP results CSV with 'tracker run' instead)")
+    cam = read_camera_json(layout.camera_json)
+    infos = read_models_info(layout.models_dir / "models_info.json")
+    name = dataset_name or dataset.resolve().name
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = out_dir / results_name(profile.method, name, split)
+    side_path = sidecar_path(csv_path)
+    report = MeasureReport(csv_path, side_path, kinds={k: 0 for k in ERROR_NAMES})
+    rows: list[Estimate] = []
+    cols: dict[str, list] = {"n_px": [], "bbox": [], "t": [], "gt_id": [], "error": []}
+    frames_out: dict[str, dict] = {}
+    for sid in tqdm(ids, desc="scenes", unit="sc", disable=not progress):
+        sc = load_scene(layout, sid, cam.width, cam.height)
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sid,)))
+        sim = SceneSimulator(profile, infos, rng)
+        for k, fr in enumerate(sc.frames):
+            dets: list[SimDetection] = sim.frame(fr)
+            time_s = round(profile.timing.base_s + profile.timing.per_detection_s * len(dets), 6)
+            for d in dets:
+                rows.append(Estimate(sid, fr.im_id, d.obj_id, d.score, d.T_co, time_s))
+                cols["n_px"].append(float(d.n_px))
+                cols["bbox"].append([int(v) for v in d.bbox])
+                cols["t"].append(float(sc.t[k]))
+                cols["gt_id"].append(int(d.gt_id))
+                cols["error"].append(ERROR_NAMES[d.error])
+                report.kinds[ERROR_NAMES[d.error]] += 1
+        frames_out[str(sid)] = {"im_id": [f.im_id for f in sc.frames], "t": sc.t.tolist(),
+                                "T_wc": sc.T_wc.reshape(-1, 16).tolist()}
+        report.scenes += 1
+        report.frames += len(sc.frames)
+    report.rows = write_results(csv_path, rows)
+    side = {
+        "format": SIDECAR_FORMAT, "version": SIDECAR_VERSION, "csv": csv_path.name, "rows": report.rows,
+        "units": "n_px: visible pixels; bbox: [x, y, w, h] px; t: s; T_wc: camera in world, row-major 4x4, m",
+        "columns": {"n_px": cols["n_px"], "bbox": cols["bbox"], "t": cols["t"]},
+        "frames": frames_out,
+        "sim": {"gt_id": cols["gt_id"], "error": cols["error"], "seed": seed, "dataset": name,
+                "profile": profile.to_dict()},
+    }
+    tmp = side_path.with_name(side_path.name + ".tmp")
+    tmp.write_text(json.dumps(side, separators=(",", ":")) + "\n")
+    os.replace(tmp, side_path)
+    return report

@@ -1,0 +1,168 @@
+"""Estimator profiles: the parameters of the simulated per-frame pose estimator, as frozen dataclasses loaded
+from YAML with :mod:`synth.schema` (unknown keys, wrong types and out-of-range values name the file and key).
+
+Units: metres, radians, seconds, pixels. ``sigma(n_px) = a * exp(-b * n_px)`` (a in m or rad, b per pixel).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from synth.schema import ConfigError, apply_override, bounded, from_dict, load_yaml, to_dict
+
+PROFILES_DIR = Path(__file__).resolve().parent.parent / "profiles"
+
+
+@dataclass(frozen=True)
+class SigmaModel:
+    """``sigma(n_px) = scale * a * exp(-b * n_px)``, floored at ``min``."""
+
+    a: float = bounded(1e-2, 0.0, None, "sigma at zero pixels (m or rad)")
+    b: float = bounded(2e-5, 0.0, None, "decay per visible pixel")
+    scale: float = bounded(1.0, 0.0, None, "multiplier on a (calibration knob)")
+    min: float = bounded(0.0, 0.0, None, "floor on sigma")
+
+
+@dataclass(frozen=True)
+class DetectionModel:
+    """Probability that a GT instance is detected in a frame (multiplicative factors, each in [0, 1]).
+
+    visibility: ``sigmoid((visib_fract - visib_mid) / visib_width)``; size: ``sigmoid((log(px_count_visib) -
+    log(px_mid)) / px_width)``; truncation: ``1 - truncation_penalty * f_out`` with ``f_out`` the fraction of
+    the projection outside the image (1 - px_count_valid / px_count_all); blur: ``blur_factor`` on frames flagged
+    ``blurred``; speed: ``exp(-speed_px / speed_px_scale)`` with ``speed_px`` the image-space blur length
+    (pixels moved by the object centre during the exposure, from the object and camera twists).
+    ``correlation``: AR(1) coefficient per frame of the latent variable (Gaussian copula) that decides
+    detection, so misses come in stretches while the per-frame rate stays the product above.
+    """
+
+    p_max: float = bounded(0.8, 0.0, 1.0)
+    visib_mid: float = bounded(0.3, 0.0, 1.0)
+    visib_width: float = bounded(0.08, 1e-6, None)
+    px_mid: float = bounded(500.0, 1.0, None)
+    px_width: float = bounded(0.45, 1e-6, None)
+    truncation_penalty: float = bounded(0.5, 0.0, 1.0)
+    blur_factor: float = bounded(0.6, 0.0, 1.0)
+    speed_px_scale: float = bounded(200.0, 1e-6, None)
+    correlation: float = bounded(0.8, 0.0, 0.999)
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Pose error of a correct detection. Translation in frame C' (camera origin, z along the ray to the object),
+    rotation in the object frame (right perturbation ``R_co Exp(w)``). ``correlation``: AR(1) coefficient per
+    frame of the standardised error of one object track (stationary variance sigma^2). ``blur_scale``: sigma
+    multiplier on blurred frames. ``a``, ``b`` default to the paper's fit on HOPE-Video; the bundled ``cosypose``
+    profile scales them by 0.7 (calibration, results/calibration.md)."""
+
+    xy: SigmaModel = field(default_factory=lambda: SigmaModel(2.6e-3, 2.0e-5))
+    z: SigmaModel = field(default_factory=lambda: SigmaModel(2.2e-2, 1.5e-5))
+    rot: SigmaModel = field(default_factory=lambda: SigmaModel(0.14, 3.7e-5))
+    correlation: float = bounded(0.9, 0.0, 0.999)
+    blur_scale: float = bounded(1.5, 0.0, None)
+
+
+@dataclass(frozen=True)
+class GrossMode:
+    """One heavy-tailed error mode, a Markov switching state: ``fraction`` of detections in it (stationary) and
+    ``mean_frames`` its mean duration (frames). Rates are scaled up on blurred frames / low visibility by the
+    owner's ``blur_boost`` / ``occlusion_boost``."""
+
+    fraction: float = bounded(0.05, 0.0, 0.9)
+    mean_frames: float = bounded(10.0, 1.0, None)
+
+
+@dataclass(frozen=True)
+class GrossModel:
+    """Gross errors. ``flip``: near-symmetric pose (180 deg about a box axis; a rotation about the axis of
+    cans and bottles, angle uniform in [flip_min_deg, 360 - flip_min_deg]). ``depth``: translation scaled along
+    the ray by ``1 + N(0, depth_sigma)`` (drawn once per stretch). ``confusion``: the estimate is put on another
+    visible instance of the same label (only where one exists). ``occlusion_boost``: entry rates are multiplied
+    by ``1 + occlusion_boost * (1 - visib_fract)``, ``blur_boost`` likewise on blurred frames."""
+
+    flip: GrossMode = field(default_factory=lambda: GrossMode(0.05, 15.0))
+    depth: GrossMode = field(default_factory=lambda: GrossMode(0.03, 10.0))
+    confusion: GrossMode = field(default_factory=lambda: GrossMode(0.05, 10.0))
+    depth_sigma: float = bounded(0.15, 0.0, 1.0)
+    flip_min_deg: float = bounded(60.0, 0.0, 180.0)
+    occlusion_boost: float = bounded(1.0, 0.0, None)
+    blur_boost: float = bounded(1.0, 0.0, None)
+
+
+@dataclass(frozen=True)
+class FalsePositiveModel:
+    """False positives. ``wrong_label``: per GT instance that is visible, a Markov state (``fraction`` of frames,
+    ``mean_frames``) emitting a detection with another label at or near it (offset ``near_sigma`` m in the
+    camera frame). ``spurious_rate``: Poisson mean per frame of detections of a random dataset label at a random
+    place in the view frustum (depth uniform in ``spurious_depth`` m)."""
+
+    wrong_label: GrossMode = field(default_factory=lambda: GrossMode(0.025, 8.0))
+    near_sigma: float = bounded(0.02, 0.0, None)
+    spurious_rate: float = bounded(0.1, 0.0, None)
+    spurious_depth: tuple[float, float] = bounded((0.3, 1.2), 0.01, None)
+
+
+@dataclass(frozen=True)
+class ScoreModel:
+    """Score per detection: ``sigmoid(bias + visib_gain * (visib_fract - 0.5) - error_gain * e - gross_penalty *
+    [gross] - fp_penalty * [false positive] + N(0, noise))`` with ``e`` the standardised pose-error norm."""
+
+    bias: float = 2.0
+    visib_gain: float = 2.0
+    error_gain: float = 0.3
+    gross_penalty: float = 1.0
+    fp_penalty: float = 1.5
+    noise: float = bounded(1.0, 0.0, None)
+
+
+@dataclass(frozen=True)
+class TimingModel:
+    """Simulated run time per image (s): ``base_s + per_detection_s * n`` (the CSV's ``time`` column)."""
+
+    base_s: float = bounded(0.05, 0.0, None)
+    per_detection_s: float = bounded(0.004, 0.0, None)
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A whole estimator profile. ``method``: the results file's method name (no ``_``)."""
+
+    method: str = "cosypose"
+    description: str = ""
+    detection: DetectionModel = field(default_factory=DetectionModel)
+    noise: NoiseModel = field(default_factory=NoiseModel)
+    gross: GrossModel = field(default_factory=GrossModel)
+    false_positives: FalsePositiveModel = field(default_factory=FalsePositiveModel)
+    score: ScoreModel = field(default_factory=ScoreModel)
+    timing: TimingModel = field(default_factory=TimingModel)
+
+    def check(self) -> None:
+        if not self.method or "_" in self.method or "-" in self.method:
+            raise ConfigError(f"method: {self.method!r} must be non-empty without '_' or '-' (BOP file names)")
+
+    def to_dict(self) -> dict:
+        return to_dict(self)
+
+
+def profile_names() -> list[str]:
+    """Names of the bundled profiles (``synth/profiles/*.yaml``)."""
+    return sorted(p.stem for p in PROFILES_DIR.glob("*.yaml"))
+
+
+def load_profile(name_or_path: str | Path = "cosypose", overrides: list[str] | None = None) -> Profile:
+    """A bundled profile by name (``cosypose``) or a YAML file, with ``key.path=value`` overrides applied;
+    errors name the file and the key."""
+    p = Path(name_or_path)
+    if not p.suffix and not p.exists():
+        if str(name_or_path) not in profile_names():
+            raise ConfigError(f"unknown profile {str(name_or_path)!r} (bundled: {', '.join(profile_names())}; "
+                              "or give a YAML path)")
+        p = PROFILES_DIR / f"{name_or_path}.yaml"
+    data = load_yaml(p)
+    for o in overrides or []:
+        apply_override(data, o)
+    try:
+        return from_dict(Profile, data)
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from None

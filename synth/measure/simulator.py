@@ -1,0 +1,316 @@
+"""A CosyPose-like per-frame pose estimator, simulated from a dataset's ground truth.
+
+Per frame and GT instance (the instance index of ``scene_gt.json``, stable over a scene, is the object track):
+
+1. **Detection** with probability ``p = p_max * vis * size * trunc * blur * speed`` (see
+   :class:`synth.measure.profile.DetectionModel`), decided by an AR(1) Gaussian latent per track through a
+   Gaussian copula so that misses come in stretches; nothing is detected with ``px_count_visib == 0``.
+2. **Pose error** of a detection: translation ``R_cc' diag(s_xy, s_xy, s_z) z_t`` with C' the frame at the
+   camera origin whose z axis is the ray to the object centre, rotation ``R_co Exp(s_r z_r)`` (object frame);
+   ``s(n_px) = a exp(-b n_px)`` with the GT's visible pixel count; ``z`` is a standard-normal AR(1) process per
+   track (stationary variance 1, so the marginal sigmas are exactly ``s``).
+3. **Gross errors**, a Markov switching state per track: flip to a near-symmetric pose, depth scale along the
+   ray, confusion with another instance of the same label.
+4. **False positives**: wrong-label detections at or near a GT instance (Markov per track), spurious ones
+   (Poisson per frame) at random places.
+5. **Score**: a logistic of a noisy latent quality (visibility, pose error, gross / false-positive flags).
+
+Frames: ``T_co`` object in camera (metres, OpenCV camera), ``T_wc`` camera in world. Randomness comes from one
+``numpy.random.Generator`` per scene, seeded from ``SeedSequence(seed, spawn_key=(scene_id,))`` (the child
+``spawn`` would give), so a scene's measurements do not depend on which other scenes are measured.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from bop.models import ModelInfo
+from synth.measure.profile import GrossMode, Profile, SigmaModel
+
+# Error kinds recorded per row in the sidecar's ``sim.error`` column.
+OK, FLIP, DEPTH, CONFUSION, WRONG_LABEL, SPURIOUS = 0, 1, 2, 3, 4, 5
+ERROR_NAMES = ("ok", "flip", "depth", "confusion", "wrong_label", "spurious")
+
+
+def sigma(m: SigmaModel, n_px: float) -> float:
+    """``max(scale * a * exp(-b * n_px), min)`` (m or rad); negative pixel counts count as 0."""
+    return max(m.scale * m.a * math.exp(-m.b * max(float(n_px), 0.0)), m.min)
+
+
+def ray_frame(t_co: np.ndarray) -> np.ndarray:
+    """``R_cc'``: rotation of frame C' (camera origin, z axis towards ``t_co``) in the camera frame. Its x axis
+    is the camera x axis orthogonalised against the ray (camera y when the ray is along camera x); on the optical
+    axis C' is the camera frame."""
+    n = float(np.linalg.norm(t_co))
+    z = np.array([0.0, 0.0, 1.0]) if n < 1e-9 else np.asarray(t_co, float) / n
+    ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = ref - (ref @ z) * z
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def _sigmoid(x: float) -> float:
+    return 1.0 / (1.0 + math.exp(-x)) if x > -700 else 0.0
+
+
+def _phi(x: float) -> float:
+    return 0.5 * (1.0 + math.erf(x / math.sqrt(2.0)))
+
+
+@dataclass(frozen=True)
+class ObjectShape:
+    """What the flips need: ``kind`` ('box' or 'revolution') and, for revolution, the model-frame ``axis``."""
+
+    kind: str
+    axis: int = 2
+
+
+def object_shape(obj_id: int, info: ModelInfo | None) -> ObjectShape:
+    """Shape class of an object: the HOPE catalog's kind when ``obj_id`` is a HOPE id whose catalog size matches
+    ``info`` (within 5 %), else inferred from the bounding box: two sizes within 10 % make a solid of revolution
+    about the third axis, otherwise a box."""
+    from synth.objects.catalog import HOPE_OBJECTS, REVOLUTION_KINDS
+
+    size = None if info is None else np.asarray(info.bbox_size, float)
+    if 1 <= obj_id <= len(HOPE_OBJECTS):
+        o = HOPE_OBJECTS[obj_id - 1]
+        if size is None or np.allclose(size, o.size, rtol=0.05):
+            return ObjectShape("revolution", 2) if o.kind in REVOLUTION_KINDS else ObjectShape("box")
+    if size is None:
+        return ObjectShape("box")
+    for ax in range(3):
+        i, j = [k for k in range(3) if k != ax]
+        if abs(size[i] - size[j]) <= 0.1 * max(size[i], size[j]):
+            return ObjectShape("revolution", ax)
+    return ObjectShape("box")
+
+
+@dataclass(frozen=True)
+class FrameInput:
+    """Ground truth of one image as the simulator needs it. Per instance arrays are indexed by gt id.
+
+    ``T_co`` (n,4,4; m), ``obj_ids`` (n,), ``visib`` (visib_fract), ``px`` (px_count_visib), ``trunc``
+    (fraction of the projection outside the image), ``bbox`` (n,4; x, y, w, h px), ``speed_px`` (blur length of
+    the object centre during the exposure, px), ``blurred`` (the frame's flag), ``K`` (3x3)."""
+
+    im_id: int
+    T_co: np.ndarray
+    obj_ids: np.ndarray
+    visib: np.ndarray
+    px: np.ndarray
+    trunc: np.ndarray
+    bbox: np.ndarray
+    speed_px: np.ndarray
+    blurred: bool
+    K: np.ndarray
+    width: int
+    height: int
+
+
+@dataclass
+class SimDetection:
+    """One simulated estimate: ``T_co`` (m), score, visible pixel count and bbox reported with it, the GT id it
+    came from (-1 for spurious) and its error kind (see ``ERROR_NAMES``)."""
+
+    obj_id: int
+    T_co: np.ndarray
+    score: float
+    n_px: float
+    bbox: tuple[int, int, int, int]
+    gt_id: int
+    error: int
+
+
+@dataclass
+class _Track:
+    u_det: float
+    z: np.ndarray  # (6,) standardised error [t_c'(3); rot(3)]
+    state: int = OK
+    flip_R: np.ndarray = field(default_factory=lambda: np.eye(3))
+    depth_scale: float = 1.0
+    confuse_with: int = -1
+    wrong_on: bool = False
+    wrong_label: int = 0
+    wrong_R: np.ndarray = field(default_factory=lambda: np.eye(3))
+    wrong_dt: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+def _rates(mode: GrossMode, total: float) -> tuple[float, float]:
+    """(enter, leave) per frame so that the stationary fraction is ``mode.fraction`` given all modes' ``total``."""
+    leave = 1.0 / mode.mean_frames
+    enter = leave * mode.fraction / max(1.0 - total, 1e-6)
+    return min(enter, 1.0), leave
+
+
+class SceneSimulator:
+    """Simulates one scene's estimates frame by frame (call :meth:`frame` in image order)."""
+
+    def __init__(self, profile: Profile, infos: dict[int, ModelInfo], rng: np.random.Generator):
+        self.p = profile
+        self.infos = infos
+        # independent streams, so that changing one part of a profile leaves the others' draws unchanged
+        self.rng, self.rng_noise, self.rng_score, self.rng_fp = rng.spawn(4)
+        self.labels = np.array(sorted(infos), dtype=np.int64)
+        self.tracks: dict[int, _Track] = {}
+        self.shapes: dict[int, ObjectShape] = {}
+        g = profile.gross
+        total = g.flip.fraction + g.depth.fraction + g.confusion.fraction
+        self._gross = {FLIP: _rates(g.flip, total), DEPTH: _rates(g.depth, total),
+                       CONFUSION: _rates(g.confusion, total)}
+
+    def _shape(self, obj_id: int) -> ObjectShape:
+        if obj_id not in self.shapes:
+            self.shapes[obj_id] = object_shape(obj_id, self.infos.get(obj_id))
+        return self.shapes[obj_id]
+
+    def _flip_rotation(self, obj_id: int) -> np.ndarray:
+        sh = self._shape(obj_id)
+        axis = np.zeros(3)
+        if sh.kind == "revolution":
+            lo = math.radians(self.p.gross.flip_min_deg)
+            axis[sh.axis] = self.rng.uniform(lo, 2 * math.pi - lo)
+        else:
+            axis[int(self.rng.integers(3))] = math.pi
+        return Rotation.from_rotvec(axis).as_matrix()
+
+    def _track(self, gt_id: int) -> _Track:
+        if gt_id not in self.tracks:
+            self.tracks[gt_id] = _Track(u_det=float(self.rng.standard_normal()), z=self.rng_noise.standard_normal(6))
+        return self.tracks[gt_id]
+
+    def detection_probability(self, fr: FrameInput, i: int) -> float:
+        """Per-frame detection probability of GT instance ``i`` (before the temporal copula)."""
+        d = self.p.detection
+        vis, px = float(fr.visib[i]), float(fr.px[i])
+        if px <= 0 or vis <= 0:
+            return 0.0
+        p = d.p_max * _sigmoid((vis - d.visib_mid) / d.visib_width)
+        p *= _sigmoid((math.log(px) - math.log(d.px_mid)) / d.px_width)
+        p *= 1.0 - d.truncation_penalty * float(np.clip(fr.trunc[i], 0.0, 1.0))
+        if fr.blurred:
+            p *= d.blur_factor
+        p *= math.exp(-float(fr.speed_px[i]) / d.speed_px_scale)
+        return p
+
+    def _step_gross(self, tr: _Track, fr: FrameInput, i: int, same_label: list[int]) -> None:
+        g = self.p.gross
+        boost = 1.0 + g.occlusion_boost * (1.0 - float(np.clip(fr.visib[i], 0, 1)))
+        if fr.blurred:
+            boost *= 1.0 + g.blur_boost
+        if tr.state != OK:
+            if self.rng.random() < self._gross[tr.state][1] or (tr.state == CONFUSION and
+                                                                  tr.confuse_with not in same_label):
+                tr.state = OK
+            return
+        u = self.rng.random()
+        acc = 0.0
+        for kind in (FLIP, DEPTH, CONFUSION):
+            acc += min(self._gross[kind][0] * boost, 1.0)
+            if u < acc:
+                if kind == CONFUSION and not same_label:
+                    return
+                tr.state = kind
+                if kind == FLIP:
+                    tr.flip_R = self._flip_rotation(int(fr.obj_ids[i]))
+                elif kind == DEPTH:
+                    tr.depth_scale = float(max(1.0 + g.depth_sigma * self.rng.standard_normal(), 0.2))
+                else:
+                    tr.confuse_with = int(same_label[int(self.rng.integers(len(same_label)))])
+                return
+
+    def _score(self, vis: float, err: float, gross: bool, fp: bool) -> float:
+        s = self.p.score
+        logit = (s.bias + s.visib_gain * (vis - 0.5) - s.error_gain * err - s.gross_penalty * gross
+                 - s.fp_penalty * fp + s.noise * float(self.rng_score.standard_normal()))
+        return round(_sigmoid(logit), 6)
+
+    def frame(self, fr: FrameInput) -> list[SimDetection]:
+        """Estimates for one image (instances in gt-id order, then false positives)."""
+        p = self.p
+        out: list[SimDetection] = []
+        rho_d, rho_n = p.detection.correlation, p.noise.correlation
+        n = len(fr.obj_ids)
+        visible = [i for i in range(n) if fr.px[i] > 0 and fr.visib[i] > 0]
+        for i in range(n):
+            tr = self._track(i)
+            # latent processes evolve every frame, detected or not
+            tr.u_det = rho_d * tr.u_det + math.sqrt(1 - rho_d**2) * float(self.rng.standard_normal())
+            tr.z = rho_n * tr.z + math.sqrt(1 - rho_n**2) * self.rng_noise.standard_normal(6)
+            same = [j for j in visible if j != i and fr.obj_ids[j] == fr.obj_ids[i]]
+            self._step_gross(tr, fr, i, same)
+            self._step_wrong(tr, fr, i)
+            if i not in visible:
+                continue
+            if _phi(tr.u_det) < self.detection_probability(fr, i):
+                out.append(self._estimate(tr, fr, i))
+            if tr.wrong_on and fr.visib[i] >= 0.05:
+                out.append(self._wrong_label(tr, fr, i))
+        k = int(self.rng_fp.poisson(p.false_positives.spurious_rate))
+        for _ in range(k):
+            out.append(self._spurious(fr))
+        return out
+
+    def _estimate(self, tr: _Track, fr: FrameInput, i: int) -> SimDetection:
+        p = self.p
+        src = tr.confuse_with if tr.state == CONFUSION else i
+        T = np.array(fr.T_co[src], dtype=np.float64)
+        n_px = float(fr.px[i])
+        f = p.noise.blur_scale if fr.blurred else 1.0
+        s_xy, s_z, s_r = (f * sigma(p.noise.xy, n_px), f * sigma(p.noise.z, n_px), f * sigma(p.noise.rot, n_px))
+        t = T[:3, 3]
+        T[:3, 3] = t + ray_frame(t) @ (np.array([s_xy, s_xy, s_z]) * tr.z[:3])
+        T[:3, :3] = T[:3, :3] @ Rotation.from_rotvec(s_r * tr.z[3:]).as_matrix()
+        if tr.state == FLIP:
+            T[:3, :3] = T[:3, :3] @ tr.flip_R
+        elif tr.state == DEPTH:
+            T[:3, 3] *= tr.depth_scale
+        err = float(np.linalg.norm(tr.z)) / math.sqrt(6.0)
+        score = self._score(float(fr.visib[i]), err, tr.state != OK, False)
+        bbox = tuple(int(v) for v in fr.bbox[src if tr.state == CONFUSION else i])
+        return SimDetection(int(fr.obj_ids[i]), T, score, float(fr.px[src]), bbox, i, tr.state)
+
+    def _step_wrong(self, tr: _Track, fr: FrameInput, i: int) -> None:
+        m = self.p.false_positives.wrong_label
+        leave = 1.0 / m.mean_frames
+        enter = min(leave * m.fraction / max(1.0 - m.fraction, 1e-6), 1.0)
+        if tr.wrong_on:
+            if self.rng.random() < leave:
+                tr.wrong_on = False
+            return
+        if self.rng.random() < enter and len(self.labels) > 1:
+            others = self.labels[self.labels != fr.obj_ids[i]]
+            tr.wrong_on = True
+            tr.wrong_label = int(others[int(self.rng.integers(len(others)))])
+            tr.wrong_R = Rotation.from_rotvec(self.rng.normal(0.0, 0.5, 3)).as_matrix()
+            tr.wrong_dt = self.rng.normal(0.0, self.p.false_positives.near_sigma, 3)
+
+    def _wrong_label(self, tr: _Track, fr: FrameInput, i: int) -> SimDetection:
+        T = np.array(fr.T_co[i], dtype=np.float64)
+        T[:3, :3] = T[:3, :3] @ tr.wrong_R
+        T[:3, 3] = T[:3, 3] + tr.wrong_dt
+        score = self._score(float(fr.visib[i]), 1.0, False, True)
+        return SimDetection(tr.wrong_label, T, score, float(fr.px[i]), tuple(int(v) for v in fr.bbox[i]), i,
+                            WRONG_LABEL)
+
+    def _spurious(self, fr: FrameInput) -> SimDetection:
+        fp = self.p.false_positives
+        obj = int(self.labels[int(self.rng_fp.integers(len(self.labels)))]) if len(self.labels) else 1
+        u = self.rng_fp.uniform(0, fr.width)
+        v = self.rng_fp.uniform(0, fr.height)
+        z = self.rng_fp.uniform(*fp.spurious_depth)
+        ray = np.linalg.solve(fr.K, np.array([u, v, 1.0]))
+        T = np.eye(4)
+        T[:3, 3] = ray * z
+        q = self.rng_fp.standard_normal(4)
+        T[:3, :3] = Rotation.from_quat(q / np.linalg.norm(q)).as_matrix()
+        info = self.infos.get(obj)
+        diam = info.diameter if info is not None else 0.1
+        r_px = 0.5 * fr.K[0, 0] * diam / z * 0.7
+        n_px = float(round(math.pi * r_px**2))
+        bbox = (int(u - r_px), int(v - r_px), int(2 * r_px), int(2 * r_px))
+        score = self._score(0.5, 1.0, False, True)
+        return SimDetection(obj, T, score, n_px, bbox, -1, SPURIOUS)

@@ -1,0 +1,295 @@
+"""The tracker's input: per-frame pose estimates of any estimator, as BOP results CSVs, with an optional sidecar.
+
+Per scene and image a :class:`Frame`: time ``t`` (s), measured camera pose ``T_wc`` (4x4, camera in world, m),
+the detections (:class:`tracker.types.Detection`: ``T_co`` in metres, visible pixel count ``n_px``, score) and
+the CSV row index of each detection.
+
+With the sidecar ``{csv stem}.sidecar.json`` (written by ``synth measure``; format in docs/measurements.md)
+``n_px``, ``t`` and ``T_wc`` come from it. Without it (a real estimator's plain BOP CSV):
+
+- ``n_px``: area of the filled convex hull of the model's vertices projected at the *estimated* pose, clipped to
+  the image (an upper bound of the visible count: occlusion is unknown);
+- ``t = im_id / fps``;
+- ``T_wc`` from ``scene_camera.json`` (``cam_R_w2c``, ``cam_t_w2c``), identity when absent.
+
+Rows whose object is missing from ``models_info.json`` are skipped, counted and listed in one warning. OpenCV is
+imported only to count pixels.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from bop.layout import DatasetLayout
+from bop.models import model_path, read_models_info, read_ply
+from bop.poses import invert
+from bop.results import Estimate, ReadReport, read_results
+from bop.scene import read_camera_json, read_scene_camera
+from tracker.types import Detection
+
+log = logging.getLogger("tracker")
+
+SIDECAR_FORMAT = "pose-measurements-sidecar"
+SIDECAR_VERSIONS = (1,)
+
+
+def sidecar_path(csv_path: Path) -> Path:
+    """Where the sidecar of a results CSV lives: same folder, ``{stem}.sidecar.json``."""
+    csv_path = Path(csv_path)
+    return csv_path.with_name(csv_path.stem + ".sidecar.json")
+
+
+class PixelCounter:
+    """Visible pixel count of a model at a pose: filled convex hull of the projected vertices inside the image.
+
+    Models are read once per instance (vertices in metres, subsampled to ``max_vertices``); results are cached
+    per (obj_id, rounded pose, K)."""
+
+    def __init__(self, models_dir: Path, width: int, height: int, max_vertices: int = 2000):
+        self.models_dir = Path(models_dir)
+        self.width, self.height = int(width), int(height)
+        self.max_vertices = max_vertices
+        self._verts: dict[int, np.ndarray | None] = {}
+        self._cache: dict[tuple, float] = {}
+
+    def vertices(self, obj_id: int) -> np.ndarray | None:
+        """Model vertices (m), or None when the model file is missing."""
+        if obj_id not in self._verts:
+            p = model_path(self.models_dir, obj_id)
+            if p.is_file():
+                v = read_ply(p).vertices
+                if len(v) > self.max_vertices:
+                    v = v[np.linspace(0, len(v) - 1, self.max_vertices).astype(int)]
+                self._verts[obj_id] = v
+            else:
+                self._verts[obj_id] = None
+        return self._verts[obj_id]
+
+    def __call__(self, obj_id: int, T_co: np.ndarray, K: np.ndarray) -> float:
+        key = (obj_id, np.round(T_co, 6).tobytes(), np.asarray(K).tobytes())
+        if key in self._cache:
+            return self._cache[key]
+        n = self._count(obj_id, T_co, K)
+        self._cache[key] = n
+        return n
+
+    def _count(self, obj_id: int, T_co: np.ndarray, K: np.ndarray) -> float:
+        import cv2
+
+        v = self.vertices(obj_id)
+        if v is None or not np.all(np.isfinite(T_co)):
+            return 0.0
+        X = v @ T_co[:3, :3].T + T_co[:3, 3]
+        X = X[X[:, 2] > 1e-6]
+        if len(X) < 3:
+            return 0.0
+        uv = (X @ np.asarray(K).T)[:, :2] / X[:, 2:3]
+        lim = 4.0 * max(self.width, self.height)
+        uv = np.clip(uv, -lim, lim)
+        hull = cv2.convexHull(np.round(uv).astype(np.int32))
+        mask = np.zeros((self.height, self.width), dtype=np.uint8)
+        cv2.fillConvexPoly(mask, hull, 1)
+        return float(np.count_nonzero(mask))
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One image of a scene as the tracker sees it: ``t`` (s), ``T_wc`` (4x4, m), detections and, per detection,
+    its CSV row index (0 = first data line after the header) in ``rows`` and its file's index in ``files``."""
+
+    scene_id: int
+    im_id: int
+    t: float
+    T_wc: np.ndarray
+    detections: tuple[Detection, ...]
+    rows: tuple[int, ...] = ()
+    files: tuple[int, ...] = ()
+
+
+@dataclass
+class MeasurementReport:
+    """What was read: the CSVs, which had a sidecar, rows read / skipped, and rows per object id missing from
+    ``models_info.json`` (skipped)."""
+
+    files: list[Path] = field(default_factory=list)
+    with_sidecar: list[Path] = field(default_factory=list)
+    rows: int = 0
+    skipped_rows: int = 0
+    unknown_objects: dict[int, int] = field(default_factory=dict)
+
+    @property
+    def derived(self) -> list[Path]:
+        """CSVs read without a sidecar (n_px, t and T_wc derived)."""
+        return [f for f in self.files if f not in self.with_sidecar]
+
+
+def data_row_indices(path: Path, report: ReadReport) -> list[int]:
+    """Row index (line number - 2) of each estimate ``read_results`` kept, in order (it enumerates csv records
+    from line 2, skips empty records and the rows it reported)."""
+    bad = {n for n, _ in report.problems}
+    out = []
+    with open(path, newline="") as fh:
+        reader = csv.reader(fh)
+        next(reader, None)
+        for line_no, cols in enumerate(reader, start=2):
+            if cols and line_no not in bad:
+                out.append(line_no - 2)
+    return out
+
+
+@dataclass
+class Sidecar:
+    """A parsed sidecar: per row ``n_px``, ``bbox`` (x, y, w, h px), ``t`` (s); per scene the frames' ``im_id``,
+    ``t`` (s) and ``T_wc`` (N,4,4; m)."""
+
+    n_px: np.ndarray
+    bbox: np.ndarray | None
+    t: np.ndarray | None
+    frames: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+def read_sidecar(path: Path, n_rows: int | None = None) -> Sidecar:
+    """Read and check a sidecar (ValueError naming the file and the problem)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable JSON sidecar ({exc})") from exc
+    if not isinstance(data, dict) or data.get("format") != SIDECAR_FORMAT:
+        raise ValueError(f"{path}: 'format' must be '{SIDECAR_FORMAT}'")
+    if data.get("version") not in SIDECAR_VERSIONS:
+        raise ValueError(f"{path}: unsupported version {data.get('version')!r} (known: {SIDECAR_VERSIONS})")
+    cols = data.get("columns") or {}
+    if "n_px" not in cols:
+        raise ValueError(f"{path}: 'columns.n_px' is missing")
+    n_px = np.asarray(cols["n_px"], dtype=np.float64)
+    n = len(n_px)
+    if n_rows is not None and n != n_rows:
+        raise ValueError(f"{path}: {n} rows in the sidecar but {n_rows} data lines in the CSV")
+    bbox = np.asarray(cols["bbox"], dtype=np.float64).reshape(-1, 4) if "bbox" in cols else None
+    t = np.asarray(cols["t"], dtype=np.float64) if "t" in cols else None
+    for name, arr in (("bbox", bbox), ("t", t)):
+        if arr is not None and len(arr) != n:
+            raise ValueError(f"{path}: 'columns.{name}' has {len(arr)} entries, 'columns.n_px' {n}")
+    frames = {}
+    for sid, fr in (data.get("frames") or {}).items():
+        try:
+            im = np.asarray(fr["im_id"], dtype=np.int64)
+            ts = np.asarray(fr["t"], dtype=np.float64)
+            T = np.asarray(fr["T_wc"], dtype=np.float64).reshape(-1, 4, 4)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: frames of scene {sid}: need im_id, t, T_wc (16 numbers each) ({exc})") from exc
+        if not (len(im) == len(ts) == len(T)):
+            raise ValueError(f"{path}: frames of scene {sid}: im_id, t and T_wc differ in length")
+        frames[int(sid)] = (im, ts, T)
+    return Sidecar(n_px, bbox, t, frames)
+
+
+def _csv_files(path: Path) -> list[Path]:
+    path = Path(path)
+    files = sorted(path.glob("*.csv")) if path.is_dir() else [path]
+    if not files:
+        raise FileNotFoundError(f"{path}: no *.csv files")
+    return files
+
+
+def load_detections(path: Path) -> dict[tuple[int, int], list[Estimate]]:
+    """Estimates per (scene_id, im_id) from a BOP results CSV, or from every ``*.csv`` in a folder. Bad rows are
+    skipped and logged (bop.results reports them with line numbers). No sidecar, no n_px."""
+    out: dict[tuple[int, int], list[Estimate]] = {}
+    for f in _csv_files(path):
+        rows, report = read_results(f, strict=False)
+        if report.skipped:
+            log.warning("%s: skipped %d bad rows\n%s", f, report.skipped, report.summary())
+        for e in rows:
+            out.setdefault((e.scene_id, e.im_id), []).append(e)
+    return out
+
+
+def read_measurements(dataset: Path, detections: Path, split: str = "test", fps: float = 30.0,
+                      scene_ids: Sequence[int] | None = None, pixels: PixelCounter | None = None,
+                      use_sidecar: bool = True) -> tuple[dict[int, list[Frame]], MeasurementReport]:
+    """Frames per scene (every image of ``scene_camera.json``, in image order) of ``dataset`` with the estimates
+    of ``detections`` (a results CSV or a folder of them) and a report. See the module docstring for where
+    ``n_px``, ``t`` and ``T_wc`` come from."""
+    layout = DatasetLayout(Path(dataset), split)
+    infos = read_models_info(layout.models_dir / "models_info.json")
+    if pixels is None:
+        cam = read_camera_json(layout.camera_json)
+        pixels = PixelCounter(layout.models_dir, cam.width, cam.height)
+    scenes = list(scene_ids) if scene_ids is not None else layout.scene_ids()
+    wanted = set(scenes)
+    report = MeasurementReport()
+    per_image: dict[tuple[int, int], list[tuple[Estimate, float | None, int, int]]] = {}
+    side_frames: dict[int, dict[int, tuple[float, np.ndarray]]] = {}
+    for fi, f in enumerate(_csv_files(detections)):
+        report.files.append(f)
+        rows, rr = read_results(f, strict=False)
+        if rr.skipped:
+            log.warning("%s: skipped %d bad rows\n%s", f, rr.skipped, rr.summary())
+        report.rows += len(rows)
+        report.skipped_rows += rr.skipped
+        idx = data_row_indices(f, rr)
+        side = None
+        sp = sidecar_path(f)
+        if use_sidecar and sp.is_file():
+            try:
+                side = read_sidecar(sp, n_rows=len(rows) + rr.skipped)
+            except ValueError as exc:
+                log.warning("%s; ignoring the sidecar (n_px, t and T_wc derived instead)", exc)
+        if side is not None:
+            report.with_sidecar.append(f)
+            for sid, (im, ts, T) in side.frames.items():
+                d = side_frames.setdefault(sid, {})
+                for k in range(len(im)):
+                    d.setdefault(int(im[k]), (float(ts[k]), T[k]))
+        for e, r in zip(rows, idx, strict=True):
+            if e.scene_id not in wanted:
+                continue
+            if e.obj_id not in infos:
+                report.unknown_objects[e.obj_id] = report.unknown_objects.get(e.obj_id, 0) + 1
+                continue
+            n_px = float(side.n_px[r]) if side is not None else None
+            per_image.setdefault((e.scene_id, e.im_id), []).append((e, n_px, r, fi))
+    if report.unknown_objects:
+        log.warning("skipped %d estimates of objects missing from models_info.json: %s",
+                    sum(report.unknown_objects.values()),
+                    ", ".join(f"obj_id {o} ({n} rows)" for o, n in sorted(report.unknown_objects.items())))
+    out: dict[int, list[Frame]] = {}
+    for sid in scenes:
+        cams = read_scene_camera(layout.scene_file(sid, "scene_camera.json"))
+        sf = side_frames.get(sid, {})
+        frames = []
+        for im_id in sorted(cams):
+            cam = cams[im_id]
+            if im_id in sf:
+                t, T_wc = sf[im_id]
+            else:
+                t, T_wc = im_id / fps, (np.eye(4) if cam.T_cw is None else invert(cam.T_cw))
+            items = per_image.get((sid, im_id), [])
+            dets = tuple(Detection(e.obj_id, e.T_co, n if n is not None else pixels(e.obj_id, e.T_co, cam.K),
+                                   e.score) for e, n, _, _ in items)
+            frames.append(Frame(sid, im_id, float(t), T_wc, dets, tuple(r for _, _, r, _ in items),
+                                tuple(fi for _, _, _, fi in items)))
+        out[sid] = frames
+    return out, report
+
+
+def scene_frames(layout: DatasetLayout, scene_id: int, detections: Mapping[tuple[int, int], list[Estimate]],
+                 fps: float, pixels: PixelCounter) -> Iterator[Frame]:
+    """Frames of one scene from already loaded estimates, without a sidecar (n_px from the projection, t =
+    im_id / fps, T_wc from ``scene_camera.json``); estimates of objects without a model file get n_px 0."""
+    cams = read_scene_camera(layout.scene_file(scene_id, "scene_camera.json"))
+    for im_id in sorted(cams):
+        cam = cams[im_id]
+        T_wc = np.eye(4) if cam.T_cw is None else invert(cam.T_cw)
+        dets = tuple(Detection(e.obj_id, e.T_co, pixels(e.obj_id, e.T_co, cam.K), e.score)
+                     for e in detections.get((scene_id, im_id), []))
+        yield Frame(scene_id, im_id, im_id / fps, T_wc, dets)
