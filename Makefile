@@ -4,7 +4,7 @@ SEED ?=
 WORKERS ?= 2
 DATA ?= data
 
-.PHONY: install test test-all demo datasets static dynamic bench lint assets clean
+.PHONY: install test test-all demo datasets static dynamic measurements experiments bench lint assets clean
 
 install:
 	@bash scripts/setup.sh
@@ -19,7 +19,7 @@ lint: install
 	$(PY) -m ruff check .
 
 demo: install
-	LP_NUM_THREADS=1 $(PY) -m synth demo --out $(DATA)/demo
+	DEMO=$(DATA)/demo bash scripts/demo.sh
 
 datasets: install static dynamic
 
@@ -32,6 +32,22 @@ dynamic: install
 	LP_NUM_THREADS=1 $(PY) -m synth generate configs/synth_hope_dynamic.yaml --out $(DATA)/SynthHOPEDynamic \
 		$(if $(SEED),--seed $(SEED)) --workers $(WORKERS)
 	$(PY) -m synth validate $(DATA)/SynthHOPEDynamic --workers $(WORKERS)
+
+MEAS := $(DATA)/measurements
+
+measurements: install
+	@for d in SynthHOPEStatic SynthHOPEDynamic; do \
+		test -d $(DATA)/$$d || { echo "$(DATA)/$$d is missing: run make datasets"; exit 2; }; \
+		$(PY) -m synth measure $(DATA)/$$d --profile cosypose --out $(MEAS) --quiet; done
+
+experiments: install
+	@test -f $(DATA)/SynthHOPEStatic/test_targets_bop19.json || $(MAKE) static
+	@test -f $(DATA)/SynthHOPEDynamic/test_targets_bop19.json || $(MAKE) dynamic
+	$(MAKE) measurements
+	$(PY) -m tracker experiments --static $(DATA)/SynthHOPEStatic \
+		--static-detections $(MEAS)/cosypose_SynthHOPEStatic-test.csv --dynamic $(DATA)/SynthHOPEDynamic \
+		--dynamic-detections $(MEAS)/cosypose_SynthHOPEDynamic-test.csv --out results --work $(DATA)/experiments \
+		--workers $(WORKERS) --update-presets
 
 bench: install
 	$(PY) benchmarks/bench_render.py

@@ -3,6 +3,6 @@ name: DemoStatic
 scenes: 2
 seed: 7
 scene:
-  frames: 30
+  frames: 60
   objects:
     count: [5, 7]

@@ -65,22 +65,6 @@ def cmd_build_assets(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_demo(args: argparse.Namespace) -> int:
-    """A small end-to-end run: a tiny static dataset, generated and validated."""
-    from synth.config import load_config
-    from synth.generate import generate_dataset
-    from synth.validate import validate_dataset
-
-    cfg_path = Path(__file__).resolve().parent.parent / "configs" / "demo_static.yaml"
-    cfg = load_config(cfg_path, args.set or [])
-    out = Path(args.out)
-    print(f"demo: generating {cfg.scenes} static scene(s) x {cfg.scene.frames} frames into {out / 'static'}")
-    print(generate_dataset(cfg, out / "static", workers=args.workers, progress=not args.quiet))
-    report = validate_dataset(out / "static", split=cfg.split, workers=args.workers, progress=not args.quiet)
-    print(report)
-    return 0 if report.ok else 1
-
-
 def cmd_measure(args: argparse.Namespace) -> int:
     from synth.measure import load_profile, measure_dataset
 
@@ -133,12 +117,6 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--quiet", action="store_true", help="no progress bar")
     m.set_defaults(func=cmd_measure)
 
-    d = sub.add_parser("demo", help="small end-to-end demo")
-    d.add_argument("--out", default="data/demo")
-    d.add_argument("--workers", type=int, default=2)
-    d.add_argument("--set", action="append", metavar="KEY=VALUE")
-    d.add_argument("--quiet", action="store_true")
-    d.set_defaults(func=cmd_demo)
     return p
 
 

@@ -98,6 +98,38 @@ def _cmd_fit_covariance(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_experiments(args: argparse.Namespace) -> int:
+    import sys as _sys
+
+    from tracker.experiments import run_experiments
+
+    def pair(ds, det):
+        if ds is None:
+            return None
+        if det is None:
+            raise ConfigError(f"{ds}: give its per-frame estimates too (--static-detections / --dynamic-detections)")
+        return Path(ds), Path(det)
+
+    path = run_experiments(pair(args.static, args.static_detections), pair(args.dynamic, args.dynamic_detections),
+                           args.out, workers=args.workers, n_tune=args.tune_scenes, ablation=not args.no_ablation,
+                           update_presets=args.update_presets, video_dir=args.work,
+                           commands=[" ".join(["tracker", *_sys.argv[1:]])])
+    print(path.read_text())
+    return 0
+
+
+def _cmd_viz(args: argparse.Namespace) -> int:
+    from bop.results import read_results
+    from tracker.viz import write_scene_overlays
+
+    per_frame = read_results(args.estimates, strict=False)[0] if args.estimates else []
+    tracked = read_results(args.tracked, strict=False)[0] if args.tracked else []
+    files = write_scene_overlays(args.dataset, args.scene, per_frame, tracked, args.out, split=args.split,
+                                 every=args.every, video=not args.no_video, fps=args.fps)
+    print(f"wrote {len(files)} files to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="tracker", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true")
@@ -129,6 +161,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_fit_covariance)
     p = sub.add_parser("presets", help="list the parameter presets")
     p.set_defaults(func=_cmd_presets)
+    p = sub.add_parser("experiments", help="the paper's tables and figures: sweeps, tuned operating points, "
+                                           "ablation, overlays")
+    p.add_argument("--static", type=Path, help="SynthHOPEStatic-like dataset")
+    p.add_argument("--static-detections", type=Path, help="its per-frame estimates (BOP CSV)")
+    p.add_argument("--dynamic", type=Path, help="SynthHOPEDynamic-like dataset")
+    p.add_argument("--dynamic-detections", type=Path, help="its per-frame estimates (BOP CSV)")
+    p.add_argument("--out", type=Path, default=Path("results"))
+    p.add_argument("--work", type=Path, default=None, help="tracker runs and videos (default OUT/work)")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--tune-scenes", type=int, default=3, help="the first N scenes tune, the others score")
+    p.add_argument("--no-ablation", action="store_true")
+    p.add_argument("--update-presets", action="store_true", help="write the tuned thresholds into the presets")
+    p.set_defaults(func=_cmd_experiments)
+    p = sub.add_parser("viz", help="overlay per-frame (red) and tracked (green) estimates on a scene's frames")
+    p.add_argument("dataset", type=Path)
+    p.add_argument("--scene", type=int, default=0)
+    p.add_argument("--estimates", type=Path, help="per-frame estimates (red)")
+    p.add_argument("--tracked", type=Path, help="tracker output (green)")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--every", type=int, default=30, help="save every n-th overlay as PNG")
+    p.add_argument("--no-video", action="store_true")
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--split", default="test")
+    p.set_defaults(func=_cmd_viz)
     try:
         from tracker.eval import cli as eval_cli
     except ImportError:

@@ -27,6 +27,11 @@ class CovarianceConfig:
     ``xy``/``z``: translation sigmas (m) across / along the camera-to-object ray (frame C'); ``rot``: isotropic
     rotation sigma (rad) in the object frame. Defaults: the paper's fit on HOPE-Video. ``min_sigma_t`` /
     ``min_sigma_r`` floor the sigmas so that huge pixel counts cannot make a stiff factor.
+
+    Ablation switches (the paper's covariance-model table): ``translation``: ``decoupled`` (xy across, z along)
+    or ``isotropic`` (one sigma, the RMS of the three); ``pixel_dependent``: false = the sigmas at the fixed
+    pixel count ``constant_n_px``; ``frame``: ``cprime`` (z along the camera-to-object ray) or ``camera`` (z
+    along the optical axis).
     """
 
     xy_a: float = 2.6e-3
@@ -37,6 +42,10 @@ class CovarianceConfig:
     rot_b: float = 3.7e-5
     min_sigma_t: float = 1.0e-4
     min_sigma_r: float = 1.0e-4
+    translation: str = "decoupled"
+    pixel_dependent: bool = True
+    constant_n_px: float = 10000.0
+    frame: str = "cprime"
 
 
 @dataclass(frozen=True)
@@ -145,6 +154,8 @@ _CHOICES = {
     ("method",): ("factor_graph", "passthrough"),
     ("motion", "model"): ("constant_pose", "constant_velocity"),
     ("association", "assignment"): ("hungarian", "greedy"),
+    ("covariance", "translation"): ("decoupled", "isotropic"),
+    ("covariance", "frame"): ("cprime", "camera"),
 }
 
 

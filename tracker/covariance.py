@@ -45,13 +45,19 @@ def measurement_cov(T_co: np.ndarray, n_px: float, cfg: CovarianceConfig) -> np.
     """6x6 covariance ``[omega; v]`` of a measured ``T_co`` in the object frame (right perturbation).
 
     Translation: the C' model rotated into the object frame, ``R_oc Sigma_c R_oc^T``; rotation: isotropic
-    ``sigma_r^2 I``; no correlation between them (the paper's model).
+    ``sigma_r^2 I``; no correlation between them (the paper's model). ``cfg``'s ablation switches replace the
+    ray by the optical axis, the decoupled sigmas by one, or the pixel count by a constant.
     """
+    if not cfg.pixel_dependent:
+        n_px = cfg.constant_n_px
     s_xy = max(sigma_of_pixels(cfg.xy_a, cfg.xy_b, n_px), cfg.min_sigma_t)
     s_z = max(sigma_of_pixels(cfg.z_a, cfg.z_b, n_px), cfg.min_sigma_t)
     s_r = max(sigma_of_pixels(cfg.rot_a, cfg.rot_b, n_px), cfg.min_sigma_r)
+    if cfg.translation == "isotropic":
+        s_xy = s_z = math.sqrt((2.0 * s_xy**2 + s_z**2) / 3.0)
     T_co = np.asarray(T_co, dtype=np.float64)
-    u = T_co[:3, :3].T @ ray_direction(T_co[:3, 3])  # the ray in the object frame
+    axis = np.array([0.0, 0.0, 1.0]) if cfg.frame == "camera" else ray_direction(T_co[:3, 3])
+    u = T_co[:3, :3].T @ axis  # the C' (or optical) axis in the object frame
     cov = np.zeros((6, 6))
     cov[0, 0] = cov[1, 1] = cov[2, 2] = s_r**2
     # R_oc (s_xy^2 I + (s_z^2 - s_xy^2) z z^T) R_oc^T, see translation_cov_camera
