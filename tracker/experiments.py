@@ -352,30 +352,55 @@ def pictures(setup: ExperimentSetup, result: dict, tag: str, figures_dir: Path, 
     return kept + [f for f in files if f.suffix == ".mp4"]
 
 
+def _inputs_key(setup: ExperimentSetup) -> dict:
+    """What a cached result depends on: the inputs' paths, sizes and times, the presets and the split."""
+    files = [setup.detections, *sorted(Path(setup.dataset).glob("test/*/scene_gt.json"))]
+    return {"files": [[str(f), f.stat().st_size, f.stat().st_mtime_ns] for f in files],
+            "presets": [load_preset(p).to_dict() for p in setup.motion_presets],
+            "short_horizon": setup.short_horizon.to_dict(), "n_tune": setup.n_tune}
+
+
+def _cached(path: Path, key: dict, compute: Callable[[], dict], log: Callable[[str], None]) -> dict:
+    """Reuse a stored result when its inputs are unchanged (a rerun after an interruption or a plot fix)."""
+    key = json.loads(json.dumps(key, default=_jsonable))
+    if path.is_file():
+        stored = json.loads(path.read_text())
+        if stored.get("key") == key:
+            log(f"{path}: inputs unchanged, reusing the stored result")
+            return stored["result"]
+    result = compute()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"key": key, "result": result}, default=_jsonable))
+    tmp.replace(path)
+    return result
+
+
 def run_experiments(static: tuple[Path, Path] | None, dynamic: tuple[Path, Path] | None, out_dir: Path,
                     workers: int = 2, n_tune: int = 3, ablation: bool = True, update_presets: bool = False,
                     video_dir: Path | None = None, commands: Sequence[str] = (),
                     log: Callable[[str], None] = print) -> Path:
     """Everything of the paper's evaluation for the given ``(dataset, detections)`` pairs; writes
     ``out_dir/experiments.md`` and ``.json`` and ``out_dir/figures/``."""
-    from tracker.config import TrackerConfig
-
     out_dir = Path(out_dir)
     work = (video_dir or out_dir / "work")
     results, ablations = [], []
-    short_cv = dataclasses.replace(load_preset("const-velocity-recall"), name="short-horizon",
-                                   graph=dataclasses.replace(TrackerConfig().graph, horizon=3, marginalize=False))
+    short = load_preset("short-horizon")
+    short_cv = dataclasses.replace(load_preset("const-velocity-recall"), name="short-horizon", graph=short.graph,
+                                   tracks=short.tracks)
     setups = []
     if static is not None:
         setups.append((ExperimentSetup(Path(static[0]).name, Path(static[0]), Path(static[1]),
-                                       ("const-pose-recall", "const-velocity-recall"), load_preset("short-horizon"),
+                                       ("const-pose-recall", "const-velocity-recall"), short,
                                        n_tune), "const-pose-recall"))
     if dynamic is not None:
         setups.append((ExperimentSetup(Path(dynamic[0]).name, Path(dynamic[0]), Path(dynamic[1]),
                                        ("const-velocity-recall",), short_cv, n_tune), "const-velocity-recall"))
     figs = out_dir / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
     for setup, main_tag in setups:
-        res = run_dataset_experiments(setup, work / setup.name, workers, log)
+        res = _cached(work / setup.name / "result.json", _inputs_key(setup),
+                      lambda setup=setup: run_dataset_experiments(setup, work / setup.name, workers, log), log)
         results.append(res)
         pf = res["per_frame_tune"]
         figures(res, (pf["recall"], pf["precision"]), figs / f"{setup.name}_pr.png")
@@ -384,7 +409,9 @@ def run_experiments(static: tuple[Path, Path] | None, dynamic: tuple[Path, Path]
             name = main_tag.rsplit("-", 1)[0]
             write_presets(res, main_tag, {"recall": f"{name}-recall", "precision": f"{name}-precision"})
         if ablation:
-            ablations.append(run_ablation(setup, main_tag, work / setup.name, workers, log))
+            ablations.append(_cached(work / setup.name / "ablation.json", _inputs_key(setup),
+                                     lambda setup=setup, tag=main_tag: run_ablation(setup, tag, work / setup.name,
+                                                                                  workers, log), log))
     path = write_results(results, out_dir, commands)
     if ablations:
         lines = ["", "## Covariance-model ablation", ""]
