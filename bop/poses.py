@@ -40,3 +40,17 @@ def invert(T: np.ndarray) -> np.ndarray:
     Ti[:3, :3] = R.T
     Ti[:3, 3] = -R.T @ T[:3, 3]
     return Ti
+
+
+def ray_frame(t_co: np.ndarray) -> np.ndarray:
+    """``R_cc'`` (3x3): the paper's frame C' at the camera origin with its z axis towards the object centre
+    ``t_co`` (m, camera frame). Its x axis is the camera x axis orthogonalised against the ray (camera y when
+    the ray is along camera x); on the optical axis C' is the camera frame. Shared by the estimator simulator
+    and the covariance fit so that both express errors in the same axes."""
+    n = float(np.linalg.norm(t_co))
+    z = np.array([0.0, 0.0, 1.0]) if n < 1e-9 else np.asarray(t_co, float) / n
+    ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = ref - (ref @ z) * z
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+

@@ -26,6 +26,7 @@ import numpy as np
 import yaml
 
 from bop.layout import DatasetLayout
+from bop.poses import ray_frame
 from bop.scene import read_scene_gt
 from tracker.config import CovarianceConfig
 from tracker.covariance import save_covariance_yaml
@@ -123,17 +124,6 @@ def _so3_log(R: np.ndarray) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 
     return Rotation.from_matrix(R).as_rotvec()
-
-
-def ray_frame(t_co: np.ndarray) -> np.ndarray:
-    """``R_cc'`` (3x3): frame C' at the camera origin with z towards ``t_co`` (m); the optical axis gives the
-    camera frame. Same construction as ``synth.measure.simulator.ray_frame``."""
-    nrm = float(np.linalg.norm(t_co))
-    z = np.array([0.0, 0.0, 1.0]) if nrm < 1e-9 else np.asarray(t_co, float) / nrm
-    ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = ref - (ref @ z) * z
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
 
 
 @dataclass

@@ -29,6 +29,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from bop.models import ModelInfo
+from bop.poses import ray_frame
 from synth.measure.profile import GrossMode, Profile, SigmaModel
 
 # Error kinds recorded per row in the sidecar's ``sim.error`` column.
@@ -39,18 +40,6 @@ ERROR_NAMES = ("ok", "flip", "depth", "confusion", "wrong_label", "spurious")
 def sigma(m: SigmaModel, n_px: float) -> float:
     """``max(scale * a * exp(-b * n_px), min)`` (m or rad); negative pixel counts count as 0."""
     return max(m.scale * m.a * math.exp(-m.b * max(float(n_px), 0.0)), m.min)
-
-
-def ray_frame(t_co: np.ndarray) -> np.ndarray:
-    """``R_cc'``: rotation of frame C' (camera origin, z axis towards ``t_co``) in the camera frame. Its x axis
-    is the camera x axis orthogonalised against the ray (camera y when the ray is along camera x); on the optical
-    axis C' is the camera frame."""
-    n = float(np.linalg.norm(t_co))
-    z = np.array([0.0, 0.0, 1.0]) if n < 1e-9 else np.asarray(t_co, float) / n
-    ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = ref - (ref @ z) * z
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
 
 
 def _sigmoid(x: float) -> float:

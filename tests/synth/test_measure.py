@@ -6,13 +6,13 @@ import shutil
 import numpy as np
 import pytest
 
+from bop.poses import ray_frame
 from synth.cli import main as synth_main
 from synth.measure import load_profile, measure_dataset
 from synth.measure.profile import Profile
 from synth.measure.simulator import OK, FrameInput, SceneSimulator, object_shape
 from synth.schema import ConfigError
 from tests.synth.conftest import tiny_config
-from tracker.fit_covariance import ray_frame
 from tracker.measurements import read_measurements
 
 K = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
