@@ -37,10 +37,12 @@ class Estimate:
 
 @dataclass
 class ReadReport:
-    """What was wrong in a results file: ``(line number, message)`` per skipped row."""
+    """What was wrong in a results file: ``(line number, message)`` per skipped row; ``kept_lines``: the line
+    number of each estimate returned, in order (so that sidecars and error messages can refer to rows)."""
 
     path: Path
     problems: list[tuple[int, str]] = field(default_factory=list)
+    kept_lines: list[int] = field(default_factory=list)
 
     @property
     def skipped(self) -> int:
@@ -147,4 +149,5 @@ def read_results(path: Path, strict: bool = True, rotation_tol: float = 1e-2) ->
                 continue
             image_time.setdefault(key, (time, line_no))
             rows.append(Estimate(scene_id, im_id, obj_id, score, pose_from_bop(R.reshape(9), t), time))
+            report.kept_lines.append(line_no)
     return rows, report

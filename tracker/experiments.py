@@ -29,8 +29,10 @@ from tracker.config import TrackerConfig, load_preset
 from tracker.covariance import ellipsoid_volumes
 from tracker.output import suppress
 
-TAU_T_GRID = tuple(float(x) for x in np.logspace(-7.5, -3.5, 8))  # m^3
-TAU_R_GRID = tuple(float(x) for x in np.logspace(-6.0, -1.5, 8))  # rad^3
+# Covariance-volume thresholds swept (sqrt(det) of the 3x3 blocks): a static object tracked for 1 s reaches
+# ~1e-10 m^3 and ~1e-7 rad^3, a fresh track ~1e-6 m^3 and ~1e-3 rad^3.
+TAU_T_GRID = tuple(float(x) for x in np.logspace(-10.5, -3.5, 9))  # m^3
+TAU_R_GRID = tuple(float(x) for x in np.logspace(-8.0, -1.0, 9))  # rad^3
 
 
 @dataclass(frozen=True)
@@ -170,10 +172,9 @@ def _run_tracker(setup: ExperimentSetup, cfg: TrackerConfig, out_dir: Path, tag:
     return csv.with_suffix(".h5")
 
 
-def run_dataset_experiments(setup: ExperimentSetup, out_dir: Path, workers: int = 2,
-                            log: Callable[[str], None] = print) -> dict:
-    """Tune on the first ``n_tune`` scenes, score the rest: per-frame, short-horizon and each motion model at
-    its recall- and precision-oriented operating points; the full sweeps are kept for the PR figure."""
+def _protocol(setup: ExperimentSetup, workers: int):
+    """(tuning scenes, scored scenes, bounding-sphere radius per object, per-frame estimates, per-frame
+    (recall, precision) on the tuning scenes)."""
     from bop.layout import DatasetLayout
 
     layout = DatasetLayout(setup.dataset)
@@ -182,8 +183,16 @@ def run_dataset_experiments(setup: ExperimentSetup, out_dir: Path, workers: int 
     infos = read_models_info(layout.models_dir / "models_info.json")
     radius = {i: m.bounding_sphere_radius for i, m in infos.items()}
     per_frame, _ = read_results(setup.detections, strict=False)
-    log(f"{setup.name}: tuning on scenes {tune}, scoring on {test}")
     pf_tune = _score(setup.dataset, [("per-frame", per_frame)], tune, workers)["per-frame"]
+    return tune, test, radius, per_frame, pf_tune
+
+
+def run_dataset_experiments(setup: ExperimentSetup, out_dir: Path, workers: int = 2,
+                            log: Callable[[str], None] = print) -> dict:
+    """Tune on the first ``n_tune`` scenes, score the rest: per-frame, short-horizon and each motion model at
+    its recall- and precision-oriented operating points; the full sweeps are kept for the PR figure."""
+    tune, test, radius, per_frame, pf_tune = _protocol(setup, workers)
+    log(f"{setup.name}: tuning on scenes {tune}, scoring on {test}")
     log(f"  per-frame on the tuning scenes: recall {pf_tune[0]:.3f} precision {pf_tune[1]:.3f}")
     rows: list[tuple[str, list[Estimate]]] = [("per-frame", per_frame)]
     result: dict = {"dataset": setup.name, "tune_scenes": tune, "test_scenes": test, "sweeps": {}, "chosen": {},
@@ -264,15 +273,7 @@ def run_ablation(setup: ExperimentSetup, preset: str, out_dir: Path, workers: in
                  log: Callable[[str], None] = print) -> dict:
     """The covariance-model ablation: each variant tuned (recall-oriented rule) on the tuning scenes and scored
     on the others, with the motion model of ``preset``."""
-    from bop.layout import DatasetLayout
-
-    layout = DatasetLayout(setup.dataset)
-    scenes = layout.scene_ids()
-    tune, test = scenes[:setup.n_tune], scenes[setup.n_tune:] or scenes[:setup.n_tune]
-    infos = read_models_info(layout.models_dir / "models_info.json")
-    radius = {i: m.bounding_sphere_radius for i, m in infos.items()}
-    per_frame, _ = read_results(setup.detections, strict=False)
-    pf_tune = _score(setup.dataset, [("per-frame", per_frame)], tune, workers)["per-frame"]
+    tune, test, radius, _, pf_tune = _protocol(setup, workers)
     base = load_preset(preset)
     rows, chosen = [], {}
     for i, (label, change) in enumerate(ABLATION.items()):
@@ -357,7 +358,8 @@ def _inputs_key(setup: ExperimentSetup) -> dict:
     files = [setup.detections, *sorted(Path(setup.dataset).glob("test/*/scene_gt.json"))]
     return {"files": [[str(f), f.stat().st_size, f.stat().st_mtime_ns] for f in files],
             "presets": [load_preset(p).to_dict() for p in setup.motion_presets],
-            "short_horizon": setup.short_horizon.to_dict(), "n_tune": setup.n_tune}
+            "short_horizon": setup.short_horizon.to_dict(), "n_tune": setup.n_tune,
+            "grid": [TAU_T_GRID, TAU_R_GRID]}
 
 
 def _cached(path: Path, key: dict, compute: Callable[[], dict], log: Callable[[str], None]) -> dict:

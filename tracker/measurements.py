@@ -18,7 +18,6 @@ imported only to count pixels.
 
 from __future__ import annotations
 
-import csv
 import json
 import logging
 from collections.abc import Iterator, Mapping, Sequence
@@ -30,7 +29,7 @@ import numpy as np
 from bop.layout import DatasetLayout
 from bop.models import model_path, read_models_info, read_ply
 from bop.poses import invert
-from bop.results import Estimate, ReadReport, read_results
+from bop.results import Estimate, read_results
 from bop.scene import read_camera_json, read_scene_camera
 from tracker.types import Detection
 
@@ -130,20 +129,6 @@ class MeasurementReport:
         return [f for f in self.files if f not in self.with_sidecar]
 
 
-def data_row_indices(path: Path, report: ReadReport) -> list[int]:
-    """Row index (line number - 2) of each estimate ``read_results`` kept, in order (it enumerates csv records
-    from line 2, skips empty records and the rows it reported)."""
-    bad = {n for n, _ in report.problems}
-    out = []
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        next(reader, None)
-        for line_no, cols in enumerate(reader, start=2):
-            if cols and line_no not in bad:
-                out.append(line_no - 2)
-    return out
-
-
 @dataclass
 class Sidecar:
     """A parsed sidecar: per row ``n_px``, ``bbox`` (x, y, w, h px), ``t`` (s); per scene the frames' ``im_id``,
@@ -236,7 +221,7 @@ def read_measurements(dataset: Path, detections: Path, split: str = "test", fps:
             log.warning("%s: skipped %d bad rows\n%s", f, rr.skipped, rr.summary())
         report.rows += len(rows)
         report.skipped_rows += rr.skipped
-        idx = data_row_indices(f, rr)
+        idx = [n - 2 for n in rr.kept_lines]  # row index = line number - 2
         side = None
         sp = sidecar_path(f)
         if use_sidecar and sp.is_file():

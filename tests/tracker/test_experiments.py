@@ -62,6 +62,6 @@ def test_tiny_end_to_end_experiment_gives_a_table(tmp_path):
     for v in res["table"].values():
         assert 0.0 <= v["recall"] <= 1.0 and 0.0 <= v["precision"] <= 1.0
     assert res["tune_scenes"] == [0] and res["test_scenes"] == [1]
-    assert len(res["sweeps"]["const-pose-recall"]) == 64
+    assert len(res["sweeps"]["const-pose-recall"]) == 81
     assert np.isfinite(res["per_frame_tune"]["recall"])
     assert "| per-frame |" in markdown_table([res])

@@ -27,7 +27,6 @@ Units: poses in metres in the API; errors are computed in millimetres as bop_too
 
 from __future__ import annotations
 
-import csv
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -36,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from bop.errors import BopFormatError
-from bop.results import Estimate, ReadReport, read_results
+from bop.results import Estimate, read_results
 from bop.scene import Target, read_scene_gt
 from tracker.eval import errors as E
 from tracker.eval.dataset import EvalDataset, EvalModel
@@ -178,27 +177,13 @@ class FileResult:
 # Reading and checking results files
 
 
-def _row_line_numbers(path: Path, report: ReadReport) -> list[int]:
-    """Line numbers of the rows read_results kept, in order (it enumerates csv records from 2, skips empty
-    records and the rows it reported)."""
-    bad = {n for n, _ in report.problems}
-    lines = []
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        next(reader, None)
-        for line_no, cols in enumerate(reader, start=2):
-            if cols and line_no not in bad:
-                lines.append(line_no)
-    return lines
-
-
 def load_results(path: Path, known_images: dict[int, set[int]], known_objects: set[int],
                  strict: bool = False) -> tuple[list[Estimate], list[tuple[int, str]]]:
     """Read a results CSV and check it against the dataset: malformed rows, NaN, non-rotations (bop.results),
     and unknown scene / image / object ids. Bad rows raise BopFormatError with the line number when ``strict``,
     else are skipped and returned as ``(line, message)``."""
     ests, report = read_results(path, strict=strict)
-    lines = _row_line_numbers(path, report)
+    lines = report.kept_lines
     problems = list(report.problems)
     kept = []
     for line_no, e in zip(lines, ests, strict=True):
