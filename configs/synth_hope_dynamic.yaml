@@ -15,7 +15,12 @@ scene:
     count: [5, 10]
     motion: dmp
     workspace: [[-0.2, -0.2, 0.3], [0.2, 0.2, 0.7]]
-    dmp: {n_basis: 10, alpha: 25.0, beta: 6.25, segment_s: 1.0, weight_scale: 500.0, position_scale: 0.25}
+    # Waypoint orientations: each a random rotation of at most 60 deg from the previous one. Independent
+    # uniformly random orientations (max_waypoint_rotation_deg: 180) make the objects tumble at 4.2 rad/s RMS
+    # (p90 8 rad/s, 8 deg per frame at 30 fps) because the DMP (alpha 25) turns within a fraction of each 1 s
+    # segment; 60 deg gives 1.7 rad/s RMS (p90 2.9 rad/s). Measured over 6 x 351 frames (synth/motion).
+    dmp: {n_basis: 10, alpha: 25.0, beta: 6.25, segment_s: 1.0, weight_scale: 500.0, position_scale: 0.25,
+          max_waypoint_rotation_deg: 60.0}
   camera:
     intrinsics: {width: 640, height: 480, fx: 614.193, fy: 614.193, cx: 326.268, cy: 238.851}
     trajectory:

@@ -121,6 +121,8 @@ class DmpConfig:
     max_speed: float = bounded(0.3, 0.0, 10.0, "m/s, waypoint velocities")
     max_angular_speed: float = bounded(1.0, 0.0, 50.0, "rad/s")
     margin: float = bounded(0.05, 0.0, 1.0, "m a segment may leave the workspace before it is redrawn")
+    max_waypoint_rotation_deg: float = bounded(180.0, 0.0, 180.0, "orientation change between waypoints; "
+                                               "180 = independent uniformly random orientations")
 
 
 @dataclass(frozen=True)

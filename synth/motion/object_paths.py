@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from synth.motion.dmp import CartesianDMP, DmpRollout
-from synth.motion.se3 import pose_from_pq, quat_normalize, quat_to_matrix, random_quaternion
+from synth.motion.se3 import pose_from_pq, quat_from_rotvec, quat_mul, quat_normalize, quat_to_matrix, random_quaternion
 
 
 @dataclass(frozen=True)
@@ -55,6 +55,7 @@ class DmpPathConfig:
     margin: float = 0.05
     max_tries: int = 20
     dt: float = 1e-3
+    max_waypoint_rotation_deg: float = 180.0
 
 
 @dataclass(frozen=True)
@@ -98,6 +99,20 @@ class ObjectPath:
         return pose_from_pq(p, q), twist
 
 
+def _waypoint_orientations(rng: np.random.Generator, n: int, max_step_deg: float) -> np.ndarray:
+    """``n`` waypoint quaternions: the first uniformly random; each next one uniformly random (180 deg) or a
+    rotation of the previous one about a random axis by an angle uniform in [0, ``max_step_deg``]."""
+    if max_step_deg >= 180.0:
+        return np.stack([random_quaternion(rng) for _ in range(n)])
+    q = [random_quaternion(rng)]
+    for _ in range(n - 1):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = np.radians(rng.uniform(0.0, max_step_deg))
+        q.append(quat_normalize(quat_mul(q[-1], quat_from_rotvec(axis * angle))))
+    return np.stack(q)
+
+
 def _random_vector(rng: np.random.Generator, max_norm: float) -> np.ndarray:
     d = rng.standard_normal(3)
     d /= max(np.linalg.norm(d), 1e-12)
@@ -120,7 +135,7 @@ def dmp_object_path(rng: np.random.Generator, t_end: float, workspace, cfg: DmpP
     n_seg = max(1, math.ceil((t_end - t_start) / T - 1e-9))
     dmp = CartesianDMP(cfg.n_basis, cfg.alpha, cfg.beta, dt=cfg.dt)
     wp_p = rng.uniform(lo, hi, (n_seg + 1, 3))
-    wp_q = np.stack([random_quaternion(rng) for _ in range(n_seg + 1)])
+    wp_q = _waypoint_orientations(rng, n_seg + 1, cfg.max_waypoint_rotation_deg)
     wp_v = np.stack([_random_vector(rng, cfg.max_speed) for _ in range(n_seg + 1)])
     wp_w = np.stack([_random_vector(rng, cfg.max_angular_speed) for _ in range(n_seg + 1)])
     segs = []

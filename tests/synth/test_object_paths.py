@@ -55,3 +55,17 @@ def test_twists_match_finite_differences():
     dp = (T[2:, :3, 3] - T[:-2, :3, 3]) * 15.0
     v_b = np.einsum("nji,nj->ni", T[1:-1, :3, :3], dp)
     assert np.median(np.abs(v_b - tw[1:-1, 3:])) < 0.05
+
+
+def test_bounded_waypoint_rotation_limits_the_turn_between_waypoints():
+    from synth.motion.object_paths import DmpPathConfig, dmp_object_path
+
+    ws = [[-0.2, -0.2, 0.3], [0.2, 0.2, 0.7]]
+    path = dmp_object_path(np.random.default_rng(3), 6.0, ws, DmpPathConfig(max_waypoint_rotation_deg=30.0))
+    R = path.waypoints[:, :3, :3]
+    angles = [np.degrees(np.arccos(np.clip((np.trace(R[k].T @ R[k + 1]) - 1) / 2, -1, 1))) for k in range(len(R) - 1)]
+    assert max(angles) <= 30.0 + 1e-6
+    free = dmp_object_path(np.random.default_rng(3), 6.0, ws, DmpPathConfig())
+    Rf = free.waypoints[:, :3, :3]
+    assert max(np.degrees(np.arccos(np.clip((np.trace(Rf[k].T @ Rf[k + 1]) - 1) / 2, -1, 1)))
+               for k in range(len(Rf) - 1)) > 30.0
