@@ -289,12 +289,17 @@ def run_ablation(setup: ExperimentSetup, preset: str, out_dir: Path, workers: in
 
 
 def write_presets(result: dict, tag: str, presets: dict[str, str]) -> list[Path]:
-    """Write the chosen operating points of run ``tag`` into the shipped presets ``{kind: preset name}``."""
+    """Write the chosen operating points of run ``tag`` into the shipped presets ``{kind: preset name}``, but
+    only points that are at least as good as the per-frame estimates in both recall and precision on the tuning
+    scenes (a degenerate choice, e.g. recall 0.01 at the required precision, leaves the preset unchanged)."""
     from tracker.config import PRESETS_DIR
 
     written = []
+    pf = result["per_frame_tune"]
     for kind, name in presets.items():
         op = result["chosen"][tag][kind]
+        if op["recall"] < pf["recall"] or op["precision"] < pf["precision"]:
+            continue
         path = PRESETS_DIR / f"{name}.yaml"
         lines = path.read_text().splitlines()
         out = [ln for ln in lines if not ln.startswith("output:") and not ln.startswith("# tuned:")]
