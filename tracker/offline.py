@@ -80,6 +80,8 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
                          measurements=mreport)
     out_rows: list[Estimate] = []
     h5_path = Path(h5_path) if h5_path is not None else Path(out_csv).with_suffix(".h5")
+    Path(out_csv).parent.mkdir(parents=True, exist_ok=True)
+    h5_path.parent.mkdir(parents=True, exist_ok=True)
     with h5py.File(h5_path, "w") as h5:
         h5.attrs["config"] = repr(config.to_dict())
         h5.attrs["units"] = "metres, radians, seconds; cov in GTSAM [omega; v] order, object frame"
