@@ -7,7 +7,9 @@ only tracks can use it. Conventions (see ``docs/conventions.md``): metres, radia
 """
 
 from tracker.config import TrackerConfig, load_config, load_preset, preset_names
+from tracker.realtime import RealtimeTracker
 from tracker.tracker import Tracker
 from tracker.types import Detection, TrackState
 
-__all__ = ["Detection", "TrackState", "Tracker", "TrackerConfig", "load_config", "load_preset", "preset_names"]
+__all__ = ["Detection", "RealtimeTracker", "TrackState", "Tracker", "TrackerConfig", "load_config", "load_preset",
+           "preset_names"]

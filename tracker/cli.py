@@ -70,11 +70,18 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     for sid, frames in by_scene.items():
         if args.max_frames:
             frames = frames[: args.max_frames]
-        r = replay(frames, cfg, infos, predict_hz=args.predict_hz, speed=args.speed)
-        print(f"scene {sid}: {r.frames} frames in {r.duration_s:.2f} s")
-        for name, st in (("update", r.update), ("predict", r.predict), ("predict period", r.predict_period)):
+        r = replay(frames, cfg, infos, predict_hz=args.predict_hz, speed=args.speed, in_process=args.in_process)
+        mode = "in-process Tracker, predict in a thread" if r.in_process else "RealtimeTracker: worker process"
+        print(f"scene {sid}: {r.frames} frames in {r.duration_s:.2f} s ({mode})")
+        rows = [("update", r.update)]
+        if not r.in_process:
+            rows += [("update call", r.update_call), ("publish", r.publish)]
+        rows += [("predict", r.predict), ("predict period", r.predict_period)]
+        for name, st in rows:
             print(f"  {name:15s} n={st.n:7d} median {st.median * 1e6:9.1f} us  p99 {st.p99 * 1e6:9.1f} us  "
                   f"max {st.max * 1e6:9.1f} us")
+        if r.dropped_updates:
+            print(f"  dropped updates (worker behind): {r.dropped_updates}")
     return 0
 
 
@@ -143,6 +150,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--predict-hz", type=float, default=1000.0)
     p.add_argument("--speed", type=float, default=1.0, help="replay speed factor")
     p.add_argument("--max-frames", type=int, default=0)
+    p.add_argument("--in-process", action="store_true",
+                   help="update and predict on one Tracker in this process (threads sharing the GIL) instead of "
+                        "the RealtimeTracker's worker process and shared-memory snapshots")
     p.set_defaults(func=_cmd_replay)
     p = sub.add_parser("fit-covariance", help="fit sigma(n_px) = a exp(-b n_px) (xy, z, rotation) to an "
                                               "estimator's errors against GT")

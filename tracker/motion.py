@@ -84,3 +84,60 @@ def extrapolate_cov(cfg: MotionConfig, cov_pose: np.ndarray, cov_twist: np.ndarr
     if cov_twist is None:
         return cov_pose + pose_noise(cfg, dt)
     return cov_pose + cov_twist * (dt * dt) + np.diag(wnoa_psd(cfg)) * (dt**3 / 3.0)
+
+
+def exp_se3_batch(xi: np.ndarray) -> np.ndarray:
+    """(n, 4, 4) ``Exp(xi[i])`` for (n, 6) twists ``[omega; v]``: :func:`exp_se3` for many at once (numpy)."""
+    xi = np.asarray(xi, dtype=np.float64)
+    n = xi.shape[0]
+    w, v = xi[:, :3], xi[:, 3:]
+    th2 = np.einsum("ij,ij->i", w, w)
+    th = np.sqrt(th2)
+    K = np.zeros((n, 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    K2 = K @ K
+    small = th < 1e-8
+    ths = np.where(small, 1.0, th)
+    s, c = np.sin(ths), np.cos(ths)
+    a = np.where(small, 1.0, s / ths)
+    b = np.where(small, 0.5, (1.0 - c) / ths**2)
+    d = np.where(small, 1.0 / 6.0, (ths - s) / ths**3)
+    eye = np.eye(3)
+    T = np.zeros((n, 4, 4))
+    T[:, :3, :3] = eye + a[:, None, None] * K + b[:, None, None] * K2
+    V = eye + b[:, None, None] * K + d[:, None, None] * K2
+    T[:, :3, 3] = np.einsum("nij,nj->ni", V, v)
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def extrapolate_poses(T: np.ndarray, twist: np.ndarray, has_twist: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """:func:`extrapolate_pose` for (n, 4, 4) poses, (n, 6) twists, (n,) flags (False: constant pose) and (n,)
+    non-negative dt at once. Rows without a twist or with ``dt <= 0`` are returned unchanged (the same array
+    when none moves)."""
+    move = has_twist & (dt > 0.0)
+    if not move.any():
+        return T
+    out = np.array(T, dtype=np.float64)
+    out[move] = T[move] @ exp_se3_batch(twist[move] * dt[move, None])
+    return out
+
+
+def extrapolate_covs(cfg: MotionConfig, cov_pose: np.ndarray, cov_twist: np.ndarray, has_twist: np.ndarray,
+                     dt: np.ndarray) -> np.ndarray:
+    """:func:`extrapolate_cov` for (n, 6, 6) pose and twist covariances, (n,) flags (False: constant pose, the
+    twist covariance is ignored) and (n,) dt at once."""
+    dt = np.maximum(np.asarray(dt, dtype=np.float64), 0.0)
+    if not (dt > 0.0).any():
+        return cov_pose
+    n_pose = np.array([cfg.pose_noise_r] * 3 + [cfg.pose_noise_t] * 3)
+    psd = wnoa_psd(cfg)
+    grow = np.where(has_twist[:, None], psd * (dt**3 / 3.0)[:, None], n_pose * dt[:, None])  # (n, 6) diagonals
+    out = np.array(cov_pose, dtype=np.float64)
+    tw = has_twist & (dt > 0.0)
+    if tw.any():
+        out[tw] += cov_twist[tw] * (dt[tw] ** 2)[:, None, None]
+    idx = np.arange(6)
+    out[:, idx, idx] += grow
+    return out

@@ -15,6 +15,14 @@ def confidence_score(vol_t: float, vol_r: float, tau_t: float, tau_r: float) -> 
     return float(1.0 / (1.0 + rt + rr))
 
 
+def confidence_scores(vol_t: np.ndarray, vol_r: np.ndarray, tau_t: float, tau_r: float) -> np.ndarray:
+    """:func:`confidence_score` for arrays of volumes."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rt = vol_t / tau_t if tau_t > 0 else np.full(np.shape(vol_t), np.inf)
+        rr = vol_r / tau_r if tau_r > 0 else np.full(np.shape(vol_r), np.inf)
+        return 1.0 / (1.0 + rt + rr)
+
+
 def is_confident(vol_t: float, vol_r: float, cfg: OutputConfig) -> bool:
     """Both volumes (m^3, rad^3) below ``tau_t`` and ``tau_r``."""
     return bool(vol_t < cfg.tau_t and vol_r < cfg.tau_r)

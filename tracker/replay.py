@@ -1,7 +1,11 @@
 """Real-time replay: ``update`` at the measurement rate in one thread, ``predict`` at 1 kHz in another.
 
-Reports the latency distributions of both calls (seconds). ``predict`` never takes a lock; what it can wait for
-is the GIL while ``update`` runs Python code (GTSAM's C++ calls hold it too), which is what this measures.
+Reports the latency distributions of both calls (seconds). By default the tracker is a
+:class:`~tracker.realtime.RealtimeTracker` (GTSAM in a worker process, ``predict`` from shared memory):
+``update`` is then the worker's time per frame (measured there), ``update call`` what the caller's ``update``
+took (sending the frame) and ``publish`` the time from that call to the new snapshot being visible to
+``predict``. ``in_process=True`` replays on a plain :class:`~tracker.tracker.Tracker` in this process, where
+``predict`` waits for the GIL while ``update`` runs (GTSAM's C++ calls hold it), for comparison.
 """
 
 from __future__ import annotations
@@ -38,21 +42,36 @@ class LatencyStats:
 
 @dataclass(frozen=True)
 class ReplayReport:
-    update: LatencyStats
+    update: LatencyStats  # processing time per frame (in the worker for the realtime tracker)
     predict: LatencyStats
     predict_period: LatencyStats  # achieved time between predict calls
     frames: int
     duration_s: float
+    update_call: LatencyStats | None = None  # caller's time in update() (realtime tracker only)
+    publish: LatencyStats | None = None  # update() call to snapshot visible (realtime tracker only)
+    dropped_updates: int = 0  # frames dropped because the worker was behind (realtime tracker only)
+    in_process: bool = True
 
 
 def replay(frames: Sequence[Frame], config: TrackerConfig, models_info, predict_hz: float = 1000.0,
-           speed: float = 1.0, switch_interval_s: float | None = 1e-4) -> ReplayReport:
-    """Replay ``frames`` (their ``t`` in seconds, divided by ``speed``) in real time on a fresh tracker.
+           speed: float = 1.0, switch_interval_s: float | None = 1e-4, in_process: bool = False) -> ReplayReport:
+    """Replay ``frames`` (their ``t`` in seconds, divided by ``speed``) in real time on a fresh tracker: a
+    :class:`~tracker.realtime.RealtimeTracker` (started before the clock starts), or with ``in_process`` a
+    :class:`~tracker.tracker.Tracker`.
 
     ``switch_interval_s``: the interpreter's thread switch interval during the replay (Python's default 5 ms
     lets ``update`` hold the GIL for whole milliseconds); restored afterwards. None leaves it unchanged.
     """
-    tracker = Tracker(config, models_info)
+    if in_process:
+        return _replay(Tracker(config, models_info), frames, predict_hz, speed, switch_interval_s)
+    from tracker.realtime import RealtimeTracker
+
+    with RealtimeTracker(config, models_info) as tracker:
+        return _replay(tracker, frames, predict_hz, speed, switch_interval_s)
+
+
+def _replay(tracker, frames, predict_hz, speed, switch_interval_s) -> ReplayReport:
+    realtime = not isinstance(tracker, Tracker)
     stop = threading.Event()
     pred_lat: list[float] = []
     pred_at: list[float] = []
@@ -94,10 +113,18 @@ def replay(frames: Sequence[Frame], config: TrackerConfig, models_info, predict_
             a = time.perf_counter()
             tracker.update(fr.t, fr.T_wc, fr.detections)
             upd_lat.append(time.perf_counter() - a)
+        if realtime:
+            tracker.sync()  # the last frames, with predict still running
     finally:
         stop.set()
         th.join()
         sys.setswitchinterval(old)
+    duration = time.perf_counter() - t_start
     periods = np.diff(pred_at) if len(pred_at) > 1 else []
-    return ReplayReport(LatencyStats.of(upd_lat), LatencyStats.of(pred_lat), LatencyStats.of(periods), len(frames),
-                        time.perf_counter() - t_start)
+    if not realtime:
+        return ReplayReport(LatencyStats.of(upd_lat), LatencyStats.of(pred_lat), LatencyStats.of(periods),
+                            len(frames), duration)
+    lat = tracker.update_latencies()
+    return ReplayReport(LatencyStats.of(lat[:, 0]), LatencyStats.of(pred_lat), LatencyStats.of(periods), len(frames),
+                        duration, update_call=LatencyStats.of(upd_lat), publish=LatencyStats.of(lat[:, 1]),
+                        dropped_updates=tracker.stats["dropped_updates_worker_behind"], in_process=False)

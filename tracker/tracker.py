@@ -1,6 +1,6 @@
 """The online tracker: ``update`` at measurement rate, ``predict`` at any rate from any thread.
 
-Thread safety: ``update`` builds a new immutable snapshot (a tuple of frozen records with read-only arrays) and
+Thread safety: ``update`` builds a new immutable snapshot (a ``SnapshotBatch``: read-only stacked arrays) and
 publishes it with one reference assignment, which is atomic in CPython. ``predict`` reads that reference once
 and computes from it, so it never waits for a lock and never sees a half-updated tracker. Concurrent ``update``
 calls are serialised by a lock that ``predict`` never takes.
@@ -13,17 +13,16 @@ import math
 import threading
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
 
 import gtsam
 import numpy as np
 
 from tracker.association import assign, gated_costs
 from tracker.config import TrackerConfig
-from tracker.covariance import camera_cov, ellipsoid_volumes, measurement_cov, world_measurement_cov
+from tracker.covariance import camera_cov, measurement_cov, world_measurement_cov
 from tracker.graph import GraphError, SmootherGraph, WindowGraph, make_graph
-from tracker.motion import extrapolate_cov, extrapolate_pose
-from tracker.output import confidence_score, is_confident, suppress
+from tracker.motion import extrapolate_pose
+from tracker.snapshot import EMPTY_BATCH, SnapshotBatch, TrackSnapshot, predict_tracks
 from tracker.types import Detection, TrackState
 
 log = logging.getLogger("tracker")
@@ -63,19 +62,7 @@ def clean_pose(T: object, tol: float = 1e-3) -> np.ndarray | None:
     return out
 
 
-@dataclass(frozen=True)
-class _Snap:
-    """Immutable newest state of one track (what ``predict`` extrapolates)."""
-
-    track_id: int
-    obj_id: int
-    t: float
-    T_wo: np.ndarray
-    cov: np.ndarray
-    twist: np.ndarray | None
-    cov_twist: np.ndarray | None
-    n_meas: int
-    score: float | None = None  # passthrough only: the detection's score
+_Snap = TrackSnapshot  # the old private name
 
 
 class _Track:
@@ -109,7 +96,7 @@ class Tracker:
         self._tracks: dict[int, _Track] = {}
         self._next_id = 1
         self._t_last: float | None = None
-        self._snapshot: tuple[_Snap, ...] = ()
+        self._snapshot: SnapshotBatch = EMPTY_BATCH
         self._update_lock = threading.Lock()
         self._cam_cov = camera_cov(config.camera.sigma_t, config.camera.sigma_r)
         self._warned: set[str] = set()
@@ -130,6 +117,16 @@ class Tracker:
     @property
     def n_tracks(self) -> int:
         return len(self._snapshot)
+
+    @property
+    def radius(self) -> dict[int, float] | None:
+        """obj_id -> bounding-sphere radius (m), or None (every id accepted, no suppression)."""
+        return self._radius
+
+    def snapshot(self) -> SnapshotBatch:
+        """The newest published state of every track, stacked (immutable; what ``predict`` extrapolates; a new
+        object after each update that changed it). ``.snapshots()`` gives one record per track."""
+        return self._snapshot
 
     # ----------------------------------------------------------------- validation
     def _valid_detections(self, detections: Iterable[Detection]) -> list[tuple[Detection, np.ndarray, float]]:
@@ -209,10 +206,10 @@ class Tracker:
         snaps = []
         for d, T_co, n_px in dets:
             cov = world_measurement_cov(T_co, measurement_cov(T_co, n_px, self.config.covariance), self._cam_cov)
-            snaps.append(_Snap(self._next_id, d.obj_id, t, _readonly(T_wc @ T_co), _readonly(cov), None, None, 1,
-                               d.score))
+            snaps.append(TrackSnapshot(self._next_id, d.obj_id, t, _readonly(T_wc @ T_co), _readonly(cov), None,
+                                       None, 1, d.score))
             self._next_id += 1
-        self._snapshot = tuple(snaps)
+        self._snapshot = SnapshotBatch.of(snaps)
 
     def _associate_and_update(self, t: float, T_wc: np.ndarray, dets) -> None:
         cfg = self.config
@@ -280,44 +277,15 @@ class Tracker:
         snaps = []
         for tr in self._tracks.values():
             e = tr.graph.estimate
-            snaps.append(_Snap(tr.track_id, tr.obj_id, e.t, _readonly(e.T_wo), _readonly(e.cov), _readonly(e.twist),
-                               _readonly(e.cov_twist), tr.n_meas))
-        self._snapshot = tuple(snaps)  # atomic publication
+            snaps.append(TrackSnapshot(tr.track_id, tr.obj_id, e.t, _readonly(e.T_wo), _readonly(e.cov),
+                                       _readonly(e.twist), _readonly(e.cov_twist), tr.n_meas))
+        self._snapshot = SnapshotBatch.of(snaps)  # atomic publication
 
     # ----------------------------------------------------------------- predict
     def predict(self, t: float) -> list[TrackState]:
         """Every live track extrapolated to time ``t`` (s) with its motion model: pose, covariance (grown for
         the time since its last measurement), confidence, validity after suppression and score. Times before a
-        track's last state are not extrapolated backwards. Lock-free; safe from any thread."""
-        snaps = self._snapshot
-        if not snaps:
-            return []
-        cfg = self.config
-        t = float(t)
-        poses, covs, vols, conf, scores = [], [], [], [], []
-        for s in snaps:
-            dt = t - s.t if t > s.t else 0.0
-            if s.score is not None:  # passthrough
-                T, cov = s.T_wo, s.cov
-            else:
-                T = extrapolate_pose(s.T_wo, s.twist, dt)
-                cov = extrapolate_cov(cfg.motion, s.cov, s.cov_twist, dt)
-            vt, vr = ellipsoid_volumes(cov)
-            poses.append(T)
-            covs.append(cov)
-            vols.append((vt, vr))
-            if s.score is not None:
-                conf.append(True)
-                scores.append(float(s.score))
-            else:
-                conf.append(is_confident(vt, vr, cfg.output))
-                scores.append(confidence_score(vt, vr, cfg.output.tau_t, cfg.output.tau_r))
-        if cfg.output.suppress and self._radius is not None and cfg.method != "passthrough":
-            valid = suppress(np.array([s.obj_id for s in snaps]), np.array([T[:3, 3] for T in poses]),
-                             np.array(scores), np.array(conf), self._radius, cfg.output.suppress_radius_scale)
-        else:
-            valid = np.array(conf, dtype=bool)
-        zero = np.zeros(6)
-        return [TrackState(s.track_id, s.obj_id, t, poses[i], covs[i], vols[i][0], vols[i][1], bool(conf[i]),
-                           bool(valid[i]), scores[i], s.t, s.n_meas, zero if s.twist is None else s.twist)
-                for i, s in enumerate(snaps)]
+        track's last state are not extrapolated backwards. Lock-free; safe from any thread (but it shares the
+        GIL with ``update``: for a control loop that must not wait for GTSAM, use
+        ``tracker.realtime.RealtimeTracker``). See :func:`tracker.snapshot.predict_tracks`."""
+        return predict_tracks(self._snapshot, t, self.config, self._radius)

@@ -1,0 +1,201 @@
+"""RealtimeTracker: the factor graphs in a worker process, predict from shared-memory snapshots."""
+
+import os
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.tracker.helpers import RADIUS, det, noisy, pose
+from tracker.config import load_preset
+from tracker.motion import exp_se3, exp_se3_batch, extrapolate_cov, extrapolate_covs, extrapolate_poses
+from tracker.realtime import RealtimeTracker, WorkerDied
+from tracker.snapshot import SnapshotBatch
+from tracker.tracker import Tracker
+
+FPS = 30.0
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def stream(n=40, seed=0):
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        T1 = pose((-0.1, 0.0, 0.6)) @ exp_se3(np.r_[0, 0, 0.3, 0.15, 0, 0] * k / FPS)
+        T2 = pose((0.2, 0.0, 0.7), (0.0, 0.4, 0.0))
+        dets = [det(1, noisy(T1, 40000.0, rng)), det(2, noisy(T2, 20000.0, rng), score=0.7)]
+        if k % 7 == 3:
+            dets.append(det(1, noisy(T1 @ exp_se3(np.r_[0, 0, 3.14, 0, 0, 0]), 40000.0, rng)))  # flipped hypothesis
+        if k % 11 == 5:
+            dets = dets[:1]
+        out.append((k / FPS, np.eye(4), dets))
+    return out
+
+
+def same(a, b):
+    assert len(a) == len(b) > 0
+    for x, y in zip(a, b, strict=True):
+        assert (x.track_id, x.obj_id, x.n_meas, x.t_last, x.confident, x.valid) == \
+            (y.track_id, y.obj_id, y.n_meas, y.t_last, y.confident, y.valid)
+        assert np.array_equal(x.T_wo, y.T_wo) and np.array_equal(x.cov, y.cov)
+        assert np.array_equal(x.twist, y.twist)
+        assert (x.vol_t, x.vol_r, x.score) == (y.vol_t, y.vol_r, y.score)
+
+
+@pytest.mark.parametrize("preset", ["const-velocity-recall", "const-pose-recall", "passthrough"])
+def test_same_predictions_as_tracker(preset):
+    cfg = load_preset(preset)
+    tr = Tracker(cfg, RADIUS)
+    frames = stream()
+    with RealtimeTracker(cfg, RADIUS, max_pending=1000) as rt:
+        for i, f in enumerate(frames):
+            tr.update(*f)
+            assert rt.update(*f, wait=(i == 10))
+            if i == 10:  # caught up mid-stream
+                same(tr.predict(f[0] + 0.02), rt.predict(f[0] + 0.02))
+        rt.sync()
+        t_end = frames[-1][0]
+        for t in (t_end - 0.5, t_end, t_end + 0.01, t_end + 0.5):
+            same(tr.predict(t), rt.predict(t))
+        assert rt.stats["frames"] == tr.stats["frames"] == len(frames)
+        assert rt.stats["tracks_created"] == tr.stats["tracks_created"]
+        assert rt.pending == 0 and rt.processed == len(frames)
+        lat = rt.update_latencies()
+        assert lat.shape == (len(frames), 3) and (lat[:, 0] > 0).all() and (lat[:, 1] >= lat[:, 0]).all()
+        assert rt.update_latencies().shape == (0, 3)
+
+
+def test_predict_does_not_wait_for_a_busy_worker():
+    cfg = load_preset("const-velocity-recall")
+    frames = stream(200)
+    with RealtimeTracker(cfg, RADIUS, max_pending=1000) as rt:
+        for f in frames[:5]:
+            rt.update(*f)
+        rt.sync()
+        for f in frames[5:]:  # a backlog of ~0.2-0.5 s of GTSAM work in the worker
+            rt.update(*f)
+        lat, seen_gens = [], set()
+        while rt.pending > 20:
+            a = time.perf_counter()
+            states = rt.predict(frames[-1][0])
+            lat.append(time.perf_counter() - a)
+            seen_gens.add(rt._cache[0])
+            assert states
+        rt.sync()
+    lat = np.array(lat)
+    assert len(lat) > 100 and len(seen_gens) > 10  # predict ran while the worker kept publishing
+    assert np.median(lat) < 1e-3 and np.percentile(lat, 99) < 5e-3, (np.median(lat), lat.max())
+    assert lat.max() < 20e-3
+
+
+def test_drops_frames_when_the_worker_is_behind():
+    with RealtimeTracker(load_preset("const-velocity-recall"), RADIUS, max_pending=2) as rt:
+        sent = [rt.update(*f) for f in stream(30)]
+        rt.sync()
+        dropped = rt.stats["dropped_updates_worker_behind"]
+        assert dropped == sent.count(False) and dropped > 0
+        assert rt.stats["frames"] == sent.count(True) == rt.processed
+
+
+def test_bad_input_is_counted_not_fatal():
+    with RealtimeTracker(load_preset("const-pose-recall"), RADIUS) as rt:
+        assert rt.update(0.0, np.eye(4), [det(1, pose())])
+        assert rt.update(float("nan"), np.eye(4), [])
+        assert not rt.update(0.1, np.eye(4), [lambda: 0])  # unpicklable
+        assert rt.update(0.2, np.full((4, 4), np.nan), [det(1, pose())])
+        assert rt.update(0.3, np.eye(4), [det(99, pose()), det(1, np.full((4, 4), np.inf))], wait=True)
+        s = rt.stats
+        assert s["rejected_frame_bad_time"] == 1 and s["rejected_frame_unpicklable"] == 1
+        assert s["rejected_frame_bad_camera"] == 1 and s["rejected_detection_unknown_id"] == 1
+        assert s["rejected_detection_bad_pose"] == 1 and rt.n_tracks == 1 and rt.alive
+
+
+def test_worker_crash_and_close():
+    with RealtimeTracker(load_preset("const-velocity-recall"), RADIUS) as rt:
+        frames = stream(10)
+        for f in frames:
+            rt.update(*f)
+        rt.sync()
+        before = rt.predict(1.0)
+        rt._proc.kill()
+        rt._proc.join(5)
+        assert not rt.alive
+        with pytest.raises(WorkerDied):
+            rt.update(1.0, np.eye(4), [])
+        with pytest.raises(WorkerDied):
+            rt.sync()
+        same(before, rt.predict(1.0))  # the last snapshot is still served
+        name = rt._shm.name
+    assert not Path("/dev/shm", name.lstrip("/")).exists() or sys.platform != "linux"
+    rt.close()  # idempotent
+    same(before, rt.predict(1.0))
+    with pytest.raises(WorkerDied):
+        rt.update(2.0, np.eye(4), [])
+
+
+def test_worker_exits_when_the_parent_dies():
+    code = textwrap.dedent("""
+        import os, sys
+        from tracker.config import load_preset
+        from tracker.realtime import RealtimeTracker
+        if __name__ == "__main__":
+            rt = RealtimeTracker(load_preset("const-pose-recall"), {1: 0.05})
+            print(rt.worker_pid, flush=True)
+            os._exit(0)  # no cleanup at all
+    """)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)})
+    pid = int(r.stdout.split()[0])
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and _running(pid):
+        time.sleep(0.05)
+    assert not _running(pid)
+
+
+def _running(pid: int) -> bool:
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return "\nState:\tZ" not in status
+
+
+def test_batched_motion_matches_the_per_track_functions():
+    rng = np.random.default_rng(4)
+    cfg = load_preset("const-velocity-recall").motion
+    xi = np.vstack([rng.normal(size=(5, 6)), np.zeros((1, 6)), np.r_[1e-10, 0, 0, 0.1, 0, 0]])
+    E = exp_se3_batch(xi)
+    for i in range(len(xi)):
+        assert np.allclose(E[i], exp_se3(xi[i]), atol=1e-13)
+    n = len(xi)
+    T = np.stack([exp_se3(rng.normal(size=6)) for _ in range(n)])
+    A = rng.normal(size=(n, 6, 6)) * 0.01
+    cov = A @ A.transpose(0, 2, 1) + np.eye(6) * 1e-6
+    cov_tw = cov * 3.0
+    has = np.array([True, True, False, True, False, True, True])
+    dt = np.array([0.1, 0.0, 0.3, 1.0, 0.0, 0.05, 0.2])
+    P = extrapolate_poses(T, xi, has, dt)
+    C = extrapolate_covs(cfg, cov, cov_tw, has, dt)
+    for i in range(n):
+        exp_T = T[i] @ exp_se3(xi[i] * dt[i]) if has[i] and dt[i] > 0 else T[i]
+        assert np.allclose(P[i], exp_T, atol=1e-12)
+        assert np.allclose(C[i], extrapolate_cov(cfg, cov[i], cov_tw[i] if has[i] else None, dt[i]), rtol=1e-12,
+                           atol=1e-18)
+    assert len(SnapshotBatch.of(()).snapshots()) == 0
+
+
+def test_replay_cli_both_modes(tmp_path, capsys):
+    from tests.tracker.test_offline import make_dataset
+    from tracker.cli import main
+
+    lay, _, _ = make_dataset(tmp_path / "ds", n_frames=10)
+    for extra in ([], ["--in-process"]):
+        assert main(["replay", str(lay.root), "--detections", str(tmp_path / "ds"), "--preset",
+                     "const-velocity-recall", "--speed", "4", *extra]) == 0
+        out = capsys.readouterr().out
+        assert "predict" in out and "update" in out
+        assert ("publish" in out) == (not extra) and ("in-process" in out) == bool(extra)

@@ -1,0 +1,127 @@
+"""What ``predict`` needs of a track, and ``predict`` itself as a pure function of it.
+
+``Tracker.predict`` (in-process) and ``RealtimeTracker.predict`` (snapshot read from shared memory) both call
+:func:`predict_tracks`, so they give the same results from the same snapshot. It works on a
+:class:`SnapshotBatch` (every track's state stacked into arrays, built once per published snapshot) and is
+vectorised over tracks: numpy only, no GTSAM, no per-track Python beyond building the ``TrackState`` records.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from tracker.config import TrackerConfig
+from tracker.motion import extrapolate_covs, extrapolate_poses
+from tracker.output import confidence_scores, suppress
+from tracker.types import TrackState
+
+
+@dataclass(frozen=True)
+class TrackSnapshot:
+    """Immutable newest state of one track (what ``predict`` extrapolates). ``t``: time of the state (s);
+    ``T_wo``/``cov``: pose and its 6x6 covariance; ``twist``/``cov_twist``: body twist and its covariance
+    (constant velocity) or None (constant pose); ``score``: set for per-frame passthrough only (the detection's
+    score; the pose is then reported as is)."""
+
+    track_id: int
+    obj_id: int
+    t: float
+    T_wo: np.ndarray
+    cov: np.ndarray
+    twist: np.ndarray | None
+    cov_twist: np.ndarray | None
+    n_meas: int
+    score: float | None = None
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class SnapshotBatch:
+    """Every track's state stacked (n tracks; read-only arrays): ids, ``t`` (n,), ``T_wo`` (n, 4, 4), ``cov``
+    (n, 6, 6), ``twist`` (n, 6; zero without one), ``cov_twist`` (n, 6, 6; zero without one), ``has_twist``,
+    ``score`` (n,; passthrough, NaN otherwise), ``has_score``, ``n_meas``."""
+
+    track_id: np.ndarray
+    obj_id: np.ndarray
+    t: np.ndarray
+    T_wo: np.ndarray
+    cov: np.ndarray
+    twist: np.ndarray
+    cov_twist: np.ndarray
+    has_twist: np.ndarray
+    score: np.ndarray
+    has_score: np.ndarray
+    n_meas: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @staticmethod
+    def of(snaps: Sequence[TrackSnapshot]) -> SnapshotBatch:
+        n = len(snaps)
+        has_tw = np.array([s.twist is not None for s in snaps], dtype=bool)
+        has_sc = np.array([s.score is not None for s in snaps], dtype=bool)
+        twist = np.zeros((n, 6))
+        cov_tw = np.zeros((n, 6, 6))
+        for i, s in enumerate(snaps):
+            if s.twist is not None:
+                twist[i] = s.twist
+                cov_tw[i] = s.cov_twist
+        return SnapshotBatch(
+            _ro(np.array([s.track_id for s in snaps], dtype=np.int64)),
+            _ro(np.array([s.obj_id for s in snaps], dtype=np.int64)),
+            _ro(np.array([s.t for s in snaps], dtype=np.float64)),
+            _ro(np.array([s.T_wo for s in snaps], dtype=np.float64).reshape(n, 4, 4)),
+            _ro(np.array([s.cov for s in snaps], dtype=np.float64).reshape(n, 6, 6)),
+            _ro(twist), _ro(cov_tw), _ro(has_tw),
+            _ro(np.array([s.score if s.score is not None else np.nan for s in snaps], dtype=np.float64)),
+            _ro(has_sc), _ro(np.array([s.n_meas for s in snaps], dtype=np.int64)))
+
+    def snapshots(self) -> tuple[TrackSnapshot, ...]:
+        """Back to one record per track."""
+        return tuple(TrackSnapshot(int(self.track_id[i]), int(self.obj_id[i]), float(self.t[i]), self.T_wo[i],
+                                   self.cov[i], self.twist[i] if self.has_twist[i] else None,
+                                   self.cov_twist[i] if self.has_twist[i] else None, int(self.n_meas[i]),
+                                   float(self.score[i]) if self.has_score[i] else None)
+                     for i in range(len(self)))
+
+
+EMPTY_BATCH = SnapshotBatch.of(())
+
+
+def predict_tracks(snaps: SnapshotBatch | Sequence[TrackSnapshot], t: float, config: TrackerConfig,
+                   radius: Mapping[int, float] | None) -> list[TrackState]:
+    """Every track of ``snaps`` extrapolated to time ``t`` (s) with the motion model of ``config``: pose,
+    covariance (grown for the time since its last state), confidence, validity after same-label suppression
+    (when ``radius``, obj_id -> bounding-sphere radius in m, is given) and score. Times before a track's state
+    are not extrapolated backwards. Passthrough tracks (with a score) are reported as they are."""
+    b = snaps if isinstance(snaps, SnapshotBatch) else SnapshotBatch.of(snaps)
+    n = len(b)
+    if n == 0:
+        return []
+    cfg = config
+    t = float(t)
+    dt = np.where(b.has_score, 0.0, np.maximum(t - b.t, 0.0))
+    T = extrapolate_poses(b.T_wo, b.twist, b.has_twist, dt)
+    cov = extrapolate_covs(cfg.motion, b.cov, b.cov_twist, b.has_twist, dt)
+    vt = np.sqrt(np.maximum(np.linalg.det(cov[:, 3:, 3:]), 0.0))
+    vr = np.sqrt(np.maximum(np.linalg.det(cov[:, :3, :3]), 0.0))
+    tau_t, tau_r = cfg.output.tau_t, cfg.output.tau_r
+    score = np.where(b.has_score, b.score, confidence_scores(vt, vr, tau_t, tau_r))
+    conf = b.has_score | ((vt < tau_t) & (vr < tau_r))  # output.is_confident, for arrays
+    if cfg.output.suppress and radius is not None and cfg.method != "passthrough":
+        valid = suppress(b.obj_id, T[:, :3, 3], score, conf, radius, cfg.output.suppress_radius_scale)
+    else:
+        valid = conf
+    zero = np.zeros(6)
+    tl, vtl, vrl, cl, vl, sl = b.t.tolist(), vt.tolist(), vr.tolist(), conf.tolist(), valid.tolist(), score.tolist()
+    ids, objs, nm = b.track_id.tolist(), b.obj_id.tolist(), b.n_meas.tolist()
+    return [TrackState(ids[i], objs[i], t, T[i], cov[i], vtl[i], vrl[i], cl[i], vl[i], sl[i], tl[i], nm[i],
+                       b.twist[i] if b.has_twist[i] else zero) for i in range(n)]
