@@ -270,15 +270,20 @@ ABLATION = {
 
 
 def run_ablation(setup: ExperimentSetup, preset: str, out_dir: Path, workers: int = 2,
-                 log: Callable[[str], None] = print) -> dict:
+                 log: Callable[[str], None] = print, paper_run: Path | None = None) -> dict:
     """The covariance-model ablation: each variant tuned (recall-oriented rule) on the tuning scenes and scored
-    on the others, with the motion model of ``preset``."""
+    on the others, with the motion model of ``preset``. ``paper_run``: the HDF5 of an existing run of ``preset``
+    itself (the unchanged paper model), reused instead of tracking again."""
     tune, test, radius, _, pf_tune = _protocol(setup, workers)
     base = load_preset(preset)
     rows, chosen = [], {}
     for i, (label, change) in enumerate(ABLATION.items()):
-        cfg = dataclasses.replace(base, covariance=dataclasses.replace(base.covariance, **change))
-        outputs = TrackOutputs.from_h5(_run_tracker(setup, cfg, out_dir / "runs", f"ablation{i}", log))
+        if not change and paper_run is not None:
+            h5 = Path(paper_run)
+        else:
+            cfg = dataclasses.replace(base, covariance=dataclasses.replace(base.covariance, **change))
+            h5 = _run_tracker(setup, cfg, out_dir / "runs", f"ablation{i}", log)
+        outputs = TrackOutputs.from_h5(h5)
         points = sweep(setup.dataset, outputs, radius, tune, workers)
         for kind, op in choose(points, pf_tune).items():
             chosen[f"{label} ({kind})"] = dataclasses.asdict(op)
@@ -416,9 +421,11 @@ def run_experiments(static: tuple[Path, Path] | None, dynamic: tuple[Path, Path]
             name = main_tag.rsplit("-", 1)[0]
             write_presets(res, main_tag, {"recall": f"{name}-recall", "precision": f"{name}-precision"})
         if ablation:
-            ablations.append(_cached(work / setup.name / "ablation.json", _inputs_key(setup),
-                                     lambda setup=setup, tag=main_tag: run_ablation(setup, tag, work / setup.name,
-                                                                                  workers, log), log))
+            paper_run = res["runs"].get(main_tag)
+            ablations.append(_cached(
+                work / setup.name / "ablation.json", _inputs_key(setup),
+                lambda setup=setup, tag=main_tag, run=paper_run: run_ablation(setup, tag, work / setup.name, workers,
+                                                                             log, run), log))
     path = write_results(results, out_dir, commands)
     if ablations:
         lines = ["", "## Covariance-model ablation", ""]
