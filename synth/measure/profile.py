@@ -104,6 +104,19 @@ class FalsePositiveModel:
 
 
 @dataclass(frozen=True)
+class TemporalModel:
+    """How errors persist. A real estimator's error is a function of the image: it persists while the object's
+    appearance stays the same and changes when the object turns or moves across the view. ``view_deg``: the
+    change of the object's orientation relative to the line of sight (frame C', see ``bop.poses.ray_frame``)
+    over which every latent process decorrelates by ``1/e``: per frame the AR(1) coefficients of detection and
+    noise are multiplied by ``d = exp(-dtheta / view_deg)`` (``dtheta`` the view change since the previous frame),
+    and the probability that a gross-error / wrong-label stretch goes on is ``(1 - 1 / mean_frames) * d`` (entry
+    rates follow, so the stationary fractions stay). ``0`` turns this off (persistence in frames only)."""
+
+    view_deg: float = bounded(0.0, 0.0, 180.0, "deg of view change for 1/e decorrelation; 0 = off")
+
+
+@dataclass(frozen=True)
 class ScoreModel:
     """Score per detection: ``sigmoid(bias + visib_gain * (visib_fract - 0.5) - error_gain * e - gross_penalty *
     [gross] - fp_penalty * [false positive] + N(0, noise))`` with ``e`` the standardised pose-error norm."""
@@ -134,6 +147,7 @@ class Profile:
     noise: NoiseModel = field(default_factory=NoiseModel)
     gross: GrossModel = field(default_factory=GrossModel)
     false_positives: FalsePositiveModel = field(default_factory=FalsePositiveModel)
+    temporal: TemporalModel = field(default_factory=TemporalModel)
     score: ScoreModel = field(default_factory=ScoreModel)
     timing: TimingModel = field(default_factory=TimingModel)
 

@@ -126,13 +126,22 @@ class _Track:
     wrong_label: int = 0
     wrong_R: np.ndarray = field(default_factory=lambda: np.eye(3))
     wrong_dt: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    R_view: np.ndarray | None = None  # object orientation in C' at the previous frame
+    decay: float = 1.0  # this frame's view decorrelation factor exp(-dtheta / view_deg)
 
 
-def _rates(mode: GrossMode, total: float) -> tuple[float, float]:
-    """(enter, leave) per frame so that the stationary fraction is ``mode.fraction`` given all modes' ``total``."""
-    leave = 1.0 / mode.mean_frames
+def _rates(mode: GrossMode, total: float, decay: float = 1.0) -> tuple[float, float]:
+    """(enter, leave) per frame so that the stationary fraction is ``mode.fraction`` given all modes' ``total``;
+    a stretch goes on with probability ``(1 - 1 / mean_frames) * decay`` (``TemporalModel``)."""
+    leave = 1.0 - (1.0 - 1.0 / mode.mean_frames) * decay
     enter = leave * mode.fraction / max(1.0 - total, 1e-6)
     return min(enter, 1.0), leave
+
+
+def view_change(R_prev: np.ndarray, R_now: np.ndarray) -> float:
+    """Angle (rad) between two orientations of an object relative to the line of sight (C' frame)."""
+    c = 0.5 * (float(np.trace(R_prev.T @ R_now)) - 1.0)
+    return math.acos(min(max(c, -1.0), 1.0))
 
 
 class SceneSimulator:
@@ -147,9 +156,9 @@ class SceneSimulator:
         self.tracks: dict[int, _Track] = {}
         self.shapes: dict[int, ObjectShape] = {}
         g = profile.gross
-        total = g.flip.fraction + g.depth.fraction + g.confusion.fraction
-        self._gross = {FLIP: _rates(g.flip, total), DEPTH: _rates(g.depth, total),
-                       CONFUSION: _rates(g.confusion, total)}
+        self._total = g.flip.fraction + g.depth.fraction + g.confusion.fraction
+        self._modes = {FLIP: g.flip, DEPTH: g.depth, CONFUSION: g.confusion}
+        self._view_rad = math.radians(profile.temporal.view_deg)
 
     def _shape(self, obj_id: int) -> ObjectShape:
         if obj_id not in self.shapes:
@@ -191,14 +200,14 @@ class SceneSimulator:
         if fr.blurred:
             boost *= 1.0 + g.blur_boost
         if tr.state != OK:
-            if self.rng.random() < self._gross[tr.state][1] or (tr.state == CONFUSION and
+            if self.rng.random() < _rates(self._modes[tr.state], self._total, tr.decay)[1] or (tr.state == CONFUSION and
                                                                   tr.confuse_with not in same_label):
                 tr.state = OK
             return
         u = self.rng.random()
         acc = 0.0
         for kind in (FLIP, DEPTH, CONFUSION):
-            acc += min(self._gross[kind][0] * boost, 1.0)
+            acc += min(_rates(self._modes[kind], self._total, tr.decay)[0] * boost, 1.0)
             if u < acc:
                 if kind == CONFUSION and not same_label:
                     return
@@ -226,9 +235,11 @@ class SceneSimulator:
         visible = [i for i in range(n) if fr.px[i] > 0 and fr.visib[i] > 0]
         for i in range(n):
             tr = self._track(i)
+            self._step_view(tr, np.asarray(fr.T_co[i], float))
             # latent processes evolve every frame, detected or not
-            tr.u_det = rho_d * tr.u_det + math.sqrt(1 - rho_d**2) * float(self.rng.standard_normal())
-            tr.z = rho_n * tr.z + math.sqrt(1 - rho_n**2) * self.rng_noise.standard_normal(6)
+            r_d, r_n = rho_d * tr.decay, rho_n * tr.decay
+            tr.u_det = r_d * tr.u_det + math.sqrt(1 - r_d**2) * float(self.rng.standard_normal())
+            tr.z = r_n * tr.z + math.sqrt(1 - r_n**2) * self.rng_noise.standard_normal(6)
             same = [j for j in visible if j != i and fr.obj_ids[j] == fr.obj_ids[i]]
             self._step_gross(tr, fr, i, same)
             self._step_wrong(tr, fr, i)
@@ -242,6 +253,14 @@ class SceneSimulator:
         for _ in range(k):
             out.append(self._spurious(fr))
         return out
+
+    def _step_view(self, tr: _Track, T_co: np.ndarray) -> None:
+        """This frame's decorrelation factor from the object's view change (``TemporalModel``)."""
+        if self._view_rad <= 0.0:
+            return
+        R_view = ray_frame(T_co[:3, 3]).T @ T_co[:3, :3]
+        tr.decay = 1.0 if tr.R_view is None else math.exp(-view_change(tr.R_view, R_view) / self._view_rad)
+        tr.R_view = R_view
 
     def _estimate(self, tr: _Track, fr: FrameInput, i: int) -> SimDetection:
         p = self.p
@@ -264,8 +283,7 @@ class SceneSimulator:
 
     def _step_wrong(self, tr: _Track, fr: FrameInput, i: int) -> None:
         m = self.p.false_positives.wrong_label
-        leave = 1.0 / m.mean_frames
-        enter = min(leave * m.fraction / max(1.0 - m.fraction, 1e-6), 1.0)
+        enter, leave = _rates(m, m.fraction, tr.decay)
         if tr.wrong_on:
             if self.rng.random() < leave:
                 tr.wrong_on = False

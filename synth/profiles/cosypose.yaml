@@ -33,6 +33,10 @@ false_positives:
   near_sigma: 0.02
   spurious_rate: 0.1
   spurious_depth: [0.3, 1.2]
+# Errors persist in frames only (view_deg 0). view_deg > 0 also decorrelates them as the object turns relative
+# to the line of sight (results/experiments.md has what that changes on SynthHOPEDynamic).
+temporal:
+  view_deg: 0.0
 score:
   bias: 2.0
   visib_gain: 2.0

@@ -83,6 +83,45 @@ def test_errors_are_correlated_in_time():
     assert r1 == pytest.approx(0.9, abs=0.05)
 
 
+def _spinning(k: int, deg_per_frame: float) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    T = _pose(0.0, 0.05, 0.5)
+    T[:3, :3] = Rotation.from_rotvec([0.0, 0.0, np.radians(deg_per_frame * k)]).as_matrix()
+    return T
+
+
+def test_view_change_decorrelates_errors_and_shortens_gross_stretches():
+    # temporal.view_deg: errors persist while the view stays, decorrelate as the object turns
+    def run(view_deg, deg_per_frame, n=3000, **kw):
+        sim = _sim(load_profile("cosypose", ["detection.p_max=1.0", f"temporal.view_deg={view_deg}",
+                                             *[f"{k}={v}" for k, v in kw.items()]]))
+        return [sim.frame(_frame(k, [_spinning(k, deg_per_frame)], 5000)) for k in range(n)]
+
+    def depth_errors(frames):
+        return np.array([d.T_co[2, 3] - 0.5 for dets in frames for d in dets if d.gt_id == 0 and d.obj_id == 1])
+
+    clean = {"gross.flip.fraction": 0, "gross.depth.fraction": 0, "gross.confusion.fraction": 0,
+             "false_positives.wrong_label.fraction": 0, "false_positives.spurious_rate": 0,
+             "detection.correlation": 0}
+    z_still, z_off, z_turn = (depth_errors(run(v, d, **clean)) for v, d in ((5.0, 0.0), (0.0, 5.0), (5.0, 5.0)))
+    r1 = [np.corrcoef(z[:-1], z[1:])[0, 1] for z in (z_still, z_off, z_turn)]
+    assert r1[0] == pytest.approx(0.9, abs=0.05) and r1[1] == pytest.approx(0.9, abs=0.05)
+    assert r1[2] == pytest.approx(0.9 * np.exp(-1.0), abs=0.07)  # 5 deg per frame at view_deg 5
+    assert np.std(z_turn) == pytest.approx(np.std(z_off), rel=0.1)  # marginal sigmas unchanged
+
+    def flip_runs(frames):
+        kinds = np.array([next((d.error for d in dets if d.gt_id == 0 and d.obj_id == 1), -1) for dets in frames])
+        flips = (kinds[kinds >= 0] != OK).astype(int)
+        return flips.mean(), np.diff(np.flatnonzero(np.diff(np.r_[0, flips, 0])))[::2].mean()
+
+    gross = {"gross.flip.fraction": 0.3, "gross.flip.mean_frames": 20, "gross.depth.fraction": 0,
+             "gross.confusion.fraction": 0}
+    (f_still, len_still), (f_turn, len_turn) = flip_runs(run(5.0, 0.0, **gross)), flip_runs(run(5.0, 5.0, **gross))
+    assert len_still > 10 and len_turn < 0.3 * len_still
+    assert f_turn == pytest.approx(f_still, abs=0.1)  # the stationary fraction stays
+
+
 def test_no_detection_when_fully_occluded_and_fewer_on_blurred_frames():
     sim = _sim(_clean_profile())
     T = _pose(0.0, 0.0, 0.5)
