@@ -2,11 +2,15 @@
 chosen on held-out scenes, the covariance-model ablation, and the pictures.
 
 Protocol (the paper's, made explicit):
-- each motion model is run once per dataset; its stored per-frame track covariances are re-thresholded for
-  every operating point (validity and duplicate suppression re-applied, no re-optimisation);
-- operating points are chosen on the first ``n_tune`` scenes by the paper's rule: recall-oriented = the highest
-  recall with precision at least the per-frame estimates' precision; precision-oriented = the highest precision
-  with recall at least the per-frame recall; rows are then scored on the remaining scenes;
+- each motion model is run once per dataset and motion-model variant (its noise levels and association gates:
+  the paper chose "the prediction thresholds and the variances of the motion models" on the same sweep); the
+  stored per-frame track covariances are re-thresholded for every operating point (validity and duplicate
+  suppression re-applied, no re-optimisation);
+- operating points (variant and thresholds) are chosen on the first ``n_tune`` scenes by the paper's rule:
+  recall-oriented = the highest recall with precision at least the per-frame estimates' precision;
+  precision-oriented = the highest precision with recall at least the per-frame recall; the chosen variants are
+  then run on every scene and the rows scored on the remaining scenes; the short-horizon baseline and the
+  covariance ablation use the recall-oriented variant of the dataset's main motion model;
 - scores: BOP AR (mean of VSD, MSSD, MSPD recalls) and precision with the same errors and thresholds,
   visib_fract >= 0.05, every frame.
 """
@@ -25,7 +29,7 @@ import numpy as np
 
 from bop.models import read_models_info
 from bop.results import Estimate, read_results
-from tracker.config import TrackerConfig, load_preset
+from tracker.config import TrackerConfig, load_preset, merge
 from tracker.covariance import ellipsoid_volumes
 from tracker.output import suppress
 
@@ -33,6 +37,68 @@ from tracker.output import suppress
 # ~1e-10 m^3 and ~1e-7 rad^3, a fresh track ~1e-6 m^3 and ~1e-3 rad^3.
 TAU_T_GRID = tuple(float(x) for x in np.logspace(-10.5, -3.5, 9))  # m^3
 TAU_R_GRID = tuple(float(x) for x in np.logspace(-8.0, -1.0, 9))  # rad^3
+
+# Motion-model variants tried on the tuning scenes, as changes to a preset ({section: {key: value}}); the first
+# is the preset itself (the authors' values). Constant velocity: white-noise-on-acceleration PSDs around the
+# authors' 0.1 m^2/s^3 / 1 rad^2/s^3 and around what SynthHOPEDynamic's DMP motion has (velocity increments of
+# the ground truth give ~2 m^2/s^3 and ~5 rad^2/s^3), each with the paper's 10 deg rotation gate and a 30 deg
+# one (10 deg is below twice the simulated rotation noise of small objects: see results/experiments.md).
+VELOCITY_VARIANTS: tuple[dict, ...] = (
+    {},
+    {"association": {"gate_r_deg": 30.0}},
+    {"motion": {"accel_noise_t": 1.0, "accel_noise_r": 2.0}},
+    {"motion": {"accel_noise_t": 1.0, "accel_noise_r": 2.0}, "association": {"gate_r_deg": 30.0}},
+    {"motion": {"accel_noise_t": 2.0, "accel_noise_r": 5.0}},
+    {"motion": {"accel_noise_t": 2.0, "accel_noise_r": 5.0}, "association": {"gate_r_deg": 30.0}},
+    {"motion": {"accel_noise_t": 5.0, "accel_noise_r": 20.0}, "association": {"gate_r_deg": 30.0}},
+)
+# Constant velocity on static objects: the authors' noise and 100x less (the objects do not move), each with the
+# 10 deg gate and the 20 deg one.
+STATIC_VELOCITY_VARIANTS: tuple[dict, ...] = (
+    {},
+    {"association": {"gate_r_deg": 20.0}},
+    {"motion": {"accel_noise_t": 1.0e-3, "accel_noise_r": 1.0e-2}},
+    {"motion": {"accel_noise_t": 1.0e-3, "accel_noise_r": 1.0e-2}, "association": {"gate_r_deg": 20.0}},
+)
+POSE_VARIANTS: tuple[dict, ...] = (
+    {},
+    {"association": {"gate_r_deg": 20.0}},
+    {"motion": {"pose_noise_t": 1.0e-6, "pose_noise_r": 1.0e-5}},
+)
+
+
+# Where the tuning starts: the authors' parameter sets (design notes, SI units), not the shipped presets, which
+# `--update-presets` rewrites (tuning from them would make every run start where the last one ended).
+AUTHORS: dict[str, dict] = {
+    "const-pose-recall": {"motion": {"model": "constant_pose", "pose_noise_t": 1.0e-8, "pose_noise_r": 1.0e-7},
+                          "association": {"gate_t": 0.1, "gate_r_deg": 10.0},
+                          "graph": {"horizon": 30, "marginalize": True},
+                          "output": {"tau_t": 2.5e-5, "tau_r": 1.2e-4}},
+    "const-velocity-recall": {"motion": {"model": "constant_velocity", "accel_noise_t": 0.1, "accel_noise_r": 1.0},
+                              "association": {"gate_t": 0.1, "gate_r_deg": 10.0},
+                              "graph": {"horizon": 30, "marginalize": True},
+                              "output": {"tau_t": 5.0e-6, "tau_r": 1.87e-3}},
+}
+
+
+def base_config(preset: str) -> TrackerConfig:
+    """The untuned configuration of a motion preset: the authors' values where known, else the preset."""
+    if preset in AUTHORS:
+        return merge(TrackerConfig(name=preset), AUTHORS[preset], f"tracker.experiments.AUTHORS[{preset!r}]")
+    return load_preset(preset)
+
+
+def apply_changes(cfg: TrackerConfig, change: dict) -> TrackerConfig:
+    """``cfg`` with ``{section: {key: value}}`` replaced (a motion-model variant)."""
+    for section, values in change.items():
+        cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), **values)})
+    return cfg
+
+
+def variant_label(change: dict) -> str:
+    """Short text for a variant: ``preset`` for no change, else its keys and values."""
+    parts = [f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for d in change.values() for k, v in d.items()]
+    return ", ".join(parts) or "preset"
 
 
 @dataclass(frozen=True)
@@ -157,15 +223,26 @@ class ExperimentSetup:
     motion_presets: tuple[str, ...]
     short_horizon: TrackerConfig
     n_tune: int = 3
+    variants: dict[str, tuple[dict, ...]] = field(default_factory=dict)  # preset -> variants (default: ({},))
+    main: str = ""  # motion preset whose recall-oriented variant the short horizon and the ablation use
+
+    def variants_of(self, preset: str) -> tuple[dict, ...]:
+        return self.variants.get(preset) or ({},)
+
+    @property
+    def main_preset(self) -> str:
+        return self.main or self.motion_presets[0]
 
 
-def _run_tracker(setup: ExperimentSetup, cfg: TrackerConfig, out_dir: Path, tag: str, log: Callable) -> Path:
+def _run_tracker(setup: ExperimentSetup, cfg: TrackerConfig, out_dir: Path, tag: str, log: Callable,
+                 scene_ids: Sequence[int] | None = None) -> Path:
     from tracker.offline import run_dataset
 
     out_dir.mkdir(parents=True, exist_ok=True)
     csv = out_dir / f"{tag}_{setup.name}-test.csv"
     t0 = time.perf_counter()
-    summary = run_dataset(setup.dataset, setup.detections, cfg, csv)
+    summary = run_dataset(setup.dataset, setup.detections, cfg, csv,
+                          scene_ids=list(scene_ids) if scene_ids is not None else None)
     upd = np.asarray(summary.update_times) * 1e3
     log(f"  {tag}: {summary.frames} frames tracked in {time.perf_counter() - t0:.1f} s "
         f"(update median {np.median(upd):.2f} ms, p99 {np.percentile(upd, 99):.2f} ms)")
@@ -196,23 +273,57 @@ def run_dataset_experiments(setup: ExperimentSetup, out_dir: Path, workers: int 
     log(f"  per-frame on the tuning scenes: recall {pf_tune[0]:.3f} precision {pf_tune[1]:.3f}")
     rows: list[tuple[str, list[Estimate]]] = [("per-frame", per_frame)]
     result: dict = {"dataset": setup.name, "tune_scenes": tune, "test_scenes": test, "sweeps": {}, "chosen": {},
-                    "per_frame_tune": {"recall": pf_tune[0], "precision": pf_tune[1]}, "runs": {}}
-    runs = [(p, load_preset(p)) for p in setup.motion_presets] + [("short-horizon", setup.short_horizon)]
-    for tag, cfg in runs:
-        h5 = _run_tracker(setup, cfg, out_dir / "runs", tag, log)
-        result["runs"][tag] = str(h5)
-        outputs = TrackOutputs.from_h5(h5)
-        points = sweep(setup.dataset, outputs, radius, tune, workers)
-        chosen = choose(points, pf_tune)
-        result["sweeps"][tag] = [dataclasses.asdict(p) for p in points]
+                    "per_frame_tune": {"recall": pf_tune[0], "precision": pf_tune[1]}, "runs": {},
+                    "variants": {}, "chosen_variant": {}}
+    for tag in setup.motion_presets:
+        base = base_config(tag)
+        variants = setup.variants_of(tag)
+        # every variant on the tuning scenes (all scenes at once when there is only one), sweeps pooled
+        pooled: list[tuple[int, OperatingPoint]] = []
+        full: dict[int, Path] = {}
+        result["variants"][tag] = []
+        for vi, change in enumerate(variants):
+            only_one = len(variants) == 1
+            h5 = _run_tracker(setup, apply_changes(base, change), out_dir / "runs", f"{tag}_v{vi}", log,
+                              None if only_one else tune)
+            if only_one:
+                full[vi] = h5
+            points = sweep(setup.dataset, TrackOutputs.from_h5(h5), radius, tune, workers)
+            pooled += [(vi, p) for p in points]
+            result["variants"][tag].append({"change": change, "label": variant_label(change),
+                                            "front": [dataclasses.asdict(p) for p in pareto_front(points)],
+                                            "chosen": {k: dataclasses.asdict(v)
+                                                       for k, v in choose(points, pf_tune).items()}})
+        chosen = choose([p for _, p in pooled], pf_tune)
+        which = {kind: next(vi for vi, p in pooled if p is op) for kind, op in chosen.items()}
+        result["sweeps"][tag] = [dataclasses.asdict(p) for _, p in pooled]
         result["chosen"][tag] = {k: dataclasses.asdict(v) for k, v in chosen.items()}
-        kinds = ("recall",) if tag == "short-horizon" else ("recall", "precision")
-        for kind in kinds:
-            op = chosen[kind]
-            log(f"  {tag} {kind}-oriented: tau_t {op.tau_t:.2e} tau_r {op.tau_r:.2e} (tuning: recall "
-                f"{op.recall:.3f} precision {op.precision:.3f})")
-            label = tag if tag == "short-horizon" else f"{tag.rsplit('-', 1)[0]} ({kind})"
-            rows.append((label, outputs.estimates(op.tau_t, op.tau_r, radius)))
+        result["chosen_variant"][tag] = {k: {"index": vi, "change": variants[vi], "label": variant_label(variants[vi])}
+                                         for k, vi in which.items()}
+        for kind in ("recall", "precision"):
+            op, vi = chosen[kind], which[kind]
+            if vi not in full:  # the chosen variant on every scene
+                full[vi] = _run_tracker(setup, apply_changes(base, variants[vi]), out_dir / "runs", f"{tag}_v{vi}",
+                                        log)
+            if kind == "recall":
+                result["runs"][tag] = str(full[vi])
+            log(f"  {tag} {kind}-oriented: {variant_label(variants[vi])}, tau_t {op.tau_t:.2e} tau_r "
+                f"{op.tau_r:.2e} (tuning: recall {op.recall:.3f} precision {op.precision:.3f})")
+            rows.append((f"{tag.rsplit('-', 1)[0]} ({kind})",
+                         TrackOutputs.from_h5(full[vi]).estimates(op.tau_t, op.tau_r, radius)))
+    # the short-horizon baseline: the main model's recall-oriented variant on the last few frames
+    main_change = result["chosen_variant"].get(setup.main_preset, {}).get("recall", {}).get("change", {})
+    short_cfg = apply_changes(setup.short_horizon, {k: v for k, v in main_change.items() if k != "graph"})
+    h5 = _run_tracker(setup, short_cfg, out_dir / "runs", "short-horizon", log)
+    result["runs"]["short-horizon"] = str(h5)
+    outputs = TrackOutputs.from_h5(h5)
+    points = sweep(setup.dataset, outputs, radius, tune, workers)
+    op = choose(points, pf_tune)["recall"]
+    result["sweeps"]["short-horizon"] = [dataclasses.asdict(p) for p in points]
+    result["chosen"]["short-horizon"] = {"recall": dataclasses.asdict(op)}
+    log(f"  short-horizon recall-oriented: tau_t {op.tau_t:.2e} tau_r {op.tau_r:.2e} (tuning: recall "
+        f"{op.recall:.3f} precision {op.precision:.3f})")
+    rows.append(("short-horizon", outputs.estimates(op.tau_t, op.tau_r, radius)))
     scores = _score(setup.dataset, rows, test, workers)
     result["table"] = {name: {"recall": r, "precision": p} for name, (r, p) in scores.items()}
     return result
@@ -245,9 +356,17 @@ def write_results(results: Sequence[dict], out_dir: Path, commands: Sequence[str
         text.append(f"{r['dataset']}: operating points tuned on scenes {r['tune_scenes']}, scored on "
                     f"{r['test_scenes']}.")
         for tag, ch in r["chosen"].items():
-            text.append(f"- {tag}: " + "; ".join(f"{k}-oriented tau_t {v['tau_t']:.2e}, tau_r {v['tau_r']:.2e}"
-                                                  for k, v in ch.items()))
+            var = r.get("chosen_variant", {}).get(tag, {})
+            text.append(f"- {tag}: " + "; ".join(
+                f"{k}-oriented " + (f"[{var[k]['label']}] " if k in var else "")
+                + f"tau_t {v['tau_t']:.2e}, tau_r {v['tau_r']:.2e}" for k, v in ch.items()))
         text.append("")
+    text += ["Scores: BOP AR (mean recall over VSD, MSSD, MSPD and their thresholds) and precision (matched / "
+             "submitted estimates, same errors and thresholds), every frame, GT instances with visib_fract >= 0.05. "
+             "Variants in brackets are the motion-model changes the rule chose (`preset` = the preset's own "
+             "values). Figures in `figures/`: PR fronts of the sweeps on the tuning scenes with the chosen points "
+             "(`*_pr.png`), overlays of the first scored scene (per-frame estimates red, tracker green), and the "
+             "figure-1 plot (`*_figure1.png`). What limits the dynamic results: `dynamic_analysis.md`.", ""]
     path = out_dir / "experiments.md"
     path.write_text("\n".join(text))
     return path
@@ -270,18 +389,20 @@ ABLATION = {
 
 
 def run_ablation(setup: ExperimentSetup, preset: str, out_dir: Path, workers: int = 2,
-                 log: Callable[[str], None] = print, paper_run: Path | None = None) -> dict:
+                 log: Callable[[str], None] = print, paper_run: Path | None = None,
+                 change: dict | None = None) -> dict:
     """The covariance-model ablation: each variant tuned (recall-oriented rule) on the tuning scenes and scored
-    on the others, with the motion model of ``preset``. ``paper_run``: the HDF5 of an existing run of ``preset``
-    itself (the unchanged paper model), reused instead of tracking again."""
+    on the others, with the motion model of ``preset`` (with ``change`` applied: the chosen motion variant).
+    ``paper_run``: the HDF5 of an existing run of that configuration (the unchanged paper model), reused instead
+    of tracking again."""
     tune, test, radius, _, pf_tune = _protocol(setup, workers)
-    base = load_preset(preset)
+    base = apply_changes(base_config(preset), change or {})
     rows, chosen = [], {}
-    for i, (label, change) in enumerate(ABLATION.items()):
-        if not change and paper_run is not None:
+    for i, (label, cov_change) in enumerate(ABLATION.items()):
+        if not cov_change and paper_run is not None:
             h5 = Path(paper_run)
         else:
-            cfg = dataclasses.replace(base, covariance=dataclasses.replace(base.covariance, **change))
+            cfg = dataclasses.replace(base, covariance=dataclasses.replace(base.covariance, **cov_change))
             h5 = _run_tracker(setup, cfg, out_dir / "runs", f"ablation{i}", log)
         outputs = TrackOutputs.from_h5(h5)
         points = sweep(setup.dataset, outputs, radius, tune, workers)
@@ -289,14 +410,31 @@ def run_ablation(setup: ExperimentSetup, preset: str, out_dir: Path, workers: in
             chosen[f"{label} ({kind})"] = dataclasses.asdict(op)
             rows.append((f"{label} ({kind})", outputs.estimates(op.tau_t, op.tau_r, radius)))
     scores = _score(setup.dataset, rows, test, workers)
-    return {"dataset": setup.name, "preset": preset, "tune_scenes": tune, "test_scenes": test, "chosen": chosen,
+    return {"dataset": setup.name, "preset": preset, "variant": variant_label(change or {}), "tune_scenes": tune,
+            "test_scenes": test, "chosen": chosen,
             "table": {name: {"recall": r, "precision": p} for name, (r, p) in scores.items()}}
 
 
-def write_presets(result: dict, tag: str, presets: dict[str, str]) -> list[Path]:
-    """Write the chosen operating points of run ``tag`` into the shipped presets ``{kind: preset name}``, but
-    only points that are at least as good as the per-frame estimates in both recall and precision on the tuning
-    scenes (a degenerate choice, e.g. recall 0.01 at the required precision, leaves the preset unchanged)."""
+def _flow(value) -> str:
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k}: {_flow(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):  # YAML 1.1 floats need a dot in the mantissa ("1.0e-08", not "1e-08")
+        if value == 0.0 or 1e-3 <= abs(value) < 1e4:
+            text = f"{value:g}"
+            return text if "." in text else text + ".0"
+        return f"{value:.3e}"
+    return str(value)
+
+
+def write_presets(result: dict, tag: str, presets: dict[str, str], presets_dir: Path | None = None) -> list[Path]:
+    """Write the chosen operating points of run ``tag`` (thresholds and motion variant) into the presets
+    ``{kind: preset name}``, but only points that are at least as good as the per-frame estimates in both recall
+    and precision on the tuning scenes (a degenerate choice, e.g. recall 0.01 at the required precision, leaves
+    the preset unchanged). Leading comment lines are kept; sections are written as one-line YAML mappings."""
+    import yaml
+
     from tracker.config import PRESETS_DIR
 
     written = []
@@ -305,12 +443,24 @@ def write_presets(result: dict, tag: str, presets: dict[str, str]) -> list[Path]
         op = result["chosen"][tag][kind]
         if op["recall"] < pf["recall"] or op["precision"] < pf["precision"]:
             continue
-        path = PRESETS_DIR / f"{name}.yaml"
-        lines = path.read_text().splitlines()
-        out = [ln for ln in lines if not ln.startswith("output:") and not ln.startswith("# tuned:")]
+        path = Path(presets_dir or PRESETS_DIR) / f"{name}.yaml"
+        text = path.read_text()
+        data = yaml.safe_load(text) or {}
+        change = result.get("chosen_variant", {}).get(tag, {}).get(kind, {}).get("change", {})
+        base = AUTHORS.get(tag, {})
+        for section in ("motion", "association"):  # whole sections: no value left over from an earlier tuning
+            if section in base or section in change:
+                data[section] = {**(data.get(section) or {}), **base.get(section, {}), **change.get(section, {})}
+        data["output"] = {**(data.get("output") or {}), "tau_t": float(f"{op['tau_t']:.3e}"),
+                          "tau_r": float(f"{op['tau_r']:.3e}")}
+        comments = []
+        for ln in text.splitlines():
+            if not ln.startswith("#"):
+                break
+            comments.append(ln)
+        out = comments + [f"{k}: {_flow(v)}" for k, v in data.items()]
         out.append(f"# tuned: {kind}-oriented rule on {result['dataset']} scenes {result['tune_scenes']} "
-                   "(tracker experiments)")
-        out.append(f"output: {{tau_t: {op['tau_t']:.3e}, tau_r: {op['tau_r']:.3e}}}")
+                   f"(tracker experiments): {variant_label(change)}")
         path.write_text("\n".join(out) + "\n")
         written.append(path)
     return written
@@ -364,11 +514,14 @@ def pictures(setup: ExperimentSetup, result: dict, tag: str, figures_dir: Path, 
 
 
 def _inputs_key(setup: ExperimentSetup) -> dict:
-    """What a cached result depends on: the inputs' paths, sizes and times, the presets and the split."""
+    """What a cached result depends on: the inputs' contents (detections and ground truth, so that re-measuring
+    with the same seed, as ``make experiments`` does, keeps the cache), the presets, variants and the split."""
+    import hashlib
+
     files = [setup.detections, *sorted(Path(setup.dataset).glob("test/*/scene_gt.json"))]
-    return {"files": [[str(f), f.stat().st_size, f.stat().st_mtime_ns] for f in files],
-            "presets": [load_preset(p).to_dict() for p in setup.motion_presets],
-            "short_horizon": setup.short_horizon.to_dict(), "n_tune": setup.n_tune,
+    return {"files": [[str(f), hashlib.sha256(f.read_bytes()).hexdigest()] for f in files],
+            "presets": [base_config(p).to_dict() for p in setup.motion_presets],
+            "short_horizon": setup.short_horizon.to_dict(), "n_tune": setup.n_tune, "variants": setup.variants,
             "grid": [TAU_T_GRID, TAU_R_GRID]}
 
 
@@ -398,16 +551,20 @@ def run_experiments(static: tuple[Path, Path] | None, dynamic: tuple[Path, Path]
     work = (video_dir or out_dir / "work")
     results, ablations = [], []
     short = load_preset("short-horizon")
-    short_cv = dataclasses.replace(load_preset("const-velocity-recall"), name="short-horizon", graph=short.graph,
+    short_cv = dataclasses.replace(base_config("const-velocity-recall"), name="short-horizon", graph=short.graph,
                                    tracks=short.tracks)
     setups = []
     if static is not None:
         setups.append((ExperimentSetup(Path(static[0]).name, Path(static[0]), Path(static[1]),
-                                       ("const-pose-recall", "const-velocity-recall"), short,
-                                       n_tune), "const-pose-recall"))
+                                       ("const-pose-recall", "const-velocity-recall"), short, n_tune,
+                                       {"const-pose-recall": POSE_VARIANTS,
+                                        "const-velocity-recall": STATIC_VELOCITY_VARIANTS},
+                                       "const-pose-recall"), "const-pose-recall"))
     if dynamic is not None:
         setups.append((ExperimentSetup(Path(dynamic[0]).name, Path(dynamic[0]), Path(dynamic[1]),
-                                       ("const-velocity-recall",), short_cv, n_tune), "const-velocity-recall"))
+                                       ("const-velocity-recall",), short_cv, n_tune,
+                                       {"const-velocity-recall": VELOCITY_VARIANTS}, "const-velocity-recall"),
+                       "const-velocity-recall"))
     figs = out_dir / "figures"
     figs.mkdir(parents=True, exist_ok=True)
     for setup, main_tag in setups:
@@ -422,15 +579,17 @@ def run_experiments(static: tuple[Path, Path] | None, dynamic: tuple[Path, Path]
             write_presets(res, main_tag, {"recall": f"{name}-recall", "precision": f"{name}-precision"})
         if ablation:
             paper_run = res["runs"].get(main_tag)
+            change = res.get("chosen_variant", {}).get(main_tag, {}).get("recall", {}).get("change", {})
             ablations.append(_cached(
                 work / setup.name / "ablation.json", _inputs_key(setup),
-                lambda setup=setup, tag=main_tag, run=paper_run: run_ablation(setup, tag, work / setup.name, workers,
-                                                                             log, run), log))
+                lambda setup=setup, tag=main_tag, run=paper_run, ch=change: run_ablation(
+                    setup, tag, work / setup.name, workers, log, run, ch), log))
     path = write_results(results, out_dir, commands)
     if ablations:
         lines = ["", "## Covariance-model ablation", ""]
         for ab in ablations:
-            lines.append(f"{ab['dataset']} ({ab['preset']} motion model; tuned on scenes {ab['tune_scenes']}, "
+            lines.append(f"{ab['dataset']} ({ab['preset']} motion model [{ab.get('variant', 'preset')}]; tuned on "
+                         f"scenes {ab['tune_scenes']}, "
                          f"scored on {ab['test_scenes']}):")
             lines.append("")
             lines.append(markdown_table([ab]))

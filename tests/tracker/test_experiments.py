@@ -10,11 +10,13 @@ from tracker.experiments import (
     ExperimentSetup,
     OperatingPoint,
     TrackOutputs,
+    apply_changes,
     choose,
     markdown_table,
     pareto_front,
     run_dataset_experiments,
     with_output,
+    write_presets,
 )
 
 
@@ -65,3 +67,41 @@ def test_tiny_end_to_end_experiment_gives_a_table(tmp_path):
     assert len(res["sweeps"]["const-pose-recall"]) == 81
     assert np.isfinite(res["per_frame_tune"]["recall"])
     assert "| per-frame |" in markdown_table([res])
+
+
+def test_motion_variants_are_tuned_with_the_thresholds_and_written_into_presets(tmp_path):
+    import shutil
+
+    from tracker.config import PRESETS_DIR, load_config
+
+    root, csv = _tiny_with_measurements(tmp_path)
+    variants = ({}, {"motion": {"pose_noise_t": 1e-4, "pose_noise_r": 1e-3}, "association": {"gate_r_deg": 30.0}})
+    setup = ExperimentSetup("Exp", root, csv, ("const-pose-recall",), load_preset("short-horizon"), n_tune=1,
+                            variants={"const-pose-recall": variants})
+    res = run_dataset_experiments(setup, tmp_path / "work", workers=1, log=lambda *_: None)
+    pooled = [OperatingPoint(**p) for p in res["sweeps"]["const-pose-recall"]]
+    assert len(pooled) == 2 * 81 and len(res["variants"]["const-pose-recall"]) == 2
+    pf = (res["per_frame_tune"]["recall"], res["per_frame_tune"]["precision"])
+    best = choose(pooled, pf)
+    for kind in ("recall", "precision"):
+        assert res["chosen"]["const-pose-recall"][kind] == best[kind].__dict__
+        vi = res["chosen_variant"]["const-pose-recall"][kind]["index"]
+        # the chosen point is one of that variant's own sweep points
+        own = res["variants"]["const-pose-recall"][vi]["front"]
+        assert any(abs(p["recall"] - best[kind].recall) < 1e-12 and abs(p["precision"] - best[kind].precision)
+                   < 1e-12 for p in own) or best[kind] not in pareto_front(pooled)
+    # presets: thresholds and the chosen variant written, only where both metrics reach per-frame
+    pdir = tmp_path / "presets"
+    pdir.mkdir()
+    shutil.copy(PRESETS_DIR / "const-pose-recall.yaml", pdir / "cp.yaml")
+    res["per_frame_tune"] = {"recall": 0.0, "precision": 0.0}
+    res["chosen_variant"]["const-pose-recall"]["recall"] = {"index": 1, "change": variants[1], "label": "x"}
+    written = write_presets(res, "const-pose-recall", {"recall": "cp"}, presets_dir=pdir)
+    assert written == [pdir / "cp.yaml"]
+    cfg = load_config(pdir / "cp.yaml")
+    op = res["chosen"]["const-pose-recall"]["recall"]
+    want = apply_changes(load_preset("const-pose-recall"), variants[1])
+    assert cfg.motion == want.motion and cfg.association == want.association
+    assert abs(cfg.output.tau_t / op["tau_t"] - 1) < 1e-3 and abs(cfg.output.tau_r / op["tau_r"] - 1) < 1e-3
+    res["per_frame_tune"] = {"recall": 2.0, "precision": 2.0}  # unreachable: nothing written
+    assert write_presets(res, "const-pose-recall", {"recall": "cp"}, presets_dir=pdir) == []
