@@ -234,6 +234,21 @@ class ExperimentSetup:
         return self.main or self.motion_presets[0]
 
 
+def input_seeds(setup: ExperimentSetup) -> dict:
+    """The seeds the inputs were made with, where they say: the dataset's (``dataset_config.yaml``) and the
+    simulated estimates' (``sim.seed`` of the sidecar); ``None`` where unknown (e.g. a real estimator)."""
+    import yaml
+
+    out: dict = {"dataset": None, "measurements": None}
+    cfg = Path(setup.dataset) / "dataset_config.yaml"
+    if cfg.is_file():
+        out["dataset"] = (yaml.safe_load(cfg.read_text()) or {}).get("seed")
+    side = Path(setup.detections).with_suffix(".sidecar.json")
+    if side.is_file():
+        out["measurements"] = (json.loads(side.read_text()).get("sim") or {}).get("seed")
+    return out
+
+
 def _run_tracker(setup: ExperimentSetup, cfg: TrackerConfig, out_dir: Path, tag: str, log: Callable,
                  scene_ids: Sequence[int] | None = None) -> Path:
     from tracker.offline import run_dataset
@@ -353,7 +368,9 @@ def write_results(results: Sequence[dict], out_dir: Path, commands: Sequence[str
     (out_dir / "experiments.json").write_text(json.dumps(list(results), indent=1, default=_jsonable))
     text = ["# Experiments", "", "Produced by:", "", "```", *commands, "```", "", markdown_table(results), ""]
     for r in results:
-        text.append(f"{r['dataset']}: operating points tuned on scenes {r['tune_scenes']}, scored on "
+        seeds = r.get("seeds") or {}
+        text.append(f"{r['dataset']} (dataset seed {seeds.get('dataset')}, measurement seed "
+                    f"{seeds.get('measurements')}): operating points tuned on scenes {r['tune_scenes']}, scored on "
                     f"{r['test_scenes']}.")
         for tag, ch in r["chosen"].items():
             var = r.get("chosen_variant", {}).get(tag, {})
@@ -570,6 +587,7 @@ def run_experiments(static: tuple[Path, Path] | None, dynamic: tuple[Path, Path]
     for setup, main_tag in setups:
         res = _cached(work / setup.name / "result.json", _inputs_key(setup),
                       lambda setup=setup: run_dataset_experiments(setup, work / setup.name, workers, log), log)
+        res = {**res, "seeds": input_seeds(setup)}
         results.append(res)
         pf = res["per_frame_tune"]
         figures(res, (pf["recall"], pf["precision"]), figs / f"{setup.name}_pr.png")

@@ -12,6 +12,7 @@ from tracker.experiments import (
     TrackOutputs,
     apply_changes,
     choose,
+    input_seeds,
     markdown_table,
     pareto_front,
     run_dataset_experiments,
@@ -35,9 +36,9 @@ def _tiny_with_measurements(tmp_path: Path) -> tuple[Path, Path]:
     from tests.synth.conftest import tiny_config
 
     root = tmp_path / "Exp"
-    generate_dataset(tiny_config("name=Exp", "scenes=2", "scene.frames=8", "scene.objects.count=[3, 3]"), root,
-                     progress=False)
-    measure_dataset(root, load_profile("cosypose"), tmp_path / "meas", seed=0, progress=False)
+    generate_dataset(tiny_config("name=Exp", "scenes=2", "scene.frames=8", "scene.objects.count=[3, 3]", "seed=7"),
+                     root, progress=False)
+    measure_dataset(root, load_profile("cosypose"), tmp_path / "meas", seed=3, progress=False)
     return root, tmp_path / "meas" / "cosypose_Exp-test.csv"
 
 
@@ -67,6 +68,7 @@ def test_tiny_end_to_end_experiment_gives_a_table(tmp_path):
     assert len(res["sweeps"]["const-pose-recall"]) == 81
     assert np.isfinite(res["per_frame_tune"]["recall"])
     assert "| per-frame |" in markdown_table([res])
+    assert input_seeds(setup) == {"dataset": 7, "measurements": 3}
 
 
 def test_motion_variants_are_tuned_with_the_thresholds_and_written_into_presets(tmp_path):
