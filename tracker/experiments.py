@@ -5,7 +5,8 @@ Protocol (the paper's, made explicit):
 - each motion model is run once per dataset and motion-model variant (its noise levels and association gates:
   the paper chose "the prediction thresholds and the variances of the motion models" on the same sweep); the
   stored per-frame track covariances are re-thresholded for every operating point (validity and duplicate
-  suppression re-applied, no re-optimisation);
+  suppression re-applied, no re-optimisation); a second round tries the chosen variants with the measurement
+  covariance sigma(n_px) fitted to the estimator on the tuning scenes (the paper fitted it on HOPE-Video);
 - operating points (variant and thresholds) are chosen on the first ``n_tune`` scenes by the paper's rule:
   recall-oriented = the highest recall with precision at least the per-frame estimates' precision;
   precision-oriented = the highest precision with recall at least the per-frame recall; the chosen variants are
@@ -97,7 +98,10 @@ def apply_changes(cfg: TrackerConfig, change: dict) -> TrackerConfig:
 
 def variant_label(change: dict) -> str:
     """Short text for a variant: ``preset`` for no change, else its keys and values."""
-    parts = [f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for d in change.values() for k, v in d.items()]
+    parts = [f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for sec, d in change.items()
+             if sec != "covariance" for k, v in d.items()]
+    if "covariance" in change:
+        parts.append("fitted covariance")
     return ", ".join(parts) or "preset"
 
 
@@ -225,6 +229,7 @@ class ExperimentSetup:
     n_tune: int = 3
     variants: dict[str, tuple[dict, ...]] = field(default_factory=dict)  # preset -> variants (default: ({},))
     main: str = ""  # motion preset whose recall-oriented variant the short horizon and the ablation use
+    fit_covariance: bool = False  # also try the chosen variants with the covariance fitted on the tuning scenes
 
     def variants_of(self, preset: str) -> tuple[dict, ...]:
         return self.variants.get(preset) or ({},)
@@ -247,6 +252,16 @@ def input_seeds(setup: ExperimentSetup) -> dict:
     if side.is_file():
         out["measurements"] = (json.loads(side.read_text()).get("sim") or {}).get("seed")
     return out
+
+
+def fitted_covariance(setup: ExperimentSetup, scene_ids: Sequence[int]) -> dict:
+    """The paper's sigma(n_px) = a exp(-b n_px) fitted to this estimator's errors on ``scene_ids`` (as the paper
+    fitted it on HOPE-Video; ``tracker fit-covariance``), as a ``covariance`` section."""
+    from tracker.fit_covariance import fit_errors, matched_errors
+
+    fit = fit_errors(matched_errors(setup.dataset, setup.detections, scene_ids=list(scene_ids)))
+    c = fit.config()
+    return {k: float(f"{getattr(c, k):.4g}") for k in ("xy_a", "xy_b", "z_a", "z_b", "rot_a", "rot_b")}
 
 
 def _run_tracker(setup: ExperimentSetup, cfg: TrackerConfig, out_dir: Path, tag: str, log: Callable,
@@ -287,30 +302,45 @@ def run_dataset_experiments(setup: ExperimentSetup, out_dir: Path, workers: int 
     log(f"{setup.name}: tuning on scenes {tune}, scoring on {test}")
     log(f"  per-frame on the tuning scenes: recall {pf_tune[0]:.3f} precision {pf_tune[1]:.3f}")
     rows: list[tuple[str, list[Estimate]]] = [("per-frame", per_frame)]
+    fitted: dict | None = None
     result: dict = {"dataset": setup.name, "tune_scenes": tune, "test_scenes": test, "sweeps": {}, "chosen": {},
                     "per_frame_tune": {"recall": pf_tune[0], "precision": pf_tune[1]}, "runs": {},
                     "variants": {}, "chosen_variant": {}}
     for tag in setup.motion_presets:
         base = base_config(tag)
-        variants = setup.variants_of(tag)
+        variants = list(setup.variants_of(tag))
         # every variant on the tuning scenes (all scenes at once when there is only one), sweeps pooled
         pooled: list[tuple[int, OperatingPoint]] = []
         full: dict[int, Path] = {}
         result["variants"][tag] = []
-        for vi, change in enumerate(variants):
-            only_one = len(variants) == 1
+
+        def try_variant(vi: int, change: dict, only_one: bool, tag=tag, base=base, full=full, pooled=pooled):
             h5 = _run_tracker(setup, apply_changes(base, change), out_dir / "runs", f"{tag}_v{vi}", log,
                               None if only_one else tune)
             if only_one:
                 full[vi] = h5
             points = sweep(setup.dataset, TrackOutputs.from_h5(h5), radius, tune, workers)
-            pooled += [(vi, p) for p in points]
+            pooled.extend((vi, p) for p in points)
             result["variants"][tag].append({"change": change, "label": variant_label(change),
                                             "front": [dataclasses.asdict(p) for p in pareto_front(points)],
                                             "chosen": {k: dataclasses.asdict(v)
                                                        for k, v in choose(points, pf_tune).items()}})
+
+        for vi, change in enumerate(variants):
+            try_variant(vi, change, len(variants) == 1 and not setup.fit_covariance)
         chosen = choose([p for _, p in pooled], pf_tune)
         which = {kind: next(vi for vi, p in pooled if p is op) for kind, op in chosen.items()}
+        if setup.fit_covariance:
+            # second round: the chosen variants with the measurement covariance fitted to this estimator
+            if fitted is None:
+                fitted = fitted_covariance(setup, tune)
+                result["fitted_covariance"] = fitted
+                log(f"  measurement covariance fitted on the tuning scenes: {fitted}")
+            for vi in sorted(set(which.values())):
+                variants.append({**variants[vi], "covariance": fitted})
+                try_variant(len(variants) - 1, variants[-1], False)
+            chosen = choose([p for _, p in pooled], pf_tune)
+            which = {kind: next(vi for vi, p in pooled if p is op) for kind, op in chosen.items()}
         result["sweeps"][tag] = [dataclasses.asdict(p) for _, p in pooled]
         result["chosen"][tag] = {k: dataclasses.asdict(v) for k, v in chosen.items()}
         result["chosen_variant"][tag] = {k: {"index": vi, "change": variants[vi], "label": variant_label(variants[vi])}
@@ -465,7 +495,7 @@ def write_presets(result: dict, tag: str, presets: dict[str, str], presets_dir: 
         data = yaml.safe_load(text) or {}
         change = result.get("chosen_variant", {}).get(tag, {}).get(kind, {}).get("change", {})
         base = AUTHORS.get(tag, {})
-        for section in ("motion", "association"):  # whole sections: no value left over from an earlier tuning
+        for section in ("motion", "association", "covariance"):  # whole sections: nothing left from a last tuning
             if section in base or section in change:
                 data[section] = {**(data.get(section) or {}), **base.get(section, {}), **change.get(section, {})}
         data["output"] = {**(data.get("output") or {}), "tau_t": float(f"{op['tau_t']:.3e}"),
@@ -539,6 +569,7 @@ def _inputs_key(setup: ExperimentSetup) -> dict:
     return {"files": [[str(f), hashlib.sha256(f.read_bytes()).hexdigest()] for f in files],
             "presets": [base_config(p).to_dict() for p in setup.motion_presets],
             "short_horizon": setup.short_horizon.to_dict(), "n_tune": setup.n_tune, "variants": setup.variants,
+            "fit_covariance": setup.fit_covariance,
             "grid": [TAU_T_GRID, TAU_R_GRID]}
 
 
@@ -576,11 +607,12 @@ def run_experiments(static: tuple[Path, Path] | None, dynamic: tuple[Path, Path]
                                        ("const-pose-recall", "const-velocity-recall"), short, n_tune,
                                        {"const-pose-recall": POSE_VARIANTS,
                                         "const-velocity-recall": STATIC_VELOCITY_VARIANTS},
-                                       "const-pose-recall"), "const-pose-recall"))
+                                       "const-pose-recall", fit_covariance=True), "const-pose-recall"))
     if dynamic is not None:
         setups.append((ExperimentSetup(Path(dynamic[0]).name, Path(dynamic[0]), Path(dynamic[1]),
                                        ("const-velocity-recall",), short_cv, n_tune,
-                                       {"const-velocity-recall": VELOCITY_VARIANTS}, "const-velocity-recall"),
+                                       {"const-velocity-recall": VELOCITY_VARIANTS}, "const-velocity-recall",
+                                       fit_covariance=True),
                        "const-velocity-recall"))
     figs = out_dir / "figures"
     figs.mkdir(parents=True, exist_ok=True)

@@ -79,10 +79,12 @@ def test_motion_variants_are_tuned_with_the_thresholds_and_written_into_presets(
     root, csv = _tiny_with_measurements(tmp_path)
     variants = ({}, {"motion": {"pose_noise_t": 1e-4, "pose_noise_r": 1e-3}, "association": {"gate_r_deg": 30.0}})
     setup = ExperimentSetup("Exp", root, csv, ("const-pose-recall",), load_preset("short-horizon"), n_tune=1,
-                            variants={"const-pose-recall": variants})
+                            variants={"const-pose-recall": variants}, fit_covariance=True)
     res = run_dataset_experiments(setup, tmp_path / "work", workers=1, log=lambda *_: None)
     pooled = [OperatingPoint(**p) for p in res["sweeps"]["const-pose-recall"]]
-    assert len(pooled) == 2 * 81 and len(res["variants"]["const-pose-recall"]) == 2
+    n_var = len(res["variants"]["const-pose-recall"])  # 2, plus the chosen ones with the fitted covariance
+    assert n_var in (3, 4) and len(pooled) == n_var * 81
+    assert all("covariance" in v["change"] for v in res["variants"]["const-pose-recall"][2:])
     pf = (res["per_frame_tune"]["recall"], res["per_frame_tune"]["precision"])
     best = choose(pooled, pf)
     for kind in ("recall", "precision"):
@@ -107,3 +109,23 @@ def test_motion_variants_are_tuned_with_the_thresholds_and_written_into_presets(
     assert abs(cfg.output.tau_t / op["tau_t"] - 1) < 1e-3 and abs(cfg.output.tau_r / op["tau_r"] - 1) < 1e-3
     res["per_frame_tune"] = {"recall": 2.0, "precision": 2.0}  # unreachable: nothing written
     assert write_presets(res, "const-pose-recall", {"recall": "cp"}, presets_dir=pdir) == []
+
+
+def test_run_experiments_writes_tables_figures_and_reuses_its_cache(tmp_path):
+    from tracker.experiments import run_experiments
+
+    root, csv = _tiny_with_measurements(tmp_path)
+    logs: list[str] = []
+    path = run_experiments((root, csv), None, tmp_path / "results", workers=1, n_tune=1, ablation=False,
+                           video_dir=tmp_path / "work", commands=["tracker experiments (test)"], log=logs.append)
+    text = path.read_text()
+    for row in ("| per-frame |", "| const-pose (recall) |", "| const-velocity (precision) |", "| short-horizon |"):
+        assert row in text
+    assert "Exp (dataset seed 7, measurement seed 3)" in text
+    assert (tmp_path / "results/figures/Exp_pr.png").stat().st_size > 0
+    assert (tmp_path / "results/figures/Exp_figure1.png").stat().st_size > 0
+    assert not any("reusing" in line for line in logs)
+    logs.clear()
+    assert run_experiments((root, csv), None, tmp_path / "results", workers=1, n_tune=1, ablation=False,
+                           video_dir=tmp_path / "work", log=logs.append).read_text().count("| const-pose") == 2
+    assert any("inputs unchanged, reusing" in line for line in logs)
