@@ -119,7 +119,7 @@ def _cmd_experiments(args: argparse.Namespace) -> int:
 
     path = run_experiments(pair(args.static, args.static_detections), pair(args.dynamic, args.dynamic_detections),
                            args.out, workers=args.workers, n_tune=args.tune_scenes, ablation=not args.no_ablation,
-                           update_presets=args.update_presets, video_dir=args.work,
+                           update_presets=args.update_presets, video_dir=args.work, fit_covariance=args.fit_covariance,
                            commands=[" ".join(["tracker", *_sys.argv[1:]])])
     print(path.read_text())
     return 0
@@ -183,6 +183,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tune-scenes", type=int, default=3, help="the first N scenes tune, the others score")
     p.add_argument("--no-ablation", action="store_true")
     p.add_argument("--update-presets", action="store_true", help="write the tuned thresholds into the presets")
+    p.add_argument("--fit-covariance", action="store_true",
+                   help="also try the chosen variants with sigma(n_px) fitted to the estimates on the tuning scenes")
     p.set_defaults(func=_cmd_experiments)
     p = sub.add_parser("viz", help="overlay per-frame (red) and tracked (green) estimates on a scene's frames")
     p.add_argument("dataset", type=Path)

@@ -5,8 +5,10 @@ Protocol (the paper's, made explicit):
 - each motion model is run once per dataset and motion-model variant (its noise levels and association gates:
   the paper chose "the prediction thresholds and the variances of the motion models" on the same sweep); the
   stored per-frame track covariances are re-thresholded for every operating point (validity and duplicate
-  suppression re-applied, no re-optimisation); a second round tries the chosen variants with the measurement
-  covariance sigma(n_px) fitted to the estimator on the tuning scenes (the paper fitted it on HOPE-Video);
+  suppression re-applied, no re-optimisation); optionally (``fit_covariance``, ``--fit-covariance``) a second
+  round tries the chosen variants with the measurement covariance sigma(n_px) fitted to the estimator on the
+  tuning scenes. Off by default: the shipped presets keep the paper's HOPE-Video fit, which is meant for real
+  CosyPose estimates, rather than a fit to the simulator (whose sigmas are that fit x 0.7 by construction);
 - operating points (variant and thresholds) are chosen on the first ``n_tune`` scenes by the paper's rule:
   recall-oriented = the highest recall with precision at least the per-frame estimates' precision;
   precision-oriented = the highest precision with recall at least the per-frame recall; the chosen variants are
@@ -592,7 +594,7 @@ def _cached(path: Path, key: dict, compute: Callable[[], dict], log: Callable[[s
 def run_experiments(static: tuple[Path, Path] | None, dynamic: tuple[Path, Path] | None, out_dir: Path,
                     workers: int = 2, n_tune: int = 3, ablation: bool = True, update_presets: bool = False,
                     video_dir: Path | None = None, commands: Sequence[str] = (),
-                    log: Callable[[str], None] = print) -> Path:
+                    log: Callable[[str], None] = print, fit_covariance: bool = False) -> Path:
     """Everything of the paper's evaluation for the given ``(dataset, detections)`` pairs; writes
     ``out_dir/experiments.md`` and ``.json`` and ``out_dir/figures/``."""
     out_dir = Path(out_dir)
@@ -607,12 +609,12 @@ def run_experiments(static: tuple[Path, Path] | None, dynamic: tuple[Path, Path]
                                        ("const-pose-recall", "const-velocity-recall"), short, n_tune,
                                        {"const-pose-recall": POSE_VARIANTS,
                                         "const-velocity-recall": STATIC_VELOCITY_VARIANTS},
-                                       "const-pose-recall", fit_covariance=True), "const-pose-recall"))
+                                       "const-pose-recall", fit_covariance), "const-pose-recall"))
     if dynamic is not None:
         setups.append((ExperimentSetup(Path(dynamic[0]).name, Path(dynamic[0]), Path(dynamic[1]),
                                        ("const-velocity-recall",), short_cv, n_tune,
                                        {"const-velocity-recall": VELOCITY_VARIANTS}, "const-velocity-recall",
-                                       fit_covariance=True),
+                                       fit_covariance),
                        "const-velocity-recall"))
     figs = out_dir / "figures"
     figs.mkdir(parents=True, exist_ok=True)
