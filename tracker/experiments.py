@@ -41,11 +41,12 @@ from tracker.output import suppress
 TAU_T_GRID = tuple(float(x) for x in np.logspace(-10.5, -3.5, 9))  # m^3
 TAU_R_GRID = tuple(float(x) for x in np.logspace(-8.0, -1.0, 9))  # rad^3
 
-# Motion-model variants tried on the tuning scenes, as changes to a preset ({section: {key: value}}); the first
-# is the preset itself (the authors' values). Constant velocity: white-noise-on-acceleration PSDs around the
+# Motion-model variants tried on the tuning scenes, as changes ({section: {key: value}}) to the untuned
+# configuration (``base_config``: the authors' values); the first is that configuration itself. Constant
+# velocity: white-noise-on-acceleration PSDs around the
 # authors' 0.1 m^2/s^3 / 1 rad^2/s^3 and around what SynthHOPEDynamic's DMP motion has (velocity increments of
 # the ground truth give ~2 m^2/s^3 and ~5 rad^2/s^3), each with the paper's 10 deg rotation gate and a 30 deg
-# one (10 deg is below twice the simulated rotation noise of small objects: see results/experiments.md).
+# one (10 deg is below twice the simulated rotation noise of small objects: see results/dynamic_analysis.md).
 VELOCITY_VARIANTS: tuple[dict, ...] = (
     {},
     {"association": {"gate_r_deg": 30.0}},
@@ -296,6 +297,13 @@ def _protocol(setup: ExperimentSetup, workers: int):
     return tune, test, radius, per_frame, pf_tune
 
 
+def _choose_pooled(pooled: Sequence[tuple[int, OperatingPoint]], per_frame: tuple[float, float]
+                   ) -> tuple[dict[str, OperatingPoint], dict[str, int]]:
+    """The paper's rule over the pooled sweeps of all variants: the chosen points and their variants' indices."""
+    chosen = choose([p for _, p in pooled], per_frame)
+    return chosen, {kind: next(vi for vi, p in pooled if p is op) for kind, op in chosen.items()}
+
+
 def run_dataset_experiments(setup: ExperimentSetup, out_dir: Path, workers: int = 2,
                             log: Callable[[str], None] = print) -> dict:
     """Tune on the first ``n_tune`` scenes, score the rest: per-frame, short-horizon and each motion model at
@@ -330,8 +338,7 @@ def run_dataset_experiments(setup: ExperimentSetup, out_dir: Path, workers: int 
 
         for vi, change in enumerate(variants):
             try_variant(vi, change, len(variants) == 1 and not setup.fit_covariance)
-        chosen = choose([p for _, p in pooled], pf_tune)
-        which = {kind: next(vi for vi, p in pooled if p is op) for kind, op in chosen.items()}
+        chosen, which = _choose_pooled(pooled, pf_tune)
         if setup.fit_covariance:
             # second round: the chosen variants with the measurement covariance fitted to this estimator
             if fitted is None:
@@ -341,8 +348,7 @@ def run_dataset_experiments(setup: ExperimentSetup, out_dir: Path, workers: int 
             for vi in sorted(set(which.values())):
                 variants.append({**variants[vi], "covariance": fitted})
                 try_variant(len(variants) - 1, variants[-1], False)
-            chosen = choose([p for _, p in pooled], pf_tune)
-            which = {kind: next(vi for vi, p in pooled if p is op) for kind, op in chosen.items()}
+            chosen, which = _choose_pooled(pooled, pf_tune)
         result["sweeps"][tag] = [dataclasses.asdict(p) for _, p in pooled]
         result["chosen"][tag] = {k: dataclasses.asdict(v) for k, v in chosen.items()}
         result["chosen_variant"][tag] = {k: {"index": vi, "change": variants[vi], "label": variant_label(variants[vi])}
@@ -412,10 +418,10 @@ def write_results(results: Sequence[dict], out_dir: Path, commands: Sequence[str
         text.append("")
     text += ["Scores: BOP AR (mean recall over VSD, MSSD, MSPD and their thresholds) and precision (matched / "
              "submitted estimates, same errors and thresholds), every frame, GT instances with visib_fract >= 0.05. "
-             "Variants in brackets are the motion-model changes the rule chose (`preset` = the preset's own "
-             "values). Figures in `figures/`: PR fronts of the sweeps on the tuning scenes with the chosen points "
-             "(`*_pr.png`), overlays of the first scored scene (per-frame estimates red, tracker green), and the "
-             "figure-1 plot (`*_figure1.png`). What limits the dynamic results: `dynamic_analysis.md`.", ""]
+             "Variants in brackets are the motion-model changes the rule chose (`preset` = none: the "
+             "authors' values). Figures in `figures/`: PR fronts of the sweeps on the tuning scenes with the chosen "
+             "points (`*_pr.png`), overlays of the first scored scene (per-frame estimates red, tracker green), and "
+             "the figure-1 plot (`*_figure1.png`). What limits the dynamic results: `dynamic_analysis.md`.", ""]
     path = out_dir / "experiments.md"
     path.write_text("\n".join(text))
     return path
