@@ -66,8 +66,11 @@ class PoseNoiseConfig:
 
 @dataclass(frozen=True)
 class CameraPathConfig:
-    """``hemisphere``: a smooth random walk on a sphere around ``target`` (metres, world frame; the table top is
-    z = 0), looking at it. ``robot``: a camera on a Panda's flange (``robot``). ``file``: poses ``T_wc``
+    """``hemisphere``: a random walk on a sphere around ``target`` (metres, world frame; the table top is
+    z = 0), looking at it: continuous (``angular_speed_deg``, ``smoothness_s``) or, with ``key_interval_s > 0``,
+    through random keys every ``key_interval_s`` s (the authors' Blender camera: a key every 10 frames), each a step
+    of exponentially distributed angle (mean ``key_step_deg``) in a uniformly random direction, joined by a C2
+    cubic spline. ``robot``: a camera on a Panda's flange (``robot``). ``file``: poses ``T_wc``
     (frames, 4, 4) from an .npz/.h5 file (key ``T_wc``)."""
 
     kind: Literal["hemisphere", "robot", "file"] = "hemisphere"
@@ -76,6 +79,8 @@ class CameraPathConfig:
     elevation_deg: tuple[float, float] = bounded((25.0, 75.0), 5.0, 85.0)
     angular_speed_deg: float = bounded(12.0, 0.0, 180.0, "typical speed along the sphere, deg/s")
     smoothness_s: float = bounded(0.6, 0.05, 10.0, "time scale of speed changes, s")
+    key_interval_s: float = bounded(0.0, 0.0, 100.0, "s between random keys; 0 = the continuous smooth walk")
+    key_step_deg: float = bounded(31.0, 0.0, 90.0, "mean angle between consecutive keys, deg")
     robot: RobotConfig = field(default_factory=RobotConfig)
     file: Path | None = None
     measured_noise: PoseNoiseConfig = field(default_factory=PoseNoiseConfig)

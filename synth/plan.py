@@ -170,9 +170,10 @@ def _camera_poses(cfg: DatasetConfig, rng: np.random.Generator, rng_meas: np.ran
             raise ValueError(f"{tc.file}: T_wc must be (frames >= {len(times)}, 4, 4)")
         T = T[:len(times)]
     else:
-        from synth.motion.camera_paths import hemisphere_walk
+        from synth.motion.camera_paths import hemisphere_key_walk, hemisphere_walk
 
-        T = hemisphere_walk(tc, len(times), cfg.scene.fps, rng)
+        walk = hemisphere_key_walk if tc.key_interval_s > 0 else hemisphere_walk
+        T = walk(tc, len(times), cfg.scene.fps, rng)
     sub = interpolate_poses(times, T, sub_times) if len(sub_times) else np.zeros((0, 4, 4))
     noise = tc.measured_noise
     if noise.sigma_t > 0 or noise.sigma_r_deg > 0:

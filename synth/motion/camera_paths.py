@@ -1,8 +1,10 @@
-"""Camera trajectories: a smooth random walk on a hemisphere, looking at a target point."""
+"""Camera trajectories on a hemisphere, looking at a target point: a continuous smooth random walk, or a walk
+through random keys (the authors' generator)."""
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 from scipy.ndimage import gaussian_filter1d
 
 from synth.config import CameraPathConfig
@@ -52,4 +54,33 @@ def hemisphere_walk(cfg: CameraPathConfig, n_frames: int, fps: float, rng: np.ra
     el = lo + (hi - lo) / (1.0 + np.exp(-s)) if hi > lo else np.full(n_frames, lo)
     target = np.asarray(cfg.target, float)
     pos = target + cfg.radius * np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
+    return np.stack([look_at(p, target) for p in pos])
+
+
+def hemisphere_key_walk(cfg: CameraPathConfig, n_frames: int, fps: float, rng: np.random.Generator) -> np.ndarray:
+    """``T_wc`` (n_frames, 4, 4): the authors' keyframed camera. Keys every ``cfg.key_interval_s`` s on the sphere
+    of ``cfg.radius`` around ``cfg.target``; each key moves from the previous one by an angle drawn from an
+    exponential distribution of mean ``cfg.key_step_deg`` in a uniformly random direction (elevation reflected into
+    ``cfg.elevation_deg``). Azimuth and elevation are joined by cubic splines (C2), so the speed varies within and
+    between key intervals: its median / p90 ratio (~2.7) is that of the authors' camera paths."""
+    lo, hi = cfg.elevation_deg
+    key_frames = cfg.key_interval_s * fps
+    n_keys = int(np.ceil(max(n_frames - 1, 1) / key_frames)) + 2
+    az = [rng.uniform(0.0, 360.0)]
+    el = [rng.uniform(lo, hi)]
+    for _ in range(n_keys - 1):
+        heading = rng.uniform(0.0, 2 * np.pi)
+        step = rng.exponential(cfg.key_step_deg) if cfg.key_step_deg > 0 else 0.0
+        # an azimuth step of d degrees moves d cos(el) degrees along the sphere: divide so the arc is `step`
+        az.append(az[-1] + step * np.cos(heading) / max(np.cos(np.radians(el[-1])), 0.2))
+        e = el[-1] + step * np.sin(heading)
+        e = 2 * hi - e if e > hi else (2 * lo - e if e < lo else e)
+        el.append(float(np.clip(e, lo, hi)))
+    key_t = np.arange(n_keys) * key_frames
+    t = np.arange(n_frames, dtype=float)
+    a = np.radians(CubicSpline(key_t, az)(t))
+    # the spline may overshoot the band between keys by a little; keep clear of the pole (look_at needs it)
+    e = np.radians(np.clip(CubicSpline(key_t, el)(t), 1.0, 89.0))
+    target = np.asarray(cfg.target, float)
+    pos = target + cfg.radius * np.stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)], axis=1)
     return np.stack([look_at(p, target) for p in pos])
