@@ -75,7 +75,27 @@ def cmd_measure(args: argparse.Namespace) -> int:
     return 0
 
 
+def _scene_list(text: str) -> list[int]:
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a comma-separated list of scene ids (e.g. 0,1,2)") from None
+
+
+def cmd_stats(args: argparse.Namespace) -> int:
+    from synth.stats import format_stats, motion_stats, write_stats_json
+
+    stats = motion_stats(Path(args.dataset), split=args.split, scenes=args.scenes, reference=args.reference)
+    print(format_stats(stats))
+    if args.out:
+        write_stats_json(Path(args.out), stats)
+        print(f"wrote {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from synth.stats import REFERENCE_CHOICES
+
     p = argparse.ArgumentParser(prog="synth", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -116,6 +136,15 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a profile key (repeatable)")
     m.add_argument("--quiet", action="store_true", help="no progress bar")
     m.set_defaults(func=cmd_measure)
+
+    st = sub.add_parser("stats", help="motion statistics of a dataset (speeds, accelerations) next to the paper's")
+    st.add_argument("dataset", help="dataset folder written by 'synth generate' (reads each scene_extra.h5)")
+    st.add_argument("--split", default="test")
+    st.add_argument("--scenes", type=_scene_list, help="comma-separated scene ids, e.g. 0,1,2 (default: all)")
+    st.add_argument("--out", help="also write everything (pooled, per scene, reference, ratios) to this JSON file")
+    st.add_argument("--reference", choices=REFERENCE_CHOICES, default="auto",
+                    help="paper-generator numbers to compare with (default auto: dynamic when objects move)")
+    st.set_defaults(func=cmd_stats)
 
     return p
 
