@@ -57,6 +57,8 @@ def read_json(path: Path) -> Any:
     if not path.is_file():
         raise BopFormatError(f"{path}: file is missing")
     try:
-        return json.loads(path.read_text())
+        return json.loads(path.read_bytes().decode("utf-8-sig"))
+    except UnicodeDecodeError as exc:
+        raise BopFormatError(f"{path}: not UTF-8 text, so not a JSON file ({exc.reason} at byte {exc.start})") from None
     except json.JSONDecodeError as exc:
-        raise BopFormatError(f"{path}: not valid JSON ({exc})") from exc
+        raise BopFormatError(f"{path}: line {exc.lineno}: not valid JSON ({exc.msg})") from None

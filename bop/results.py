@@ -1,17 +1,19 @@
 """BOP results CSV: ``scene_id,im_id,obj_id,score,R,t,time`` with R row-major and t in millimetres.
 
-Reading checks what bop_toolkit checks (7 columns, equal ``time`` within an image, the file-name convention)
-and more: every bad row is reported with its line number, and is either rejected (``strict=True``) or
-skipped and counted, never silently used.
+Reading checks what bop_toolkit checks (the header, 7 columns, equal ``time`` within an image, the file-name
+convention) and more: every bad row is reported with its line number, and is either rejected (``strict=True``)
+or skipped and counted, never silently used. A UTF-8 byte-order mark (what spreadsheet programs write) is
+accepted; a file that is not UTF-8 text or whose header differs (also only in column order) is refused.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
 import re
-from collections.abc import Iterable
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -109,11 +111,19 @@ def read_results(path: Path, strict: bool = True, rotation_tol: float = 1e-2) ->
             raise BopFormatError(f"{path}: line {line_no}: {msg}")
         report.problems.append((line_no, msg))
 
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")  # -sig: a leading byte-order mark is dropped, not read as part of a name
+    except UnicodeDecodeError as exc:
+        line_no = raw[:exc.start].count(b"\n") + 1
+        raise BopFormatError(f"{path}: line {line_no}: not UTF-8 text (byte "
+                             f"0x{raw[exc.start]:02x}); a results file is a CSV text file") from None
+    reader = csv.reader(io.StringIO(text, newline=""))
+    try:
         header = next(reader, None)
         if header is None or tuple(h.strip() for h in header) != HEADER:
-            raise BopFormatError(f"{path}: line 1: header must be {','.join(HEADER)}, got {header}")
+            got = "an empty file" if header is None else ",".join(header)
+            raise BopFormatError(f"{path}: line 1: header must be {','.join(HEADER)} (in this order), got {got}")
         for line_no, cols in enumerate(reader, start=2):
             if not cols:
                 continue
@@ -150,4 +160,38 @@ def read_results(path: Path, strict: bool = True, rotation_tol: float = 1e-2) ->
             image_time.setdefault(key, (time, line_no))
             rows.append(Estimate(scene_id, im_id, obj_id, score, pose_from_bop(R.reshape(9), t), time))
             report.kept_lines.append(line_no)
+    except csv.Error as exc:  # e.g. a NUL byte or an unterminated quote
+        raise BopFormatError(f"{path}: line {reader.line_num}: not a CSV row ({exc})") from None
     return rows, report
+
+
+def unknown_id_problem(e: Estimate, images: Mapping[int, Collection[int]], objects: Collection[int]) -> str | None:
+    """Why an estimate does not belong to a dataset whose images per scene are ``images`` and whose objects are
+    ``objects`` (unknown scene_id, im_id or obj_id), or None when it does."""
+    if e.scene_id not in images:
+        return f"unknown scene_id {e.scene_id}"
+    if e.im_id not in images[e.scene_id]:
+        return f"unknown im_id {e.im_id} in scene {e.scene_id}"
+    if e.obj_id not in objects:
+        return f"unknown obj_id {e.obj_id} (not in models_info.json)"
+    return None
+
+
+def _line_list(lines: Sequence[int], limit: int) -> str:
+    shown = ", ".join(map(str, lines[:limit]))
+    return ("line " if len(lines) == 1 else "lines ") + shown + (", ..." if len(lines) > limit else "")
+
+
+def summarize_problems(problems: Sequence[tuple[int, str]], max_reasons: int = 8, max_lines: int = 5) -> list[str]:
+    """Skipped rows by reason, most frequent first: ``'REASON: N row(s) (lines a, b, ...)'`` per reason, the first
+    ``max_lines`` line numbers of each, at most ``max_reasons`` reasons (then a count of the others)."""
+    by_reason: dict[str, list[int]] = {}
+    for line_no, msg in problems:
+        by_reason.setdefault(msg, []).append(line_no)
+    order = sorted(by_reason.items(), key=lambda kv: (-len(kv[1]), kv[1][0]))
+    out = [f"{msg}: {len(ls)} row{'s' if len(ls) > 1 else ''} ({_line_list(sorted(ls), max_lines)})"
+           for msg, ls in order[:max_reasons]]
+    if len(order) > max_reasons:
+        rest = sum(len(ls) for _, ls in order[max_reasons:])
+        out.append(f"... and {len(order) - max_reasons} other reasons ({rest} rows)")
+    return out

@@ -177,12 +177,21 @@ def write_camera_json(path: Path, cam: CameraIntrinsics) -> None:
 
 def read_camera_json(path: Path) -> CameraIntrinsics:
     data = read_json(path)
+    if not isinstance(data, Mapping):
+        raise BopFormatError(f"{path}: expected an object with width, height, fx, fy, cx, cy")
     try:
-        return CameraIntrinsics(width=int(data["width"]), height=int(data["height"]), fx=float(data["fx"]),
-                                fy=float(data["fy"]), cx=float(data["cx"]), cy=float(data["cy"]),
-                                depth_scale=float(data.get("depth_scale", 1.0)))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise BopFormatError(f"{path}: camera.json needs width, height, fx, fy, cx, cy ({exc})") from exc
+        cam = CameraIntrinsics(width=int(data["width"]), height=int(data["height"]), fx=float(data["fx"]),
+                               fy=float(data["fy"]), cx=float(data["cx"]), cy=float(data["cy"]),
+                               depth_scale=float(data.get("depth_scale", 1.0)))
+    except KeyError as exc:
+        raise BopFormatError(f"{path}: key {exc} is missing (camera.json needs width, height, fx, fy, cx, "
+                             "cy)") from None
+    except (TypeError, ValueError) as exc:
+        raise BopFormatError(f"{path}: width, height, fx, fy, cx, cy must be numbers ({exc})") from None
+    values = (cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, cam.depth_scale)
+    if not all(np.isfinite(values)) or min(cam.width, cam.height, cam.fx, cam.fy, cam.depth_scale) <= 0:
+        raise BopFormatError(f"{path}: width, height, fx, fy, depth_scale must be finite and > 0, cx, cy finite")
+    return cam
 
 
 @dataclass(frozen=True)

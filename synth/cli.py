@@ -7,9 +7,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from bop.cli import EXIT_BAD_INPUT, add_verbose, run_command
 from synth.schema import ConfigError
 
-EXIT_BAD_INPUT = 2
+__all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
 
 
 def _overrides(args: argparse.Namespace) -> list[str]:
@@ -117,16 +118,14 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--quiet", action="store_true", help="no progress bar")
     m.set_defaults(func=cmd_measure)
 
+    add_verbose(p)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return int(args.func(args) or 0)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return run_command("synth", lambda: args.func(args), args.verbose)
     except KeyboardInterrupt:
         print("interrupted: finished scenes are kept; rerun the same command to resume", file=sys.stderr)
         return 130

@@ -12,10 +12,12 @@ from typing import Any, TypeVar
 
 import yaml
 
+from bop.errors import UserError
+
 T = TypeVar("T")
 
 
-class ConfigError(ValueError):
+class ConfigError(UserError):
     """A configuration problem; ``str()`` names the file and the key."""
 
 

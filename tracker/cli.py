@@ -10,7 +10,33 @@ from pathlib import Path
 
 import numpy as np
 
+from bop.cli import add_verbose, check_number, check_output_path, run_command
 from tracker.config import ConfigError, load_config, preset_names
+
+# Numeric options and their meaningful ranges, checked before any command runs: (lo, hi, lo excluded).
+_OPTION_RANGES = {
+    "fps": (0.0, None, True),
+    "predict_hz": (0.0, None, True),
+    "speed": (0.0, None, True),
+    "max_frames": (0, None, False),
+    "gate": (0.0, None, True),
+    "trim": (0.0, None, True),
+    "workers": (1, None, False),
+    "tune_scenes": (1, None, False),
+    "every": (1, None, False),
+    "scene": (0, None, False),
+}
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    """UserError naming the first numeric option outside its meaningful range (``_OPTION_RANGES``)."""
+    for name, (lo, hi, lo_open) in _OPTION_RANGES.items():
+        value = getattr(args, name, None)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            check_number("--" + name.replace("_", "-"), value, lo, hi, lo_open)
+    for sid in getattr(args, "scenes", None) or []:
+        if isinstance(sid, int):
+            check_number("--scenes", sid, 0)
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -34,6 +60,7 @@ def _cmd_presets(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from tracker.offline import run_dataset
 
+    check_output_path(args.out, "--out")
     cfg = load_config(args.config, args.preset)
     s = run_dataset(args.dataset, args.detections, cfg, args.out, fps=args.fps, split=args.split,
                     scene_ids=args.scenes)
@@ -43,10 +70,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     m = s.measurements
     if m is not None:
         src = "sidecar" if m.with_sidecar else "derived (no sidecar: n_px from the model projection)"
-        print(f"input: {m.rows} rows, {m.skipped_rows} bad rows skipped; n_px/t/T_wc: {src}")
-        if m.unknown_objects:
-            print("skipped estimates of objects missing from models_info.json: "
-                  + ", ".join(f"obj_id {o} ({n})" for o, n in sorted(m.unknown_objects.items())))
+        other = f", {m.outside_scenes} of other scenes left out" if m.outside_scenes else ""
+        skipped = f", {m.skipped_rows} skipped (reasons above)" if m.skipped_rows else ""
+        print(f"input: {m.rows} rows, {m.used} used{skipped}{other}; n_px/t/T_wc: {src}")
     if ut.size:
         print(f"update: median {np.median(ut):.3f} ms, p99 {np.percentile(ut, 99):.3f} ms")
     for sid, st in s.stats.items():
@@ -138,8 +164,9 @@ def _cmd_viz(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="tracker", description=__doc__)
-    parser.add_argument("-v", "--verbose", action="store_true")
+    parser = argparse.ArgumentParser(prog="tracker", description=__doc__,
+                                     epilog="exit status: 0 done, 2 bad input (one line on stderr, nothing "
+                                            "written); a traceback is a bug (or -v)")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("run", help="track a BOP dataset's per-frame estimates offline")
     _add_common(p)
@@ -203,17 +230,19 @@ def build_parser() -> argparse.ArgumentParser:
         eval_cli = None
     if eval_cli is not None and hasattr(eval_cli, "add_parser"):
         eval_cli.add_parser(sub)
+    add_verbose(parser)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s")
-    try:
-        return int(args.func(args) or 0)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+
+    def command() -> int:
+        _check_options(args)
+        return args.func(args)
+
+    return run_command("tracker", command, args.verbose)
 
 
 if __name__ == "__main__":

@@ -13,10 +13,12 @@ from typing import Any
 
 import yaml
 
+from bop.errors import UserError
+
 PRESETS_DIR = Path(__file__).parent / "presets"
 
 
-class ConfigError(ValueError):
+class ConfigError(UserError):
     """A configuration file or value is wrong; the message names the file and the key."""
 
 

@@ -12,8 +12,9 @@ With the sidecar ``{csv stem}.sidecar.json`` (written by ``synth measure``; form
 - ``t = im_id / fps``;
 - ``T_wc`` from ``scene_camera.json`` (``cam_R_w2c``, ``cam_t_w2c``), identity when absent.
 
-Rows whose object is missing from ``models_info.json`` are skipped, counted and listed in one warning. OpenCV is
-imported only to count pixels.
+Rows that are malformed or name a scene, image or object the dataset does not have are skipped and reported by
+reason with their line numbers (one warning per file); when no row is usable the reader refuses (BopFormatError)
+rather than tracking nothing. OpenCV is imported only to count pixels.
 """
 
 from __future__ import annotations
@@ -26,10 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
-from bop.layout import DatasetLayout
+from bop.cli import check_number
+from bop.errors import BopFormatError
+from bop.layout import DatasetLayout, missing_files_error
 from bop.models import model_path, read_models_info, read_ply
 from bop.poses import invert
-from bop.results import Estimate, read_results
+from bop.results import Estimate, read_results, summarize_problems, unknown_id_problem
 from bop.scene import read_camera_json, read_scene_camera
 from tracker.types import Detection
 
@@ -114,14 +117,18 @@ class Frame:
 
 @dataclass
 class MeasurementReport:
-    """What was read: the CSVs, which had a sidecar, rows read / skipped, and rows per object id missing from
-    ``models_info.json`` (skipped)."""
+    """What was read: the CSVs, which had a sidecar, data rows, rows skipped (``problems``: per CSV the
+    ``(line, reason)`` of each: malformed, or an unknown scene / image / object), rows per object id missing from
+    ``models_info.json`` (among the skipped), rows of existing scenes that were not selected, and rows used."""
 
     files: list[Path] = field(default_factory=list)
     with_sidecar: list[Path] = field(default_factory=list)
     rows: int = 0
     skipped_rows: int = 0
     unknown_objects: dict[int, int] = field(default_factory=dict)
+    problems: dict[Path, list[tuple[int, str]]] = field(default_factory=dict)
+    outside_scenes: int = 0
+    used: int = 0
 
     @property
     def derived(self) -> list[Path]:
@@ -181,7 +188,7 @@ def _csv_files(path: Path) -> list[Path]:
     path = Path(path)
     files = sorted(path.glob("*.csv")) if path.is_dir() else [path]
     if not files:
-        raise FileNotFoundError(f"{path}: no *.csv files")
+        raise BopFormatError(f"{path}: folder holds no *.csv results files")
     return files
 
 
@@ -204,23 +211,30 @@ def read_measurements(dataset: Path, detections: Path, split: str = "test", fps:
     """Frames per scene (every image of ``scene_camera.json``, in image order) of ``dataset`` with the estimates
     of ``detections`` (a results CSV or a folder of them) and a report. See the module docstring for where
     ``n_px``, ``t`` and ``T_wc`` come from."""
+    check_number("fps", fps, 0.0, lo_open=True)
     layout = DatasetLayout(Path(dataset), split)
+    scenes = layout.select_scenes(scene_ids)
+    files = _csv_files(detections)
+    missing = layout.missing_files(scenes, ("scene_camera.json",),
+                                   [layout.camera_json, layout.models_dir / "models_info.json"])
+    if missing:
+        raise missing_files_error(missing, "to track")
     infos = read_models_info(layout.models_dir / "models_info.json")
     if pixels is None:
         cam = read_camera_json(layout.camera_json)
         pixels = PixelCounter(layout.models_dir, cam.width, cam.height)
-    scenes = list(scene_ids) if scene_ids is not None else layout.scene_ids()
-    wanted = set(scenes)
+    cams = {sid: read_scene_camera(layout.scene_file(sid, "scene_camera.json")) for sid in scenes}
+    other_scenes = set(layout.scene_ids()) - set(scenes)
     report = MeasurementReport()
     per_image: dict[tuple[int, int], list[tuple[Estimate, float | None, int, int]]] = {}
     side_frames: dict[int, dict[int, tuple[float, np.ndarray]]] = {}
-    for fi, f in enumerate(_csv_files(detections)):
+    file_rows: dict[Path, int] = {}
+    for fi, f in enumerate(files):
         report.files.append(f)
         rows, rr = read_results(f, strict=False)
-        if rr.skipped:
-            log.warning("%s: skipped %d bad rows\n%s", f, rr.skipped, rr.summary())
-        report.rows += len(rows)
-        report.skipped_rows += rr.skipped
+        problems = list(rr.problems)
+        report.rows += len(rows) + rr.skipped
+        file_rows[f] = len(rows) + rr.skipped
         idx = [n - 2 for n in rr.kept_lines]  # row index = line number - 2
         side = None
         sp = sidecar_path(f)
@@ -235,25 +249,33 @@ def read_measurements(dataset: Path, detections: Path, split: str = "test", fps:
                 d = side_frames.setdefault(sid, {})
                 for k in range(len(im)):
                     d.setdefault(int(im[k]), (float(ts[k]), T[k]))
-        for e, r in zip(rows, idx, strict=True):
-            if e.scene_id not in wanted:
+        for e, r, line_no in zip(rows, idx, rr.kept_lines, strict=True):
+            if e.scene_id in other_scenes:  # a scene of the dataset that was not asked for: not a problem
+                report.outside_scenes += 1
                 continue
-            if e.obj_id not in infos:
-                report.unknown_objects[e.obj_id] = report.unknown_objects.get(e.obj_id, 0) + 1
+            why = unknown_id_problem(e, cams, infos)
+            if why is not None:
+                problems.append((line_no, why))
+                if e.obj_id not in infos and e.scene_id in cams and e.im_id in cams[e.scene_id]:
+                    report.unknown_objects[e.obj_id] = report.unknown_objects.get(e.obj_id, 0) + 1
                 continue
             n_px = float(side.n_px[r]) if side is not None else None
             per_image.setdefault((e.scene_id, e.im_id), []).append((e, n_px, r, fi))
-    if report.unknown_objects:
-        log.warning("skipped %d estimates of objects missing from models_info.json: %s",
-                    sum(report.unknown_objects.values()),
-                    ", ".join(f"obj_id {o} ({n} rows)" for o, n in sorted(report.unknown_objects.items())))
+            report.used += 1
+        report.problems[f] = sorted(problems)
+        report.skipped_rows += len(problems)
+    if report.used == 0:
+        raise BopFormatError(_nothing_usable(Path(detections), report, scenes))
+    for f, problems in report.problems.items():
+        if problems:
+            log.warning("%s: skipped %d of %d rows:\n  %s", f, len(problems), file_rows[f],
+                        "\n  ".join(summarize_problems(problems)))
     out: dict[int, list[Frame]] = {}
     for sid in scenes:
-        cams = read_scene_camera(layout.scene_file(sid, "scene_camera.json"))
         sf = side_frames.get(sid, {})
         frames = []
-        for im_id in sorted(cams):
-            cam = cams[im_id]
+        for im_id in sorted(cams[sid]):
+            cam = cams[sid][im_id]
             if im_id in sf:
                 t, T_wc = sf[im_id]
             else:
@@ -265,6 +287,21 @@ def read_measurements(dataset: Path, detections: Path, split: str = "test", fps:
                                 tuple(fi for _, _, _, fi in items)))
         out[sid] = frames
     return out, report
+
+
+def _nothing_usable(detections: Path, report: MeasurementReport, scenes: Sequence[int]) -> str:
+    """One line: why no estimate of ``detections`` can be tracked."""
+    where = report.files[0] if len(report.files) == 1 else detections
+    if report.rows == 0:
+        return f"{where}: no estimates (only the header)"
+    parts = []
+    if report.skipped_rows:
+        tagged = [(n, msg if len(report.files) == 1 else f"{f.name}: {msg}")
+                  for f, problems in report.problems.items() for n, msg in problems]
+        parts.append(f"{report.skipped_rows} skipped: " + "; ".join(summarize_problems(tagged, 3, 3)))
+    if report.outside_scenes:
+        parts.append(f"{report.outside_scenes} for other scenes than {', '.join(map(str, scenes))}")
+    return f"{where}: none of the {report.rows} rows is usable ({'; '.join(parts)})"
 
 
 def scene_frames(layout: DatasetLayout, scene_id: int, detections: Mapping[tuple[int, int], list[Estimate]],

@@ -8,12 +8,14 @@ from the model's projection at the estimated pose, ``t = im_id / fps`` and ``T_w
 from __future__ import annotations
 
 import logging
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from bop.cli import check_output_path
 from bop.layout import DatasetLayout
 from bop.models import read_models_info
 from bop.poses import invert
@@ -72,17 +74,21 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
     frame), ``valid``, ``confident``, ``score``, ``measured``, ``t`` (s) and ``im_id``."""
     import h5py
 
+    h5_path = Path(h5_path) if h5_path is not None else Path(out_csv).with_suffix(".h5")
+    for p in (Path(out_csv), h5_path):
+        check_output_path(p, "out")
     layout = DatasetLayout(Path(dataset), split)
+    frames_by_scene, mreport = read_measurements(dataset, detections_path, split=split, fps=fps,
+                                                 scene_ids=scene_ids)
+    scenes = list(frames_by_scene)
     infos = read_models_info(layout.models_dir / "models_info.json")
-    scenes = scene_ids if scene_ids is not None else layout.scene_ids()
-    frames_by_scene, mreport = read_measurements(dataset, detections_path, split=split, fps=fps, scene_ids=scenes)
     summary = RunSummary(estimates_in=sum(len(fr.detections) for v in frames_by_scene.values() for fr in v),
                          measurements=mreport)
     out_rows: list[Estimate] = []
-    h5_path = Path(h5_path) if h5_path is not None else Path(out_csv).with_suffix(".h5")
     Path(out_csv).parent.mkdir(parents=True, exist_ok=True)
     h5_path.parent.mkdir(parents=True, exist_ok=True)
-    with h5py.File(h5_path, "w") as h5:
+    h5_tmp = h5_path.with_name(h5_path.name + ".tmp")  # renamed when complete: no half-written file on a crash
+    with h5py.File(h5_tmp, "w") as h5:
         h5.attrs["config"] = repr(config.to_dict())
         h5.attrs["units"] = "metres, radians, seconds; cov in GTSAM [omega; v] order, object frame"
         for sid in scenes:
@@ -120,5 +126,6 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
                 tg.create_dataset("score", data=np.array(lg.score))
             g.attrs["stats"] = repr(dict(tracker.stats))
             summary.stats[sid] = dict(tracker.stats)
+    os.replace(h5_tmp, h5_path)
     summary.estimates_out = write_results(Path(out_csv), out_rows)
     return summary

@@ -1,8 +1,10 @@
 """``python -m tracker.eval eval DATASET RESULTS.csv ...``: the ``tracker eval`` subcommand on its own parser."""
 
 import argparse
+import logging
 import sys
 
+from bop.cli import add_verbose, run_command
 from tracker.eval.cli import add_parser
 
 
@@ -10,8 +12,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tracker.eval")
     sub = parser.add_subparsers(dest="command", required=True)
     add_parser(sub)
+    add_verbose(parser)
     args = parser.parse_args(argv)
-    return args.func(args)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s")
+    return run_command("tracker", lambda: args.func(args), args.verbose)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,8 @@ import sys
 import time
 from pathlib import Path
 
-from bop.errors import BopFormatError
+from bop.cli import check_number, check_output_path
+from bop.errors import UserError
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -43,32 +44,44 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from bop.results import summarize_problems
     from tracker.eval import report
     from tracker.eval.scoring import EvalSettings, evaluate
 
+    check_number("--visib-min", args.visib_min, 0.0, 1.0)
+    check_number("--workers", args.workers, 1)
+    metrics = tuple(m.strip().lower() for m in args.metrics.split(",") if m.strip())
     try:
-        metrics = tuple(m.strip().lower() for m in args.metrics.split(",") if m.strip())
         scenes = tuple(int(s) for s in args.scenes.split(",")) if args.scenes else None
-        settings = EvalSettings(visib_min=args.visib_min, targets=args.targets, metrics=metrics, scene_ids=scenes,
-                                split=args.split, workers=max(1, args.workers), strict=args.strict)
-    except ValueError as exc:
-        print(f"tracker eval: {exc}", file=sys.stderr)
-        return 2
-    t0 = time.perf_counter()
+    except ValueError:
+        raise UserError(f"--scenes: expected comma-separated scene ids, got {args.scenes!r}") from None
+    for sid in scenes or ():
+        check_number("--scenes", sid, 0)
+    if args.out:
+        check_output_path(args.out, "--out")
     try:
-        results = evaluate(args.dataset, args.results, settings,
-                           progress=lambda k, n: print(f"\rscenes {k}/{n}", end="", file=sys.stderr, flush=True))
-    except BopFormatError as exc:  # DatasetError included
-        print(f"\ntracker eval: {exc}", file=sys.stderr)
-        return 1
-    print(file=sys.stderr)
+        settings = EvalSettings(visib_min=args.visib_min, targets=args.targets, metrics=metrics, scene_ids=scenes,
+                                split=args.split, workers=args.workers, strict=args.strict)
+    except UserError:
+        raise
+    except ValueError as exc:  # an unknown metric
+        raise UserError(f"--metrics: {exc}") from None
+    t0 = time.perf_counter()
+    shown = []
+
+    def progress(k: int, n: int) -> None:
+        shown.append(k)
+        print(f"\rscenes {k}/{n}", end="", file=sys.stderr, flush=True)
+
+    try:
+        results = evaluate(args.dataset, args.results, settings, progress=progress)
+    finally:
+        if shown:  # end the progress line, also before an error message
+            print(file=sys.stderr)
     for r in results:
         if r.problems:
-            print(f"{r.path or r.name}: skipped {len(r.problems)} bad row(s):", file=sys.stderr)
-            for n, msg in r.problems[:10]:
-                print(f"  line {n}: {msg}", file=sys.stderr)
-            if len(r.problems) > 10:
-                print(f"  ... and {len(r.problems) - 10} more", file=sys.stderr)
+            print(f"{r.path or r.name}: skipped {len(r.problems)} of {r.counts['rows']} rows:\n  "
+                  + "\n  ".join(summarize_problems(r.problems)), file=sys.stderr)
     print(report.summary_table(results))
     if len(results) == 1 and args.breakdown != "none":
         for by in (("object", "scene") if args.breakdown == "both" else (args.breakdown,)):

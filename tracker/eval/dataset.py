@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from bop.errors import BopFormatError
-from bop.layout import SCENE_FILES, DatasetLayout
+from bop.layout import SCENE_FILES, DatasetLayout, missing_files_error
 from bop.models import ModelInfo, model_path, read_models_info, read_ply, symmetry_transformations
 from bop.scene import (
     CameraFrame,
@@ -88,34 +88,21 @@ class EvalDataset:
         self.models_root = models_dir(self.root)
 
     def check(self, scene_ids: list[int] | None = None, need_depth: bool = True, need_targets: bool = False,
-              limit: int = 20) -> list[int]:
+              limit: int = 5) -> list[int]:
         """Check that every needed file exists; returns the scene ids. Raises DatasetError naming what is missing
-        (the first ``limit`` paths and a count)."""
-        missing: list[Path] = []
-        if not self.root.is_dir():
-            raise DatasetError(f"{self.root}: dataset folder is missing")
-        for p in (self.layout.camera_json, self.models_root / "models_info.json"):
-            if not p.is_file():
-                missing.append(p)
-        if need_targets and not self.layout.targets_json.is_file():
-            missing.append(self.layout.targets_json)
-        available = self.layout.scene_ids()
-        if scene_ids is None:
-            scene_ids = available
-            if not scene_ids:
-                missing.append(self.layout.split_dir / "000000 (no scene folders)")
-        for sid in scene_ids:
-            if sid not in available:
-                missing.append(self.layout.scene_dir(sid))
-                continue
-            for name in SCENE_FILES:
-                if not self.layout.scene_file(sid, name).is_file():
-                    missing.append(self.layout.scene_file(sid, name))
+        (on one line: the first ``limit`` paths and a count)."""
+        try:
+            scene_ids = self.layout.select_scenes(scene_ids)
+        except BopFormatError as exc:
+            raise DatasetError(str(exc)) from None
+        files = [self.layout.camera_json, self.models_root / "models_info.json"]
+        if need_targets:
+            files.append(self.layout.targets_json)
+        missing = self.layout.missing_files(scene_ids, SCENE_FILES, files)
         if not missing:
-            if (self.models_root / "models_info.json").is_file():
-                for obj_id in self.models_info():
-                    if not model_path(self.models_root, obj_id).is_file():
-                        missing.append(model_path(self.models_root, obj_id))
+            for obj_id in self.models_info():
+                if not model_path(self.models_root, obj_id).is_file():
+                    missing.append(model_path(self.models_root, obj_id))
             if need_depth:
                 for sid in scene_ids:
                     for im_id in read_scene_gt(self.layout.scene_file(sid, "scene_gt.json")):
@@ -123,11 +110,8 @@ class EvalDataset:
                         if not p.is_file():
                             missing.append(p)
         if missing:
-            lines = [str(p) for p in missing[:limit]]
-            if len(missing) > limit:
-                lines.append(f"... and {len(missing) - limit} more")
-            raise DatasetError(f"dataset {self.root} is missing {len(missing)} file(s) needed for evaluation:\n  "
-                               + "\n  ".join(lines))
+            err = missing_files_error(missing, "for evaluation", limit)
+            raise DatasetError(str(err))
         return list(scene_ids)
 
     def models_info(self) -> dict[int, ModelInfo]:

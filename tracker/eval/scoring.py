@@ -27,6 +27,7 @@ Units: poses in metres in the API; errors are computed in millimetres as bop_too
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -34,14 +35,17 @@ from pathlib import Path
 
 import numpy as np
 
+from bop.cli import check_number
 from bop.errors import BopFormatError
-from bop.results import Estimate, read_results
+from bop.results import Estimate, read_results, unknown_id_problem
 from bop.scene import Target, read_scene_gt
 from tracker.eval import errors as E
 from tracker.eval.dataset import EvalDataset, EvalModel
 from tracker.eval.matching import match_greedy, top_estimates, valid_gt_mask
 
 METRICS = ("vsd", "mssd", "mspd")
+
+log = logging.getLogger("tracker.eval")
 
 
 def metric_thresholds(metric: str) -> tuple[np.ndarray, np.ndarray | None]:
@@ -71,6 +75,8 @@ class EvalSettings:
     strict: bool = False
 
     def __post_init__(self) -> None:
+        check_number("visib_min", self.visib_min, 0.0, 1.0)
+        check_number("workers", self.workers, 1)
         for m in self.metrics:
             metric_thresholds(m)
         if self.targets not in ("all", "bop19"):
@@ -120,7 +126,8 @@ class SceneTally:
 class FileResult:
     """Scores of one results file. ``tallies[(scene_id, obj_id)]``; ``counts``: rows read, skipped (bad),
     not_evaluated (images outside the evaluated set), evaluated (top inst_count), beyond_top, ignored,
-    submitted; ``problems``: (line, message) of skipped rows."""
+    submitted, targets_without_model (GT targets left out: their object has no model); ``problems``: (line,
+    message) of skipped rows."""
 
     name: str
     path: str
@@ -187,13 +194,7 @@ def load_results(path: Path, known_images: dict[int, set[int]], known_objects: s
     problems = list(report.problems)
     kept = []
     for line_no, e in zip(lines, ests, strict=True):
-        msg = None
-        if e.scene_id not in known_images:
-            msg = f"unknown scene_id {e.scene_id}"
-        elif e.im_id not in known_images[e.scene_id]:
-            msg = f"unknown im_id {e.im_id} in scene {e.scene_id}"
-        elif e.obj_id not in known_objects:
-            msg = f"unknown obj_id {e.obj_id} (not in models_info.json)"
+        msg = unknown_id_problem(e, known_images, known_objects)
         if msg is None:
             kept.append(e)
         elif strict:
@@ -416,6 +417,24 @@ def _worker_init() -> None:
 # Whole-dataset evaluation
 
 
+def _targets_with_models(targets: dict[int, list[Target]], known_objects: set[int],
+                         models_info: Path) -> tuple[dict[int, list[Target]], int]:
+    """The targets whose object has a model. GT instances of an object missing from models_info.json cannot be
+    matched by any estimate (its rows are refused as unknown), so counting them would only lower recall; they
+    are left out with one warning naming the objects and the number of targets dropped (returned too)."""
+    dropped: dict[int, int] = {}
+    out = {}
+    for sid, ts in targets.items():
+        out[sid] = [t for t in ts if t.obj_id in known_objects]
+        for t in ts:
+            if t.obj_id not in known_objects:
+                dropped[t.obj_id] = dropped.get(t.obj_id, 0) + t.inst_count
+    if dropped:
+        log.warning("%s: no model for obj_id %s: %d GT target instance(s) of them left out of the evaluation",
+                    models_info, ", ".join(map(str, sorted(dropped))), sum(dropped.values()))
+    return out, sum(dropped.values())
+
+
 def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Estimate]]],
              settings: EvalSettings = EvalSettings(), progress=None) -> list[FileResult]:
     """Score results against a BOP dataset. ``results``: CSV paths, or ``(name, estimates)`` pairs.
@@ -444,7 +463,8 @@ def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Es
             ests, problems = load_results(path, known_images, known_objects, settings.strict)
             name = path.stem.split("_")[0] if "_" in path.stem else path.stem
             loaded.append((name, str(path), ests, problems, len(ests) + len(problems)))
-    targets = ds.targets(settings.targets, scene_ids, settings.visib_min)
+    targets, no_model = _targets_with_models(ds.targets(settings.targets, scene_ids, settings.visib_min), known_objects,
+                                   ds.models_root / "models_info.json")
     scene_set = set(scene_ids)
     jobs = []
     for sid in scene_ids:
@@ -469,7 +489,8 @@ def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Es
     for fi, (name, path, ests, problems, n_rows) in enumerate(loaded):
         tallies: dict[tuple[int, int], Tally] = {}
         counts = {"rows": n_rows, "skipped": len(problems),
-                  "outside_scenes": sum(1 for e in ests if e.scene_id not in scene_set)}
+                  "outside_scenes": sum(1 for e in ests if e.scene_id not in scene_set),
+                  "targets_without_model": no_model}
         for sid, st in zip(scene_ids, scene_out, strict=True):
             for o, t in st[fi].tallies.items():
                 tallies[(sid, o)] = t

@@ -196,7 +196,7 @@ def test_cli_comparison_table_and_json(ds, tmp_path, capsys):
     assert [r["name"] for r in rep["results"]] == ["gt", "noisy"]
     assert rep["results"][0]["summary"]["AR"] == 1.0
     assert 0 < rep["results"][1]["summary"]["AR"] < 1
-    assert main(["eval", str(tmp_path / "nope"), str(a)]) == 1
+    assert main(["eval", str(tmp_path / "nope"), str(a)]) == 2  # bad input, not "found problems"
     assert main(["eval", str(root), str(a), "--metrics", "vsd,foo"]) == 2
     assert np.isfinite(rep["results"][1]["summary"]["AP"])
 
