@@ -82,7 +82,8 @@ def check_number(option: str, value: float | None, lo: float | None = None, hi: 
             want = f"{'>' if lo_open else '>='} {lo:g}"
         else:
             want = f"<= {hi:g}"
-        raise UserError(f"{option}: must be a finite number {want}, got {value:g}")
+        kind = "an integer" if isinstance(value, int) else "a finite number"
+        raise UserError(f"{option}: must be {kind} {want}, got {value:g}")
 
 
 def check_output_path(path: Path, option: str = "--out", folder: bool = False) -> None:

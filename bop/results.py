@@ -122,7 +122,7 @@ def read_results(path: Path, strict: bool = True, rotation_tol: float = 1e-2) ->
     try:
         header = next(reader, None)
         if header is None or tuple(h.strip() for h in header) != HEADER:
-            got = "an empty file" if header is None else ",".join(header)
+            got = ",".join(header) if header else "an empty line"
             raise BopFormatError(f"{path}: line 1: header must be {','.join(HEADER)} (in this order), got {got}")
         for line_no, cols in enumerate(reader, start=2):
             if not cols:
