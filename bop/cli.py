@@ -86,6 +86,16 @@ def check_number(option: str, value: float | None, lo: float | None = None, hi: 
         raise UserError(f"{option}: must be {kind} {want}, got {value:g}")
 
 
+def check_options(args: argparse.Namespace, ranges: dict[str, tuple[float | None, float | None, bool]]) -> None:
+    """``check_number`` on each numeric option of ``args`` named in ``ranges`` (dest -> (lo, hi, lo excluded)),
+    and on each number of a list-valued one; the message names the option as typed (``--max-frames``)."""
+    for dest, (lo, hi, lo_open) in ranges.items():
+        value = getattr(args, dest, None)
+        for v in value if isinstance(value, list) else [value]:
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                check_number("--" + dest.replace("_", "-"), v, lo, hi, lo_open)
+
+
 def check_output_path(path: Path, option: str = "--out", folder: bool = False) -> None:
     """Refuse, before any work, an output path that cannot be written: an existing folder where a file goes
     (``folder=False``) or a file where a folder goes, a regular file among its parents, or a read-only parent."""

@@ -7,10 +7,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from bop.cli import EXIT_BAD_INPUT, add_verbose, run_command
+from bop.cli import EXIT_BAD_INPUT, add_verbose, check_options, run_command
 from synth.schema import ConfigError
 
 __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
+
+# Numeric options outside the config and their meaningful ranges: (lo, hi, lo excluded).
+_OPTION_RANGES = {"workers": (1, None, False), "every": (1, None, False), "seed": (0, None, False),
+                  "scenes": (0, None, False)}
 
 
 def _overrides(args: argparse.Namespace) -> list[str]:
@@ -125,7 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return run_command("synth", lambda: args.func(args), args.verbose)
+        return run_command("synth", lambda: check_options(args, _OPTION_RANGES) or args.func(args), args.verbose)
     except KeyboardInterrupt:
         print("interrupted: finished scenes are kept; rerun the same command to resume", file=sys.stderr)
         return 130

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bop.cli import add_verbose, check_number, check_output_path, run_command
+from bop.cli import add_verbose, check_options, check_output_path, run_command
+from bop.errors import UserError
 from tracker.config import ConfigError, load_config, preset_names
 
 # Numeric options and their meaningful ranges, checked before any command runs: (lo, hi, lo excluded).
@@ -25,18 +26,15 @@ _OPTION_RANGES = {
     "tune_scenes": (1, None, False),
     "every": (1, None, False),
     "scene": (0, None, False),
+    "scenes": (0, None, False),
 }
 
 
 def _check_options(args: argparse.Namespace) -> None:
     """UserError naming the first numeric option outside its meaningful range (``_OPTION_RANGES``)."""
-    for name, (lo, hi, lo_open) in _OPTION_RANGES.items():
-        value = getattr(args, name, None)
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            check_number("--" + name.replace("_", "-"), value, lo, hi, lo_open)
-    for sid in getattr(args, "scenes", None) or []:
-        if isinstance(sid, int):
-            check_number("--scenes", sid, 0)
+    if getattr(args, "scenes", None) == []:
+        raise UserError("--scenes: give at least one scene id (leave the option out for every scene)")
+    check_options(args, _OPTION_RANGES)
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:

@@ -137,6 +137,7 @@ CASES: dict[str, Callable[[Case], tuple[list, list[str]]]] = {
     "dataset-without-scenes": lambda c: _after(shutil.rmtree(c.ds / "test" / "000000"), c.run(),
                                                ["Tiny/test", "no scene folders"]),
     "scenes-99": lambda c: (c.run("--scenes", "99"), ["Tiny/test", "no scene 99"]),
+    "scenes-empty": lambda c: (c.run("--scenes"), ["--scenes", "at least one"]),
     "scenes-negative": lambda c: (c.run("--scenes", "-1"), ["--scenes", ">= 0"]),
     # the results file
     "csv-missing": lambda c: (c.run(detections=c.tmp / "nope_Tiny-test.csv"), ["nope_Tiny-test.csv", "missing"]),
@@ -236,7 +237,7 @@ def test_real_entry_points_exit_2_with_one_line(case):
     assert not (case.tmp / "out").exists()
 
 
-def test_synth_cli_reports_user_errors_the_same_way(tmp_path, capsys):
+def test_synth_cli_reports_user_errors_the_same_way(tiny_bop, tmp_path, capsys):
     from synth.cli import main as synth_main
 
     assert synth_main(["generate", str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "o")]) == 2
@@ -244,6 +245,10 @@ def test_synth_cli_reports_user_errors_the_same_way(tmp_path, capsys):
     assert err.strip().splitlines() == [err.strip()] and err.startswith("synth: ") and "nope.yaml" in err
     assert synth_main(["generate", str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "o"), "-v"]) == 2
     assert "Traceback" in capsys.readouterr().err and not (tmp_path / "o").exists()
+    for option in (["--every", "0"], ["--every", "-3"], ["--workers", "0"]):  # was a ZeroDivisionError / accepted
+        assert synth_main(["validate", str(tiny_bop[0]), "--quiet", *option]) == 2
+        err = capsys.readouterr().err
+        assert err.strip().splitlines() == [f"synth: {option[0]}: must be an integer >= 1, got {option[1]}"]
 
 
 def test_every_user_error_type_is_one_type():
