@@ -7,9 +7,14 @@ import argparse
 import sys
 from pathlib import Path
 
+from bop.cli import EXIT_BAD_INPUT, add_verbose, check_options, run_command
 from synth.schema import ConfigError
 
-EXIT_BAD_INPUT = 2
+__all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
+
+# Numeric options outside the config and their meaningful ranges: (lo, hi, lo excluded).
+_OPTION_RANGES = {"workers": (1, None, False), "every": (1, None, False), "seed": (0, None, False),
+                  "scenes": (0, None, False)}
 
 
 def _overrides(args: argparse.Namespace) -> list[str]:
@@ -146,16 +151,14 @@ def build_parser() -> argparse.ArgumentParser:
                     help="paper-generator numbers to compare with (default auto: dynamic when objects move)")
     st.set_defaults(func=cmd_stats)
 
+    add_verbose(p)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return int(args.func(args) or 0)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return run_command("synth", lambda: check_options(args, _OPTION_RANGES) or args.func(args), args.verbose)
     except KeyboardInterrupt:
         print("interrupted: finished scenes are kept; rerun the same command to resume", file=sys.stderr)
         return 130
