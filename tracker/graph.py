@@ -42,7 +42,7 @@ import gtsam
 import numpy as np
 
 from tracker.config import TrackerConfig
-from tracker.motion import extrapolate_pose, pose_noise, wnoa_psd
+from tracker.motion import conditioned_pose_noise, conditioned_wnoa_psd, extrapolate_pose
 
 _NEVER = 1 << 30  # iSAM2's own relinearisation period: never (relinearisation is forced per track, see add())
 
@@ -86,16 +86,23 @@ class _Base:
         self.k = 0
         self.n_states = 0
         self.estimate: GraphEstimate | None = None
-        self._psd = wnoa_psd(cfg.motion)
+        self.n_floored = 0  # motion factors whose noise the conditioning floor raised (see motion.py)
 
-    def _motion_factors(self, k: int, dt: float) -> list:
-        """Factors linking state k-1 to state k, ``dt`` seconds later (floored at ``min_dt``)."""
+    def _motion_factors(self, k: int, dt: float, ref_cov: np.ndarray) -> list:
+        """Factors linking state k-1 to state k, ``dt`` seconds later (floored at ``min_dt``). ``ref_cov``
+        (6x6): the covariance of the weakest state the factor links, for the conditioning floor of
+        ``motion.MAX_MOTION_STIFFNESS`` (so that a tiny dt cannot make a stiff constraint)."""
         m = self.cfg.motion
         dt = max(dt, m.min_dt)
         if not self.cv:
-            return [gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(), _diag(pose_noise(m, dt)))]
-        return [gtsam.WnoaMotionFactorPose3(gtsam.StateData(X(k - 1), V(k - 1), 0.0),
-                                            gtsam.StateData(X(k), V(k), dt), self._psd)]
+            cov, floored = conditioned_pose_noise(m, dt, ref_cov)
+            factors = [gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(), _diag(cov))]
+        else:
+            psd, floored = conditioned_wnoa_psd(m, dt, ref_cov)
+            factors = [gtsam.WnoaMotionFactorPose3(gtsam.StateData(X(k - 1), V(k - 1), 0.0),
+                                                   gtsam.StateData(X(k), V(k), dt), psd)]
+        self.n_floored += floored
+        return factors
 
     def _velocity_prior(self, k: int, twist: np.ndarray | None = None, cov: np.ndarray | None = None):
         m = self.cfg.motion
@@ -228,7 +235,9 @@ class SmootherGraph(_Base):
         try:
             graph = gtsam.NonlinearFactorGraph()
             values = gtsam.Values()
-            for f in self._motion_factors(k, dt):
+            # reference: the previous state's marginal (with time-ordered elimination it is what the new
+            # factor is eliminated against; it only tightens as measurements accumulate)
+            for f in self._motion_factors(k, dt, est.cov):
                 graph.add(f)
             graph.add(gtsam.PriorFactorPose3(X(k), gtsam.Pose3(T_wo), _gaussian(cov)))
             T0, v0 = self._initial_guess(dt)
@@ -307,7 +316,9 @@ class WindowGraph(_Base):
         k = self.states[-1][0] + 1
         T0, v0 = self._initial_guess(dt)
         try:
-            motion = self._motion_factors(k, dt)
+            # reference: this measurement's covariance, i.e. a single state's information (the batch
+            # elimination order is not the time order, so any state of the window can be a chain end)
+            motion = self._motion_factors(k, dt, cov)
         except (RuntimeError, ValueError) as exc:
             raise GraphError(str(exc)) from exc
         self._push(k, t, T_wo, cov, motion, T0, v0)

@@ -47,6 +47,65 @@ def pose_noise(cfg: MotionConfig, dt: float) -> np.ndarray:
     return np.diag([cfg.pose_noise_r] * 3 + [cfg.pose_noise_t] * 3) * dt
 
 
+# The stiff-constraint trap of design.md section 7, measured: GTSAM's Cholesky (iSAM2 and batch) declares the
+# system indeterminant once a motion factor's information exceeds that of the state it links by about 5e7 (a
+# two-state chain passes at a ratio of 3e7 and fails at 1e8). Process noise that scales with dt goes to ~0 for
+# tiny dt (constant pose 1e-8 m^2/s x 1 ms = 1e-11 next to measurement variances of 1e-4 and more), and a far
+# object has a large camera-induced variance, so a valid 1 kHz or far-away stream crossed that line. The motion
+# covariance is therefore floored at the linked state's largest variance / MAX_MOTION_STIFFNESS, per block
+# (rotation, translation): 5x inside the failure line, and never binding at 30 Hz with the shipped presets
+# (ratio <= 6e6 there, so 30 Hz results are unchanged). The floor loosens the motion model only while the state
+# is less certain than that; it relaxes by itself as the track's marginal tightens.
+MAX_MOTION_STIFFNESS = 1.0e7
+
+
+def block_max_variances(cov: np.ndarray) -> tuple[float, float]:
+    """Largest variance (eigenvalue) of the rotation and translation 3x3 blocks of a 6x6 ``[omega; v]``
+    covariance: (rad^2, m^2)."""
+    cov = np.asarray(cov, dtype=np.float64)
+    return float(np.linalg.eigvalsh(cov[:3, :3])[-1]), float(np.linalg.eigvalsh(cov[3:, 3:])[-1])
+
+
+def _floor_blocks(var: np.ndarray, ref_cov: np.ndarray, scale: float, max_stiffness: float) -> tuple[np.ndarray, bool]:
+    """(6,) variances ``[r x3, t x3]`` with ``var * scale`` floored per block at λmax(ref block) / max_stiffness;
+    returns the floored (6,) ``var`` and whether the floor bound. The trace bounds λmax from above: the
+    eigenvalues are computed only when the floor might bind."""
+    ref = np.asarray(ref_cov, dtype=np.float64)
+    out = np.array(var, dtype=np.float64)
+    bound = False
+    for sl in (slice(0, 3), slice(3, 6)):
+        have = float(out[sl].min()) * scale
+        if np.trace(ref[sl, sl]) <= have * max_stiffness:  # lambda_max <= trace: cannot bind
+            continue
+        need = float(np.linalg.eigvalsh(ref[sl, sl])[-1]) / max_stiffness
+        if have < need:
+            out[sl] = np.maximum(out[sl], need / scale)
+            bound = True
+    return out, bound
+
+
+def conditioned_pose_noise(cfg: MotionConfig, dt: float, ref_cov: np.ndarray,
+                           max_stiffness: float = MAX_MOTION_STIFFNESS) -> tuple[np.ndarray, bool]:
+    """The constant-pose factor's covariance: :func:`pose_noise` over ``dt`` (floored at ``min_dt``), each block
+    floored at the largest variance of the same block of ``ref_cov`` (6x6, the state it links) divided by
+    ``max_stiffness`` (see ``MAX_MOTION_STIFFNESS``). Returns (6x6 covariance, whether the floor bound)."""
+    dt = max(dt, cfg.min_dt)
+    var, bound = _floor_blocks(np.array([cfg.pose_noise_r] * 3 + [cfg.pose_noise_t] * 3), ref_cov, dt,
+                               max_stiffness)
+    return np.diag(var * dt), bound
+
+
+def conditioned_wnoa_psd(cfg: MotionConfig, dt: float, ref_cov: np.ndarray,
+                         max_stiffness: float = MAX_MOTION_STIFFNESS) -> tuple[np.ndarray, bool]:
+    """(6,) intensity for the constant-velocity factor over ``dt`` (floored at ``min_dt``): :func:`wnoa_psd`,
+    raised per block where needed so that the factor's stiffest direction (variance ``Q dt^3 / 12``, the pose
+    given the twist) stays within ``max_stiffness`` of the largest pose variance in ``ref_cov`` (6x6). Raising
+    the intensity loosens the twist link as well, never the kinematics (the pose still follows ``V dt``).
+    Returns (psd, whether the floor bound)."""
+    dt = max(dt, cfg.min_dt)
+    return _floor_blocks(wnoa_psd(cfg), ref_cov, dt**3 / 12.0, max_stiffness)
+
+
 def wnoa_psd(cfg: MotionConfig) -> np.ndarray:
     """(6,) velocity random-walk intensity ``[accel_noise_r x3, accel_noise_t x3]`` (rad^2/s^3, m^2/s^3; the
     power spectral density of the white acceleration, ``[omega; v]``), floored at 1e-12 so that zero cannot

@@ -30,7 +30,7 @@ def test_motion_factor_is_exact_for_a_constant_twist_and_has_the_integrated_cova
     cfg = _cv_config(0.1)
     g = SmootherGraph(cfg, 0.0, np.eye(4), np.eye(6) * 1e-4)
     dt = 0.05
-    (f,) = g._motion_factors(1, dt)
+    (f,) = g._motion_factors(1, dt, g.estimate.cov)  # a reference far from the conditioning floor
     T0 = pose((0.1, -0.2, 0.7), (0.3, 0.1, -0.2))
     values = gtsam.Values()
     values.insert(X(0), gtsam.Pose3(T0))
