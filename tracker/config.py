@@ -110,11 +110,14 @@ class AssociationConfig:
 
 @dataclass(frozen=True)
 class TracksConfig:
-    """Track life cycle and input limits."""
+    """Track life cycle and input limits. ``max_range`` (m): detections farther from the camera are rejected
+    (counted): beyond any pose estimator's range, and the camera's rotation noise times the range would swamp
+    the measurement."""
 
     max_unseen_s: float = 1.0
     max_tracks: int = 500
     max_detections_per_frame: int = 200
+    max_range: float = 20.0
 
 
 @dataclass(frozen=True)
@@ -179,6 +182,8 @@ def validate(cfg: TrackerConfig, source: str = "<config>") -> None:
         raise ConfigError(f"{source}: 'graph.horizon' must be >= 1")
     if cfg.graph.relinearize_skip < 1:
         raise ConfigError(f"{source}: 'graph.relinearize_skip' must be >= 1")
+    if cfg.tracks.max_range <= 0:
+        raise ConfigError(f"{source}: 'tracks.max_range' must be > 0 (m)")
 
 
 def _coerce(value: Any, default: Any, key: str, source: str) -> Any:

@@ -55,6 +55,7 @@ from multiprocessing import shared_memory
 import numpy as np
 
 from tracker.config import TrackerConfig
+from tracker.inputs import update_args
 from tracker.snapshot import EMPTY_BATCH, SnapshotBatch, predict_tracks
 from tracker.types import Detection, TrackState
 
@@ -193,7 +194,7 @@ def _worker_main(shm_name: str, capacity: int, config: TrackerConfig, radius, cm
                 b = time.perf_counter()
                 slot = lay.ring[processed % lay.ring_size]
                 slot[0], slot[1] = b - a, b - msg[2]
-                slot[2] = float(msg[3]) if isinstance(msg[3], float) else math.nan
+                slot[2] = msg[3]
                 processed += 1
                 lay.ctrl[_C_PROCESSED] = processed
             elif kind == "sync":
@@ -324,7 +325,8 @@ class RealtimeTracker:
 
     @property
     def last_update_time(self) -> float | None:
-        """``t`` of the newest frame accepted by :meth:`update` (sent to the worker)."""
+        """``t`` of the newest frame :meth:`update` sent to the worker (which may still skip it as bad data,
+        e.g. for its camera pose; a retry at the same ``t`` is then taken there)."""
         return self._t_last
 
     @property
@@ -350,30 +352,29 @@ class RealtimeTracker:
             raise WorkerDied(f"tracker worker died (exit code {self._proc.exitcode})")
 
     # ----------------------------------------------------------------- update
-    def update(self, t: float, T_wc: np.ndarray, detections: Sequence[Detection], wait: bool = False) -> bool:
-        """Send one frame to the worker (see ``Tracker.update`` for the arguments and what is rejected there).
-        Returns at once unless ``wait``, then after the worker has processed it (and every earlier one).
-        Returns False when the frame was dropped here: the worker is ``max_pending`` frames behind, or the
-        frame cannot be pickled. Raises :class:`WorkerDied` when the worker is gone."""
+    def update(self, t: float, T_wc: np.ndarray, detections: Sequence[Detection] | Detection | None,
+               wait: bool = False) -> bool:
+        """Send one frame to the worker (see ``Tracker.update`` for the arguments and what is rejected there:
+        the same contract; the programmer errors of ``tracker.inputs`` raise ``TypeError`` here, in the
+        caller, before anything is sent). Returns at once unless ``wait``, then after the worker has processed
+        it (and every earlier one). Returns False when the frame was dropped here: the worker is
+        ``max_pending`` frames behind, or the frame cannot be pickled. Raises :class:`WorkerDied` when the
+        worker is gone."""
+        t_f, T_wc, dets = update_args(t, T_wc, detections)  # may raise TypeError: nothing sent or counted
         with self._send_lock:
             self._check()
             if self._sent - self.processed >= self.max_pending:
                 self._stats["dropped_updates_worker_behind"] += 1
                 return False
             try:
-                dets = list(detections) if detections is not None else None
-                payload = pickle.dumps((t, T_wc, dets), protocol=pickle.HIGHEST_PROTOCOL)
+                payload = pickle.dumps((t_f, T_wc, dets), protocol=pickle.HIGHEST_PROTOCOL)
             except Exception:  # noqa: BLE001 - anything unpicklable is a bad frame, not a crash
                 self._stats["rejected_frame_unpicklable"] += 1
                 return False
-            try:
-                t_f = float(t)
-            except (TypeError, ValueError):
-                t_f = None
             self._cmd.put(("update", payload, time.perf_counter(), t_f))
             self._sent += 1
             self._stats["updates_sent"] += 1
-            if t_f is not None and math.isfinite(t_f) and (self._t_last is None or t_f > self._t_last):
+            if math.isfinite(t_f) and (self._t_last is None or t_f > self._t_last):
                 self._t_last = t_f
         if wait:
             self.sync()

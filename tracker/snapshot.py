@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tracker.config import TrackerConfig
+from tracker.inputs import predict_time
 from tracker.motion import extrapolate_covs, extrapolate_poses
 from tracker.output import confidence_scores, suppress
 from tracker.types import TrackState
@@ -101,13 +102,14 @@ def predict_tracks(snaps: SnapshotBatch | Sequence[TrackSnapshot], t: float, con
     """Every track of ``snaps`` extrapolated to time ``t`` (s) with the motion model of ``config``: pose,
     covariance (grown for the time since its last state), confidence, validity after same-label suppression
     (when ``radius``, obj_id -> bounding-sphere radius in m, is given) and score. Times before a track's state
-    are not extrapolated backwards. Passthrough tracks (with a score) are reported as they are."""
+    are not extrapolated backwards. Passthrough tracks (with a score) are reported as they are. Raises
+    ``ValueError`` for a NaN or infinite ``t`` and ``TypeError`` for a non-number (``tracker.inputs``)."""
+    t = predict_time(t)  # before the empty case: the contract does not depend on the tracks
     b = snaps if isinstance(snaps, SnapshotBatch) else SnapshotBatch.of(snaps)
     n = len(b)
     if n == 0:
         return []
     cfg = config
-    t = float(t)
     dt = np.where(b.has_score, 0.0, np.maximum(t - b.t, 0.0))
     T = extrapolate_poses(b.T_wo, b.twist, b.has_twist, dt)
     cov = extrapolate_covs(cfg.motion, b.cov, b.cov_twist, b.has_twist, dt)

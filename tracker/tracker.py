@@ -13,6 +13,7 @@ import math
 import threading
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
 
 import gtsam
 import numpy as np
@@ -21,6 +22,7 @@ from tracker.association import assign, gated_costs
 from tracker.config import TrackerConfig
 from tracker.covariance import camera_cov, measurement_cov, world_measurement_cov
 from tracker.graph import GraphError, SmootherGraph, WindowGraph, make_graph
+from tracker.inputs import update_args
 from tracker.motion import extrapolate_pose
 from tracker.snapshot import EMPTY_BATCH, SnapshotBatch, TrackSnapshot, predict_tracks
 from tracker.types import Detection, TrackState
@@ -63,6 +65,7 @@ def clean_pose(T: object, tol: float = 1e-3) -> np.ndarray | None:
 
 
 _Snap = TrackSnapshot  # the old private name
+_DETECTION_FIELDS = ("obj_id", "T_co", "n_px")  # required; ``score`` defaults to 1.0 as in Detection
 
 
 class _Track:
@@ -84,7 +87,11 @@ class Tracker:
     ``bop.models.ModelInfo`` (or anything with ``bounding_sphere_radius`` in metres, or a float radius); ids
     outside it are rejected. ``None`` accepts every id and disables same-label suppression.
 
-    ``stats``: counters of what was processed and of every rejected or repaired input.
+    ``stats``: counters of what was processed and of every rejected or repaired input, and of every GTSAM
+    failure (``graph_failures_*``: a track reset from its newest measurement, or dropped); each kind is also
+    logged as a warning the first time and whenever its count reaches 10, 100, 1000, ... with the count.
+    ``motion_noise_floored`` counts motion factors loosened by the conditioning floor (see
+    ``motion.MAX_MOTION_STIFFNESS``; expected at kHz rates, not a fault).
     """
 
     def __init__(self, config: TrackerConfig, models_info: Mapping[int, object] | None = None):
@@ -99,16 +106,17 @@ class Tracker:
         self._snapshot: SnapshotBatch = EMPTY_BATCH
         self._update_lock = threading.Lock()
         self._cam_cov = camera_cov(config.camera.sigma_t, config.camera.sigma_r)
-        self._warned: set[str] = set()
 
     # ----------------------------------------------------------------- bookkeeping
     def _count(self, key: str, n: int = 1, msg: str = "") -> None:
-        """Count a rejected or repaired input; log a warning the first time each kind happens."""
-        self.stats[key] += n
-        if key not in self._warned:
-            self._warned.add(key)
-            log.warning("tracker: %s%s (further ones are only counted in Tracker.stats)", key,
-                        f": {msg}" if msg else "")
+        """Count a rejected or repaired input or a failure; warn the first time and each time the count
+        reaches a power of ten, with the count, so that a stream degrading frame after frame cannot hide
+        behind one warning."""
+        before = self.stats[key]
+        after = before + n
+        self.stats[key] = after
+        if before == 0 or len(str(after)) > len(str(before)):
+            log.warning("tracker: %s: %d so far (Tracker.stats)%s", key, after, f"; latest: {msg}" if msg else "")
 
     @property
     def last_update_time(self) -> float | None:
@@ -129,13 +137,21 @@ class Tracker:
         return self._snapshot
 
     # ----------------------------------------------------------------- validation
-    def _valid_detections(self, detections: Iterable[Detection]) -> list[tuple[Detection, np.ndarray, float]]:
+    def _valid_detections(self, detections: Iterable[Any]) -> list[tuple[Detection, np.ndarray, float]]:
+        """The usable detections as (Detection, clean T_co, n_px); every other one is counted (never raises:
+        any object may come in, see ``tracker.inputs``)."""
         out = []
+        max_range = self.config.tracks.max_range
         for d in detections:
             self.stats["detections"] += 1
+            missing = [f for f in _DETECTION_FIELDS if not hasattr(d, f)]
+            if missing:
+                self._count("rejected_detection_missing_field",
+                            msg=f"{type(d).__name__} without {', '.join(missing)}")
+                continue
             try:
                 obj_id = int(d.obj_id)
-            except (TypeError, ValueError, AttributeError):
+            except (TypeError, ValueError, OverflowError):
                 self._count("rejected_detection_bad_id")
                 continue
             if self._radius is not None and obj_id not in self._radius:
@@ -148,17 +164,26 @@ class Tracker:
             if T_co[2, 3] <= 0.0:
                 self._count("rejected_detection_behind_camera")
                 continue
-            try:
-                score = float(d.score)
-                n_px = float(d.n_px)
-            except (TypeError, ValueError):
-                self._count("rejected_detection_bad_score")
+            dist = float(np.linalg.norm(T_co[:3, 3]))
+            if dist > max_range:
+                # far beyond any estimator's range: the camera's rotation noise times the range would swamp
+                # the measurement and condition the graph badly
+                self._count("rejected_detection_beyond_max_range",
+                            msg=f"{dist:.3g} m > tracks.max_range = {max_range:g} m")
                 continue
+            try:
+                score = float(getattr(d, "score", 1.0))  # Detection's default
+            except (TypeError, ValueError):
+                score = math.nan
             if not math.isfinite(score):
                 self._count("rejected_detection_bad_score")
                 continue
+            try:
+                n_px = float(d.n_px)
+            except (TypeError, ValueError):
+                n_px = math.nan
             if not math.isfinite(n_px) or n_px < 0:
-                self._count("repaired_detection_bad_n_px", msg="n_px not finite or negative, using 0")
+                self._count("repaired_detection_bad_n_px", msg="n_px not a finite number >= 0, using 0")
                 n_px = 0.0
             out.append((Detection(obj_id, T_co, n_px, score), T_co, n_px))
         cap = self.config.tracks.max_detections_per_frame
@@ -169,17 +194,19 @@ class Tracker:
         return out
 
     # ----------------------------------------------------------------- update
-    def update(self, t: float, T_wc: np.ndarray, detections: Sequence[Detection]) -> None:
+    def update(self, t: float, T_wc: np.ndarray, detections: Sequence[Detection] | Detection | None) -> None:
         """Process one frame: time ``t`` (s, strictly increasing, >= 0), measured camera pose ``T_wc`` (4x4, m),
-        and the frame's detections (``T_co`` in this camera). Bad frames and detections are rejected and
-        counted in ``stats``; nothing here raises for bad data."""
+        and the frame's detections (``T_co`` in this camera; a list, one ``Detection``, or None).
+
+        Bad data never raises: a frame with a NaN/infinite/negative/non-increasing ``t`` or a ``T_wc`` that is
+        not a finite rigid transform is skipped, a detection lacking a field, with a bad pose, an unknown id,
+        beyond ``tracks.max_range`` ... is dropped; each is counted in ``stats`` with a warning. An argument of
+        the wrong kind (``t`` a string, ``T_wc`` None, ``detections`` a number) is a programmer error and raises
+        ``TypeError`` before anything changes (see ``tracker.inputs``). The last update time advances only when
+        a frame is accepted, so a corrected retry at the same ``t`` is taken."""
+        t, T_wc, detections = update_args(t, T_wc, detections)  # may raise TypeError: nothing changed yet
         with self._update_lock:
             self.stats["frames"] += 1
-            try:
-                t = float(t)
-            except (TypeError, ValueError):
-                self._count("rejected_frame_bad_time")
-                return
             if not math.isfinite(t) or t < 0.0:
                 self._count("rejected_frame_bad_time", msg=f"t = {t}")
                 return
@@ -191,8 +218,8 @@ class Tracker:
             if T_wc is None:
                 self._count("rejected_frame_bad_camera", msg="camera pose NaN/inf or not a rigid transform")
                 return
-            self._t_last = t
-            dets = self._valid_detections(detections if detections is not None else ())
+            dets = self._valid_detections(detections)  # never raises
+            self._t_last = t  # the frame is accepted
             if not dets:
                 self.stats["empty_frames"] += 1
             if self.config.method == "passthrough":
@@ -241,10 +268,13 @@ class Tracker:
                     self._new_track(obj_id, t, T_meas[mi], covs[mi])
 
     def _add_to_track(self, tr: _Track, t: float, T_wo: np.ndarray, cov: np.ndarray) -> None:
+        floored = tr.graph.n_floored
         try:
             tr.graph.add(t, T_wo, cov)
             tr.n_meas += 1
             self.stats["associated"] += 1
+            if tr.graph.n_floored > floored:
+                self.stats["motion_noise_floored"] += tr.graph.n_floored - floored
         except GraphError as exc:
             self._count("graph_failures_track_reset", msg=str(exc).splitlines()[0] if str(exc) else "")
             try:
@@ -285,7 +315,8 @@ class Tracker:
     def predict(self, t: float) -> list[TrackState]:
         """Every live track extrapolated to time ``t`` (s) with its motion model: pose, covariance (grown for
         the time since its last measurement), confidence, validity after suppression and score. Times before a
-        track's last state are not extrapolated backwards. Lock-free; safe from any thread (but it shares the
-        GIL with ``update``: for a control loop that must not wait for GTSAM, use
+        track's last state are not extrapolated backwards. A NaN or infinite ``t`` raises ``ValueError`` (a
+        non-number ``TypeError``): there is no valid extrapolation to it. Lock-free; safe from any thread (but
+        it shares the GIL with ``update``: for a control loop that must not wait for GTSAM, use
         ``tracker.realtime.RealtimeTracker``). See :func:`tracker.snapshot.predict_tracks`."""
         return predict_tracks(self._snapshot, t, self.config, self._radius)
