@@ -20,6 +20,11 @@ Factors:
   ``[Q dt^3/3, Q dt^2/2; Q dt^2/2, Q dt]``, ``Q = diag(accel_noise_r x3, accel_noise_t x3)`` the velocity
   random-walk intensity. Never a stiff constraint: the pose block is the integrated velocity noise.
 
+Conditioning: process noise that scales with dt vanishes for tiny dt (a 1 kHz stream) and a far object's
+measurement is very uncertain, and GTSAM's Cholesky then declares the system indeterminant. Both motion factors
+therefore have their noise floored at the linked state's largest variance / ``motion.MAX_MOTION_STIFFNESS``
+(never binding at 30 Hz with the shipped presets; see there), so the graph is well-posed for any dt > 0.
+
 Two window policies: ``SmootherGraph`` (iSAM2 fixed-lag smoother: states older than the horizon are
 marginalised into a linear prior, so nothing is lost and cost is bounded) and ``WindowGraph`` (states older than
 the horizon are forgotten: the paper's short-horizon baseline, re-solved in batch each update).
