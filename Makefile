@@ -4,13 +4,16 @@ SEED ?=
 WORKERS ?= 2
 DATA ?= data
 
-.PHONY: install test test-all demo datasets static dynamic measurements experiments bench lint assets clean
+.PHONY: install test test-perf test-all demo datasets static dynamic measurements experiments bench lint assets clean
 
 install:
 	@bash scripts/setup.sh
 
 test: install
 	LP_NUM_THREADS=1 $(PY) -m pytest
+
+test-perf: install  # timing assertions (excluded from `make test`): run on an idle machine
+	$(PY) -m pytest -m perf
 
 test-all: install
 	$(PY) -m pytest -m ""

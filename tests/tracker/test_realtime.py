@@ -4,6 +4,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 
@@ -69,7 +70,52 @@ def test_same_predictions_as_tracker(preset):
         assert rt.update_latencies().shape == (0, 3)
 
 
-def test_predict_does_not_wait_for_a_busy_worker():
+def test_predict_keeps_answering_while_a_long_update_runs():
+    """Structural, no clock: predict calls from another thread complete while the worker is inside one long
+    update (no frame finished between the call's start and end), and each returns a snapshot at least as new
+    as the last one published when it was called."""
+    rng = np.random.default_rng(5)
+    truths = [pose((rng.uniform(-0.3, 0.3), rng.uniform(-0.2, 0.2), rng.uniform(0.5, 1.5)), tuple(rng.normal(size=3)))
+              for _ in range(100)]
+
+    def frame(k):  # 100 objects: 100 GTSAM smoothers to create or update, a long update on purpose
+        return k / FPS, np.eye(4), [det(i + 1, noisy(T, 40000.0, rng)) for i, T in enumerate(truths)]
+
+    n_frames = 5
+    frames = [frame(k) for k in range(n_frames)]
+    calls = []  # (frames processed at the start, frames pending at the start, processed at the end, newest t)
+    stop = threading.Event()
+    with RealtimeTracker(load_preset("const-pose-recall"), None, max_pending=1000) as rt:
+        rt.update(*frames[0], wait=True)
+
+        def loop():
+            while not stop.is_set():
+                p0, pending = rt.processed, rt.pending
+                states = rt.predict(1.0)
+                calls.append((p0, pending, rt.processed, max(s.t_last for s in states)))
+
+        th = threading.Thread(target=loop)
+        th.start()
+        try:
+            for f in frames[1:]:
+                rt.update(*f)
+            rt.sync()
+        finally:
+            stop.set()
+            th.join()
+        newest = max(s.t_last for s in rt.predict(1.0))
+    t_of = [f[0] for f in frames]
+    during = [c for c in calls if c[1] > 0 and c[0] == c[2]]  # answered while frame c[0] was being processed
+    assert len(during) >= 20 and len({c[0] for c in during}) >= 2, (len(calls), len(during))
+    assert all(t_last >= t_of[p0 - 1] for p0, _, _, t_last in calls)  # never older than what was published
+    assert [c[3] for c in calls] == sorted(c[3] for c in calls)  # and never going back
+    assert newest == t_of[-1]  # after sync: the last frame's snapshot
+
+
+@pytest.mark.perf
+def test_predict_latency_while_the_worker_is_busy():
+    """Absolute latencies: machine-dependent, run with -m perf on an idle machine (benchmarks carry the
+    numbers)."""
     cfg = load_preset("const-velocity-recall")
     frames = stream(200)
     with RealtimeTracker(cfg, RADIUS, max_pending=1000) as rt:
