@@ -69,17 +69,20 @@ def block_max_variances(cov: np.ndarray) -> tuple[float, float]:
 def _floor_blocks(var: np.ndarray, ref_cov: np.ndarray, scale: float, max_stiffness: float) -> tuple[np.ndarray, bool]:
     """(6,) variances ``[r x3, t x3]`` with ``var * scale`` floored per block at λmax(ref block) / max_stiffness;
     returns the floored (6,) ``var`` and whether the floor bound. The trace bounds λmax from above: the
-    eigenvalues are computed only when the floor might bind."""
+    eigenvalues are computed only when the floor might bind (a few microseconds otherwise)."""
     ref = np.asarray(ref_cov, dtype=np.float64)
-    out = np.array(var, dtype=np.float64)
+    diag = ref.diagonal().tolist()
+    out = var
     bound = False
-    for sl in (slice(0, 3), slice(3, 6)):
-        have = float(out[sl].min()) * scale
-        if np.trace(ref[sl, sl]) <= have * max_stiffness:  # lambda_max <= trace: cannot bind
+    for i in (0, 3):
+        have = min(var[i:i + 3].tolist()) * scale
+        if (diag[i] + diag[i + 1] + diag[i + 2]) <= have * max_stiffness:  # lambda_max <= trace: cannot bind
             continue
-        need = float(np.linalg.eigvalsh(ref[sl, sl])[-1]) / max_stiffness
+        need = float(np.linalg.eigvalsh(ref[i:i + 3, i:i + 3])[-1]) / max_stiffness
         if have < need:
-            out[sl] = np.maximum(out[sl], need / scale)
+            if not bound:
+                out = np.array(var, dtype=np.float64)
+            out[i:i + 3] = np.maximum(out[i:i + 3], need / scale)
             bound = True
     return out, bound
 
