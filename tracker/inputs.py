@@ -28,6 +28,8 @@ def _real(value: object, what: str) -> float:
         raise TypeError(f"{what} must be a real number (seconds), got {type(value).__name__} {value!r}")
     try:
         return float(value)  # numpy scalars and 0-d arrays too
+    except OverflowError:  # an int beyond float range: a real number, so bad data (infinite), not a wrong kind
+        return math.inf if value > 0 else -math.inf
     except (TypeError, ValueError):
         raise TypeError(f"{what} must be a real number (seconds), got {type(value).__name__}") from None
 
@@ -55,7 +57,7 @@ def camera_array(T_wc: object) -> np.ndarray:
                         f"{type(T_wc).__name__}")
     try:
         return np.asarray(T_wc, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise TypeError(f"update: T_wc must be a 4x4 array of numbers, got {type(T_wc).__name__}") from None
 
 

@@ -46,7 +46,7 @@ def clean_pose(T: object, tol: float = 1e-3) -> np.ndarray | None:
     4x4, has a bad last row, or its rotation is more than ``tol`` from a rotation matrix."""
     try:
         T = np.asarray(T, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return None
     if T.shape != (4, 4) or not np.isfinite(T).all():
         return None
@@ -151,8 +151,11 @@ class Tracker:
                 continue
             try:
                 obj_id = int(d.obj_id)
+                integral = not isinstance(d.obj_id, (str, bytes)) and obj_id == d.obj_id  # not 1.5, not "1"
             except (TypeError, ValueError, OverflowError):
-                self._count("rejected_detection_bad_id")
+                integral = False
+            if not integral:
+                self._count("rejected_detection_bad_id", msg=f"obj_id {d.obj_id!r}")
                 continue
             if self._radius is not None and obj_id not in self._radius:
                 self._count("rejected_detection_unknown_id", msg=f"obj_id {obj_id}")
@@ -173,14 +176,14 @@ class Tracker:
                 continue
             try:
                 score = float(getattr(d, "score", 1.0))  # Detection's default
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 score = math.nan
             if not math.isfinite(score):
                 self._count("rejected_detection_bad_score")
                 continue
             try:
                 n_px = float(d.n_px)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 n_px = math.nan
             if not math.isfinite(n_px) or n_px < 0:
                 self._count("repaired_detection_bad_n_px", msg="n_px not a finite number >= 0, using 0")

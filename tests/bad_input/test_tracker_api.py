@@ -81,6 +81,7 @@ BAD_FRAMES = {
     "t_nan": ((float("nan"), np.eye(4)), "rejected_frame_bad_time"),
     "t_inf": ((float("inf"), np.eye(4)), "rejected_frame_bad_time"),
     "t_negative": ((-1.0, np.eye(4)), "rejected_frame_bad_time"),
+    "t_beyond_float": ((10**400, np.eye(4)), "rejected_frame_bad_time"),
     "camera_nan": ((T_NEXT, np.full((4, 4), np.nan)), "rejected_frame_bad_camera"),
     "camera_3x3": ((T_NEXT, np.eye(3)), "rejected_frame_bad_camera"),
     "camera_reflection": ((T_NEXT, _reflection()), "rejected_frame_bad_camera"),
@@ -125,6 +126,10 @@ BAD_DETECTIONS = {
     "pose_not_numbers": (lambda: Detection(1, "T_co", 4e4), "rejected_detection_bad_pose"),
     "score_text": (lambda: Detection(1, T_OBJ, 4e4, "high"), "rejected_detection_bad_score"),
     "beyond_max_range": (lambda: Detection(1, _far(), 4e4), "rejected_detection_beyond_max_range"),
+    "pose_beyond_float": (lambda: Detection(1, [[10**400] * 4] * 4, 4e4), "rejected_detection_bad_pose"),
+    "id_fractional": (lambda: Detection(1.5, T_OBJ, 4e4), "rejected_detection_bad_id"),
+    "id_text": (lambda: Detection("1", T_OBJ, 4e4), "rejected_detection_bad_id"),
+    "n_px_beyond_float": (lambda: Detection(1, T_OBJ, 10**400), "repaired_detection_bad_n_px"),
     "n_px_text": (lambda: Detection(1, T_OBJ, "many"), "repaired_detection_bad_n_px"),
 }
 
