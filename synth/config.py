@@ -80,7 +80,7 @@ class CameraPathConfig:
     angular_speed_deg: float = bounded(12.0, 0.0, 180.0, "typical speed along the sphere, deg/s")
     smoothness_s: float = bounded(0.6, 0.05, 10.0, "time scale of speed changes, s")
     key_interval_s: float = bounded(0.0, 0.0, 100.0, "s between random keys; 0 = the continuous smooth walk")
-    key_step_deg: float = bounded(31.0, 0.0, 90.0, "mean angle between consecutive keys, deg")
+    key_step_deg: float = bounded(32.0, 0.0, 90.0, "mean angle between consecutive keys, deg")
     robot: RobotConfig = field(default_factory=RobotConfig)
     file: Path | None = None
     measured_noise: PoseNoiseConfig = field(default_factory=PoseNoiseConfig)

@@ -60,7 +60,7 @@ def hemisphere_walk(cfg: CameraPathConfig, n_frames: int, fps: float, rng: np.ra
 def hemisphere_key_walk(cfg: CameraPathConfig, n_frames: int, fps: float, rng: np.random.Generator) -> np.ndarray:
     """``T_wc`` (n_frames, 4, 4): the authors' keyframed camera. Keys every ``cfg.key_interval_s`` s on the sphere
     of ``cfg.radius`` around ``cfg.target``; each key moves from the previous one by an angle drawn from an
-    exponential distribution of mean ``cfg.key_step_deg`` in a uniformly random direction (elevation reflected into
+    exponential distribution of mean ``cfg.key_step_deg`` (capped at 3x the mean) in a uniformly random direction (elevation reflected into
     ``cfg.elevation_deg``). Azimuth and elevation are joined by cubic splines (C2), so the speed varies within and
     between key intervals: its median / p90 ratio (~2.7) is that of the authors' camera paths."""
     lo, hi = cfg.elevation_deg
@@ -70,7 +70,8 @@ def hemisphere_key_walk(cfg: CameraPathConfig, n_frames: int, fps: float, rng: n
     el = [rng.uniform(lo, hi)]
     for _ in range(n_keys - 1):
         heading = rng.uniform(0.0, 2 * np.pi)
-        step = rng.exponential(cfg.key_step_deg) if cfg.key_step_deg > 0 else 0.0
+        # capped at 3x the mean: the exponential's rare 100+ degree steps would swing the camera by 30 deg a frame
+        step = min(rng.exponential(cfg.key_step_deg), 3.0 * cfg.key_step_deg)
         # an azimuth step of d degrees moves d cos(el) degrees along the sphere: divide so the arc is `step`
         az.append(az[-1] + step * np.cos(heading) / max(np.cos(np.radians(el[-1])), 0.2))
         e = el[-1] + step * np.sin(heading)

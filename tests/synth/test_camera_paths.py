@@ -45,7 +45,7 @@ def test_key_walk_passes_its_keys_on_the_sphere_with_the_paper_camera_speed():
     """The authors' static camera (design.md section 6): camera centre speed median ~0.58 m/s, p90 ~1.56 m/s,
     viewing direction ~2.2 deg per frame. Pooled over 10 scenes the key walk lands within 25 %; it stays on its
     sphere, looks at the target, and is C2 (no jump in the frame-to-frame velocity change at the keys)."""
-    cfg = CameraPathConfig(radius=0.5, elevation_deg=(25.0, 75.0), key_interval_s=1 / 3, key_step_deg=31.0)
+    cfg = CameraPathConfig(radius=0.5, elevation_deg=(25.0, 75.0), key_interval_s=1 / 3, key_step_deg=32.0)
     rng = np.random.default_rng(0)
     speed, view = [], []
     for _ in range(10):
