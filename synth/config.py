@@ -6,10 +6,11 @@ Every key is documented in ``docs/config.md``; ``configs/`` holds examples. Load
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
+
+import numpy as np
 
 from synth.schema import ConfigError, apply_override, bounded, from_dict, load_yaml, to_dict
 
@@ -26,6 +27,12 @@ class IntrinsicsConfig:
     fy: float = bounded(614.193, 1.0, 1e5)
     cx: float = 326.268
     cy: float = 238.851
+
+    def check(self) -> None:
+        # a principal point off the image puts every object outside it: a dataset without targets
+        for key, value, size in (("cx", self.cx, self.width), ("cy", self.cy, self.height)):
+            if not 0 <= value < size:
+                raise ConfigError(f"{key}: {value!r} lies outside the image [0, {size})")
 
     def scaled(self, width: int, height: int) -> IntrinsicsConfig:
         sx, sy = width / self.width, height / self.height
@@ -54,6 +61,8 @@ class RobotConfig:
     def check(self) -> None:
         if self.min_frequency_hz > self.max_frequency_hz:
             raise ConfigError("min_frequency_hz exceeds max_frequency_hz")
+        if self.camera_position == self.look_at:
+            raise ConfigError("look_at: equals camera_position (no viewing direction)")
 
 
 @dataclass(frozen=True)
@@ -104,7 +113,7 @@ class UserMeshConfig:
     obj_id: int = bounded(100, 1, 999999)
     name: str = ""
     scale: float = bounded(1.0, 1e-6, 1e3)
-    rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
+    rgba: tuple[float, float, float, float] = bounded((0.7, 0.7, 0.7, 1.0), 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -181,9 +190,16 @@ class OccluderConfig:
     distance: float = bounded(0.3, 0.02, 10.0)
     offset: tuple[float, float] = (0.0, 0.0)
     jitter: float = bounded(0.03, 0.0, 1.0)
-    rgba: tuple[float, float, float, float] = (0.05, 0.05, 0.05, 1.0)
+    rgba: tuple[float, float, float, float] = bounded((0.05, 0.05, 0.05, 1.0), 0.0, 1.0)
     intervals: tuple[tuple[float, float], ...] = ()
     duration_s: tuple[float, float] = bounded((1.0, 3.0), 0.0, 1e5)
+
+    def check(self) -> None:
+        for i, (start, end) in enumerate(self.intervals):
+            if end < start:
+                raise ConfigError(f"intervals[{i}]: ends ({end}) before it starts ({start})")
+        if self.duration_s[0] > self.duration_s[1]:
+            raise ConfigError(f"duration_s: min {self.duration_s[0]} exceeds max {self.duration_s[1]}")
 
 
 @dataclass(frozen=True)
@@ -195,6 +211,10 @@ class LightingConfig:
     count: int = bounded(2, 1, 8)
     intensity: tuple[float, float] = bounded((0.3, 0.8), 0.0, 2.0)
     color_jitter: float = bounded(0.2, 0.0, 1.0)
+
+    def check(self) -> None:
+        if self.intensity[0] > self.intensity[1]:
+            raise ConfigError(f"intensity: min {self.intensity[0]} exceeds max {self.intensity[1]}")
 
 
 @dataclass(frozen=True)
@@ -226,6 +246,13 @@ class SceneConfig:
     lighting: LightingConfig = field(default_factory=LightingConfig)
     textures: TexturesConfig = field(default_factory=TexturesConfig)
 
+    def check(self) -> None:
+        times = np.arange(self.frames) / self.fps  # the frame times of synth.plan
+        for i, (start, end) in enumerate(self.occluders.intervals):
+            if not np.any((times >= start) & (times <= end)):  # the occluder would never appear
+                raise ConfigError(f"occluders.intervals[{i}]: [{start}, {end}] s holds no frame time (frames at "
+                                  f"0 to {times[-1]:.4g} s)")
+
 
 @dataclass(frozen=True)
 class DatasetConfig:
@@ -243,8 +270,6 @@ class DatasetConfig:
     def check(self) -> None:
         if "_" in self.name or not self.name:
             raise ConfigError(f"name: '{self.name}' must be non-empty without '_' (BOP results file names)")
-        if math.isnan(self.scene.fps):
-            raise ConfigError("scene.fps: not a number")
 
 
 def config_from_dict(data: dict, source: str = "<config>") -> DatasetConfig:
