@@ -127,6 +127,9 @@ class OffscreenRenderer:
         groups[:] = np.where(self._geom_group == GROUP_TARGET, GROUP_HIDDEN, self._geom_group)
         groups[geom_ids] = GROUP_TARGET
         self._set_groups((GROUP_TARGET,))
+        # a skybox writes depth (~13 m) wherever nothing else is drawn: it would join the object's silhouette
+        skybox = self._scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX]
+        self._scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
         out = np.zeros((window.h, window.w))
         try:
             for v in range(0, window.h, self.buf_h):
@@ -136,6 +139,7 @@ class OffscreenRenderer:
                     out[v:v + th, u:u + tw] = self._draw(data, self.crop_id, tw, th, rgb=False)[1]
         finally:
             groups[:] = self._geom_group
+            self._scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = skybox
         return out
 
     def _set_crop(self, u0: int, v0: int, w: int, h: int) -> None:
