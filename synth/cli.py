@@ -34,16 +34,14 @@ def cmd_generate(args: argparse.Namespace) -> int:
         from render.backend import select_backend
 
         select_backend(cfg.scene.render.backend)
-    from synth.generate import generate_dataset, load_scene_models
-    from synth.plan import plan_scene
+    from synth.generate import check_scene_inputs, generate_dataset
 
-    try:  # fail on bad models, meshes or trajectory files before anything is written
-        models = load_scene_models(cfg)
-        plan_scene(cfg, 0, models)
-    except ValueError as exc:
+    try:  # fail on bad models, meshes, depth range or trajectory files before anything is written
+        models = check_scene_inputs(cfg)
+    except ConfigError as exc:
         raise ConfigError(f"{args.config}: {exc}") from None
     report = generate_dataset(cfg, Path(args.out), workers=args.workers, overwrite=args.overwrite,
-                              progress=not args.quiet)
+                              progress=not args.quiet, models=models)
     print(report)
     return 0
 

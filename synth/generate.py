@@ -4,7 +4,9 @@ resumes with the scenes that are missing."""
 
 from __future__ import annotations
 
+import hashlib
 import io
+import json
 import multiprocessing as mp
 import os
 import shutil
@@ -34,10 +36,18 @@ from bop.scene import (
     write_scene_gt_info,
     write_targets,
 )
-from synth.config import DatasetConfig, config_to_dict
-from synth.plan import ScenePlan, plan_scene, scene_seed
+from synth.config import DatasetConfig, config_from_dict, config_to_dict
+from synth.plan import ScenePlan, plan_scene, resolve_object_ids, scene_seed
+from synth.schema import ConfigError
 
 TMP_PREFIX = ".tmp-"
+FINGERPRINT_FILE = "dataset_fingerprint.json"
+# Keys that may differ between a run and the run it resumes: scene k depends only on (seed, k), the targets file
+# is rebuilt from all scenes at the end of every run, and the GL backend chooses how to render, not what.
+RESUME_SAFE_KEYS = ("scenes", "targets_visib_min", "scene.render.backend")
+# Keys holding paths: a resumed run compares what the files contain, not where they are.
+PATH_KEYS = ("models_dir", "scene.objects.trajectory_file", "scene.camera.trajectory.file")
+UINT16_MAX = 65535
 
 
 def intrinsics_matrix(cfg: DatasetConfig) -> np.ndarray:
@@ -128,6 +138,9 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                 if k in plan.subframes:
                     rgb = _blurred_rgb(built, renderer, plan, k)
                     built.set_poses(T_wc, list(plan.T_wo[k]), boxes)  # ground truth at mid-exposure
+                # depth that uint16 cannot hold (clipped by depth_to_png): fatal where an object is seen
+                saturated = np.isfinite(depth) & (depth * (1000.0 / scale) > UINT16_MAX + 0.5)
+                saturated = saturated if saturated.any() else None
                 depth_png = depth_to_png(depth, scale)
                 depth_q = depth_png.astype(np.float64) * (scale / 1000.0)
                 scene_dist = depth_q * rays
@@ -139,6 +152,11 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                     T_co = T_cw @ plan.T_wo[k, i]
                     g = instance_ground_truth(renderer, built.data, built.object_geoms[i], obj.vertices, T_co,
                                               depth_q, K, scene_dist)
+                    if saturated is not None and (g.mask & saturated).any():
+                        raise ConfigError(
+                            f"scene {plan.scene_id} frame {k}: {int((g.mask & saturated).sum())} pixels of object "
+                            f"{obj.obj_id} lie beyond the {UINT16_MAX * scale / 1000.0:.3f} m that uint16 depth "
+                            f"stores with scene.render.depth_scale {scale}; raise scene.render.depth_scale")
                     frame_gt.append(GtPose(obj.obj_id, T_co))
                     frame_info.append(g.info)
                     pending.append(pool.submit(write_png, scene_dir / "mask" / f"{k:06d}_{i:06d}.png",
@@ -198,6 +216,184 @@ def load_scene_models(cfg: DatasetConfig) -> dict:
                              "the models folder")
         models[mesh_cfg.obj_id] = load_user_mesh(mesh_cfg)
     return models
+
+
+def required_depth_range(cfg: DatasetConfig, models: dict) -> tuple[float, str] | None:
+    """(an upper bound on the depth (m) of any object point the configured camera path can see, how it was
+    derived), or None when the camera or the objects follow trajectory files (the render-time check, which
+    fails a scene whose object depth uint16 clips, covers those). The bound: the camera's distance to its
+    centre (hemisphere: radius around ``target``; robot: its nominal position) plus the distance from there to
+    the farthest corner of the region the objects can occupy (static: the placement square, dmp: the
+    workspace with its margin), grown by the largest object's diameter."""
+    sc = cfg.scene
+    oc, tc = sc.objects, sc.camera.trajectory
+    if oc.motion == "file" or tc.kind == "file":
+        return None
+    pool = resolve_object_ids(cfg, list(models), {i: m.name for i, m in models.items()})
+    size = max(models[i].diameter for i in pool)
+    if oc.motion == "static":
+        half = max(oc.count[1] * oc.spacing, 0.05) / 2 + size
+        lo, hi = np.array([-half, -half, 0.0]), np.array([half, half, size])
+        region = "the placement square"
+    else:
+        lo = np.asarray(oc.workspace[0], float) - oc.dmp.margin - size
+        hi = np.asarray(oc.workspace[1], float) + oc.dmp.margin + size
+        region = "the workspace"
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    if tc.kind == "hemisphere":
+        reach = float(np.linalg.norm(corners - np.asarray(tc.target, float), axis=1).max())
+        return tc.radius + reach, f"camera radius {tc.radius:g} m + {reach:.2f} m to the far corner of {region}"
+    reach = float(np.linalg.norm(corners - np.asarray(tc.robot.camera_position, float), axis=1).max())
+    return reach, f"{reach:.2f} m from the robot camera position to the far corner of {region}"
+
+
+def check_scene_inputs(cfg: DatasetConfig) -> dict:
+    """Everything about ``cfg`` that can fail before a file is written: models and user meshes, object ids,
+    the symmetry annotation, the depth range of ``render.depth_scale``, trajectory files (scene 0 is planned).
+    Returns the models (obj_id -> model); raises ConfigError."""
+    from synth.objects.library import default_models_dir
+
+    try:
+        models = load_scene_models(cfg)
+        models_src = Path(cfg.models_dir) if cfg.models_dir is not None else default_models_dir()
+        if cfg.symmetries == "geometric" and not (models_src / "models_info_geometric.json").is_file():
+            raise ConfigError(f"symmetries: geometric needs {models_src / 'models_info_geometric.json'}")
+        bound = required_depth_range(cfg, models)
+        scale = cfg.scene.render.depth_scale
+        if bound is not None and UINT16_MAX * scale / 1000.0 < bound[0]:
+            raise ConfigError(f"scene.render.depth_scale: {scale:g} stores depth up to {UINT16_MAX * scale:.1f} mm "
+                              f"but objects can be {bound[0]:.2f} m from the camera ({bound[1]}); use at least "
+                              f"{np.ceil(bound[0] * 1e6 / UINT16_MAX) / 1e3:g}")
+        plan_scene(cfg, 0, models)
+    except ConfigError:
+        raise
+    except ValueError as exc:  # bad models, meshes, object ids or trajectory files
+        raise ConfigError(str(exc)) from None
+    return models
+
+
+def check_output_folder(out: Path) -> None:
+    """``out`` can be created or is a folder: no part of it is a regular file, and the first existing folder
+    on the way is writable."""
+    out = Path(out)
+    for p in (out, *out.parents):
+        if p.exists() or p.is_symlink():
+            if not p.is_dir():
+                raise ConfigError(f"{out}: cannot be a dataset folder: {p} is a file, not a folder")
+            if not os.access(p, os.W_OK | os.X_OK):
+                raise ConfigError(f"{out}: cannot be a dataset folder: {p} is not writable")
+            return
+
+
+def _content_digest(path: Path) -> str:
+    """sha256 of a file, or of a folder's files (names and bytes, in sorted order); 'missing' if absent."""
+    path = Path(path)
+    h = hashlib.sha256()
+    if path.is_dir():
+        for f in sorted(q for q in path.rglob("*") if q.is_file()):
+            h.update(str(f.relative_to(path)).encode() + b"\0")
+            h.update(f.read_bytes())
+    elif path.is_file():
+        h.update(path.read_bytes())
+    else:
+        return "missing"
+    return "sha256:" + h.hexdigest()
+
+
+def _flatten(data, prefix: str = "") -> dict:
+    """``{"a": {"b": 1}, "m": [{"p": 2}]}`` -> ``{"a.b": 1, "m[0].p": 2}``; lists of plain values are leaves."""
+    if isinstance(data, dict):
+        out = {}
+        for k, v in data.items():
+            out.update(_flatten(v, f"{prefix}.{k}" if prefix else str(k)))
+        return out
+    if isinstance(data, list) and any(isinstance(v, dict) for v in data):
+        out = {f"{prefix}.length": len(data)}
+        for i, v in enumerate(data):
+            out.update(_flatten(v, f"{prefix}[{i}]"))
+        return out
+    return {prefix: data}
+
+
+def _is_path_key(key: str) -> bool:
+    return key in PATH_KEYS or (key.startswith("scene.objects.meshes[") and key.endswith("].path"))
+
+
+def config_fingerprint(cfg: DatasetConfig) -> dict:
+    """What determines a dataset's scene files: the resolved configuration without ``RESUME_SAFE_KEYS``
+    (``config``, flat keys) and the content of every file it names (``content``: path key -> sha256; the
+    bundled models when ``models_dir`` is null)."""
+    from synth.objects.library import default_models_dir
+
+    flat = {k: v for k, v in _flatten(config_to_dict(cfg)).items() if k not in RESUME_SAFE_KEYS}
+    content = {}
+    for key, value in flat.items():
+        if _is_path_key(key):
+            src = value if value is not None else (default_models_dir() if key == "models_dir" else None)
+            if src is not None:
+                content[key] = _content_digest(Path(src))
+    return {"format": 1, "config": flat, "content": content}
+
+
+def _stored_fingerprint(out: Path) -> tuple[dict | None, str]:
+    """(the fingerprint of the dataset in ``out``, which file gave it); from dataset_config.yaml for a folder
+    written before fingerprints existed (no file contents then); (None, '') when there is neither."""
+    fp_file, cfg_file = out / FINGERPRINT_FILE, out / "dataset_config.yaml"
+    if fp_file.is_file():
+        try:
+            data = json.loads(fp_file.read_text())
+            if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
+                raise ValueError("no 'config' mapping")
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{fp_file}: unreadable ({exc}); use --overwrite to replace the dataset") from None
+        return data, str(fp_file)
+    if cfg_file.is_file():
+        from synth.schema import load_yaml
+
+        try:
+            old = config_from_dict(load_yaml(cfg_file), str(cfg_file))
+        except ConfigError as exc:
+            raise ConfigError(f"{exc}; cannot tell which configuration made {out}: use --overwrite to replace "
+                              "it") from None
+        flat = {k: v for k, v in _flatten(config_to_dict(old)).items() if k not in RESUME_SAFE_KEYS}
+        return {"format": 0, "config": flat, "content": {}}, str(cfg_file)
+    return None, ""
+
+
+def fingerprint_differences(old: dict, new: dict) -> list[str]:
+    """``key: old -> new`` for every key whose value (or, for paths, whose file content) differs."""
+    a, b = old.get("config", {}), new.get("config", {})
+    old_content, new_content = old.get("content", {}), new.get("content", {})
+    diffs = []
+    for key in sorted(set(a) | set(b), key=lambda k: (list(b).index(k) if k in b else len(b), k)):
+        va, vb = a.get(key, "(absent)"), b.get(key, "(absent)")
+        if _is_path_key(key) and key in old_content and key in new_content:
+            if old_content[key] != new_content[key]:
+                diffs.append(f"{key}: other file content ({va} -> {vb})")
+        elif va != vb:
+            diffs.append(f"{key}: {va} -> {vb}")
+    return diffs
+
+
+def check_resume(cfg: DatasetConfig, out: Path, overwrite: bool) -> dict:
+    """Refuse to add scenes to a dataset folder made with another configuration (a dataset of mixed seeds or
+    image sizes); ``overwrite`` replaces it instead. Returns the fingerprint of ``cfg`` (to store)."""
+    out = Path(out)
+    new = config_fingerprint(cfg)
+    if overwrite or not out.is_dir():
+        return new
+    old, source = _stored_fingerprint(out)
+    if old is None:
+        if DatasetLayout(out, cfg.split).scene_ids():
+            raise ConfigError(f"{out}: has scenes but no {FINGERPRINT_FILE} or dataset_config.yaml, so which "
+                              "configuration made it is unknown; use --overwrite to replace it")
+        return new
+    diffs = fingerprint_differences(old, new)
+    if diffs:
+        shown = "; ".join(diffs[:6]) + (f"; and {len(diffs) - 6} more" if len(diffs) > 6 else "")
+        raise ConfigError(f"{out}: made with another configuration ({source}): {shown}; use --overwrite to "
+                          "replace it or another --out")
+    return new
 
 
 def _worker_init(cfg: DatasetConfig, queue) -> None:
@@ -281,21 +477,48 @@ def write_targets_file(cfg: DatasetConfig, layout: DatasetLayout) -> None:
     write_targets(layout.targets_json, targets)
 
 
+def _differs_from_stored(out: Path, fingerprint: dict) -> bool:
+    try:
+        old, _ = _stored_fingerprint(out)
+    except ConfigError:
+        return True
+    return old is None or bool(fingerprint_differences(old, fingerprint))
+
+
+def _write_fingerprint(out: Path, fingerprint: dict) -> None:
+    tmp = out / f"{TMP_PREFIX}{FINGERPRINT_FILE}"
+    tmp.write_text(json.dumps(fingerprint, indent=1) + "\n")
+    os.replace(tmp, out / FINGERPRINT_FILE)
+
+
 def generate_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, overwrite: bool = False,
-                     progress: bool = True) -> GenerateReport:
-    """Generate (or complete) the dataset ``cfg`` under ``out``; finished scenes are kept unless ``overwrite``."""
+                     progress: bool = True, models: dict | None = None) -> GenerateReport:
+    """Generate (or complete) the dataset ``cfg`` under ``out``; finished scenes are kept unless ``overwrite``.
+
+    Everything that can be refused is checked before a file is written (ConfigError): the inputs
+    (:func:`check_scene_inputs`; pass its ``models`` to skip the second load), the output folder, and that a
+    folder being resumed was made with the same configuration (:func:`check_resume`; with ``overwrite`` a
+    folder made with another one is replaced, its scenes beyond ``cfg.scenes`` removed too)."""
     from tqdm import tqdm
 
     from synth.objects.library import default_models_dir
 
     t0 = time.perf_counter()
     out = Path(out)
+    check_output_folder(out)
+    models = check_scene_inputs(cfg) if models is None else models
+    fingerprint = check_resume(cfg, out, overwrite)
     layout = DatasetLayout(out, cfg.split)
     models_src = Path(cfg.models_dir) if cfg.models_dir is not None else default_models_dir()
-    models = load_scene_models(cfg)
+    replaced = overwrite and out.is_dir() and _differs_from_stored(out, fingerprint)
     layout.split_dir.mkdir(parents=True, exist_ok=True)
     for stale in layout.split_dir.glob(f"{TMP_PREFIX}*"):
         shutil.rmtree(stale, ignore_errors=True)  # left by an interrupted run
+    if replaced:  # scenes the old configuration made beyond this one's count would make a mixed dataset
+        for sid in layout.scene_ids():
+            if sid >= cfg.scenes:
+                shutil.rmtree(layout.scene_dir(sid))
+    _write_fingerprint(out, fingerprint)
     write_dataset_files(cfg, layout, models_src, models)
     todo, skipped = [], []
     for sid in range(cfg.scenes):
