@@ -3,7 +3,12 @@
 Format: every file present and parseable, fields and types right, image sizes and K as in camera.json, one
 mask pair and one gt_info record per GT instance. Consistency: ``mask_visib`` inside ``mask``; gt_info pixel
 counts equal the masks; model vertices projected with the GT pose land in the mask; visible vertices agree with
-the depth image (nothing in front of the observed surface, some vertex on it), which catches a wrong pose.
+the depth image (nothing in front of the observed surface, some vertex on it), which catches a wrong pose;
+depth present wherever ``mask_visib`` is set (0 = no surface, never on a visible object) and ``px_count_valid``
+as the depth and mask give it; the model centre projects into its mask's box. Camera poses: ``cam_R/t_w2c`` equal
+the ``T_wc`` of ``scene_extra.h5`` when there is one (and the implied object poses its ``T_wo``), and, from the
+JSON alone, every instance's world pose ``T_wo = inv(T_w2c) T_co`` follows a path without jumps over the
+images (constant for a static object), which catches swapped or wrong camera poses.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from bop.errors import BopFormatError
 from bop.images import read_depth, read_mask, read_rgb
 from bop.layout import SCENE_FILES, DatasetLayout
 from bop.models import model_path, read_models_info, read_ply
+from bop.poses import invert
 from bop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info, read_targets
 
 # A visible point may lie up to bop_toolkit's visibility delta (15 mm) behind the surface that is seen (e.g. where
@@ -25,6 +31,20 @@ from bop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_s
 DEPTH_TOL = 0.015  # m
 MIN_POINTS = 20  # visible surface points needed before the depth checks say anything
 MASK_FRACTION_MIN = 0.98
+# scene_extra.h5 and the JSON poses hold the same float64 numbers (mm in JSON): any real disagreement is far above
+H5_POSE_TOL_M, H5_POSE_TOL_RAD = 1e-4, 1e-4
+# A world-pose jump (a frame off the path of its neighbours): the distance of a frame's implied object position
+# from the midpoint of its neighbours (second difference; extrapolated at the ends) exceeds JUMP_FLOOR_M plus
+# the larger of JUMP_FACTOR x the object's typical step nearby and CHORD_FACTOR x half the step across the frame.
+# Smooth motion gives |acceleration| dt^2 / 2 (< 1 mm at 30 fps for a few m/s^2); a velocity that changes at
+# once (DMP segments start moving within a frame) gives at most half the step across (a kink, not a spike);
+# a camera pose from another image moves every object there by the camera's motion between the two images.
+JUMP_FLOOR_M = 0.003
+JUMP_FACTOR = 3.0
+CHORD_FACTOR = 2.0
+JUMP_WINDOW = 5  # steps each side that give the typical step
+CENTRE_MARGIN = 0.1  # of the mask box size, plus 2 px
+MAX_FRAMES_LISTED = 5
 
 
 @dataclass
@@ -104,6 +124,124 @@ def _check_instance(report: ValidationReport, where: str, pts: np.ndarray, T_co:
                            "mm off it)")
 
 
+def pose_track_jumps(p_w: np.ndarray) -> np.ndarray:
+    """Jump size (m) per frame of a track of world positions ``p_w`` (F, 3), 0 where the frame fits the path
+    of its neighbours (see ``JUMP_FLOOR_M``). A track of fewer than 3 frames has no jumps."""
+    p = np.asarray(p_w, float)
+    F = len(p)
+    out = np.zeros(F)
+    if F < 3:
+        return out
+    resid, across = np.zeros(F), np.zeros(F)
+    resid[1:-1] = np.linalg.norm(p[1:-1] - 0.5 * (p[:-2] + p[2:]), axis=1)
+    across[1:-1] = 0.5 * np.linalg.norm(p[2:] - p[:-2], axis=1)
+    resid[0] = np.linalg.norm(p[0] - 2 * p[1] + p[2])
+    resid[-1] = np.linalg.norm(p[-1] - 2 * p[-2] + p[-3])
+    steps = np.linalg.norm(np.diff(p, axis=0), axis=1)  # step j: frame j -> j + 1
+    across[0], across[-1] = steps[1], steps[-2]  # the next step inwards
+    for t in range(F):
+        # the typical step near t, without the steps that touch t (a wrong frame makes those large)
+        near = [j for j in range(max(t - JUMP_WINDOW, 0), min(t + JUMP_WINDOW, F - 1)) if j not in (t - 1, t)]
+        typical = float(np.median(steps[near])) if near else 0.0
+        if resid[t] > JUMP_FLOOR_M + max(JUMP_FACTOR * typical, CHORD_FACTOR * across[t]):
+            out[t] = resid[t]
+    return out
+
+
+def _frames_text(im_ids: list[int]) -> str:
+    shown = ", ".join(map(str, im_ids[:MAX_FRAMES_LISTED]))
+    return shown + (f" and {len(im_ids) - MAX_FRAMES_LISTED} more" if len(im_ids) > MAX_FRAMES_LISTED else "")
+
+
+def _check_camera_poses(report: ValidationReport, layout: DatasetLayout, sid: int, gt: dict, cams: dict) -> None:
+    """Camera poses against scene_extra.h5 (when present) and against the world paths of the objects."""
+    im_ids = [i for i in sorted(gt) if i in cams and cams[i].T_cw is not None]
+    if not im_ids:
+        return
+    T_cw = np.stack([cams[i].T_cw for i in im_ids])
+    T_wc = np.stack([invert(T) for T in T_cw])
+    h5_path = layout.scene_h5(sid)
+    if h5_path.is_file():
+        _check_against_h5(report, h5_path, sid, im_ids, gt, T_cw, T_wc)
+    ids = [tuple(g.obj_id for g in gt[i]) for i in im_ids]
+    if len(set(ids)) != 1 or not ids[0]:
+        return  # instances are matched across images by their gt index only when every image lists the same
+    T_co = np.array([[g.T_co for g in gt[i]] for i in im_ids])  # (F, n, 4, 4)
+    p_w = np.einsum("fij,fnj->fni", T_wc[:, :3, :3], T_co[:, :, :3, 3]) + T_wc[:, None, :3, 3]
+    jumps = np.stack([pose_track_jumps(p_w[:, n]) for n in range(p_w.shape[1])], axis=1)  # (F, n)
+    bad = np.flatnonzero(jumps.max(axis=1) > 0)
+    if len(bad):
+        worst = 1000 * float(jumps.max())
+        report.add(f"scene {sid} images {_frames_text([im_ids[k] for k in bad])}: object world poses "
+                   f"(inv(cam_R/t_w2c) x cam_R/t_m2c) jump by up to {worst:.1f} mm in "
+                   f"{int((jumps[bad] > 0).any(axis=0).sum())} of {jumps.shape[1]} instances (a camera pose from "
+                   "another image, or a wrong object pose)")
+
+
+def _check_against_h5(report: ValidationReport, h5_path: Path, sid: int, im_ids: list[int], gt: dict,
+                      T_cw: np.ndarray, T_wc: np.ndarray) -> None:
+    import h5py
+
+    from synth.motion.se3 import rotation_angle
+
+    try:
+        with h5py.File(h5_path, "r") as f:
+            T_wc_h5 = np.asarray(f["T_wc"]) if "T_wc" in f else None
+            T_wo_h5 = np.asarray(f["T_wo"]) if "T_wo" in f else None
+            obj_ids = [int(i) for i in f["obj_ids"]] if "obj_ids" in f else None
+    except OSError as exc:
+        report.add(f"{h5_path}: cannot be read ({exc})")
+        return
+    if T_wc_h5 is None:
+        return
+    if T_wc_h5.ndim != 3 or T_wc_h5.shape[1:] != (4, 4) or max(im_ids) >= len(T_wc_h5):
+        report.add(f"{h5_path}: T_wc has shape {T_wc_h5.shape}, not (images, 4, 4) for image ids up to "
+                   f"{max(im_ids)}")
+        return
+    D = T_cw @ T_wc_h5[im_ids]  # identity where they agree
+    dt, dr = np.linalg.norm(D[:, :3, 3], axis=1), rotation_angle(D[:, :3, :3])
+    bad = np.flatnonzero((dt > H5_POSE_TOL_M) | (dr > H5_POSE_TOL_RAD))
+    if len(bad):
+        report.add(f"scene {sid} images {_frames_text([im_ids[k] for k in bad])}: cam_R/t_w2c differ from T_wc "
+                   f"in scene_extra.h5 (up to {1000 * dt.max():.1f} mm, {np.degrees(dr.max()):.2f} deg)")
+        return
+    if T_wo_h5 is None or obj_ids is None or T_wo_h5.shape[:2] != (len(T_wc_h5), len(obj_ids)):
+        return
+    worst, bad_ims = 0.0, []
+    for k, im_id in enumerate(im_ids):
+        if [g.obj_id for g in gt[im_id]] != obj_ids:
+            continue
+        T_wo = T_wc[k] @ np.array([g.T_co for g in gt[im_id]])
+        D = np.einsum("nij,njk->nik", np.array([invert(T) for T in T_wo_h5[im_id]]), T_wo)
+        err_t = float(np.linalg.norm(D[:, :3, 3], axis=1).max())
+        err_r = float(rotation_angle(D[:, :3, :3]).max())
+        if err_t > H5_POSE_TOL_M or err_r > H5_POSE_TOL_RAD:
+            bad_ims.append(im_id)
+            worst = max(worst, err_t)
+    if bad_ims:
+        report.add(f"scene {sid} images {_frames_text(bad_ims)}: object world poses implied by scene_gt and "
+                   f"scene_camera differ from T_wo in scene_extra.h5 (up to {1000 * worst:.1f} mm)")
+
+
+def _check_centre_in_mask(report: ValidationReport, where: str, T_co: np.ndarray, K: np.ndarray,
+                          mask: np.ndarray) -> None:
+    """The model origin (its bounding-box centre) projects into the box of the full mask, coarsely; skipped
+    when the mask touches the image border (truncated) or is empty."""
+    H, W = mask.shape
+    z = T_co[2, 3]
+    if z <= 1e-3:
+        return
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if not len(rows) or rows[0] == 0 or cols[0] == 0 or rows[-1] == H - 1 or cols[-1] == W - 1:
+        return
+    u = K[0, 0] * T_co[0, 3] / z + K[0, 2]
+    v = K[1, 1] * T_co[1, 3] / z + K[1, 2]
+    margin = 2 + CENTRE_MARGIN * max(rows[-1] - rows[0], cols[-1] - cols[0])
+    if not (cols[0] - margin <= u <= cols[-1] + margin and rows[0] - margin <= v <= rows[-1] + margin):
+        report.add(f"{where}: the model centre projects to ({u:.0f}, {v:.0f}), outside its mask "
+                   f"(columns {cols[0]}-{cols[-1]}, rows {rows[0]}-{rows[-1]})")
+
+
 def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: dict, geometry: bool,
                     every: int) -> ValidationReport:
     """All checks of one scene, in a report of its own (scenes run in parallel)."""
@@ -121,6 +259,8 @@ def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: di
         return report
     if set(gt) != set(cams) or set(gt) != set(gti):
         report.add(f"{layout.scene_dir(sid)}: scene_gt, scene_camera and scene_gt_info list different images")
+    if geometry:
+        _check_camera_poses(report, layout, sid, gt, cams)
     for n_im, im_id in enumerate(sorted(gt)):
         report.images += 1
         where_im = f"scene {sid} image {im_id}"
@@ -165,6 +305,14 @@ def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: di
             expect = inf.px_count_visib / inf.px_count_all if inf.px_count_all else 0.0
             if abs(inf.visib_fract - expect) > 1e-6:
                 report.add(f"{where}: visib_fract {inf.visib_fract} != px_count_visib / px_count_all")
+            no_depth = int(np.count_nonzero(visib & (depth == 0)))
+            if no_depth:  # a visible object is a surface: 0 (no surface) there is a lost or blank depth image
+                report.add(f"{where}: {no_depth} of {int(visib.sum())} mask_visib pixels have no depth (0)")
+            elif int(np.count_nonzero(mask & (depth > 0))) != inf.px_count_valid:
+                report.add(f"{where}: px_count_valid {inf.px_count_valid} but the mask has "
+                           f"{int(np.count_nonzero(mask & (depth > 0)))} pixels with depth")
+            if geometry:
+                _check_centre_in_mask(report, where, inst.T_co, cam.K, mask)
             if check_geometry and inst.obj_id in verts:
                 _check_instance(report, where, verts[inst.obj_id], inst.T_co, cam.K, mask, visib, near_depth)
     return report
