@@ -130,3 +130,40 @@ def test_cli_generate_with_overrides(tmp_path, capsys):
     gt = read_scene_gt(out / "test/000000/scene_gt.json")
     assert len(gt) == 2 and {g.obj_id for g in gt[0]} <= {14, 3}
     assert np.asarray(read_scene_gt(out / "test/000000/scene_gt.json")[0][0].T_co).shape == (4, 4)
+
+
+def test_object_depth_beyond_the_uint16_range_fails_the_scene_instead_of_writing_clipped_depth(tmp_path, capsys):
+    from synth.motion.camera_paths import look_at
+
+    # a camera file skips the config-time depth bound: the render-time check must catch it
+    np.savez(tmp_path / "far.npz", T_wc=look_at(np.array([3.0, 0.0, 1.0]), np.zeros(3))[None])
+    cfg = tmp_path / "far.yaml"
+    cfg.write_text(f"scene:\n  camera:\n    trajectory: {{kind: file, file: {tmp_path / 'far.npz'}}}\n"
+                   "  render: {depth_scale: 0.03}\n")
+    args = ["generate", str(cfg), "--out", str(tmp_path / "out"), "--quiet", "--frames", "1", "--set",
+            "scene.camera.intrinsics={width: 160, height: 120, fx: 153.55, fy: 153.55, cx: 81.44, cy: 59.59}",
+            "--set", "scene.objects.count=[3, 3]", "--scenes", "1"]
+    assert synth_main(args) == 2
+    err = capsys.readouterr().err
+    assert "scene 0 frame 0:" in err and "raise scene.render.depth_scale" in err and "\n" not in err.strip()
+    assert [p.name for p in (tmp_path / "out" / "test").iterdir()] == []
+
+
+def test_a_random_background_does_not_enter_the_object_masks(tmp_path):
+    from bop.images import read_mask, read_rgb
+
+    # a low camera sees the sky behind the objects
+    view = "scene.camera.trajectory={elevation_deg: [6, 6], radius: 0.4, angular_speed_deg: 0}"
+    plain, sky = tmp_path / "plain", tmp_path / "sky"
+    generate_dataset(tiny_config("scene.frames=1", view), plain, progress=False)
+    generate_dataset(tiny_config("scene.frames=1", view, "scene.textures.randomize_background=true"), sky,
+                     progress=False)
+    lay_plain, lay_sky = DatasetLayout(plain), DatasetLayout(sky)
+    assert not np.array_equal(read_rgb(lay_plain.rgb(0, 0)), read_rgb(lay_sky.rgb(0, 0)))
+    for gt_id in range(4):
+        for path in ("mask", "mask_visib"):
+            a = read_mask(getattr(lay_plain, path)(0, 0, gt_id))
+            b = read_mask(getattr(lay_sky, path)(0, 0, gt_id))
+            assert np.array_equal(a, b), (path, gt_id)
+    assert validate_dataset(sky).ok
+
