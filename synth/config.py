@@ -270,6 +270,8 @@ class DatasetConfig:
     def check(self) -> None:
         if "_" in self.name or not self.name:
             raise ConfigError(f"name: '{self.name}' must be non-empty without '_' (BOP results file names)")
+        if not self.split or self.split in (".", "..") or any(c in self.split for c in "/\\"):
+            raise ConfigError(f"split: '{self.split}' must be a folder name (test, val, ...)")
 
 
 def config_from_dict(data: dict, source: str = "<config>") -> DatasetConfig:

@@ -282,6 +282,8 @@ def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: di
             report.add(f"{where_im}: cam_K differs from camera.json")
         check_geometry = geometry and n_im % every == 0
         near_depth = np.where(depth > 0, depth, np.inf)
+        no_depth = depth == 0
+        has_depth = ~no_depth
         for gt_id, (inst, inf) in enumerate(zip(insts, info, strict=True)):
             report.instances += 1
             where = f"{where_im} gt {gt_id} (obj {inst.obj_id})"
@@ -305,12 +307,14 @@ def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: di
             expect = inf.px_count_visib / inf.px_count_all if inf.px_count_all else 0.0
             if abs(inf.visib_fract - expect) > 1e-6:
                 report.add(f"{where}: visib_fract {inf.visib_fract} != px_count_visib / px_count_all")
-            no_depth = int(np.count_nonzero(visib & (depth == 0)))
-            if no_depth:  # a visible object is a surface: 0 (no surface) there is a lost or blank depth image
-                report.add(f"{where}: {no_depth} of {int(visib.sum())} mask_visib pixels have no depth (0)")
-            elif int(np.count_nonzero(mask & (depth > 0))) != inf.px_count_valid:
-                report.add(f"{where}: px_count_valid {inf.px_count_valid} but the mask has "
-                           f"{int(np.count_nonzero(mask & (depth > 0)))} pixels with depth")
+            visible_without_depth = int(np.count_nonzero(visib & no_depth))
+            valid = int(np.count_nonzero(mask & has_depth))
+            if visible_without_depth:  # a visible object is a surface: 0 (none) there is a lost or blank depth
+                report.add(f"{where}: {visible_without_depth} of {int(visib.sum())} mask_visib pixels have no "
+                           "depth (0)")
+            elif valid != inf.px_count_valid:
+                report.add(f"{where}: px_count_valid {inf.px_count_valid} but the mask has {valid} pixels with "
+                           "depth")
             if geometry:
                 _check_centre_in_mask(report, where, inst.T_co, cam.K, mask)
             if check_geometry and inst.obj_id in verts:

@@ -75,6 +75,8 @@ CASES = {
                                          "0.5}",), "scene.camera.trajectory.robot.min_frequency_hz"),
     "robot looks at itself": ("", ("scene.camera.trajectory.robot={camera_position: [0, 0, 1], look_at: [0, 0, "
                                    "1]}",), "scene.camera.trajectory.robot.look_at"),
+    "split that is a path": ("", ("split=a/b",), "split"),
+    "empty split": ("", ("split=''",), "split"),
     "colour above 1": ("", ("scene.occluders.rgba=[2.0, 0, 0, 1]",), "scene.occluders.rgba[0]"),
 }
 

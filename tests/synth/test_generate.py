@@ -167,3 +167,15 @@ def test_a_random_background_does_not_enter_the_object_masks(tmp_path):
             assert np.array_equal(a, b), (path, gt_id)
     assert validate_dataset(sky).ok
 
+
+
+def test_one_and_two_workers_give_identical_files(tiny_dataset, tmp_path):
+    two = tmp_path / "two"
+    generate_dataset(tiny_config("scenes=2"), two, workers=2, progress=False)
+    one = tmp_path / "one"
+    shutil.copytree(tiny_dataset, one)  # scene 0 by one process, scene 1 resumed by another
+    generate_dataset(tiny_config("scenes=2"), one, workers=1, progress=False)
+    files = _files(two, ("*.json", "*.png"))
+    assert files == _files(one, ("*.json", "*.png")) and len(files) > 40
+    _, mismatch, errors = filecmp.cmpfiles(one, two, [str(f) for f in files], shallow=False)
+    assert mismatch == [] and errors == []
