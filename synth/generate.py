@@ -4,6 +4,7 @@ resumes with the scenes that are missing."""
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import io
 import json
@@ -219,12 +220,13 @@ def load_scene_models(cfg: DatasetConfig) -> dict:
 
 
 def required_depth_range(cfg: DatasetConfig, models: dict) -> tuple[float, str] | None:
-    """(an upper bound on the depth (m) of any object point the configured camera path can see, how it was
-    derived), or None when the camera or the objects follow trajectory files (the render-time check, which
-    fails a scene whose object depth uint16 clips, covers those). The bound: the camera's distance to its
-    centre (hemisphere: radius around ``target``; robot: its nominal position) plus the distance from there to
-    the farthest corner of the region the objects can occupy (static: the placement square, dmp: the
-    workspace with its margin), grown by the largest object's diameter."""
+    """(the farthest depth (m) at which the configured camera path can see an object, how it was derived), or
+    None when the camera or the objects follow trajectory files (the render-time check, which fails a scene
+    whose object depth uint16 clips, covers those). The camera's distance to its centre (hemisphere: the
+    radius around ``target``; robot: its nominal position, joint excursions not counted) plus the distance
+    from there to the farthest corner of the region the objects occupy (static: the nominal placement square,
+    dmp: the workspace with its margin), grown by the largest object's diameter: an upper bound for a
+    hemisphere path unless a crowded table grows the square."""
     sc = cfg.scene
     oc, tc = sc.objects, sc.camera.trajectory
     if oc.motion == "file" or tc.kind == "file":
@@ -319,20 +321,44 @@ def _is_path_key(key: str) -> bool:
     return key in PATH_KEYS or (key.startswith("scene.objects.meshes[") and key.endswith("].path"))
 
 
+def _without_safe_keys(nested: dict) -> dict:
+    """A copy of a nested config dict without ``RESUME_SAFE_KEYS``."""
+    out = copy.deepcopy(nested)
+    for key in RESUME_SAFE_KEYS:
+        *parents, last = key.split(".")
+        node = out
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+        if isinstance(node, dict):
+            node.pop(last, None)
+    return out
+
+
 def config_fingerprint(cfg: DatasetConfig) -> dict:
-    """What determines a dataset's scene files: the resolved configuration without ``RESUME_SAFE_KEYS``
-    (``config``, flat keys) and the content of every file it names (``content``: path key -> sha256; the
-    bundled models when ``models_dir`` is null)."""
+    """What determines a dataset's scene files: ``config``, the resolved configuration without
+    ``RESUME_SAFE_KEYS``, and ``content``, the sha256 of every file it names (path key -> digest; the bundled
+    models when ``models_dir`` is null), so that a moved file still matches and an edited one does not."""
     from synth.objects.library import default_models_dir
 
-    flat = {k: v for k, v in _flatten(config_to_dict(cfg)).items() if k not in RESUME_SAFE_KEYS}
+    nested = _without_safe_keys(config_to_dict(cfg))
     content = {}
-    for key, value in flat.items():
+    for key, value in _flatten(nested).items():
         if _is_path_key(key):
             src = value if value is not None else (default_models_dir() if key == "models_dir" else None)
             if src is not None:
                 content[key] = _content_digest(Path(src))
-    return {"format": 1, "config": flat, "content": content}
+    return {"format": 1, "config": nested, "content": content}
+
+
+def _comparable(nested: dict) -> dict:
+    """Flat keys of a stored config, with the defaults of keys it lacks (written by an older version) filled
+    in, so that a new key at its default is no difference; as stored when it no longer parses."""
+    try:
+        nested = config_to_dict(config_from_dict(nested))
+    except ConfigError:
+        pass
+    return {k: v for k, v in _flatten(nested).items() if not any(k == s or k.startswith(s + ".")
+                                                                   for s in RESUME_SAFE_KEYS)}
 
 
 def _stored_fingerprint(out: Path) -> tuple[dict | None, str]:
@@ -351,21 +377,21 @@ def _stored_fingerprint(out: Path) -> tuple[dict | None, str]:
         from synth.schema import load_yaml
 
         try:
-            old = config_from_dict(load_yaml(cfg_file), str(cfg_file))
+            return {"format": 0, "config": load_yaml(cfg_file), "content": {}}, str(cfg_file)
         except ConfigError as exc:
             raise ConfigError(f"{exc}; cannot tell which configuration made {out}: use --overwrite to replace "
                               "it") from None
-        flat = {k: v for k, v in _flatten(config_to_dict(old)).items() if k not in RESUME_SAFE_KEYS}
-        return {"format": 0, "config": flat, "content": {}}, str(cfg_file)
     return None, ""
 
 
 def fingerprint_differences(old: dict, new: dict) -> list[str]:
-    """``key: old -> new`` for every key whose value (or, for paths, whose file content) differs."""
-    a, b = old.get("config", {}), new.get("config", {})
+    """``key: old -> new`` for every key whose value (or, for paths, whose file content) differs, in the order
+    of the new configuration."""
+    a, b = _comparable(old.get("config", {})), _comparable(new.get("config", {}))
     old_content, new_content = old.get("content", {}), new.get("content", {})
+    order = {k: i for i, k in enumerate(b)}
     diffs = []
-    for key in sorted(set(a) | set(b), key=lambda k: (list(b).index(k) if k in b else len(b), k)):
+    for key in sorted(set(a) | set(b), key=lambda k: (order.get(k, len(order)), k)):
         va, vb = a.get(key, "(absent)"), b.get(key, "(absent)")
         if _is_path_key(key) and key in old_content and key in new_content:
             if old_content[key] != new_content[key]:

@@ -172,3 +172,32 @@ def test_overwrite_replaces_a_folder_made_with_another_configuration(finished, t
     assert (data / "test/000000/scene_gt.json").read_bytes() != (finished / "test/000000/scene_gt.json").read_bytes()
     code, err, _ = _generate(tmp_path, capsys, "", ("seed=4",), out=data)  # and now resumes with the new one
     assert code == 0, err
+
+
+def test_resume_compares_the_content_of_the_models_folder_not_its_path(tmp_path, capsys):
+    models = tmp_path / "models-a"
+    shutil.copytree(default_models_dir(), models)
+    data = tmp_path / "data"
+    assert _generate(tmp_path, capsys, "", (f"models_dir={models}",), out=data)[0] == 0
+    moved = tmp_path / "models-b"
+    models.rename(moved)  # same files elsewhere: the same dataset
+    code, err, _ = _generate(tmp_path, capsys, "", (f"models_dir={moved}",), out=data)
+    assert code == 0, err
+    info = moved / "models_info.json"
+    info.write_text(info.read_text() + "\n")  # other bytes: scenes rendered from it may differ
+    before = _snapshot(data)
+    code, err, _ = _generate(tmp_path, capsys, "", (f"models_dir={moved}",), out=data)
+    assert code == 2 and "models_dir: other file content" in err
+    assert _snapshot(data) == before
+
+
+def test_a_fingerprint_from_an_older_version_without_a_new_key_still_resumes(finished, tmp_path, capsys):
+    import json
+
+    data = tmp_path / "data"
+    shutil.copytree(finished, data)
+    fp = json.loads((data / "dataset_fingerprint.json").read_text())
+    del fp["config"]["scene"]["occluders"]["jitter"]  # as if the key had been added since, at its default
+    (data / "dataset_fingerprint.json").write_text(json.dumps(fp))
+    code, err, _ = _generate(tmp_path, capsys, "", ("scenes=2",), out=data)
+    assert code == 0, err
