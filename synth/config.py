@@ -123,6 +123,8 @@ class DmpConfig:
     margin: float = bounded(0.05, 0.0, 1.0, "m a segment may leave the workspace before it is redrawn")
     max_waypoint_rotation_deg: float = bounded(180.0, 0.0, 180.0, "orientation change between waypoints; "
                                                "180 = independent uniformly random orientations")
+    blend: float = bounded(0.2, 0.0, 1.0, "fraction of a segment over which its start acceleration is blended "
+                           "from the previous segment's end (C2 waypoints); 0 = plain DMP segments (C1)")
 
 
 @dataclass(frozen=True)

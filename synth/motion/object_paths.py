@@ -1,25 +1,34 @@
 """Object trajectories for the dynamic dataset: random SE(3) waypoints in a workspace box joined by Cartesian DMP
-segments (``synth.motion.dmp``), continuous in pose and velocity at the waypoints.
+segments (``synth.motion.dmp``), continuous in pose, velocity and (with ``blend`` > 0) acceleration at the waypoints.
 
 Construction (all draws from the ``rng`` passed in, in a fixed order, so a seed gives the same path):
 
 1. Waypoints every ``segment_s`` seconds: positions uniform in the workspace box (world frame, metres), orientations
-   uniform on SO(3), world-frame linear / angular velocities with uniform random directions and magnitudes uniform in
+   uniform on SO(3) (or, with ``max_waypoint_rotation_deg`` < 180, each a random turn of at most that from the
+   previous one), world-frame linear / angular velocities with uniform random directions and magnitudes uniform in
    ``[0, max_speed]`` / ``[0, max_angular_speed]``.
 2. Segment k is a DMP from waypoint k (pose and velocity) to waypoint k+1 (pose and velocity): segment k's goal
    velocity is segment k+1's start velocity, and the DMP honours both exactly (terminal correction, see
-   ``dmp.py``), so the path is C1 in pose (position, orientation) at every waypoint. Accelerations jump there.
-   Segment k+1 starts from segment k's actual end quaternion, so quaternion signs never flip.
+   ``dmp.py``), so the path is C1 in pose (position, orientation) at every waypoint. With ``blend`` > 0, segment
+   k+1 also starts with the linear and angular acceleration segment k ended with (``a0`` / ``omega_dot0`` of
+   ``CartesianDMP.rollout``, blended into its own forcing over that fraction of the segment), so the path is C2:
+   the plain DMP's start acceleration would be a step there (at 30 fps the frame-to-frame velocity change at the
+   waypoint frames is 12-30x its mid-segment median with the paper's weights; with ``blend`` 0.2 at most ~2x,
+   ``benchmarks/bench_dmp_paths.py``). The first segment is a plain DMP. Segment k+1 starts from segment k's
+   actual end quaternion, so quaternion signs never flip.
 3. Weights are uniform in ``+-weight_scale`` (the paper's 500) times ``position_scale`` (m) for position and
    ``rotation_scale`` (rad) for orientation. The authors generated DMPs in unit space and then *scaled the
    trajectories by 0.25 and lifted them by 0.55 m*; scaling a DMP trajectory by ``s`` is the same as scaling its
    start, goal, velocities and weights by ``s``, so ``position_scale = 0.25`` with waypoints drawn directly in a
-   world box reproduces their motion statistics (their lift is the box centre's height: the caller places the box).
-   With the defaults a 1 s segment deviates from the straight line by ~0.2 m (median) at ~1 m/s RMS speed, like the
-   authors' data; lower ``position_scale`` for calmer motion. ``rotation_scale`` is our choice (0.25: ~0.9 rad/s RMS).
+   world box reproduces their motion (their lift is the box centre's height: the caller places the box); they did
+   not scale rotations (``rotation_scale`` 1). In their setting (200/30 s segments, box [-0.25, 0.25]^2 x
+   [0.3, 0.8] m, waypoint speeds up to 0.03 m/s and 0.1 rad/s) 30 fps speeds are 0.061 / 0.127 / 0.221 m/s and
+   0.27 / 0.79 / 1.44 rad/s (median / RMS / p90, 20 paths of 351 frames) with ``blend`` 0, 0.053 / 0.115 / 0.201
+   and 0.27 / 0.73 / 1.30 with ``blend`` 0.2; their generator: 0.063 / 0.149 / 0.250 and 0.27 / 0.79 / 1.42.
 4. A segment whose positions leave the box by more than ``margin`` is redrawn (new weights; after half of
    ``max_tries`` the weights are also shrunk by 0.7 per try; the last try has zero weights), so objects stay in the
    box up to ``margin`` (the straight moving-target motion with zero weights stays within a few cm of the box).
+   Large waypoint speeds on long segments (``tau v``) push most draws out of the box: keep them small there.
 
 Collisions between objects (and with the table) are ignored, as in the paper.
 """
@@ -32,16 +41,30 @@ from dataclasses import dataclass
 import numpy as np
 
 from synth.motion.dmp import CartesianDMP, DmpRollout
-from synth.motion.se3 import pose_from_pq, quat_from_rotvec, quat_mul, quat_normalize, quat_to_matrix, random_quaternion
+from synth.motion.se3 import (
+    make_continuous,
+    matrix_to_quat,
+    pose_from_pq,
+    quat_conj,
+    quat_from_rotvec,
+    quat_mul,
+    quat_normalize,
+    quat_shortest,
+    quat_to_matrix,
+    quat_to_rotvec,
+    random_quaternion,
+)
 
 
 @dataclass(frozen=True)
 class DmpPathConfig:
-    """DMP object motion. Gains and bases as in the paper (10 bases per dimension, alpha 25, beta 6.25, 1 s
-    segments, weights uniform in +-500); ``position_scale`` m and ``rotation_scale`` rad per DMP unit scale the
-    weights (the authors' trajectory scale 0.25); waypoint velocity magnitudes are uniform up to ``max_speed`` m/s and
-    ``max_angular_speed`` rad/s; segments leaving the workspace box by more than ``margin`` m are redrawn up to
-    ``max_tries`` times; ``dt`` s is the DMP integration step."""
+    """DMP object motion. Gains and bases as in the paper (10 bases per dimension, alpha 25, beta 6.25, weights
+    uniform in +-500); ``segment_s`` s per waypoint-to-waypoint segment; ``position_scale`` m and ``rotation_scale``
+    rad per DMP unit scale the weights (the authors: 0.25 and 1); waypoint velocity magnitudes are uniform up to
+    ``max_speed`` m/s and ``max_angular_speed`` rad/s; segments leaving the workspace box by more than ``margin`` m
+    are redrawn up to ``max_tries`` times; ``dt`` s is the DMP integration step; ``blend`` (fraction of a segment,
+    0 to 1) blends each segment's start acceleration from the previous one's end (C2 waypoints; 0: plain DMP
+    segments, C1)."""
 
     n_basis: int = 10
     alpha: float = 25.0
@@ -56,6 +79,7 @@ class DmpPathConfig:
     max_tries: int = 20
     dt: float = 1e-3
     max_waypoint_rotation_deg: float = 180.0
+    blend: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -140,6 +164,7 @@ def dmp_object_path(rng: np.random.Generator, t_end: float, workspace, cfg: DmpP
     wp_w = np.stack([_random_vector(rng, cfg.max_angular_speed) for _ in range(n_seg + 1)])
     segs = []
     q_start = wp_q[0]
+    a_start = omega_dot_start = None  # the first segment is a plain DMP
     for k in range(n_seg):
         for attempt in range(cfg.max_tries):
             W = dmp.sample_weights(rng, cfg.weight_scale * cfg.position_scale, cfg.weight_scale * cfg.rotation_scale)
@@ -148,11 +173,14 @@ def dmp_object_path(rng: np.random.Generator, t_end: float, workspace, cfg: DmpP
             if shrink != 1.0:
                 W = type(W)(W.position * shrink, W.orientation * shrink)
             seg = dmp.rollout(wp_p[k], q_start, wp_p[k + 1], wp_q[k + 1], T, W, v0=wp_v[k], omega0=wp_w[k],
-                              v_goal=wp_v[k + 1], omega_goal=wp_w[k + 1])
+                              v_goal=wp_v[k + 1], omega_goal=wp_w[k + 1], a0=a_start, omega_dot0=omega_dot_start,
+                              blend=cfg.blend or 1.0)
             if np.all(seg.p >= lo - cfg.margin) and np.all(seg.p <= hi + cfg.margin):
                 break
         segs.append(seg)
         q_start = seg.q[-1]
+        if cfg.blend > 0:
+            a_start, omega_dot_start = seg.a_end, seg.omega_dot_end
     wp_times = t_start + T * np.arange(n_seg + 1)
     qs = np.concatenate([[segs[0].q[0]], [s.q[-1] for s in segs]])
     return ObjectPath(float(t_start), T, tuple(segs), wp_times, pose_from_pq(wp_p, qs))
@@ -165,3 +193,26 @@ def dmp_object_trajectory(rng: np.random.Generator, n_frames: int, fps: float, w
     times = np.arange(n_frames) / float(fps)
     path = dmp_object_path(rng, float(times[-1]) if n_frames > 1 else cfg.segment_s, workspace, cfg)
     return path.at(times)
+
+
+def waypoint_velocity_changes(path: ObjectPath, fps: float) -> dict[str, np.ndarray]:
+    """Frame-to-frame velocity changes of ``path`` sampled at ``fps``: ``|v_k - v_{k-1}|`` of the finite-difference
+    velocities ``v_k = (p_{k+1} - p_k) fps`` (linear, m/s) and of the world angular velocities
+    ``rotvec(q_{k+1} conj(q_k)) fps`` (rad/s), at the frames nearest the interior waypoints (``"linear_waypoint"``,
+    ``"angular_waypoint"``) and at the frames in the middle half of each segment (``"linear_mid"``,
+    ``"angular_mid"``), and at all frames 1 .. n-2 (``"linear"``, ``"angular"``, at times ``"t"``, s). An
+    acceleration jump at the waypoints shows as waypoint values well above the mid ones."""
+    times = np.arange(math.floor((path.t_end - path.t_start) * fps + 1e-9) + 1) / float(fps) + path.t_start
+    T, _ = path.at(times)
+    q = make_continuous(matrix_to_quat(T[:, :3, :3]))
+    v = np.diff(T[:, :3, 3], axis=0) * fps
+    w = quat_to_rotvec(quat_shortest(quat_mul(q[1:], quat_conj(q[:-1])), np.array([1.0, 0, 0, 0]))) * fps
+    dv = np.linalg.norm(np.diff(v, axis=0), axis=1)  # at frames 1 .. n-2
+    dw = np.linalg.norm(np.diff(w, axis=0), axis=1)
+    frames = np.arange(1, len(times) - 1)
+    wp = np.rint((path.waypoint_times[1:-1] - path.t_start) * fps).astype(int)
+    wp = wp[(wp >= 1) & (wp <= len(times) - 2)]
+    local = (times[frames] - path.t_start) % path.segment_s / path.segment_s
+    mid = (local >= 0.25) & (local <= 0.75)
+    return {"linear_waypoint": dv[wp - 1], "angular_waypoint": dw[wp - 1], "linear_mid": dv[mid],
+            "angular_mid": dw[mid], "linear": dv, "angular": dw, "t": times[frames]}

@@ -145,3 +145,66 @@ def test_imitation_reproduces_analytic_demo():
                       times=t)
     assert np.abs(rep.p - p).max() < 1e-3
     assert np.degrees(_angle(rep.q, q)).max() < 0.5
+
+
+def test_start_acceleration_is_realised_and_end_acceleration_reported(rollout_case):
+    dmp, W, c = rollout_case
+    kw = dict(v0=c["v0"], omega0=c["omega0"], v_goal=c["v_goal"], omega_goal=c["omega_goal"])
+    a0, wd0 = np.array([1.0, -2.0, 0.5]), np.array([-3.0, 0.0, 2.0])
+    plain = dmp.rollout(c["p0"], c["q0"], c["p_goal"], c["q_goal"], 1.0, W, **kw)
+    r = dmp.rollout(c["p0"], c["q0"], c["p_goal"], c["q_goal"], 1.0, W, a0=a0, omega_dot0=wd0, **kw)
+    h = r.t[1] - r.t[0]
+    # the plain DMP starts with a kick of tens of m/s^2 (spring to the goal + f(1)); with a0 the path starts at a0
+    assert np.linalg.norm((plain.v[1] - plain.v[0]) / h - a0) > 20.0
+    def start_rate(x):  # one-sided, second order
+        return np.gradient(x[:3], h, axis=0, edge_order=2)[0]
+
+    def end_rate(x):
+        return np.gradient(x[-3:], h, axis=0, edge_order=2)[-1]
+
+    assert np.allclose(start_rate(r.v), a0, atol=0.05) and np.allclose(start_rate(r.omega), wd0, atol=0.05)
+    # the transient acts over the first blend (20 %) of the segment; its effect then decays (spring-damper)
+    assert np.abs(r.p[r.t > 0.8] - plain.p[r.t > 0.8]).max() < 0.1 * np.abs(r.p - plain.p).max()
+    assert np.allclose(r.p[0], c["p0"], atol=1e-12) and np.allclose(r.v[0], c["v0"], atol=1e-12)
+    assert np.allclose(r.p[-1], c["p_goal"], atol=1e-10) and _angle(r.q[-1], c["q_goal"]) < 1e-7
+    assert np.allclose(r.v[-1], c["v_goal"], atol=1e-9) and np.allclose(r.omega[-1], c["omega_goal"], atol=1e-9)
+    # reported end accelerations = those of the returned (corrected) path, linear and angular
+    for roll in (plain, r):
+        assert np.allclose(end_rate(roll.v), roll.a_end, atol=1e-3)
+        assert np.allclose(end_rate(roll.omega), roll.omega_dot_end, atol=1e-3)
+    # without a0 / omega_dot0 the blend length changes nothing: a plain DMP
+    other = dmp.rollout(c["p0"], c["q0"], c["p_goal"], c["q_goal"], 1.0, W, blend=0.5, **kw)
+    assert np.array_equal(other.p, plain.p) and np.array_equal(other.q, plain.q)
+    with pytest.raises(ValueError, match="blend"):
+        dmp.rollout(c["p0"], c["q0"], c["p_goal"], c["q_goal"], 1.0, W, blend=0.0)
+
+
+def test_left_jacobian_rate_matches_finite_differences():
+    from synth.motion.dmp import _left_jacobian_rate
+    from synth.motion.se3 import so3_left_jacobian
+
+    rng = np.random.default_rng(4)
+    for scale in (2.5, 1.0, 0.05, 5e-3):
+        r, rd = rng.normal(size=3) * scale, rng.normal(size=3)
+        eps = 1e-6
+        fd = (so3_left_jacobian(r + eps * rd) - so3_left_jacobian(r - eps * rd)) / (2 * eps) @ rd
+        assert np.allclose(_left_jacobian_rate(r, rd), fd, atol=1e-7)
+    # the small-angle series (below 0.01 rad) joins the closed form
+    d, rd = rng.normal(size=3), rng.normal(size=3)
+    d /= np.linalg.norm(d)
+    below, above = _left_jacobian_rate(0.999e-2 * d, rd), _left_jacobian_rate(1.001e-2 * d, rd)
+    assert np.allclose(below, above, rtol=1e-2, atol=1e-12) and np.allclose(below / 0.999, above / 1.001, rtol=1e-5)
+    assert np.allclose(_left_jacobian_rate(np.zeros(3), rd), 0.0)
+
+
+def test_second_order_integration():
+    """Halving the internal step cuts the raw rollout's error about four-fold (second order)."""
+    rng = np.random.default_rng(3)
+    W = CartesianDMP().sample_weights(rng, 125.0, 500.0)
+    args = (np.zeros(3), random_quaternion(rng), np.array([0.2, -0.1, 0.3]), random_quaternion(rng), 1.0, W)
+    t = np.linspace(0.0, 1.0, 51)
+    runs = [CartesianDMP(dt=dt).rollout(*args, times=t, terminal_correction=False) for dt in (2e-3, 1e-3, 1.25e-4)]
+    e_p = [np.abs(r.p - runs[-1].p).max() for r in runs[:2]]
+    e_q = [_angle(r.q, runs[-1].q).max() for r in runs[:2]]
+    assert 3.0 < e_p[0] / e_p[1] < 5.0 and 3.0 < e_q[0] / e_q[1] < 5.0
+    assert e_p[1] < 1e-4 and np.degrees(e_q[1]) < 0.02

@@ -1,8 +1,14 @@
-"""DMP object paths: C1 at waypoints, inside the workspace, deterministic per seed."""
+"""DMP object paths: C1 (and C2 with the blend) at waypoints, inside the workspace, deterministic per seed."""
 
 import numpy as np
+import pytest
 
-from synth.motion.object_paths import DmpPathConfig, dmp_object_path, dmp_object_trajectory
+from synth.motion.object_paths import (
+    DmpPathConfig,
+    dmp_object_path,
+    dmp_object_trajectory,
+    waypoint_velocity_changes,
+)
 from synth.motion.se3 import matrix_to_quat, quat_conj, quat_mul, quat_to_rotvec, rotation_angle
 
 WS = np.array([[-0.2, -0.2, 0.3], [0.2, 0.2, 0.7]])
@@ -69,3 +75,53 @@ def test_bounded_waypoint_rotation_limits_the_turn_between_waypoints():
     Rf = free.waypoints[:, :3, :3]
     assert max(np.degrees(np.arccos(np.clip((np.trace(Rf[k].T @ Rf[k + 1]) - 1) / 2, -1, 1)))
                for k in range(len(Rf) - 1)) > 30.0
+
+
+PAPER_WEIGHTS = dict(weight_scale=500.0, position_scale=0.25, rotation_scale=1.0, max_waypoint_rotation_deg=180.0,
+                     max_speed=0.03, max_angular_speed=0.1)
+PAPER_BOX = np.array([[-0.25, -0.25, 0.3], [0.25, 0.25, 0.8]])
+
+
+def test_c2_at_waypoints():
+    """Each segment starts with the acceleration the previous one ended with (1 ms finite differences)."""
+    path = dmp_object_path(np.random.default_rng(1), 4.0, WS, DmpPathConfig(**PAPER_WEIGHTS))
+    plain = dmp_object_path(np.random.default_rng(1), 4.0, WS, DmpPathConfig(**PAPER_WEIGHTS, blend=0.0))
+    for k in range(1, len(path.segments)):
+        for p in (path, plain):
+            prev, nxt = p.segments[k - 1], p.segments[k]
+            h = nxt.t[1] - nxt.t[0]
+            # one-sided second-order differences: accelerations at the end of prev and the start of nxt
+            a_prev, wd_prev = (np.gradient(x[-3:], h, axis=0, edge_order=2)[-1] for x in (prev.v, prev.omega))
+            a_next, wd_next = (np.gradient(x[:3], h, axis=0, edge_order=2)[0] for x in (nxt.v, nxt.omega))
+            jump, jump_w = np.linalg.norm(a_next - a_prev), np.linalg.norm(wd_next - wd_prev)
+            if p is path:
+                assert jump < 0.05 and jump_w < 0.2  # vs the kick below; O(h^2) of the differences
+                assert np.allclose(prev.a_end, a_prev, atol=1e-3)
+                assert np.allclose(prev.omega_dot_end, wd_prev, atol=1e-3)
+            else:  # without the blend: the DMP's kick, tens of m/s^2 and hundreds of rad/s^2
+                assert jump > 10.0 and jump_w > 100.0
+        # boundary states stay exact
+        assert np.allclose(prev.p[-1], nxt.p[0], atol=1e-10) and prev.q[-1] @ nxt.q[0] > 1 - 1e-12
+        assert np.allclose(prev.v[-1], nxt.v[0], atol=1e-9) and np.allclose(prev.omega[-1], nxt.omega[0], atol=1e-9)
+
+
+@pytest.mark.parametrize("segment_s", [1.0, 200.0 / 30.0])
+def test_no_velocity_kick_at_waypoint_frames(segment_s):
+    """At 30 fps, the frame-to-frame velocity change at the waypoint frames is at most 2x its mid-segment median
+    (the plain DMP segments: 8-25x), pooled over a few paths with the paper's weights."""
+    ratios = {}
+    for blend in (DmpPathConfig.blend, 0.0):
+        cfg = DmpPathConfig(segment_s=segment_s, blend=blend, **PAPER_WEIGHTS)
+        pooled = {}
+        for seed in range(3):
+            ch = waypoint_velocity_changes(dmp_object_path(np.random.default_rng(seed), 3 * segment_s, PAPER_BOX,
+                                                           cfg), 30.0)
+            for key, val in ch.items():
+                pooled.setdefault(key, []).append(val)
+        for kind in ("linear", "angular"):
+            wp, mid = np.concatenate(pooled[f"{kind}_waypoint"]), np.median(np.concatenate(pooled[f"{kind}_mid"]))
+            assert len(wp) == 6
+            ratios[blend, kind] = (np.median(wp) / mid, wp.max() / mid)
+    for kind in ("linear", "angular"):
+        assert ratios[DmpPathConfig.blend, kind][0] <= 2.0 and ratios[DmpPathConfig.blend, kind][1] <= 3.0
+        assert ratios[0.0, kind][0] > 5.0  # the measure sees the kick
