@@ -42,7 +42,7 @@ With ``terminal_correction=True`` (default) a quintic correction ``c(s)``, ``s =
 (position: ``y + c``; orientation: ``Exp(c_r) * q``). Guarantees of the corrected rollout:
 
 - start pose, linear and angular velocity: exactly ``p0, q0, v0, omega0`` (the correction and its derivative vanish
-  at ``t = 0``), and acceleration ``a0``, ``omega_dot0`` where given (so does its second derivative);
+  at ``t = 0``), and the linear / angular acceleration ``a0`` / ``omega_dot0`` where given (``c'' = 0`` there);
 - end pose and velocity: exactly ``g``, ``q_goal`` (up to the quaternion's sign, which stays continuous along the
   trajectory), ``v_goal``, ``omega_goal``, to floating-point precision; the end accelerations are reported
   (``a_end``, ``omega_dot_end``: those of the corrected curve) for the next segment's ``a0``;

@@ -174,7 +174,7 @@ def dmp_object_path(rng: np.random.Generator, t_end: float, workspace, cfg: DmpP
                 W = type(W)(W.position * shrink, W.orientation * shrink)
             seg = dmp.rollout(wp_p[k], q_start, wp_p[k + 1], wp_q[k + 1], T, W, v0=wp_v[k], omega0=wp_w[k],
                               v_goal=wp_v[k + 1], omega_goal=wp_w[k + 1], a0=a_start, omega_dot0=omega_dot_start,
-                              blend=cfg.blend or 1.0)
+                              blend=cfg.blend or 1.0)  # (unused when blend is 0: no a0 is given)
             if np.all(seg.p >= lo - cfg.margin) and np.all(seg.p <= hi + cfg.margin):
                 break
         segs.append(seg)
