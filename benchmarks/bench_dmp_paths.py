@@ -6,7 +6,7 @@ uniformly random waypoint orientations in the authors' box [-0.25, 0.25]^2 x [0.
 0.03 m/s and 0.1 rad/s) it prints, pooled over the seeds, the frame-to-frame velocity change at the waypoint
 frames (30 fps finite differences, linear and angular) over its mid-segment median
 (``synth.motion.object_paths.waypoint_velocity_changes``): median and max over the waypoints, and the peak change
-from the first waypoint on over that median; then the median time of ``dmp_object_trajectory`` for 351 frames.
+from the first waypoint on over that median; then the median CPU time of ``dmp_object_trajectory`` for 351 frames.
 """
 
 from __future__ import annotations
@@ -47,9 +47,9 @@ def measure(cfg: DmpPathConfig, seeds: int, segments: int) -> dict[str, float]:
 def time_trajectory(cfg: DmpPathConfig, seeds: int) -> float:
     times = []
     for seed in range(seeds):
-        t0 = time.perf_counter()
+        t0 = time.process_time()  # CPU time: these machines are shared
         dmp_object_trajectory(np.random.default_rng(seed), 351, FPS, WORKSPACE, cfg)
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
     return float(np.median(times))
 
 
@@ -61,7 +61,7 @@ def main() -> None:
     ap.add_argument("--max-angular-speed", type=float, default=0.1, help="rad/s, waypoint angular velocities")
     args = ap.parse_args()
     print("| segment_s | linear: waypoint / mid median (median, max; peak) | angular (same) "
-          "| mid medians (m/s, rad/s per frame) | dmp_object_trajectory 351 frames, ms |")
+          "| mid medians (m/s, rad/s per frame) | dmp_object_trajectory 351 frames, CPU ms |")
     print("|---|---|---|---|---|")
     for segment_s in (1.0, 200.0 / 30.0):
         cfg = DmpPathConfig(segment_s=segment_s, weight_scale=500.0, position_scale=0.25, rotation_scale=1.0,
