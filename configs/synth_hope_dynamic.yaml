@@ -1,8 +1,13 @@
 # SynthHOPEDynamic (the paper's dynamic dataset): 10 scenes x 351 frames at 30 fps, 640x480, D415 intrinsics;
-# 5-10 HOPE objects per scene on Cartesian DMP paths between random SE(3) waypoints (10 bases, alpha 25,
-# beta 6.25, 1 s segments, weights +-500 scaled by 0.25) in a box 0.3-0.7 m above the table; camera on a 1.0 m
-# hemisphere walk looking at a point 0.5 m above the table; motion blur on 20 % of the frames (8 sub-frames);
-# a black box in front of the camera over the frame centre for a random 1-3 s interval.
+# 5-10 HOPE objects per scene on Cartesian DMP paths as the authors' generator made them: waypoints uniform in
+# [-0.25, 0.25]^2 x [0.3, 0.8] m (their [-1, 1]^3 x 0.25 lifted 0.55 m) with uniformly random orientations,
+# 10 bases, alpha 25, beta 6.25, weights uniform in +-500 (x 0.25 m for position, unscaled for rotation), one
+# segment per 200 frames (6.67 s: their 201 DMP samples keyed one per frame), so a scene covers 1.75 segments.
+# Unlike theirs, the paper's random start/goal velocities are honoured (up to 0.05 m/s and 0.2 rad/s, sized so the
+# speeds still match) and the waypoints are C2 (blend 0.2). Measured (synth stats, results/motion.md): object speed
+# and angular speed within a few % of the authors' generator (0.063 / 0.149 / 0.250 m/s, 0.27 / 0.79 / 1.42 rad/s).
+# Camera on a 1.0 m hemisphere walk looking at a point 0.5 m above the table (median 0.17 m/s, as theirs);
+# motion blur on 20 % of the frames (8 sub-frames); a black box in front of the camera for a random 1-3 s interval.
 name: SynthHOPEDynamic
 split: test
 scenes: 10
@@ -14,13 +19,10 @@ scene:
     ids: all
     count: [5, 10]
     motion: dmp
-    workspace: [[-0.2, -0.2, 0.3], [0.2, 0.2, 0.7]]
-    # Waypoint orientations: each a random rotation of at most 60 deg from the previous one. Independent
-    # uniformly random orientations (max_waypoint_rotation_deg: 180) make the objects tumble at 4.2 rad/s RMS
-    # (p90 8 rad/s, 8 deg per frame at 30 fps) because the DMP (alpha 25) turns within a fraction of each 1 s
-    # segment; 60 deg gives 1.7 rad/s RMS (p90 2.9 rad/s). Measured over 6 x 351 frames (synth/motion).
-    dmp: {n_basis: 10, alpha: 25.0, beta: 6.25, segment_s: 1.0, weight_scale: 500.0, position_scale: 0.25,
-          max_waypoint_rotation_deg: 60.0}
+    workspace: [[-0.25, -0.25, 0.3], [0.25, 0.25, 0.8]]
+    dmp: {n_basis: 10, alpha: 25.0, beta: 6.25, segment_s: 6.666666666666667, weight_scale: 500.0,
+          position_scale: 0.25, rotation_scale: 1.0, max_speed: 0.05, max_angular_speed: 0.2, margin: 0.15,
+          max_waypoint_rotation_deg: 180.0, blend: 0.2}
   camera:
     intrinsics: {width: 640, height: 480, fx: 614.193, fy: 614.193, cx: 326.268, cy: 238.851}
     trajectory:

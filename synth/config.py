@@ -128,13 +128,13 @@ class DmpConfig:
     n_basis: int = bounded(10, 1, 100)
     alpha: float = bounded(25.0, 0.1, 1000.0)
     beta: float = bounded(6.25, 0.01, 1000.0)
-    segment_s: float = bounded(1.0, 0.05, 100.0)
+    segment_s: float = bounded(20.0 / 3.0, 0.05, 100.0, "s per waypoint-to-waypoint segment (authors: 200 frames)")
     weight_scale: float = bounded(500.0, 0.0, 1e5)
     position_scale: float = bounded(0.25, 0.0, 10.0, "m per DMP weight unit / weight_scale (authors: 0.25)")
-    rotation_scale: float = bounded(0.25, 0.0, 10.0)
-    max_speed: float = bounded(0.3, 0.0, 10.0, "m/s, waypoint velocities")
-    max_angular_speed: float = bounded(1.0, 0.0, 50.0, "rad/s")
-    margin: float = bounded(0.05, 0.0, 1.0, "m a segment may leave the workspace before it is redrawn")
+    rotation_scale: float = bounded(1.0, 0.0, 10.0, "rad per DMP weight unit / weight_scale (authors: 1, unscaled)")
+    max_speed: float = bounded(0.05, 0.0, 10.0, "m/s, waypoint velocities")
+    max_angular_speed: float = bounded(0.2, 0.0, 50.0, "rad/s")
+    margin: float = bounded(0.15, 0.0, 1.0, "m a segment may leave the workspace before it is redrawn")
     max_waypoint_rotation_deg: float = bounded(180.0, 0.0, 180.0, "orientation change between waypoints; "
                                                "180 = independent uniformly random orientations")
     blend: float = bounded(0.2, 0.0, 1.0, "fraction of a segment over which its start acceleration is blended "
@@ -158,7 +158,7 @@ class ObjectsConfig:
     gap: float = bounded(0.005, 0.0, 0.5, "minimum gap between footprints, m")
     meshes: tuple[UserMeshConfig, ...] = ()
     motion: Literal["static", "dmp", "file"] = "static"
-    workspace: tuple[tuple[float, float, float], tuple[float, float, float]] = ((-0.2, -0.2, 0.3), (0.2, 0.2, 0.7))
+    workspace: tuple[tuple[float, float, float], tuple[float, float, float]] = ((-0.25, -0.25, 0.3), (0.25, 0.25, 0.8))
     dmp: DmpConfig = field(default_factory=DmpConfig)
     trajectory_file: Path | None = None
 

@@ -26,7 +26,7 @@ def test_deterministic_and_shapes():
 
 
 def test_c1_at_waypoints_and_in_workspace():
-    cfg = DmpPathConfig()
+    cfg = DmpPathConfig(segment_s=1.0, max_speed=0.3, max_angular_speed=1.0)  # 4 short segments, fast waypoints
     path = dmp_object_path(np.random.default_rng(1), 4.0, WS, cfg)
     assert len(path.segments) == 4
     for k in range(1, len(path.segments)):
@@ -67,11 +67,11 @@ def test_bounded_waypoint_rotation_limits_the_turn_between_waypoints():
     from synth.motion.object_paths import DmpPathConfig, dmp_object_path
 
     ws = [[-0.2, -0.2, 0.3], [0.2, 0.2, 0.7]]
-    path = dmp_object_path(np.random.default_rng(3), 6.0, ws, DmpPathConfig(max_waypoint_rotation_deg=30.0))
+    path = dmp_object_path(np.random.default_rng(3), 6.0, ws, DmpPathConfig(segment_s=1.0, max_waypoint_rotation_deg=30.0))
     R = path.waypoints[:, :3, :3]
     angles = [np.degrees(np.arccos(np.clip((np.trace(R[k].T @ R[k + 1]) - 1) / 2, -1, 1))) for k in range(len(R) - 1)]
     assert max(angles) <= 30.0 + 1e-6
-    free = dmp_object_path(np.random.default_rng(3), 6.0, ws, DmpPathConfig())
+    free = dmp_object_path(np.random.default_rng(3), 6.0, ws, DmpPathConfig(segment_s=1.0))
     Rf = free.waypoints[:, :3, :3]
     assert max(np.degrees(np.arccos(np.clip((np.trace(Rf[k].T @ Rf[k + 1]) - 1) / 2, -1, 1)))
                for k in range(len(Rf) - 1)) > 30.0
