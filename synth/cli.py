@@ -14,7 +14,7 @@ __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
 
 # Numeric options outside the config and their meaningful ranges: (lo, hi, lo excluded).
 _OPTION_RANGES = {"workers": (1, None, False), "every": (1, None, False), "seed": (0, None, False),
-                  "scenes": (0, None, False)}
+                  "scenes": (0, None, False), "bootstrap": (0, None, False)}
 
 
 def _overrides(args: argparse.Namespace) -> list[str]:
@@ -80,6 +80,21 @@ def cmd_measure(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_measure_report(args: argparse.Namespace) -> int:
+    from bop.cli import check_output_path
+    from synth.measure.persistence import format_persistence, persistence_report, write_persistence_json
+
+    if args.out:
+        check_output_path(Path(args.out))
+    report = persistence_report(Path(args.dataset), Path(args.csv), split=args.split, scenes=args.scenes,
+                                reference=args.reference, bootstrap=args.bootstrap)
+    print(format_persistence(report))
+    if args.out:
+        write_persistence_json(Path(args.out), report)
+        print(f"wrote {args.out}")
+    return 0
+
+
 def _scene_list(text: str) -> list[int]:
     try:
         return [int(x) for x in text.split(",") if x.strip()]
@@ -99,6 +114,7 @@ def cmd_stats(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from synth.measure.persistence import REFERENCE_CHOICES as REFERENCE_CHOICES_ERRORS
     from synth.stats import REFERENCE_CHOICES
 
     p = argparse.ArgumentParser(prog="synth", description=__doc__)
@@ -141,6 +157,20 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a profile key (repeatable)")
     m.add_argument("--quiet", action="store_true", help="no progress bar")
     m.set_defaults(func=cmd_measure)
+
+    r = sub.add_parser("measure-report", help="how a per-frame estimator's errors persist over frames and views "
+                       "(any results CSV against the dataset's GT), beside real CosyPose's")
+    r.add_argument("dataset", help="BOP dataset with ground truth (scene_gt.json, scene_camera.json)")
+    r.add_argument("csv", help="BOP results CSV of a per-frame estimator on that dataset (e.g. from 'synth measure')")
+    r.add_argument("--split", default="test")
+    r.add_argument("--scenes", type=int, nargs="+", default=None, help="scene ids (default: all)")
+    r.add_argument("--reference", choices=REFERENCE_CHOICES_ERRORS, default="auto",
+                   help="pose the errors are taken against: each track's robust median world pose (static "
+                        "objects), the GT pose, or auto (median for tracks that do not move, GT for moving ones)")
+    r.add_argument("--bootstrap", type=int, default=200,
+                   help="resamples of the object tracks for the 90%% intervals (0: none; default 200)")
+    r.add_argument("--out", help="also write everything (figures, fine curve, intervals, real figures) to this JSON")
+    r.set_defaults(func=cmd_measure_report)
 
     st = sub.add_parser("stats", help="motion statistics of a dataset (speeds, accelerations) next to the paper's")
     st.add_argument("dataset", help="dataset folder written by 'synth generate' (reads each scene_extra.h5)")
