@@ -276,7 +276,7 @@ def load_tracks(dataset: Path, csv: Path, split: str = "test", scenes: Sequence[
         tracks += _scene_tracks(layout, sid, gts[sid], per_scene.get(sid, {}), reference, counts)
     if counts.near < MIN_NEAR_FRACTION * counts.used:
         try:
-            named = f"; its name says dataset '{parse_results_name(csv)[1]}'"
+            named = f" (its name says dataset '{parse_results_name(csv)[1]}')"
         except BopFormatError:
             named = ""
         raise BopFormatError(f"{csv}: only {counts.near} of its {counts.used} estimates lie within {GROSS_MM:g} mm "
