@@ -12,7 +12,7 @@ import numpy as np
 
 from bop.cli import add_verbose, check_options, check_output_path, run_command
 from bop.errors import UserError
-from tracker.config import ConfigError, load_config, preset_names
+from tracker.config import ConfigError, load_config, preset_description, preset_names
 
 # Numeric options and their meaningful ranges, checked before any command runs: (lo, hi, lo excluded).
 _OPTION_RANGES = {
@@ -27,6 +27,8 @@ _OPTION_RANGES = {
     "every": (1, None, False),
     "scene": (0, None, False),
     "scenes": (0, None, False),
+    "score_scenes": (0, None, False),
+    "seeds": (0, None, False),
 }
 
 
@@ -40,8 +42,10 @@ def _check_options(args: argparse.Namespace) -> None:
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("dataset", type=Path, help="BOP dataset root")
     p.add_argument("--detections", type=Path, required=True, help="BOP results CSV or a folder of them")
-    p.add_argument("--preset", required=True, help="preset name (see 'tracker presets')")
-    p.add_argument("--config", type=Path, default=None, help="YAML overriding preset values")
+    p.add_argument("--preset", default=None, help="preset name (see 'tracker presets'); with --config, the "
+                                                  "config's values go over the preset's")
+    p.add_argument("--config", type=Path, default=None,
+                   help="tracker config YAML (e.g. results/tuned/*.yaml), over the preset or the defaults")
     p.add_argument("--fps", type=float, default=30.0, help="frame rate: t = im_id / fps")
     p.add_argument("--split", default="test")
     p.add_argument("--scenes", type=int, nargs="*", default=None, help="scene ids (default: all)")
@@ -50,16 +54,24 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 def _cmd_presets(args: argparse.Namespace) -> int:
     for name in preset_names():
         cfg = load_config(preset=name)
-        print(f"{name:28s} method={cfg.method} motion={cfg.motion.model} horizon={cfg.graph.horizon} "
-              f"marginalize={cfg.graph.marginalize} tau_t={cfg.output.tau_t:g} tau_r={cfg.output.tau_r:g}")
+        print(f"{name:34s} {preset_description(name)}")
+        if args.verbose:
+            print(f"{'':34s} method={cfg.method} motion={cfg.motion.model} horizon={cfg.graph.horizon} "
+                  f"marginalize={cfg.graph.marginalize} tau_t={cfg.output.tau_t:g} tau_r={cfg.output.tau_r:g}")
     return 0
+
+
+def _tracker_config(args: argparse.Namespace):
+    if args.preset is None and args.config is None:
+        raise UserError("give --preset NAME (see 'tracker presets') or --config FILE (or both)")
+    return load_config(args.config, args.preset)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from tracker.offline import run_dataset
 
     check_output_path(args.out, "--out")
-    cfg = load_config(args.config, args.preset)
+    cfg = _tracker_config(args)
     s = run_dataset(args.dataset, args.detections, cfg, args.out, fps=args.fps, split=args.split,
                     scene_ids=args.scenes)
     ut = np.asarray(s.update_times) * 1e3
@@ -86,7 +98,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from tracker.measurements import read_measurements
     from tracker.replay import replay
 
-    cfg = load_config(args.config, args.preset)
+    cfg = _tracker_config(args)
     layout = DatasetLayout(args.dataset, args.split)
     infos = read_models_info(layout.models_dir / "models_info.json")
     by_scene, _ = read_measurements(args.dataset, args.detections, split=args.split, fps=args.fps,
@@ -134,17 +146,27 @@ def _cmd_experiments(args: argparse.Namespace) -> int:
 
     from tracker.experiments import run_experiments
 
+    if args.static is None and args.dynamic is None:
+        raise UserError("give --static DATASET and/or --dynamic DATASET")
+    for opt, ds, det in (("--static-detections", args.static, args.static_detections),
+                         ("--dynamic-detections", args.dynamic, args.dynamic_detections)):
+        if det and ds is None:
+            raise UserError(f"{opt}: give its dataset too ({opt.split('-detections')[0]} DATASET)")
+        for f in det or ():
+            if not Path(f).is_file():
+                raise UserError(f"{opt} {f}: file is missing")
+    if len(set(args.seeds)) != len(args.seeds):
+        raise UserError(f"--seeds: repeated seed in {args.seeds}")
+    check_output_path(args.out, "--out", folder=True)
+
     def pair(ds, det):
-        if ds is None:
-            return None
-        if det is None:
-            raise ConfigError(f"{ds}: give its per-frame estimates too (--static-detections / --dynamic-detections)")
-        return Path(ds), Path(det)
+        return None if ds is None else (Path(ds), [Path(d) for d in det or ()])
 
     path = run_experiments(pair(args.static, args.static_detections), pair(args.dynamic, args.dynamic_detections),
                            args.out, workers=args.workers, n_tune=args.tune_scenes, ablation=not args.no_ablation,
-                           update_presets=args.update_presets, video_dir=args.work, fit_covariance=args.fit_covariance,
-                           commands=[" ".join(["tracker", *_sys.argv[1:]])])
+                           video_dir=args.work, fit_covariance=args.fit_covariance, profiles=args.profiles,
+                           seeds=args.seeds, measurements=args.measurements, score_scenes=args.score_scenes,
+                           commands=[" ".join(["tracker", *_sys.argv[1:]])], out_dir_text=str(args.out))
     print(path.read_text())
     return 0
 
@@ -196,18 +218,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_fit_covariance)
     p = sub.add_parser("presets", help="list the parameter presets")
     p.set_defaults(func=_cmd_presets)
-    p = sub.add_parser("experiments", help="the paper's tables and figures: sweeps, tuned operating points, "
-                                           "ablation, overlays")
+    p = sub.add_parser("experiments", help="the paper's tables and figures: sweeps, tuned operating points "
+                                           "(OUT/tuned/*.yaml), mean +- std over seeds, ablation, overlays")
     p.add_argument("--static", type=Path, help="SynthHOPEStatic-like dataset")
-    p.add_argument("--static-detections", type=Path, help="its per-frame estimates (BOP CSV)")
+    p.add_argument("--static-detections", type=Path, nargs="+",
+                   help="its per-frame estimates (BOP CSVs, one per seed, the first tunes); default: simulated "
+                        "with --profiles and --seeds")
     p.add_argument("--dynamic", type=Path, help="SynthHOPEDynamic-like dataset")
-    p.add_argument("--dynamic-detections", type=Path, help="its per-frame estimates (BOP CSV)")
-    p.add_argument("--out", type=Path, default=Path("results"))
-    p.add_argument("--work", type=Path, default=None, help="tracker runs and videos (default OUT/work)")
-    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--dynamic-detections", type=Path, nargs="+", help="as --static-detections")
+    p.add_argument("--profiles", nargs="+", default=None,
+                   help="synth measure profiles to simulate the estimates with (default: cosypose, and "
+                        "cosypose-misspecified where bundled)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2],
+                   help="measurement seeds (default 0 1 2); the first tunes, the others re-run the chosen configs")
+    p.add_argument("--measurements", type=Path, default=None,
+                   help="where the simulated estimates go: the first seed here, the others in seedS/ "
+                        "(default WORK/measurements)")
+    p.add_argument("--out", type=Path, default=Path("results"),
+                   help="tables, tuned configs (OUT/tuned), figures; a rerun on the same inputs rewrites them "
+                        "identically")
+    p.add_argument("--work", type=Path, default=None, help="tracker runs, row CSVs, videos, cache (default OUT/work)")
+    p.add_argument("--workers", type=int, default=2, help="processes for tracker runs and evaluation")
     p.add_argument("--tune-scenes", type=int, default=3, help="the first N scenes tune, the others score")
+    p.add_argument("--score-scenes", type=int, nargs="+", default=None,
+                   help="scene ids to score (default: all but the tuning scenes; a tuning scene is refused)")
     p.add_argument("--no-ablation", action="store_true")
-    p.add_argument("--update-presets", action="store_true", help="write the tuned thresholds into the presets")
     p.add_argument("--fit-covariance", action="store_true",
                    help="also try the chosen variants with sigma(n_px) fitted to the estimates on the tuning scenes")
     p.set_defaults(func=_cmd_experiments)

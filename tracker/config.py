@@ -247,6 +247,17 @@ def preset_names() -> list[str]:
     return sorted(p.stem for p in PRESETS_DIR.glob("*.yaml"))
 
 
+def preset_description(name: str) -> str:
+    """The one-line description of a shipped preset: the first comment line of its file."""
+    path = PRESETS_DIR / f"{name}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"unknown preset '{name}'; available: {', '.join(preset_names())}")
+    for line in path.read_text().splitlines():
+        if line.startswith("#"):
+            return line.lstrip("#").strip()
+    return ""
+
+
 def load_preset(name: str) -> TrackerConfig:
     """The preset ``name`` (file ``tracker/presets/NAME.yaml``) over the defaults."""
     path = PRESETS_DIR / f"{name}.yaml"

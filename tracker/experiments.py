@@ -1,26 +1,33 @@
-"""The paper's experiments on generated data: the main table, precision-recall sweeps with operating points
-chosen on held-out scenes, the covariance-model ablation, and the pictures.
+"""The paper's experiments on generated data: the main table with its uncertainty over measurement seeds,
+precision-recall sweeps with operating points chosen on held-out scenes, the covariance-model ablation, the
+pictures, and for every row of the table the tuned configuration and the command that reproduces it.
 
 Protocol (the paper's, made explicit):
-- each motion model is run once per dataset and motion-model variant (its noise levels and association gates:
-  the paper chose "the prediction thresholds and the variances of the motion models" on the same sweep); the
-  stored per-frame track covariances are re-thresholded for every operating point (validity and duplicate
-  suppression re-applied, no re-optimisation); optionally (``fit_covariance``, ``--fit-covariance``) a second
-  round tries the chosen variants with the measurement covariance sigma(n_px) fitted to the estimator on the
-  tuning scenes. Off by default: the shipped presets keep the paper's HOPE-Video fit, which is meant for real
-  CosyPose estimates, rather than a fit to the simulator (whose sigmas are that fit x 0.7 by construction);
-- operating points (variant and thresholds) are chosen on the first ``n_tune`` scenes by the paper's rule:
-  recall-oriented = the highest recall with precision at least the per-frame estimates' precision;
-  precision-oriented = the highest precision with recall at least the per-frame recall; the chosen variants are
-  then run on every scene and the rows scored on the remaining scenes; the short-horizon baseline and the
-  covariance ablation use the recall-oriented variant of the dataset's main motion model;
+- per estimator (a ``synth measure`` profile, or given per-frame CSVs) and dataset, the motion models start from
+  the authors' parameters (the shipped ``authors-*`` presets) and each is tried with a few motion-model variants
+  (noise levels and association gates: the paper chose "the prediction thresholds and the variances of the
+  motion models" on the same sweep). Every variant is tracked once on the tuning scenes and its stored per-frame
+  track covariances are re-thresholded for every (tau_t, tau_r) of the grid (validity and duplicate suppression
+  re-applied exactly as the tracker applies them, no re-optimisation). Optionally (``fit_covariance``) a second
+  round tries the chosen variants with sigma(n_px) fitted to the estimator on the tuning scenes;
+- operating points (variant and thresholds) are chosen on the tuning scenes of the first measurement seed by the
+  paper's rule: recall-oriented = the highest recall with precision at least the per-frame estimates'
+  precision; precision-oriented = the highest precision with recall at least the per-frame recall. Where no
+  point meets the rule the closest one is taken and the row is marked (``met: false``). The short-horizon
+  baseline (the same method on the last 3 frames, older information forgotten) is tuned the same way: its own
+  variants (those of the dataset's main motion model) and threshold sweep, recall-oriented rule;
+- the chosen configurations (``results/tuned/*.yaml``: full configs for ``tracker run --config``) are run on the
+  scoring scenes, which must not overlap the tuning scenes, for every measurement seed (the other seeds re-run
+  the chosen configurations only, no tuning); each row is written as the BOP results CSV ``tracker run`` would
+  write and scored from that file, so ``tracker run --config`` + ``tracker eval`` give the stored number;
 - scores: BOP AR (mean of VSD, MSSD, MSPD recalls) and precision with the same errors and thresholds,
-  visib_fract >= 0.05, every frame.
+  visib_fract >= 0.05, every frame; the table gives mean +- sample standard deviation over the seeds.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import time
@@ -30,23 +37,25 @@ from pathlib import Path
 
 import numpy as np
 
+from bop.errors import UserError
 from bop.models import read_models_info
-from bop.results import Estimate, read_results
-from tracker.config import TrackerConfig, load_preset, merge
-from tracker.covariance import ellipsoid_volumes
-from tracker.output import suppress
+from bop.poses import invert
+from bop.results import Estimate, read_results, write_results
+from tracker.config import TrackerConfig, load_preset, preset_names
+from tracker.output import confidence_scores, suppress
 
 # Covariance-volume thresholds swept (sqrt(det) of the 3x3 blocks): a static object tracked for 1 s reaches
-# ~1e-10 m^3 and ~1e-7 rad^3, a fresh track ~1e-6 m^3 and ~1e-3 rad^3.
-TAU_T_GRID = tuple(float(x) for x in np.logspace(-10.5, -3.5, 9))  # m^3
-TAU_R_GRID = tuple(float(x) for x in np.logspace(-8.0, -1.0, 9))  # rad^3
+# ~1e-10 m^3 and ~1e-7 rad^3, a fresh track ~1e-6 m^3 and ~1e-3 rad^3. Rounded to 3 significant digits so that a
+# threshold written into a tuned config reads back as the very float the row was scored with.
+TAU_T_GRID = tuple(float(f"{x:.3g}") for x in np.logspace(-10.5, -3.5, 9))  # m^3
+TAU_R_GRID = tuple(float(f"{x:.3g}") for x in np.logspace(-8.0, -1.0, 9))  # rad^3
 
-# Motion-model variants tried on the tuning scenes, as changes ({section: {key: value}}) to the untuned
-# configuration (``base_config``: the authors' values); the first is that configuration itself. Constant
-# velocity: white-noise-on-acceleration PSDs around the
-# authors' 0.1 m^2/s^3 / 1 rad^2/s^3 and around what SynthHOPEDynamic's DMP motion has (velocity increments of
-# the ground truth give ~2 m^2/s^3 and ~5 rad^2/s^3), each with the paper's 10 deg rotation gate and a 30 deg
-# one (10 deg is below twice the simulated rotation noise of small objects: see results/dynamic_analysis.md).
+# Motion-model variants tried on the tuning scenes, as changes ({section: {key: value}}) to the authors'
+# configuration of the model (``base_config``); the first is that configuration itself. Constant velocity:
+# white-noise-on-acceleration PSDs around the authors' 0.1 m^2/s^3 / 1 rad^2/s^3 and around what
+# SynthHOPEDynamic's DMP motion has (velocity increments of the ground truth give ~2 m^2/s^3 and ~5 rad^2/s^3),
+# each with the paper's 10 deg rotation gate and a 30 deg one (10 deg is below twice the simulated rotation noise
+# of small objects: see results/dynamic_analysis.md).
 VELOCITY_VARIANTS: tuple[dict, ...] = (
     {},
     {"association": {"gate_r_deg": 30.0}},
@@ -70,26 +79,24 @@ POSE_VARIANTS: tuple[dict, ...] = (
     {"motion": {"pose_noise_t": 1.0e-6, "pose_noise_r": 1.0e-5}},
 )
 
-
-# Where the tuning starts: the authors' parameter sets (design notes, SI units), not the shipped presets, which
-# `--update-presets` rewrites (tuning from them would make every run start where the last one ended).
-AUTHORS: dict[str, dict] = {
-    "const-pose-recall": {"motion": {"model": "constant_pose", "pose_noise_t": 1.0e-8, "pose_noise_r": 1.0e-7},
-                          "association": {"gate_t": 0.1, "gate_r_deg": 10.0},
-                          "graph": {"horizon": 30, "marginalize": True},
-                          "output": {"tau_t": 2.5e-5, "tau_r": 1.2e-4}},
-    "const-velocity-recall": {"motion": {"model": "constant_velocity", "accel_noise_t": 0.1, "accel_noise_r": 1.0},
-                              "association": {"gate_t": 0.1, "gate_r_deg": 10.0},
-                              "graph": {"horizon": 30, "marginalize": True},
-                              "output": {"tau_t": 5.0e-6, "tau_r": 1.87e-3}},
-}
+# The paper's short-horizon baseline: the same method on the last 3 frames (0.1 s at 30 fps). Older information
+# is forgotten rather than marginalised, and so is a track unseen for 3 frames.
+SHORT_HORIZON: dict = {"graph": {"horizon": 3, "marginalize": False}, "tracks": {"max_unseen_s": 0.1}}
+SHORT = "short-horizon"
+KINDS = ("recall", "precision")
+MARK = "\u2020"  # dagger: the operating-point rule could not be met on the tuning scenes
 
 
-def base_config(preset: str) -> TrackerConfig:
-    """The untuned configuration of a motion preset: the authors' values where known, else the preset."""
-    if preset in AUTHORS:
-        return merge(TrackerConfig(name=preset), AUTHORS[preset], f"tracker.experiments.AUTHORS[{preset!r}]")
-    return load_preset(preset)
+def base_config(model: str) -> TrackerConfig:
+    """Where the tuning of ``model`` (``const-pose`` / ``const-velocity``) starts: the authors' recall-oriented
+    parameters, the shipped preset ``authors-{model}-recall`` (never the tuned presets, which are copies of what
+    this harness wrote: tuning from them would make every run start where the last one ended)."""
+    return dataclasses.replace(load_preset(f"authors-{model}-recall"), name=model)
+
+
+def short_horizon_config(cfg: TrackerConfig) -> TrackerConfig:
+    """``cfg`` on the short horizon (``SHORT_HORIZON``)."""
+    return dataclasses.replace(apply_changes(cfg, SHORT_HORIZON), name=SHORT)
 
 
 def apply_changes(cfg: TrackerConfig, change: dict) -> TrackerConfig:
@@ -99,101 +106,26 @@ def apply_changes(cfg: TrackerConfig, change: dict) -> TrackerConfig:
     return cfg
 
 
+def with_output(cfg: TrackerConfig, tau_t: float, tau_r: float) -> TrackerConfig:
+    return dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, tau_t=tau_t, tau_r=tau_r))
+
+
 def variant_label(change: dict) -> str:
-    """Short text for a variant: ``preset`` for no change, else its keys and values."""
+    """Short text for a variant: ``authors`` for no change, else its keys and values."""
     parts = [f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for sec, d in change.items()
              if sec != "covariance" for k, v in d.items()]
     if "covariance" in change:
         parts.append("fitted covariance")
-    return ", ".join(parts) or "preset"
+    return ", ".join(parts) or "authors"
 
 
+# ------------------------------------------------------------------------------------------------ the rule
 @dataclass(frozen=True)
 class OperatingPoint:
     tau_t: float
     tau_r: float
     recall: float
     precision: float
-
-
-@dataclass
-class TrackOutputs:
-    """Every track state of a run, per scene: enough to re-apply any output thresholds.
-
-    ``frames[(scene_id, im_id)]`` = (T_co (n,4,4) in the frame's camera, obj_ids (n,), world positions (n,3),
-    vol_t (n,), vol_r (n,)). Estimates of every operating point share these arrays.
-    """
-
-    frames: dict[tuple[int, int], tuple] = field(default_factory=dict)
-
-    @classmethod
-    def from_h5(cls, path: Path, scene_ids: Sequence[int] | None = None) -> TrackOutputs:
-        import h5py
-
-        out = cls()
-        with h5py.File(path, "r") as h5:
-            for name, g in h5.items():
-                if not name.startswith("scene_"):
-                    continue
-                sid = int(name.split("_")[1])
-                if scene_ids is not None and sid not in scene_ids:
-                    continue
-                cam_T = {int(i): T for i, T in zip(g["camera/im_id"][:], g["camera/T_wc"][:], strict=True)}
-                per_im: dict[int, list] = {}
-                for tname, tg in g.items():
-                    if not tname.startswith("track_"):
-                        continue
-                    obj = int(tg.attrs["obj_id"])
-                    covs = tg["cov"][:]
-                    for im, T, cov in zip(tg["im_id"][:], tg["T_wo"][:], covs, strict=True):
-                        vt, vr = ellipsoid_volumes(cov)
-                        per_im.setdefault(int(im), []).append((obj, T, vt, vr))
-                for im, rows in per_im.items():
-                    T_wo = np.stack([r[1] for r in rows])
-                    T_co = np.einsum("ij,njk->nik", np.linalg.inv(cam_T[im]), T_wo)
-                    out.frames[(sid, im)] = (T_co, np.array([r[0] for r in rows]), T_wo[:, :3, 3].copy(),
-                                             np.array([r[2] for r in rows]), np.array([r[3] for r in rows]))
-        return out
-
-    def estimates(self, tau_t: float, tau_r: float, radius: dict[int, float], suppress_scale: float = 1.0
-                  ) -> list[Estimate]:
-        """The tracker's output at thresholds (tau_t, tau_r): confident tracks, same-label duplicates
-        suppressed, scored as the tracker scores them."""
-        out = []
-        for (sid, im), (T_co, obj, pos, vt, vr) in self.frames.items():
-            conf = (vt < tau_t) & (vr < tau_r)
-            if not conf.any():
-                continue
-            scores = 1.0 / (1.0 + vt / tau_t + vr / tau_r)  # tracker.output.confidence_score, vectorised
-            keep = suppress(obj, pos, scores, conf, radius, suppress_scale)
-            for i in np.nonzero(keep)[0]:
-                out.append(Estimate(sid, im, int(obj[i]), float(scores[i]), T_co[i], -1.0))
-        return out
-
-
-def _score(dataset: Path, named: Sequence[tuple[str, Sequence[Estimate]]], scene_ids: Sequence[int],
-           workers: int) -> dict[str, tuple[float, float]]:
-    """(recall, precision) per named estimate set, one evaluation pass (shared renders and error cache)."""
-    from tracker.eval.scoring import EvalSettings, evaluate
-
-    settings = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scene_ids), workers=workers)
-    results = evaluate(Path(dataset), list(named), settings)
-    return {r.name: (r.summary()["AR"], r.summary()["AP"]) for r in results}
-
-
-def sweep(dataset: Path, outputs: TrackOutputs, radius: dict[int, float], scene_ids: Sequence[int],
-          workers: int = 2, tau_t_grid: Sequence[float] = TAU_T_GRID, tau_r_grid: Sequence[float] = TAU_R_GRID,
-          ) -> list[OperatingPoint]:
-    """Recall and precision on ``scene_ids`` at every (tau_t, tau_r) of the grid."""
-    sub = TrackOutputs({k: v for k, v in outputs.frames.items() if k[0] in scene_ids})
-    named, keys = [], []
-    for tt in tau_t_grid:
-        for tr in tau_r_grid:
-            name = f"t{tt:.3e}r{tr:.3e}"
-            named.append((name, sub.estimates(tt, tr, radius)))
-            keys.append((name, tt, tr))
-    scores = _score(dataset, named, scene_ids, workers)
-    return [OperatingPoint(tt, tr, *scores[name]) for name, tt, tr in keys]
 
 
 def pareto_front(points: Sequence[OperatingPoint]) -> list[OperatingPoint]:
@@ -203,58 +135,239 @@ def pareto_front(points: Sequence[OperatingPoint]) -> list[OperatingPoint]:
     return sorted(front, key=lambda p: p.recall)
 
 
+def meets_rule(kind: str, point: OperatingPoint, per_frame: tuple[float, float]) -> bool:
+    """Whether ``point`` satisfies the paper's constraint for ``kind``: recall-oriented needs precision >= the
+    per-frame precision, precision-oriented needs recall >= the per-frame recall."""
+    r0, p0 = per_frame
+    return point.precision >= p0 if kind == "recall" else point.recall >= r0
+
+
 def choose(points: Sequence[OperatingPoint], per_frame: tuple[float, float]) -> dict[str, OperatingPoint]:
     """The paper's rule: recall-oriented = max recall with precision >= per-frame precision; precision-oriented
-    = max precision with recall >= per-frame recall. Falls back to the closest point when none qualifies."""
-    r0, p0 = per_frame
-    rec = [p for p in points if p.precision >= p0]
-    pre = [p for p in points if p.recall >= r0]
-    out = {
+    = max precision with recall >= per-frame recall. Where no point qualifies, the closest one: the highest
+    precision (recall-oriented) or the highest recall (precision-oriented); :func:`meets_rule` tells which."""
+    rec = [p for p in points if meets_rule("recall", p, per_frame)]
+    pre = [p for p in points if meets_rule("precision", p, per_frame)]
+    return {
         "recall": max(rec, key=lambda p: (p.recall, p.precision)) if rec else max(points, key=lambda p: p.precision),
         "precision": max(pre, key=lambda p: (p.precision, p.recall)) if pre else max(points, key=lambda p: p.recall),
     }
-    return out
 
 
-def with_output(cfg: TrackerConfig, tau_t: float, tau_r: float) -> TrackerConfig:
-    return dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, tau_t=tau_t, tau_r=tau_r))
+def fallback_text(kind: str, per_frame: tuple[float, float]) -> str:
+    """What the rule fell back to when it could not be met."""
+    r0, p0 = per_frame
+    if kind == "recall":
+        return (f"no operating point reached the per-frame precision {p0:.3f} on the tuning scenes; "
+                "fell back to the point with the highest precision")
+    return (f"no operating point reached the per-frame recall {r0:.3f} on the tuning scenes; "
+            "fell back to the point with the highest recall")
 
 
+# ------------------------------------------------------------------------------------ stored tracker runs
+@dataclass
+class TrackOutputs:
+    """Every track state of one or more runs, per frame: enough to re-apply any output thresholds.
+
+    ``frames[(scene_id, im_id)]`` = (T_co (n,4,4) in the frame's camera, obj_ids (n,), world positions (n,3),
+    vol_t (n,), vol_r (n,)), tracks in id order, frames sorted. Computed with the same operations as the
+    tracker's ``predict`` and ``run_dataset``, so that :meth:`estimates` gives the very floats ``tracker run``
+    writes at those thresholds.
+    """
+
+    frames: dict[tuple[int, int], tuple] = field(default_factory=dict)
+
+    @classmethod
+    def from_h5(cls, paths: Path | Sequence[Path], scene_ids: Sequence[int] | None = None) -> TrackOutputs:
+        import h5py
+
+        frames: dict[tuple[int, int], tuple] = {}
+        for path in [paths] if isinstance(paths, (str, Path)) else paths:
+            with h5py.File(path, "r") as h5:
+                for name, g in h5.items():
+                    if not name.startswith("scene_"):
+                        continue
+                    sid = int(name.split("_")[1])
+                    if scene_ids is not None and sid not in scene_ids:
+                        continue
+                    T_cw = {int(i): invert(T) for i, T in zip(g["camera/im_id"][:], g["camera/T_wc"][:], strict=True)}
+                    per_im: dict[int, list] = {}
+                    for tname in sorted(n for n in g if n.startswith("track_")):  # track-id order, as predict
+                        tg = g[tname]
+                        obj = int(tg.attrs["obj_id"])
+                        for im, T, cov in zip(tg["im_id"][:], tg["T_wo"][:], tg["cov"][:], strict=True):
+                            per_im.setdefault(int(im), []).append((obj, T, cov))
+                    for im, rows in per_im.items():
+                        T_wo = np.stack([r[1] for r in rows])
+                        cov = np.stack([r[2] for r in rows])
+                        # as tracker.snapshot.predict_tracks and tracker.offline.run_dataset compute them
+                        vt = np.sqrt(np.maximum(np.linalg.det(cov[:, 3:, 3:]), 0.0))
+                        vr = np.sqrt(np.maximum(np.linalg.det(cov[:, :3, :3]), 0.0))
+                        T_co = np.stack([T_cw[im] @ T for T in T_wo])
+                        frames[(sid, im)] = (T_co, np.array([r[0] for r in rows]), T_wo[:, :3, 3], vt, vr)
+        return cls(dict(sorted(frames.items())))
+
+    def estimates(self, tau_t: float, tau_r: float, radius: dict[int, float], suppress_duplicates: bool = True,
+                  suppress_scale: float = 1.0) -> list[Estimate]:
+        """The tracker's output at thresholds (tau_t, tau_r): confident tracks, same-label duplicates
+        suppressed, scored as the tracker scores them (``time`` -1)."""
+        out = []
+        for (sid, im), (T_co, obj, pos, vt, vr) in self.frames.items():
+            conf = (vt < tau_t) & (vr < tau_r)
+            if not conf.any():
+                continue
+            scores = confidence_scores(vt, vr, tau_t, tau_r)
+            keep = suppress(obj, pos, scores, conf, radius, suppress_scale) if suppress_duplicates else conf
+            for i in np.nonzero(keep)[0]:
+                out.append(Estimate(sid, im, int(obj[i]), float(scores[i]), T_co[i], -1.0))
+        return out
+
+    def estimates_of(self, cfg: TrackerConfig, radius: dict[int, float]) -> list[Estimate]:
+        """The output of ``cfg`` (its thresholds and suppression) from these states."""
+        o = cfg.output
+        return self.estimates(o.tau_t, o.tau_r, radius, o.suppress, o.suppress_radius_scale)
+
+
+# ------------------------------------------------------------------------------------------- evaluation
+def _evaluate(dataset: Path, items: Sequence[Path | tuple[str, Sequence[Estimate]]], scene_ids: Sequence[int],
+              workers: int) -> list[tuple[float, float]]:
+    """(recall, precision) of each item (a results CSV or named estimates), in order, one evaluation pass
+    (shared renders and error cache)."""
+    from tracker.eval.scoring import EvalSettings, evaluate
+
+    if not items:
+        return []
+    settings = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scene_ids), workers=workers)
+    return [(r.summary()["AR"], r.summary()["AP"]) for r in evaluate(Path(dataset), list(items), settings)]
+
+
+def _grid_estimates(outputs: TrackOutputs, radius: dict[int, float]) -> list[tuple[str, list[Estimate]]]:
+    return [(f"t{tt:.3e}r{tr:.3e}", outputs.estimates(tt, tr, radius)) for tt in TAU_T_GRID for tr in TAU_R_GRID]
+
+
+def sweeps(dataset: Path, outputs: Sequence[TrackOutputs], radius: dict[int, float], scene_ids: Sequence[int],
+           workers: int = 2, extra: Sequence[tuple[str, Sequence[Estimate]]] = (), batch: int = 4,
+           ) -> tuple[list[list[OperatingPoint]], list[tuple[float, float]]]:
+    """Recall and precision on ``scene_ids`` at every (tau_t, tau_r) of the grid for each of ``outputs``
+    (evaluated ``batch`` runs per pass: fewer passes, bounded memory), and the scores of ``extra``."""
+    grid = [(tt, tr) for tt in TAU_T_GRID for tr in TAU_R_GRID]
+    points: list[list[OperatingPoint]] = []
+    extra_scores: list[tuple[float, float]] = []
+    subs = [TrackOutputs({k: v for k, v in o.frames.items() if k[0] in scene_ids}) for o in outputs]
+    for start in range(0, max(len(subs), 1), batch):
+        chunk = subs[start:start + batch]
+        items: list = [] if start else list(extra)
+        for o in chunk:
+            items += _grid_estimates(o, radius)
+        scores = _evaluate(dataset, items, scene_ids, workers)
+        if not start:
+            extra_scores, scores = scores[:len(extra)], scores[len(extra):]
+        for k in range(len(chunk)):
+            part = scores[k * len(grid):(k + 1) * len(grid)]
+            points.append([OperatingPoint(tt, tr, r, p) for (tt, tr), (r, p) in zip(grid, part, strict=True)])
+    return points, extra_scores
+
+
+def sweep(dataset: Path, outputs: TrackOutputs, radius: dict[int, float], scene_ids: Sequence[int],
+          workers: int = 2) -> list[OperatingPoint]:
+    """Recall and precision on ``scene_ids`` at every (tau_t, tau_r) of the grid."""
+    return sweeps(dataset, [outputs], radius, scene_ids, workers)[0][0]
+
+
+# --------------------------------------------------------------------------------------------- the inputs
 @dataclass
 class ExperimentSetup:
-    """Inputs of one dataset's experiments."""
+    """Inputs of one dataset's experiments with one estimator.
+
+    ``detections``: the estimator's per-frame estimates, one CSV per measurement seed (``seeds``; None where
+    unknown); the first tunes. ``models``: motion models (``const-pose``, ``const-velocity``) with their
+    ``variants``; ``main``: the one whose variants the short horizon uses. ``n_tune``: the first scenes tune;
+    ``score_scenes``: the scored ones (default: all the others; never a tuning scene)."""
 
     name: str
     dataset: Path
-    detections: Path
-    motion_presets: tuple[str, ...]
-    short_horizon: TrackerConfig
+    detections: tuple[Path, ...]
+    models: tuple[str, ...] = ("const-pose",)
+    variants: dict[str, tuple[dict, ...]] = field(default_factory=dict)  # model -> variants (default: ({},))
+    main: str = ""
+    estimator: str = "cosypose"
+    seeds: tuple[int | None, ...] = ()
     n_tune: int = 3
-    variants: dict[str, tuple[dict, ...]] = field(default_factory=dict)  # preset -> variants (default: ({},))
-    main: str = ""  # motion preset whose recall-oriented variant the short horizon and the ablation use
+    score_scenes: tuple[int, ...] | None = None
     fit_covariance: bool = False  # also try the chosen variants with the covariance fitted on the tuning scenes
+    measure_commands: tuple[str, ...] = ()  # how each seed's CSV was made (printed with the reproduction commands)
 
-    def variants_of(self, preset: str) -> tuple[dict, ...]:
-        return self.variants.get(preset) or ({},)
+    def __post_init__(self) -> None:
+        self.dataset = Path(self.dataset)
+        if isinstance(self.detections, (str, Path)):
+            self.detections = (self.detections,)
+        self.detections = tuple(Path(d) for d in self.detections)
+        if not self.seeds:
+            self.seeds = tuple(_sidecar_seed(d) for d in self.detections)
+        if len(self.seeds) != len(self.detections):
+            raise UserError(f"{self.name}: {len(self.detections)} detection files but {len(self.seeds)} seeds")
+
+    def variants_of(self, model: str) -> tuple[dict, ...]:
+        return self.variants.get(model) or ({},)
 
     @property
-    def main_preset(self) -> str:
-        return self.main or self.motion_presets[0]
+    def main_model(self) -> str:
+        return self.main or self.models[0]
+
+    @property
+    def tag(self) -> str:
+        """File-name prefix of this estimator and dataset: ``{estimator}_{dataset}``."""
+        return f"{self.estimator}_{self.name}"
+
+
+def _sidecar_seed(detections: Path) -> int | None:
+    side = Path(detections).with_suffix(".sidecar.json")
+    if side.is_file():
+        return (json.loads(side.read_text()).get("sim") or {}).get("seed")
+    return None
 
 
 def input_seeds(setup: ExperimentSetup) -> dict:
     """The seeds the inputs were made with, where they say: the dataset's (``dataset_config.yaml``) and the
-    simulated estimates' (``sim.seed`` of the sidecar); ``None`` where unknown (e.g. a real estimator)."""
+    simulated estimates' (``sim.seed`` of each sidecar); ``None`` where unknown (e.g. a real estimator)."""
     import yaml
 
-    out: dict = {"dataset": None, "measurements": None}
+    out: dict = {"dataset": None, "measurements": list(setup.seeds)}
     cfg = Path(setup.dataset) / "dataset_config.yaml"
     if cfg.is_file():
         out["dataset"] = (yaml.safe_load(cfg.read_text()) or {}).get("seed")
-    side = Path(setup.detections).with_suffix(".sidecar.json")
-    if side.is_file():
-        out["measurements"] = (json.loads(side.read_text()).get("sim") or {}).get("seed")
     return out
+
+
+def split_scenes(dataset: Path, n_tune: int, score_scenes: Sequence[int] | None = None
+                 ) -> tuple[list[int], list[int]]:
+    """(tuning scenes: the first ``n_tune``, scored scenes: ``score_scenes`` or all the others). UserError when
+    no scene is left to score or the scored scenes include a tuning scene: a row scored on the scenes its
+    operating point was chosen on would be optimistic."""
+    from bop.layout import DatasetLayout
+
+    scenes = DatasetLayout(Path(dataset)).scene_ids()
+    if not scenes:
+        raise UserError(f"{dataset}: no scenes")
+    tune = scenes[:n_tune]
+    score = sorted(score_scenes) if score_scenes is not None else scenes[n_tune:]
+    missing = sorted(set(score) - set(scenes))
+    if missing:
+        raise UserError(f"{dataset}: no scene(s) {missing} to score (has {scenes})")
+    overlap = sorted(set(tune) & set(score))
+    if overlap:
+        raise UserError(f"{dataset}: scoring scenes {overlap} are tuning scenes (the first {n_tune}); score on "
+                        "held-out scenes only")
+    if not score:
+        raise UserError(f"{dataset}: {len(scenes)} scene(s) and {n_tune} tuning scene(s) leave no scene to score")
+    return tune, score
+
+
+def _radius(dataset: Path) -> dict[int, float]:
+    from bop.layout import DatasetLayout
+
+    infos = read_models_info(DatasetLayout(dataset).models_dir / "models_info.json")
+    return {i: m.bounding_sphere_radius for i, m in infos.items()}
 
 
 def fitted_covariance(setup: ExperimentSetup, scene_ids: Sequence[int]) -> dict:
@@ -262,163 +375,412 @@ def fitted_covariance(setup: ExperimentSetup, scene_ids: Sequence[int]) -> dict:
     fitted it on HOPE-Video; ``tracker fit-covariance``), as a ``covariance`` section."""
     from tracker.fit_covariance import fit_errors, matched_errors
 
-    fit = fit_errors(matched_errors(setup.dataset, setup.detections, scene_ids=list(scene_ids)))
+    fit = fit_errors(matched_errors(setup.dataset, setup.detections[0], scene_ids=list(scene_ids)))
     c = fit.config()
     return {k: float(f"{getattr(c, k):.4g}") for k in ("xy_a", "xy_b", "z_a", "z_b", "rot_a", "rot_b")}
 
 
-def _run_tracker(setup: ExperimentSetup, cfg: TrackerConfig, out_dir: Path, tag: str, log: Callable,
-                 scene_ids: Sequence[int] | None = None) -> Path:
+# ----------------------------------------------------------------------------------------- tracker runs
+def _thread_limits() -> None:
+    import os
+
+    for k in ("LP_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[k] = "1"
+
+
+def _track(job: tuple) -> tuple[str, int, float, float]:
+    """One ``run_dataset`` call (a worker process's job): (h5 path, frames, seconds, update median ms)."""
     from tracker.offline import run_dataset
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    csv = out_dir / f"{tag}_{setup.name}-test.csv"
+    dataset, detections, cfg, csv, scene_ids = job
     t0 = time.perf_counter()
-    summary = run_dataset(setup.dataset, setup.detections, cfg, csv,
-                          scene_ids=list(scene_ids) if scene_ids is not None else None)
-    upd = np.asarray(summary.update_times) * 1e3
-    log(f"  {tag}: {summary.frames} frames tracked in {time.perf_counter() - t0:.1f} s "
-        f"(update median {np.median(upd):.2f} ms, p99 {np.percentile(upd, 99):.2f} ms)")
-    return csv.with_suffix(".h5")
+    s = run_dataset(dataset, detections, cfg, csv, scene_ids=list(scene_ids))
+    med = float(np.median(s.update_times)) * 1e3 if s.update_times else float("nan")
+    return str(Path(csv).with_suffix(".h5")), s.frames, time.perf_counter() - t0, med
 
 
-def _protocol(setup: ExperimentSetup, workers: int):
-    """(tuning scenes, scored scenes, bounding-sphere radius per object, per-frame estimates, per-frame
-    (recall, precision) on the tuning scenes)."""
-    from bop.layout import DatasetLayout
+def run_configs(dataset: Path, jobs: Sequence[tuple[str, Path, TrackerConfig]], out_dir: Path,
+                scene_ids: Sequence[int], workers: int, log: Callable[[str], None]) -> dict[str, Path]:
+    """Track ``scene_ids`` with each ``(tag, detections, config)``, ``workers`` runs at a time (processes);
+    returns tag -> HDF5 of the run (``run_dataset``'s trajectories and covariances)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    args = [(Path(dataset), Path(det), cfg, out_dir / f"{tag}_{Path(dataset).name}-test.csv", tuple(scene_ids))
+            for tag, det, cfg in jobs]
+    if workers > 1 and len(args) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
 
-    layout = DatasetLayout(setup.dataset)
-    scenes = layout.scene_ids()
-    tune, test = scenes[:setup.n_tune], scenes[setup.n_tune:] or scenes[:setup.n_tune]
-    infos = read_models_info(layout.models_dir / "models_info.json")
-    radius = {i: m.bounding_sphere_radius for i, m in infos.items()}
-    per_frame, _ = read_results(setup.detections, strict=False)
-    pf_tune = _score(setup.dataset, [("per-frame", per_frame)], tune, workers)["per-frame"]
-    return tune, test, radius, per_frame, pf_tune
+        with ProcessPoolExecutor(min(workers, len(args)), mp.get_context("spawn"), _thread_limits) as pool:
+            done = list(pool.map(_track, args))
+    else:
+        done = [_track(a) for a in args]
+    out = {}
+    for (tag, _, _), (h5, frames, secs, med) in zip(jobs, done, strict=True):
+        log(f"  {tag}: {frames} frames of scenes {list(scene_ids)} tracked in {secs:.1f} s (update median "
+            f"{med:.2f} ms)")
+        out[tag] = Path(h5)
+    return out
 
 
-def _choose_pooled(pooled: Sequence[tuple[int, OperatingPoint]], per_frame: tuple[float, float]
-                   ) -> tuple[dict[str, OperatingPoint], dict[str, int]]:
-    """The paper's rule over the pooled sweeps of all variants: the chosen points and their variants' indices."""
-    chosen = choose([p for _, p in pooled], per_frame)
-    return chosen, {kind: next(vi for vi, p in pooled if p is op) for kind, op in chosen.items()}
+def _run_key(cfg: TrackerConfig) -> str:
+    """What a run depends on: the config without its output thresholds (they are re-applied afterwards)."""
+    d = cfg.to_dict()
+    d.pop("name")
+    d["output"] = {k: v for k, v in d["output"].items() if k not in ("tau_t", "tau_r")}
+    return json.dumps(d, sort_keys=True)
 
 
-def run_dataset_experiments(setup: ExperimentSetup, out_dir: Path, workers: int = 2,
-                            log: Callable[[str], None] = print) -> dict:
-    """Tune on the first ``n_tune`` scenes, score the rest: per-frame, short-horizon and each motion model at
-    its recall- and precision-oriented operating points; the full sweeps are kept for the PR figure."""
-    tune, test, radius, per_frame, pf_tune = _protocol(setup, workers)
-    log(f"{setup.name}: tuning on scenes {tune}, scoring on {test}")
+# ------------------------------------------------------------------------------------------------ tuning
+def tune_dataset(setup: ExperimentSetup, out_dir: Path, workers: int = 2,
+                 log: Callable[[str], None] = print) -> dict:
+    """Choose the operating points on the tuning scenes of the first detections: every motion model's and the
+    short horizon's variants tracked there, their sweeps pooled, the paper's rule. Returns the rows (the full
+    config of each, the rule's outcome), the sweeps and the runs."""
+    tune, score = split_scenes(setup.dataset, setup.n_tune, setup.score_scenes)
+    radius = _radius(setup.dataset)
+    det0 = setup.detections[0]
+    log(f"{setup.tag}: tuning on scenes {tune} of {det0}, scoring on {score}")
+    groups: dict[str, list[dict]] = {m: list(setup.variants_of(m)) for m in setup.models}
+    groups[SHORT] = list(setup.variants_of(setup.main_model))
+
+    def config_of(group: str, change: dict) -> TrackerConfig:
+        if group == SHORT:
+            return short_horizon_config(apply_changes(base_config(setup.main_model), change))
+        return apply_changes(base_config(group), change)
+
+    result: dict = {"dataset": setup.name, "estimator": setup.estimator, "tune_scenes": tune, "test_scenes": score,
+                    "sweeps": {}, "variants": {g: [] for g in groups}, "runs_tune": {}, "rows": []}
+    per_frame, _ = read_results(det0, strict=False)
+
+    def try_variants(pairs: list[tuple[str, int]], first: bool) -> tuple[float, float] | None:
+        jobs = [(f"{g}_v{vi}", det0, config_of(g, groups[g][vi])) for g, vi in pairs]
+        h5s = run_configs(setup.dataset, jobs, out_dir / "runs" / "tune", tune, workers, log)
+        outputs = [TrackOutputs.from_h5(h5s[tag]) for tag, _, _ in jobs]
+        extra = [("per-frame", per_frame)] if first else []
+        points, extra_scores = sweeps(setup.dataset, outputs, radius, tune, workers, extra)
+        for (g, vi), pts, (tag, _, _) in zip(pairs, points, jobs, strict=True):
+            result["runs_tune"][tag] = str(h5s[tag])
+            result["variants"][g].append({"index": vi, "change": groups[g][vi], "label": variant_label(groups[g][vi]),
+                                          "points": [dataclasses.asdict(p) for p in pts]})
+        return extra_scores[0] if first else None
+
+    t0 = time.perf_counter()
+    pf_tune = try_variants([(g, vi) for g, vs in groups.items() for vi in range(len(vs))], True)
+    result["per_frame_tune"] = {"recall": pf_tune[0], "precision": pf_tune[1]}
     log(f"  per-frame on the tuning scenes: recall {pf_tune[0]:.3f} precision {pf_tune[1]:.3f}")
-    rows: list[tuple[str, list[Estimate]]] = [("per-frame", per_frame)]
-    fitted: dict | None = None
-    result: dict = {"dataset": setup.name, "tune_scenes": tune, "test_scenes": test, "sweeps": {}, "chosen": {},
-                    "per_frame_tune": {"recall": pf_tune[0], "precision": pf_tune[1]}, "runs": {},
-                    "variants": {}, "chosen_variant": {}}
-    for tag in setup.motion_presets:
-        base = base_config(tag)
-        variants = list(setup.variants_of(tag))
-        # every variant on the tuning scenes (all scenes at once when there is only one), sweeps pooled
-        pooled: list[tuple[int, OperatingPoint]] = []
-        full: dict[int, Path] = {}
-        result["variants"][tag] = []
 
-        def try_variant(vi: int, change: dict, only_one: bool, tag=tag, base=base, full=full, pooled=pooled):
-            h5 = _run_tracker(setup, apply_changes(base, change), out_dir / "runs", f"{tag}_v{vi}", log,
-                              None if only_one else tune)
-            if only_one:
-                full[vi] = h5
-            points = sweep(setup.dataset, TrackOutputs.from_h5(h5), radius, tune, workers)
-            pooled.extend((vi, p) for p in points)
-            result["variants"][tag].append({"change": change, "label": variant_label(change),
-                                            "front": [dataclasses.asdict(p) for p in pareto_front(points)],
-                                            "chosen": {k: dataclasses.asdict(v)
-                                                       for k, v in choose(points, pf_tune).items()}})
+    def pooled_choice(g: str) -> tuple[dict[str, OperatingPoint], dict[str, int]]:
+        pooled = [(v["index"], OperatingPoint(**p)) for v in result["variants"][g] for p in v["points"]]
+        chosen = choose([p for _, p in pooled], pf_tune)
+        return chosen, {k: next(vi for vi, p in pooled if p is op) for k, op in chosen.items()}
 
-        for vi, change in enumerate(variants):
-            try_variant(vi, change, len(variants) == 1 and not setup.fit_covariance)
-        chosen, which = _choose_pooled(pooled, pf_tune)
-        if setup.fit_covariance:
-            # second round: the chosen variants with the measurement covariance fitted to this estimator
-            if fitted is None:
-                fitted = fitted_covariance(setup, tune)
-                result["fitted_covariance"] = fitted
-                log(f"  measurement covariance fitted on the tuning scenes: {fitted}")
-            for vi in sorted(set(which.values())):
-                variants.append({**variants[vi], "covariance": fitted})
-                try_variant(len(variants) - 1, variants[-1], False)
-            chosen, which = _choose_pooled(pooled, pf_tune)
-        result["sweeps"][tag] = [dataclasses.asdict(p) for _, p in pooled]
-        result["chosen"][tag] = {k: dataclasses.asdict(v) for k, v in chosen.items()}
-        result["chosen_variant"][tag] = {k: {"index": vi, "change": variants[vi], "label": variant_label(variants[vi])}
-                                         for k, vi in which.items()}
-        for kind in ("recall", "precision"):
+    if setup.fit_covariance:
+        # second round: the chosen variants with the measurement covariance fitted to this estimator
+        fitted = fitted_covariance(setup, tune)
+        result["fitted_covariance"] = fitted
+        log(f"  measurement covariance fitted on the tuning scenes: {fitted}")
+        again = []
+        for g in groups:
+            for vi in sorted(set(pooled_choice(g)[1].values())):
+                groups[g].append({**groups[g][vi], "covariance": fitted})
+                again.append((g, len(groups[g]) - 1))
+        try_variants(again, False)
+    for g in groups:
+        chosen, which = pooled_choice(g)
+        result["sweeps"][g] = [p for v in result["variants"][g] for p in v["points"]]
+        for kind in (("recall",) if g == SHORT else KINDS):
             op, vi = chosen[kind], which[kind]
-            if vi not in full:  # the chosen variant on every scene
-                full[vi] = _run_tracker(setup, apply_changes(base, variants[vi]), out_dir / "runs", f"{tag}_v{vi}",
-                                        log)
-            if kind == "recall":
-                result["runs"][tag] = str(full[vi])
-            log(f"  {tag} {kind}-oriented: {variant_label(variants[vi])}, tau_t {op.tau_t:.2e} tau_r "
-                f"{op.tau_r:.2e} (tuning: recall {op.recall:.3f} precision {op.precision:.3f})")
-            rows.append((f"{tag.rsplit('-', 1)[0]} ({kind})",
-                         TrackOutputs.from_h5(full[vi]).estimates(op.tau_t, op.tau_r, radius)))
-    # the short-horizon baseline: the main model's recall-oriented variant on the last few frames
-    main_change = result["chosen_variant"].get(setup.main_preset, {}).get("recall", {}).get("change", {})
-    short_cfg = apply_changes(setup.short_horizon, {k: v for k, v in main_change.items() if k != "graph"})
-    h5 = _run_tracker(setup, short_cfg, out_dir / "runs", "short-horizon", log)
-    result["runs"]["short-horizon"] = str(h5)
-    outputs = TrackOutputs.from_h5(h5)
-    points = sweep(setup.dataset, outputs, radius, tune, workers)
-    op = choose(points, pf_tune)["recall"]
-    result["sweeps"]["short-horizon"] = [dataclasses.asdict(p) for p in points]
-    result["chosen"]["short-horizon"] = {"recall": dataclasses.asdict(op)}
-    log(f"  short-horizon recall-oriented: tau_t {op.tau_t:.2e} tau_r {op.tau_r:.2e} (tuning: recall "
-        f"{op.recall:.3f} precision {op.precision:.3f})")
-    rows.append(("short-horizon", outputs.estimates(op.tau_t, op.tau_r, radius)))
-    scores = _score(setup.dataset, rows, test, workers)
-    result["table"] = {name: {"recall": r, "precision": p} for name, (r, p) in scores.items()}
+            met = meets_rule(kind, op, pf_tune)
+            cfg = with_output(config_of(g, groups[g][vi]), op.tau_t, op.tau_r)
+            tag = SHORT if g == SHORT else f"{g}-{kind}"
+            label = SHORT if g == SHORT else f"{g} ({kind})"
+            result["rows"].append({
+                "tag": tag, "label": label, "group": g, "kind": kind, "variant": vi, "change": groups[g][vi],
+                "variant_label": variant_label(groups[g][vi]), "config": _config_dict(cfg),
+                "tuning": {"recall": op.recall, "precision": op.precision}, "met": met,
+                "fallback": None if met else fallback_text(kind, pf_tune)})
+            log(f"  {label}: [{variant_label(groups[g][vi])}] tau_t {op.tau_t:.3g} tau_r {op.tau_r:.3g} (tuning: "
+                f"recall {op.recall:.3f} precision {op.precision:.3f}{'' if met else '; rule not met'})")
+    result["seconds"] = time.perf_counter() - t0
     return result
 
 
-def markdown_table(results: Sequence[dict]) -> str:
-    """The paper's main table: rows = methods, columns = recall / precision per dataset."""
-    names: list[str] = []
+def _config_dict(cfg: TrackerConfig) -> dict:
+    d = cfg.to_dict()
+    d.pop("name")
+    return d
+
+
+def row_config(row: dict) -> TrackerConfig:
+    """The full tracker configuration of a tuned row."""
+    from tracker.config import merge
+
+    return merge(TrackerConfig(name=row["tag"]), row["config"], f"row {row['tag']}")
+
+
+# ------------------------------------------------------------------------------------------------ scoring
+def _csv_name(tag: str, dataset: str) -> str:
+    """BOP results file name for a row (method names have no '_' or '-')."""
+    return f"{tag.replace('-', '').replace('_', '')}_{dataset}-test.csv"
+
+
+def score_seeds(setup: ExperimentSetup, tuning: dict, out_dir: Path, workers: int = 2,
+                log: Callable[[str], None] = print) -> dict:
+    """Every row of ``tuning`` at every measurement seed on the scoring scenes: each distinct chosen
+    configuration tracked once per seed, re-thresholded per row, written as the BOP CSV ``tracker run`` would
+    write (``rows/seed{i}/``) and scored from that file, with the seed's per-frame estimates."""
+    score = tuning["test_scenes"]
+    radius = _radius(setup.dataset)
+    rows = tuning["rows"]
+    keys: dict[str, int] = {}
+    for r in rows:
+        keys.setdefault(_run_key(row_config(r)), len(keys))
+    jobs = []
+    for si, det in enumerate(setup.detections):
+        for r in rows:
+            k = keys[_run_key(row_config(r))]
+            tag = f"s{si}_r{k}"
+            if all(j[0] != tag for j in jobs):
+                jobs.append((tag, det, row_config(r)))
+    t0 = time.perf_counter()
+    h5s = run_configs(setup.dataset, jobs, out_dir / "runs" / "score", score, workers, log)
+    items: list = []
+    for si, det in enumerate(setup.detections):
+        folder = out_dir / "rows" / f"seed{si}"
+        folder.mkdir(parents=True, exist_ok=True)
+        items.append(det)
+        outputs: dict[int, TrackOutputs] = {}
+        for r in rows:
+            k = keys[_run_key(row_config(r))]
+            if k not in outputs:
+                outputs[k] = TrackOutputs.from_h5(h5s[f"s{si}_r{k}"])
+            csv = folder / _csv_name(r["tag"], setup.name)
+            write_results(csv, outputs[k].estimates_of(row_config(r), radius))
+            items.append(csv)
+    scores = _evaluate(setup.dataset, items, score, workers)
+    per_seed = []
+    n = len(rows) + 1
+    for si in range(len(setup.detections)):
+        part = scores[si * n:(si + 1) * n]
+        seed_scores = {"per-frame": {"recall": part[0][0], "precision": part[0][1]}}
+        for r, (rec, prec) in zip(rows, part[1:], strict=True):
+            seed_scores[r["tag"]] = {"recall": rec, "precision": prec}
+        per_seed.append(seed_scores)
+    csvs = {r["tag"]: str(out_dir / "rows" / "seed0" / _csv_name(r["tag"], setup.name)) for r in rows}
+    runs = {r["tag"]: str(h5s[f"s0_r{keys[_run_key(row_config(r))]}"]) for r in rows}
+    log(f"  {len(rows)} rows x {len(setup.detections)} seed(s) scored on scenes {score} in "
+        f"{time.perf_counter() - t0:.1f} s")
+    return {"per_seed": per_seed, "csv": csvs, "runs": runs}
+
+
+def mean_std(values: Sequence[float]) -> tuple[float, float | None]:
+    """Mean and sample standard deviation (n - 1; None for a single value)."""
+    v = np.asarray(values, dtype=float)
+    return float(v.mean()), (float(v.std(ddof=1)) if len(v) > 1 else None)
+
+
+def summarize(per_seed: Sequence[dict]) -> dict:
+    """``{row: {recall, precision, recall_std, precision_std, n}}`` over the seeds' scores."""
+    out = {}
+    for name in per_seed[0]:
+        d: dict = {"n": len(per_seed)}
+        for m in ("recall", "precision"):
+            d[m], d[f"{m}_std"] = mean_std([s[name][m] for s in per_seed])
+        out[name] = d
+    return out
+
+
+# ------------------------------------------------------------------------------------------ tuned configs
+def _yaml_scalar(value) -> str:
+    """One YAML scalar; floats written so that they read back as the same float."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        text = repr(value)
+        if "e" in text and "." not in text.split("e")[0]:  # YAML 1.1 floats need a dot ("1.0e-07", not "1e-07")
+            mant, exp = text.split("e")
+            text = f"{mant}.0e{exp}"
+        return text
+    return str(value)
+
+
+def config_yaml(cfg: TrackerConfig, header: Sequence[str]) -> str:
+    """A full tracker config as YAML (every section and key) under the comment ``header`` (paragraphs, wrapped;
+    the first is the one-line description ``tracker presets`` shows); ``tracker run --config`` reads it back to
+    the same config, float for float."""
+    import textwrap
+
+    lines = [f"# {ln}" for par in header for ln in (textwrap.wrap(par, 114, break_on_hyphens=False) or [""])]
+    for k, v in _config_dict(cfg).items():
+        if isinstance(v, dict):
+            lines.append(f"{k}:")
+            lines += [f"  {sk}: {_yaml_scalar(sv)}" for sk, sv in v.items()]
+        else:
+            lines.append(f"{k}: {_yaml_scalar(v)}")
+    return "\n".join(lines) + "\n"
+
+
+def tuned_path(out_dir: Path, setup_tag: str, row_tag: str) -> Path:
+    return Path(out_dir) / "tuned" / f"{setup_tag}_{row_tag}.yaml"
+
+
+def _tuned_header(setup: ExperimentSetup, tuning: dict, row: dict, seeds: dict) -> list[str]:
+    pf = tuning["per_frame_tune"]
+    rule = ("the highest recall with precision >= the per-frame precision" if row["kind"] == "recall"
+            else "the highest precision with recall >= the per-frame recall")
+    base = f"authors-{setup.main_model if row['group'] == SHORT else row['group']}-recall"
+    window = (" Window: 3 states, older ones forgotten (not marginalised), a track unseen for 0.1 s dropped "
+              "(tracker.experiments.SHORT_HORIZON)." if row["group"] == SHORT else "")
+    outcome = "met" if row["met"] else f"NOT MET ({row['fallback']})"
+    c = row["config"]["output"]
+    return [
+        f"{row['label']}, tuned on {setup.name} with {setup.estimator} estimates (tracker experiments).",
+        f"Source: `tracker experiments` (make experiments) on {setup.name} (dataset seed {seeds['dataset']}) with "
+        f"{setup.estimator} estimates (measurement seed {setup.seeds[0]}, {setup.detections[0].name}), tuning scenes "
+        f"{tuning['tune_scenes']} (per-frame recall {pf['recall']:.4f}, precision {pf['precision']:.4f} there); "
+        f"rule {row['kind']}-oriented ({rule}): {outcome}.{window} Values: preset {base} with motion variant "
+        f"[{row['variant_label']}] and the sweep's thresholds tau_t {c['tau_t']:.3g} m^3, tau_r {c['tau_r']:.3g} "
+        f"rad^3 (tuning recall {row['tuning']['recall']:.4f}, precision {row['tuning']['precision']:.4f}). Scored on "
+        f"scenes {tuning['test_scenes']}: results/experiments.md.",
+        "Use: tracker run DATASET --detections CSV --config THIS_FILE --out OUT.csv",
+    ]
+
+
+def write_tuned(setup: ExperimentSetup, tuning: dict, out_dir: Path, seeds: dict) -> list[Path]:
+    """``out_dir/tuned/{estimator}_{dataset}_{row}.yaml`` for every row: the full config with a header saying
+    where its values came from (no date: a rerun on the same inputs writes the same bytes)."""
+    paths = []
+    for row in tuning["rows"]:
+        p = tuned_path(out_dir, setup.tag, row["tag"])
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(config_yaml(row_config(row), _tuned_header(setup, tuning, row, seeds)))
+        paths.append(p)
+    return paths
+
+
+def shipped_preset_for(cfg: TrackerConfig) -> str | None:
+    """The shipped preset whose config equals ``cfg`` (names aside), if any."""
+    want = _config_dict(cfg)
+    for name in preset_names():
+        if _config_dict(load_preset(name)) == want:
+            return name
+    return None
+
+
+# ------------------------------------------------------------------------------------------ the report
+def _cell(v: dict | None, metric: str) -> str:
+    if not v:
+        return "-"
+    sd = v.get(f"{metric}_std")
+    return f"{v[metric]:.3f}" + (f" \u00b1 {sd:.3f}" if sd is not None else "")
+
+
+def markdown_table(results: Sequence[dict], key: str = "table") -> str:
+    """The paper's main table: rows = (estimator, method), columns = recall / precision per dataset; cells
+    mean +- std over seeds where there are several; the operating-point marker where the rule was not met."""
+    datasets: list[str] = []
+    names: list[tuple[str, str]] = []
     for r in results:
-        for n in r["table"]:
-            if n not in names:
-                names.append(n)
-    head = "| method | " + " | ".join(f"{r['dataset']} recall | {r['dataset']} precision" for r in results) + " |"
-    sep = "|---|" + "---|---|" * len(results)
-    lines = [head, sep]
-    for n in names:
-        cells = []
-        for r in results:
-            v = r["table"].get(n)
-            cells += [f"{v['recall']:.3f}", f"{v['precision']:.3f}"] if v else ["-", "-"]
-        lines.append(f"| {n} | " + " | ".join(cells) + " |")
+        if r["dataset"] not in datasets:
+            datasets.append(r["dataset"])
+        for n in r[key]:
+            if (r.get("estimator", ""), n) not in names:
+                names.append((r.get("estimator", ""), n))
+    by = {(r.get("estimator", ""), r["dataset"]): r for r in results}
+    head = "| estimates | method | " + " | ".join(f"{d} recall | {d} precision" for d in datasets) + " |"
+    lines = [head, "|---|---|" + "---|---|" * len(datasets)]
+    for est, n in names:
+        cells, marked = [], False
+        for d in datasets:
+            r = by.get((est, d))
+            v = r[key].get(n) if r else None
+            cells += [_cell(v, "recall"), _cell(v, "precision")]
+            marked |= bool(r and any(row["label"] == n and not row["met"] for row in r.get("rows", [])))
+        lines.append(f"| {est} | {n}{' ' + MARK if marked else ''} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def write_results(results: Sequence[dict], out_dir: Path, commands: Sequence[str]) -> Path:
+def _reproduce_lines(r: dict, out_dir_text: str) -> list[str]:
+    setup = r["_setup"]
+    score = r["test_scenes"]
+    scenes_run, scenes_eval = " ".join(map(str, score)), ",".join(map(str, score))
+    det = setup.detections[0]
+    lines = [f"### {setup.estimator} on {setup.name} (seed {setup.seeds[0]})", ""]
+    if setup.measure_commands:
+        lines += ["```", setup.measure_commands[0], "```", ""]
+    seed0 = r["per_seed"][0]
+    lines.append(f"- per-frame: recall {seed0['per-frame']['recall']:.4f}, precision "
+                 f"{seed0['per-frame']['precision']:.4f}: `tracker eval {setup.dataset} {det} --scenes {scenes_eval} "
+                 "--breakdown none`")
+    for row in r["rows"]:
+        tuned = Path(out_dir_text) / "tuned" / f"{setup.tag}_{row['tag']}.yaml"
+        preset = shipped_preset_for(row_config(row))
+        how = f"--preset {preset}" if preset else f"--config {tuned}"
+        out = Path(str(setup.dataset)).parent / "tracked" / _csv_name(f"{setup.estimator}{row['tag']}", setup.name)
+        s = seed0[row["tag"]]
+        lines.append(f"- {row['label']}{' ' + MARK if not row['met'] else ''}: recall {s['recall']:.4f}, precision "
+                     f"{s['precision']:.4f}: `tracker run {setup.dataset} --detections {det} {how} --scenes "
+                     f"{scenes_run} --out {out}` then `tracker eval {setup.dataset} {out} --scenes {scenes_eval} "
+                     "--breakdown none`" + (f" ({tuned} is the same config)" if preset else ""))
+    return lines + [""]
+
+
+def write_report(results: Sequence[dict], out_dir: Path, commands: Sequence[str], out_dir_text: str | None = None
+                 ) -> Path:
+    """``out_dir/experiments.md`` and ``.json`` (no timings or dates: a rerun on the same inputs writes the same
+    bytes). ``out_dir_text``: how to print ``out_dir`` in commands (as the user gave it)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "experiments.json").write_text(json.dumps(list(results), indent=1, default=_jsonable))
-    text = ["# Experiments", "", "Produced by:", "", "```", *commands, "```", "", markdown_table(results), ""]
+    out_text = out_dir_text or str(out_dir)
+    stored = [{k: v for k, v in r.items() if not k.startswith("_")} for r in results]
+    (out_dir / "experiments.json").write_text(json.dumps(stored, indent=1, default=_jsonable) + "\n")
+    seeds = sorted({len(r["per_seed"]) for r in results})
+    text = ["# Experiments", "", "Produced by:", "", "```", *commands, "```", "",
+            "## Main table", "",
+            f"Mean \u00b1 sample standard deviation over {'/'.join(map(str, seeds))} measurement seed(s) of the "
+            "per-frame estimates (the rows' configurations chosen on the first seed's tuning scenes, re-run "
+            "unchanged on the others); every row scored on the held-out scenes below. "
+            f"{MARK}: the operating-point rule could not be met (see the notes).", "",
+            markdown_table(results), ""]
+    notes = []
     for r in results:
-        seeds = r.get("seeds") or {}
-        text.append(f"{r['dataset']} (dataset seed {seeds.get('dataset')}, measurement seed "
-                    f"{seeds.get('measurements')}): operating points tuned on scenes {r['tune_scenes']}, scored on "
-                    f"{r['test_scenes']}.")
-        for tag, ch in r["chosen"].items():
-            var = r.get("chosen_variant", {}).get(tag, {})
-            text.append(f"- {tag}: " + "; ".join(
-                f"{k}-oriented " + (f"[{var[k]['label']}] " if k in var else "")
-                + f"tau_t {v['tau_t']:.2e}, tau_r {v['tau_r']:.2e}" for k, v in ch.items()))
+        for row in r["rows"]:
+            if not row["met"]:
+                notes.append(f"- {MARK} {r['estimator']}, {r['dataset']}, {row['label']}: {row['fallback']} "
+                             f"(tuning recall {row['tuning']['recall']:.3f}, precision "
+                             f"{row['tuning']['precision']:.3f}).")
+    if notes:
+        text += ["Rows where the rule fell back:", "", *notes, ""]
+    text += [
+        "The tracker's measurement covariance model (translation sigmas across / along the camera-to-object ray "
+        "in the frame C', rotation isotropic, sigma(n_px) = a exp(-b n_px)) is the model the simulator draws the "
+        "default profile's (`cosypose`) errors from: on those rows the tracker knows the form of its input's "
+        "noise by construction. Rows of other estimators (e.g. `cosypose-misspecified`: errors in the camera "
+        "frame, heavy-tailed, sigma not of that form) show it on errors its covariance model does not describe.",
+        ""]
+    text += ["## Operating points", ""]
+    for r in results:
+        seeds_in = r.get("seeds") or {}
+        text.append(f"{r['estimator']} on {r['dataset']} (dataset seed {seeds_in.get('dataset')}, measurement seeds "
+                    f"{seeds_in.get('measurements')}): chosen on scenes {r['tune_scenes']} of the first seed, scored "
+                    f"on {r['test_scenes']}; per-frame on the tuning scenes: recall "
+                    f"{r['per_frame_tune']['recall']:.3f}, precision {r['per_frame_tune']['precision']:.3f}.")
+        for row in r["rows"]:
+            c = row["config"]["output"]
+            text.append(f"- {row['label']}{' ' + MARK if not row['met'] else ''}: [{row['variant_label']}] tau_t "
+                        f"{c['tau_t']:.3g}, tau_r {c['tau_r']:.3g} (tuning recall {row['tuning']['recall']:.3f}, "
+                        f"precision {row['tuning']['precision']:.3f}): "
+                        f"`{Path(out_text) / 'tuned' / (r['estimator'] + '_' + r['dataset'] + '_' + row['tag'])}.yaml`")
         text.append("")
+    text += ["## Reproduce a row", "",
+             "Each row's first-seed value from shipped files (a shipped preset where one holds the same config, "
+             "else the tuned config that `make experiments` wrote); the tracker on the scoring scenes only gives "
+             "the same per-scene output as on all scenes. The other seeds: the same commands on "
+             "`synth measure ... --seed S` output.", ""]
+    for r in results:
+        text += _reproduce_lines(r, out_text)
     text += ["Scores: BOP AR (mean recall over VSD, MSSD, MSPD and their thresholds) and precision (matched / "
              "submitted estimates, same errors and thresholds), every frame, GT instances with visib_fract >= 0.05. "
-             "Variants in brackets are the motion-model changes the rule chose (`preset` = none: the "
+             "Variants in brackets are the motion-model changes the rule chose (`authors` = none: the "
              "authors' values). Figures in `figures/`: PR fronts of the sweeps on the tuning scenes with the chosen "
              "points (`*_pr.png`), overlays of the first scored scene (per-frame estimates red, tracker green), and "
              "the figure-1 plot (`*_figure1.png`). What limits the dynamic results: `dynamic_analysis.md`.", ""]
@@ -430,11 +792,14 @@ def write_results(results: Sequence[dict], out_dir: Path, commands: Sequence[str
 def _jsonable(x):
     if isinstance(x, (np.floating, np.integer)):
         return x.item()
+    if isinstance(x, Path):
+        return str(x)
     if isinstance(x, float) and not math.isfinite(x):
         return None
     raise TypeError(type(x))
 
 
+# ----------------------------------------------------------------------------------------------- ablation
 ABLATION = {
     "paper model (decoupled, n_px-dependent, C')": {},
     "isotropic translation": {"translation": "isotropic"},
@@ -443,115 +808,70 @@ ABLATION = {
 }
 
 
-def run_ablation(setup: ExperimentSetup, preset: str, out_dir: Path, workers: int = 2,
-                 log: Callable[[str], None] = print, paper_run: Path | None = None,
-                 change: dict | None = None) -> dict:
-    """The covariance-model ablation: each variant tuned (recall-oriented rule) on the tuning scenes and scored
-    on the others, with the motion model of ``preset`` (with ``change`` applied: the chosen motion variant).
-    ``paper_run``: the HDF5 of an existing run of that configuration (the unchanged paper model), reused instead
-    of tracking again."""
-    tune, test, radius, _, pf_tune = _protocol(setup, workers)
-    base = apply_changes(base_config(preset), change or {})
-    rows, chosen = [], {}
-    for i, (label, cov_change) in enumerate(ABLATION.items()):
-        if not cov_change and paper_run is not None:
-            h5 = Path(paper_run)
-        else:
-            cfg = dataclasses.replace(base, covariance=dataclasses.replace(base.covariance, **cov_change))
-            h5 = _run_tracker(setup, cfg, out_dir / "runs", f"ablation{i}", log)
-        outputs = TrackOutputs.from_h5(h5)
-        points = sweep(setup.dataset, outputs, radius, tune, workers)
-        for kind, op in choose(points, pf_tune).items():
-            chosen[f"{label} ({kind})"] = dataclasses.asdict(op)
-            rows.append((f"{label} ({kind})", outputs.estimates(op.tau_t, op.tau_r, radius)))
-    scores = _score(setup.dataset, rows, test, workers)
-    return {"dataset": setup.name, "preset": preset, "variant": variant_label(change or {}), "tune_scenes": tune,
-            "test_scenes": test, "chosen": chosen,
-            "table": {name: {"recall": r, "precision": p} for name, (r, p) in scores.items()}}
+def run_ablation(setup: ExperimentSetup, tuning: dict, scored: dict, out_dir: Path, workers: int = 2,
+                 log: Callable[[str], None] = print) -> dict:
+    """The covariance-model ablation on the first seed: the main model's recall-oriented configuration with each
+    covariance variant, tuned (both rules) on the tuning scenes and scored on the others. The paper model reuses
+    the tuning run and the scoring run of that configuration."""
+    tune, score = tuning["tune_scenes"], tuning["test_scenes"]
+    radius = _radius(setup.dataset)
+    main = next(r for r in tuning["rows"] if r["tag"] == f"{setup.main_model}-recall")
+    base = row_config(main)
+    det0 = setup.detections[0]
+    pf = (tuning["per_frame_tune"]["recall"], tuning["per_frame_tune"]["precision"])
+    jobs = [(f"ablation{i}", det0, dataclasses.replace(base, covariance=dataclasses.replace(base.covariance, **ch)))
+            for i, ch in enumerate(ABLATION.values()) if ch]
+    h5s = run_configs(setup.dataset, jobs, out_dir / "runs" / "ablation", [*tune, *score], workers, log)
+    paper = [Path(tuning["runs_tune"][f"{main['group']}_v{main['variant']}"]), Path(scored["runs"][main["tag"]])]
+    outputs = []
+    for i, ch in enumerate(ABLATION.values()):
+        outputs.append(TrackOutputs.from_h5(paper if not ch else h5s[f"ablation{i}"]))
+    points, _ = sweeps(setup.dataset, outputs, radius, tune, workers)
+    items, chosen, names = [], {}, []
+    folder = out_dir / "rows" / "ablation"
+    folder.mkdir(parents=True, exist_ok=True)
+    for i, (label, pts, outs) in enumerate(zip(ABLATION, points, outputs, strict=True)):
+        for kind, op in choose(pts, pf).items():
+            name = f"{label} ({kind})"
+            chosen[name] = {**dataclasses.asdict(op), "met": meets_rule(kind, op, pf)}
+            csv = folder / _csv_name(f"ablation{i}{kind}", setup.name)
+            write_results(csv, outs.estimates(op.tau_t, op.tau_r, radius))
+            items.append(csv)
+            names.append(name)
+    scores = _evaluate(setup.dataset, items, score, workers)
+    return {"dataset": setup.name, "estimator": setup.estimator, "model": setup.main_model,
+            "variant": main["variant_label"], "tune_scenes": tune, "test_scenes": score, "chosen": chosen,
+            "table": {n: {"recall": r, "precision": p} for n, (r, p) in zip(names, scores, strict=True)},
+            "rows": [{"label": n, "met": chosen[n]["met"]} for n in names]}
 
 
-def _flow(value) -> str:
-    if isinstance(value, dict):
-        return "{" + ", ".join(f"{k}: {_flow(v)}" for k, v in value.items()) + "}"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):  # YAML 1.1 floats need a dot in the mantissa ("1.0e-08", not "1e-08")
-        if value == 0.0 or 1e-3 <= abs(value) < 1e4:
-            text = f"{value:g}"
-            return text if "." in text else text + ".0"
-        return f"{value:.3e}"
-    return str(value)
-
-
-def write_presets(result: dict, tag: str, presets: dict[str, str], presets_dir: Path | None = None) -> list[Path]:
-    """Write the chosen operating points of run ``tag`` (thresholds and motion variant) into the presets
-    ``{kind: preset name}``, but only points that are at least as good as the per-frame estimates in both recall
-    and precision on the tuning scenes (a degenerate choice, e.g. recall 0.01 at the required precision, leaves
-    the preset unchanged). Leading comment lines are kept; sections are written as one-line YAML mappings."""
-    import yaml
-
-    from tracker.config import PRESETS_DIR
-
-    written = []
-    pf = result["per_frame_tune"]
-    for kind, name in presets.items():
-        op = result["chosen"][tag][kind]
-        if op["recall"] < pf["recall"] or op["precision"] < pf["precision"]:
-            continue
-        path = Path(presets_dir or PRESETS_DIR) / f"{name}.yaml"
-        text = path.read_text()
-        data = yaml.safe_load(text) or {}
-        change = result.get("chosen_variant", {}).get(tag, {}).get(kind, {}).get("change", {})
-        base = AUTHORS.get(tag, {})
-        for section in ("motion", "association", "covariance"):  # whole sections: nothing left from a last tuning
-            if section in base or section in change:
-                data[section] = {**(data.get(section) or {}), **base.get(section, {}), **change.get(section, {})}
-        data["output"] = {**(data.get("output") or {}), "tau_t": float(f"{op['tau_t']:.3e}"),
-                          "tau_r": float(f"{op['tau_r']:.3e}")}
-        comments = []
-        for ln in text.splitlines():
-            if not ln.startswith("#"):
-                break
-            comments.append(ln)
-        out = comments + [f"{k}: {_flow(v)}" for k, v in data.items()]
-        out.append(f"# tuned: {kind}-oriented rule on {result['dataset']} scenes {result['tune_scenes']} "
-                   f"(tracker experiments): {variant_label(change)}")
-        path.write_text("\n".join(out) + "\n")
-        written.append(path)
-    return written
-
-
-def figures(result: dict, per_frame: tuple[float, float] | None, out: Path) -> Path:
-    """PR figure of one dataset: the Pareto front of each run's sweep and the chosen operating points."""
+# ----------------------------------------------------------------------------------------------- pictures
+def figures(tuning: dict, out: Path) -> Path:
+    """PR figure of one dataset: the Pareto front of each group's pooled sweep and the chosen operating points."""
     from tracker.viz import plot_pr_curves
 
     curves, points = {}, {}
-    for tag, pts in result["sweeps"].items():
+    for group, pts in tuning["sweeps"].items():
         front = pareto_front([OperatingPoint(**p) for p in pts])
-        curves[tag] = ([p.recall for p in front], [p.precision for p in front])
-    for tag, ch in result["chosen"].items():
-        for kind, p in ch.items():
-            if tag != "short-horizon" or kind == "recall":
-                points[f"{tag} ({kind})"] = (p["recall"], p["precision"])
-    if per_frame is not None:
-        points["per-frame"] = per_frame
-    return plot_pr_curves(curves, out, points, title=f"{result['dataset']}: tuning scenes {result['tune_scenes']}")
+        curves[group] = ([p.recall for p in front], [p.precision for p in front])
+    for row in tuning["rows"]:
+        points[row["label"]] = (row["tuning"]["recall"], row["tuning"]["precision"])
+    pf = tuning["per_frame_tune"]
+    points["per-frame"] = (pf["recall"], pf["precision"])
+    return plot_pr_curves(curves, out, points, title=f"{tuning['dataset']} ({tuning['estimator']}): tuning scenes "
+                                                     f"{tuning['tune_scenes']}")
 
 
-def pictures(setup: ExperimentSetup, result: dict, tag: str, figures_dir: Path, video_dir: Path,
+def pictures(setup: ExperimentSetup, tuning: dict, scored: dict, figures_dir: Path, video_dir: Path,
              every: int = 70) -> list[Path]:
-    """Overlays (every ``every``-th frame) and a video of the first scored scene (per-frame red, tracker
-    recall-oriented green), and the figure-1 plot for the scene's first GT instance."""
-    from bop.layout import DatasetLayout
+    """Overlays (every ``every``-th frame) and a video of the first scored scene (per-frame red, the main model's
+    recall-oriented row green), and the figure-1 plot for the scene's first GT instance."""
     from tracker.viz import angle_series, plot_angle_series, write_scene_overlays
 
-    layout = DatasetLayout(setup.dataset)
-    infos = read_models_info(layout.models_dir / "models_info.json")
-    radius = {i: m.bounding_sphere_radius for i, m in infos.items()}
-    sid = result["test_scenes"][0]
-    op = result["chosen"][tag]["recall"]
-    tracked = TrackOutputs.from_h5(Path(result["runs"][tag]), [sid]).estimates(op["tau_t"], op["tau_r"], radius)
-    per_frame = [e for e in read_results(setup.detections, strict=False)[0] if e.scene_id == sid]
+    sid = tuning["test_scenes"][0]
+    tag = f"{setup.main_model}-recall"
+    tracked = [e for e in read_results(Path(scored["csv"][tag]), strict=False)[0] if e.scene_id == sid]
+    per_frame = [e for e in read_results(setup.detections[0], strict=False)[0] if e.scene_id == sid]
     files = write_scene_overlays(setup.dataset, sid, per_frame, tracked, video_dir, every=every)
     figures_dir.mkdir(parents=True, exist_ok=True)
     kept = []
@@ -560,25 +880,32 @@ def pictures(setup: ExperimentSetup, result: dict, tag: str, figures_dir: Path, 
             target = figures_dir / f"{setup.name}_overlay_{f.name}"
             f.replace(target)
             kept.append(target)
-    label = f"{tag.rsplit('-', 1)[0]} (recall)"
     series = [angle_series(setup.dataset, sid, 0, per_frame, "per-frame estimates"),
-              angle_series(setup.dataset, sid, 0, tracked, label)]
+              angle_series(setup.dataset, sid, 0, tracked, f"{setup.main_model} (recall)")]
     kept.append(plot_angle_series(series, figures_dir / f"{setup.name}_figure1.png",
                                   title=f"{setup.name} scene {sid}, GT instance 0: angle to its first-frame pose"))
     return kept + [f for f in files if f.suffix == ".mp4"]
 
 
-def _inputs_key(setup: ExperimentSetup) -> dict:
-    """What a cached result depends on: the inputs' contents (detections and ground truth, so that re-measuring
-    with the same seed, as ``make experiments`` does, keeps the cache), the presets, variants and the split."""
-    import hashlib
+# -------------------------------------------------------------------------------------------------- cache
+def _sha(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
-    files = [setup.detections, *sorted(Path(setup.dataset).glob("test/*/scene_gt.json"))]
-    return {"files": [[str(f), hashlib.sha256(f.read_bytes()).hexdigest()] for f in files],
-            "presets": [base_config(p).to_dict() for p in setup.motion_presets],
-            "short_horizon": setup.short_horizon.to_dict(), "n_tune": setup.n_tune, "variants": setup.variants,
-            "fit_covariance": setup.fit_covariance,
+
+def _tuning_key(setup: ExperimentSetup) -> dict:
+    """What a tuning depends on: the first detections' and the ground truth's contents (re-measuring with the
+    same seed keeps the cache), the authors' presets, the variants, the split and the grid."""
+    gt = sorted(Path(setup.dataset).glob("test/*/scene_gt*.json"))
+    return {"detections": _sha(setup.detections[0]), "gt": [[f.parent.name + "/" + f.name, _sha(f)] for f in gt],
+            "models": {m: base_config(m).to_dict() for m in setup.models}, "main": setup.main_model,
+            "short_horizon": SHORT_HORIZON, "variants": {m: list(setup.variants_of(m)) for m in setup.models},
+            "n_tune": setup.n_tune, "score_scenes": setup.score_scenes, "fit_covariance": setup.fit_covariance,
             "grid": [TAU_T_GRID, TAU_R_GRID]}
+
+
+def _scoring_key(setup: ExperimentSetup, tuning: dict) -> dict:
+    return {"rows": [r["config"] for r in tuning["rows"]], "scenes": tuning["test_scenes"],
+            "detections": [_sha(d) for d in setup.detections], "tuning": _tuning_key(setup)}
 
 
 def _cached(path: Path, key: dict, compute: Callable[[], dict], log: Callable[[str], None]) -> dict:
@@ -597,62 +924,132 @@ def _cached(path: Path, key: dict, compute: Callable[[], dict], log: Callable[[s
     return result
 
 
-def run_experiments(static: tuple[Path, Path] | None, dynamic: tuple[Path, Path] | None, out_dir: Path,
-                    workers: int = 2, n_tune: int = 3, ablation: bool = True, update_presets: bool = False,
+# ---------------------------------------------------------------------------------------- measurements
+def default_profiles() -> list[str]:
+    """``cosypose`` and, where it is bundled, ``cosypose-misspecified``."""
+    from synth.measure import profile_names
+
+    return ["cosypose"] + [p for p in ("cosypose-misspecified",) if p in profile_names()]
+
+
+def measure(dataset: Path, profile: str, seeds: Sequence[int], out_dir: Path, log: Callable[[str], None] = print
+            ) -> tuple[list[Path], list[str]]:
+    """``synth measure`` of ``dataset`` with ``profile`` for each seed (seed ``seeds[0]`` into ``out_dir``, the
+    others into ``out_dir/seed{S}``): the CSVs and the equivalent commands."""
+    from synth.measure import load_profile, measure_dataset
+
+    prof = load_profile(profile)
+    csvs, cmds = [], []
+    for s in seeds:
+        folder = Path(out_dir) if s == seeds[0] else Path(out_dir) / f"seed{s}"
+        t0 = time.perf_counter()
+        rep = measure_dataset(Path(dataset), prof, folder, seed=s, progress=False)
+        log(f"  measured {Path(dataset).name} with {profile} (seed {s}) in {time.perf_counter() - t0:.1f} s: {rep.csv}")
+        csvs.append(rep.csv)
+        cmds.append(f"synth measure {dataset} --profile {profile} --seed {s} --out {folder}")
+    return csvs, cmds
+
+
+# ------------------------------------------------------------------------------------------------- driver
+def dataset_setup(kind: str, dataset: Path, detections: Sequence[Path], estimator: str, n_tune: int = 3,
+                  seeds: Sequence[int | None] = (), fit_covariance: bool = False,
+                  measure_commands: Sequence[str] = (), score_scenes: Sequence[int] | None = None) -> ExperimentSetup:
+    """The paper's setup of a ``static`` (constant pose and constant velocity; the short horizon on constant
+    pose) or ``dynamic`` (constant velocity) dataset."""
+    if kind == "static":
+        models, variants = ("const-pose", "const-velocity"), {"const-pose": POSE_VARIANTS,
+                                                             "const-velocity": STATIC_VELOCITY_VARIANTS}
+    else:
+        models, variants = ("const-velocity",), {"const-velocity": VELOCITY_VARIANTS}
+    return ExperimentSetup(Path(dataset).name, Path(dataset), tuple(detections), models, variants, models[0],
+                           estimator, tuple(seeds), n_tune, tuple(score_scenes) if score_scenes else None,
+                           fit_covariance, tuple(measure_commands))
+
+
+def experiment_result(setup: ExperimentSetup, work: Path, workers: int = 2, log: Callable[[str], None] = print
+                      ) -> dict:
+    """Tuning (cached) and the seeds' scores (cached) of one setup, with the table (mean +- std over seeds)."""
+    folder = Path(work) / setup.estimator / setup.name
+    tuning = _cached(folder / "tuning.json", _tuning_key(setup),
+                     lambda: tune_dataset(setup, folder, workers, log), log)
+    scored = _cached(folder / "scores.json", _scoring_key(setup, tuning),
+                     lambda: score_seeds(setup, tuning, folder, workers, log), log)
+    table = summarize(scored["per_seed"])
+    order = ["per-frame"] + [r["tag"] for r in tuning["rows"]]
+    labels = {"per-frame": "per-frame", **{r["tag"]: r["label"] for r in tuning["rows"]}}
+    return {**{k: v for k, v in tuning.items() if k != "seconds"}, "seeds": input_seeds(setup),
+            "per_seed": scored["per_seed"], "table": {labels[t]: table[t] for t in order},
+            "runs": scored["runs"], "csv": scored["csv"], "_setup": setup, "_scored": scored}
+
+
+def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[Path, Sequence[Path]] | None,
+                    out_dir: Path, workers: int = 2, n_tune: int = 3, ablation: bool = True,
                     video_dir: Path | None = None, commands: Sequence[str] = (),
-                    log: Callable[[str], None] = print, fit_covariance: bool = False) -> Path:
-    """Everything of the paper's evaluation for the given ``(dataset, detections)`` pairs; writes
-    ``out_dir/experiments.md`` and ``.json`` and ``out_dir/figures/``."""
+                    log: Callable[[str], None] = print, fit_covariance: bool = False,
+                    profiles: Sequence[str] | None = None, seeds: Sequence[int] = (0,),
+                    measurements: Path | None = None, score_scenes: Sequence[int] | None = None,
+                    out_dir_text: str | None = None) -> Path:
+    """Everything of the paper's evaluation for the given datasets; writes ``out_dir/experiments.md`` and
+    ``.json``, ``out_dir/tuned/*.yaml``, ``out_dir/ablation.json`` and ``out_dir/figures/``; everything else
+    (measurements, runs, row CSVs, videos, caches) under ``video_dir`` (default ``out_dir/work``).
+
+    ``static`` / ``dynamic``: ``(dataset, detections)``. With detections (one CSV per seed, the first tunes) they
+    are used as they are (one estimator, named by the first CSV's method); with ``detections`` empty the
+    estimates are simulated: ``synth measure`` with each of ``profiles`` (default :func:`default_profiles`) and
+    ``seeds`` into ``measurements`` (default ``work/measurements``). The first estimator also gets the pictures
+    and the ablation."""
     out_dir = Path(out_dir)
-    work = (video_dir or out_dir / "work")
-    results, ablations = [], []
-    short = load_preset("short-horizon")
-    short_cv = dataclasses.replace(base_config("const-velocity-recall"), name="short-horizon", graph=short.graph,
-                                   tracks=short.tracks)
-    setups = []
-    if static is not None:
-        setups.append((ExperimentSetup(Path(static[0]).name, Path(static[0]), Path(static[1]),
-                                       ("const-pose-recall", "const-velocity-recall"), short, n_tune,
-                                       {"const-pose-recall": POSE_VARIANTS,
-                                        "const-velocity-recall": STATIC_VELOCITY_VARIANTS},
-                                       "const-pose-recall", fit_covariance), "const-pose-recall"))
-    if dynamic is not None:
-        setups.append((ExperimentSetup(Path(dynamic[0]).name, Path(dynamic[0]), Path(dynamic[1]),
-                                       ("const-velocity-recall",), short_cv, n_tune,
-                                       {"const-velocity-recall": VELOCITY_VARIANTS}, "const-velocity-recall",
-                                       fit_covariance),
-                       "const-velocity-recall"))
+    work = Path(video_dir or out_dir / "work")
+    t_start = time.perf_counter()
+    setups: list[ExperimentSetup] = []
+    for pair in (static, dynamic):
+        if pair is not None:  # refuse a bad split before any work
+            split_scenes(Path(pair[0]), n_tune, score_scenes)
+    for kind, pair in (("static", static), ("dynamic", dynamic)):
+        if pair is None:
+            continue
+        dataset, dets = Path(pair[0]), [Path(d) for d in (pair[1] if not isinstance(pair[1], (str, Path))
+                                                          else [pair[1]])]
+        if dets:
+            name = dets[0].stem.split("_")[0]
+            setups.append(dataset_setup(kind, dataset, dets, name, n_tune, fit_covariance=fit_covariance,
+                                        score_scenes=score_scenes))
+            continue
+        for prof in profiles or default_profiles():
+            csvs, cmds = measure(dataset, prof, list(seeds), Path(measurements or work / "measurements"), log)
+            setups.append(dataset_setup(kind, dataset, csvs, prof, n_tune, list(seeds), fit_covariance, cmds,
+                                        score_scenes))
     figs = out_dir / "figures"
     figs.mkdir(parents=True, exist_ok=True)
-    for setup, main_tag in setups:
-        res = _cached(work / setup.name / "result.json", _inputs_key(setup),
-                      lambda setup=setup: run_dataset_experiments(setup, work / setup.name, workers, log), log)
-        res = {**res, "seeds": input_seeds(setup)}
+    results, ablations = [], []
+    first = setups[0].estimator if setups else ""
+    for setup in setups:
+        t0 = time.perf_counter()
+        res = experiment_result(setup, work, workers, log)
         results.append(res)
-        pf = res["per_frame_tune"]
-        figures(res, (pf["recall"], pf["precision"]), figs / f"{setup.name}_pr.png")
-        pictures(setup, res, main_tag, figs, work / setup.name / "video")
-        if update_presets:
-            name = main_tag.rsplit("-", 1)[0]
-            write_presets(res, main_tag, {"recall": f"{name}-recall", "precision": f"{name}-precision"})
-        if ablation:
-            paper_run = res["runs"].get(main_tag)
-            change = res.get("chosen_variant", {}).get(main_tag, {}).get("recall", {}).get("change", {})
-            ablations.append(_cached(
-                work / setup.name / "ablation.json", _inputs_key(setup),
-                lambda setup=setup, tag=main_tag, run=paper_run, ch=change: run_ablation(
-                    setup, tag, work / setup.name, workers, log, run, ch), log))
-    path = write_results(results, out_dir, commands)
+        write_tuned(setup, res, out_dir, res["seeds"])
+        suffix = "" if setup.estimator == first else f"_{setup.estimator}"
+        figures(res, figs / f"{setup.name}{suffix}_pr.png")
+        if setup.estimator == first:
+            pictures(setup, res, res["_scored"], figs, work / setup.estimator / setup.name / "video")
+            if ablation:
+                folder = work / setup.estimator / setup.name
+                ablations.append(_cached(
+                    folder / "ablation.json", _scoring_key(setup, res),
+                    lambda setup=setup, res=res, folder=folder: run_ablation(setup, res, res["_scored"], folder,
+                                                                             workers, log), log))
+        log(f"{setup.tag}: done in {time.perf_counter() - t0:.1f} s")
+    path = write_report(results, out_dir, commands, out_dir_text)
     if ablations:
         lines = ["", "## Covariance-model ablation", ""]
         for ab in ablations:
-            lines.append(f"{ab['dataset']} ({ab['preset']} motion model [{ab.get('variant', 'preset')}]; tuned on "
-                         f"scenes {ab['tune_scenes']}, "
-                         f"scored on {ab['test_scenes']}):")
+            lines.append(f"{ab['dataset']} ({ab['estimator']} estimates, first seed; {ab['model']} motion model "
+                         f"[{ab['variant']}]; tuned on scenes {ab['tune_scenes']}, scored on {ab['test_scenes']}):")
             lines.append("")
             lines.append(markdown_table([ab]))
             lines.append("")
         with open(path, "a") as fh:
             fh.write("\n".join(lines))
-        (out_dir / "ablation.json").write_text(json.dumps(ablations, indent=1, default=_jsonable))
+        (out_dir / "ablation.json").write_text(json.dumps(ablations, indent=1, default=_jsonable) + "\n")
+    log(f"experiments done in {time.perf_counter() - t_start:.1f} s")
     return path

@@ -1,24 +1,34 @@
-"""The experiment protocol: operating-point rule, Pareto front, re-thresholding stored runs, a tiny end to end."""
+"""The experiment protocol: operating-point rule and its fallback marker, exact re-thresholding of stored runs,
+tuned configs written under the output folder and reproducible with `tracker run --config` + `tracker eval`,
+the refusal to score on tuning scenes, mean +- std over measurement seeds, a tiny end to end."""
 
+import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from bop.results import read_results
-from tracker.config import load_preset
+from bop.errors import UserError
+from tracker.config import PRESETS_DIR, load_config, load_preset, preset_names
 from tracker.experiments import (
+    MARK,
     ExperimentSetup,
     OperatingPoint,
     TrackOutputs,
-    apply_changes,
     choose,
-    input_seeds,
+    config_yaml,
+    experiment_result,
     markdown_table,
+    mean_std,
+    meets_rule,
     pareto_front,
-    run_dataset_experiments,
+    split_scenes,
+    summarize,
     with_output,
-    write_presets,
 )
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 def test_operating_point_rule_is_the_papers():
@@ -27,105 +37,211 @@ def test_operating_point_rule_is_the_papers():
     ch = choose(pts, per_frame=(0.50, 0.70))
     assert ch["recall"].tau_t == 2  # highest recall with precision >= 0.70
     assert ch["precision"].tau_t == 3  # highest precision with recall >= 0.50
+    assert all(meets_rule(k, ch[k], (0.50, 0.70)) for k in ch)
     assert [p.tau_t for p in pareto_front([*pts, OperatingPoint(5, 5, 0.5, 0.5)])] == [4, 3, 2, 1]
 
 
-def _tiny_with_measurements(tmp_path: Path) -> tuple[Path, Path]:
+def test_rule_that_cannot_be_met_falls_back_and_says_so():
+    pts = [OperatingPoint(1, 1, 0.30, 0.60), OperatingPoint(2, 2, 0.20, 0.65)]
+    ch = choose(pts, per_frame=(0.50, 0.70))  # no point reaches precision 0.70 nor recall 0.50
+    assert ch["recall"].tau_t == 2 and not meets_rule("recall", ch["recall"], (0.50, 0.70))  # highest precision
+    assert ch["precision"].tau_t == 1 and not meets_rule("precision", ch["precision"], (0.50, 0.70))
+
+
+def test_seeds_give_mean_and_sample_std():
+    per_seed = [{"a": {"recall": 0.5, "precision": 0.7}}, {"a": {"recall": 0.6, "precision": 0.7}},
+                {"a": {"recall": 0.7, "precision": 0.7}}]
+    s = summarize(per_seed)["a"]
+    assert s["n"] == 3 and s["recall"] == pytest.approx(0.6) and s["recall_std"] == pytest.approx(0.1)
+    assert s["precision_std"] == pytest.approx(0.0)
+    assert mean_std([0.4]) == (0.4, None)
+
+
+def test_scoring_scenes_must_not_be_tuning_scenes(tmp_path):
+    from bop.layout import DatasetLayout
+
+    for sid in range(3):
+        (tmp_path / "test" / f"{sid:06d}").mkdir(parents=True)
+    assert DatasetLayout(tmp_path).scene_ids() == [0, 1, 2]
+    assert split_scenes(tmp_path, 1) == ([0], [1, 2])
+    assert split_scenes(tmp_path, 1, [2]) == ([0], [2])
+    with pytest.raises(UserError, match=r"scoring scenes \[0\] are tuning scenes"):
+        split_scenes(tmp_path, 1, [0, 2])
+    with pytest.raises(UserError, match="leave no scene to score"):
+        split_scenes(tmp_path, 3)
+    with pytest.raises(UserError, match=r"no scene\(s\) \[7\]"):
+        split_scenes(tmp_path, 1, [7])
+
+
+def test_tuned_config_yaml_reads_back_float_for_float(tmp_path):
+    cfg = with_output(load_preset("authors-const-velocity-recall"), 1.78e-03, 3.16e-10)
+    text = config_yaml(cfg, ["First line: what it is.", "Where the values came from, " * 8])
+    assert text.startswith("# First line: what it is.\n# Where") and all(len(ln) <= 120 for ln in text.splitlines())
+    p = tmp_path / "c.yaml"
+    p.write_text(text)
+    back = load_config(p)
+    assert back.to_dict() | {"name": ""} == cfg.to_dict() | {"name": ""}
+    assert back.output.tau_r == 3.16e-10  # the exact float, not a rounded one
+
+
+def test_shipped_presets_authors_values_and_descriptions(capsys):
+    from tracker.cli import main
+
+    a = {n: load_preset(n) for n in preset_names() if n.startswith("authors-")}
+    assert set(a) == {"authors-const-pose-recall", "authors-const-pose-precision", "authors-const-velocity-recall",
+                      "authors-const-velocity-precision"}
+    # design notes section 7, SI units
+    cp, cv = a["authors-const-pose-recall"], a["authors-const-velocity-recall"]
+    assert (cp.motion.pose_noise_t, cp.motion.pose_noise_r, cp.output.tau_t, cp.output.tau_r) == (1e-8, 1e-7, 2.5e-5,
+                                                                                                    1.2e-4)
+    assert a["authors-const-pose-precision"].output.tau_r == 1.25e-5
+    assert (cv.motion.accel_noise_t, cv.motion.accel_noise_r, cv.output.tau_t, cv.output.tau_r) == (0.1, 1.0, 5e-6,
+                                                                                                     1.87e-3)
+    assert a["authors-const-velocity-precision"].output.tau_r == 9.37e-4
+    assert all(c.association.gate_r_deg == 10.0 and c.graph.horizon == 30 for c in a.values())
+    for name in preset_names():
+        text = (PRESETS_DIR / f"{name}.yaml").read_text()
+        assert text.startswith("# "), name
+        if not name.startswith("authors-") and name != "passthrough":
+            assert "Source:" in text and "tuned" in text.splitlines()[0], name  # says where its values came from
+    assert "holds the authors" not in (PRESETS_DIR / "const-pose-recall.yaml").read_text()
+    assert main(["presets"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == len(preset_names())
+    assert all(len(ln.split(maxsplit=1)) == 2 for ln in lines)  # name + its one-line description
+
+
+def test_shipped_tuned_presets_agree_with_the_results_they_were_copied_from():
+    # tracker/presets/X.yaml names the results/tuned file it is a copy of; once `make experiments` has written
+    # that file, the two must hold the same config (a stale preset fails here)
+    checked = 0
+    for name in preset_names():
+        text = (PRESETS_DIR / f"{name}.yaml").read_text()
+        for word in text.split():
+            if word.startswith("results/tuned/") and (REPO / word).is_file():
+                src = load_config(REPO / word).to_dict() | {"name": ""}
+                assert load_preset(name).to_dict() | {"name": ""} == src, f"{name} differs from {word}"
+                checked += 1
+    if not checked:
+        pytest.skip("no results/tuned file yet (make experiments writes them)")
+
+
+# ------------------------------------------------------------------------------------ on a tiny dataset
+def _tiny(tmp_path: Path, scenes: int = 2, seeds: tuple[int, ...] = (3,)) -> tuple[Path, list[Path]]:
     from synth.generate import generate_dataset
     from synth.measure import load_profile, measure_dataset
     from tests.synth.conftest import tiny_config
 
     root = tmp_path / "Exp"
-    generate_dataset(tiny_config("name=Exp", "scenes=2", "scene.frames=8", "scene.objects.count=[3, 3]", "seed=7"),
-                     root, progress=False)
-    measure_dataset(root, load_profile("cosypose"), tmp_path / "meas", seed=3, progress=False)
-    return root, tmp_path / "meas" / "cosypose_Exp-test.csv"
+    generate_dataset(tiny_config("name=Exp", f"scenes={scenes}", "scene.frames=8", "scene.objects.count=[3, 3]",
+                                 "seed=7"), root, progress=False)
+    csvs = []
+    for s in seeds:
+        rep = measure_dataset(root, load_profile("cosypose"), tmp_path / f"meas{s}", seed=s, progress=False)
+        csvs.append(rep.csv)
+    return root, csvs
 
 
-def test_rethresholding_a_stored_run_reproduces_the_trackers_output(tmp_path):
+def _rows_without_time(csv: Path) -> list[str]:
+    return [ln.rsplit(",", 1)[0] for ln in csv.read_text().splitlines()]
+
+
+def test_rethresholding_a_stored_run_gives_the_trackers_csv_exactly(tmp_path):
     from bop.models import read_models_info
+    from bop.results import write_results
     from tracker.offline import run_dataset
 
-    root, csv = _tiny_with_measurements(tmp_path)
-    cfg = with_output(load_preset("const-pose-recall"), 1e-4, 1e-2)
-    out = tmp_path / "cp_Exp-test.csv"
-    run_dataset(root, csv, cfg, out)
-    direct = sorted((e.scene_id, e.im_id, e.obj_id, round(e.score, 9)) for e in read_results(out)[0])
+    root, (csv,) = _tiny(tmp_path)
     radius = {i: m.bounding_sphere_radius for i, m in read_models_info(root / "models/models_info.json").items()}
-    again = TrackOutputs.from_h5(out.with_suffix(".h5")).estimates(1e-4, 1e-2, radius)
-    assert direct == sorted((e.scene_id, e.im_id, e.obj_id, round(e.score, 9)) for e in again)
-    assert len(again) > 0
+    loose = with_output(load_preset("authors-const-pose-recall"), 1e-3, 1e-1)
+    run_dataset(root, csv, loose, tmp_path / "loose_Exp-test.csv")
+    outputs = TrackOutputs.from_h5(tmp_path / "loose_Exp-test.h5")
+    for tau_t, tau_r in ((1e-3, 1e-1), (1e-4, 1e-2), (3e-6, 2e-3)):
+        cfg = with_output(loose, tau_t, tau_r)
+        direct = tmp_path / "direct_Exp-test.csv"
+        run_dataset(root, csv, cfg, direct)
+        again = tmp_path / "again_Exp-test.csv"
+        write_results(again, outputs.estimates_of(cfg, radius))
+        assert _rows_without_time(direct) == _rows_without_time(again)  # R, t and score to the last digit
+    assert len(_rows_without_time(direct)) > 1
 
 
-def test_tiny_end_to_end_experiment_gives_a_table(tmp_path):
-    root, csv = _tiny_with_measurements(tmp_path)
-    setup = ExperimentSetup("Exp", root, csv, ("const-pose-recall",), load_preset("short-horizon"), n_tune=1)
-    res = run_dataset_experiments(setup, tmp_path / "work", workers=1, log=lambda *_: None)
-    assert set(res["table"]) == {"per-frame", "const-pose (recall)", "const-pose (precision)", "short-horizon"}
-    for v in res["table"].values():
-        assert 0.0 <= v["recall"] <= 1.0 and 0.0 <= v["precision"] <= 1.0
-    assert res["tune_scenes"] == [0] and res["test_scenes"] == [1]
-    assert len(res["sweeps"]["const-pose-recall"]) == 81
-    assert np.isfinite(res["per_frame_tune"]["recall"])
-    assert "| per-frame |" in markdown_table([res])
-    assert input_seeds(setup) == {"dataset": 7, "measurements": 3}
-
-
-def test_motion_variants_are_tuned_with_the_thresholds_and_written_into_presets(tmp_path):
-    import shutil
-
-    from tracker.config import PRESETS_DIR, load_config
-
-    root, csv = _tiny_with_measurements(tmp_path)
-    variants = ({}, {"motion": {"pose_noise_t": 1e-4, "pose_noise_r": 1e-3}, "association": {"gate_r_deg": 30.0}})
-    setup = ExperimentSetup("Exp", root, csv, ("const-pose-recall",), load_preset("short-horizon"), n_tune=1,
-                            variants={"const-pose-recall": variants}, fit_covariance=True)
-    res = run_dataset_experiments(setup, tmp_path / "work", workers=1, log=lambda *_: None)
-    pooled = [OperatingPoint(**p) for p in res["sweeps"]["const-pose-recall"]]
-    n_var = len(res["variants"]["const-pose-recall"])  # 2, plus the chosen ones with the fitted covariance
-    assert n_var in (3, 4) and len(pooled) == n_var * 81
-    assert all("covariance" in v["change"] for v in res["variants"]["const-pose-recall"][2:])
+def test_tuning_marks_and_reports_rows_whose_rule_was_not_met(tmp_path):
+    root, csvs = _tiny(tmp_path)
+    setup = ExperimentSetup("Exp", root, tuple(csvs), ("const-pose",), n_tune=1)
+    res = experiment_result(setup, tmp_path / "work", workers=1, log=lambda *_: None)
+    assert [r["tag"] for r in res["rows"]] == ["const-pose-recall", "const-pose-precision", "short-horizon"]
     pf = (res["per_frame_tune"]["recall"], res["per_frame_tune"]["precision"])
-    best = choose(pooled, pf)
-    for kind in ("recall", "precision"):
-        assert res["chosen"]["const-pose-recall"][kind] == best[kind].__dict__
-        vi = res["chosen_variant"]["const-pose-recall"][kind]["index"]
-        # the chosen point is one of that variant's own sweep points
-        own = res["variants"]["const-pose-recall"][vi]["front"]
-        assert any(abs(p["recall"] - best[kind].recall) < 1e-12 and abs(p["precision"] - best[kind].precision)
-                   < 1e-12 for p in own) or best[kind] not in pareto_front(pooled)
-    # presets: thresholds and the chosen variant written, only where both metrics reach per-frame
-    pdir = tmp_path / "presets"
-    pdir.mkdir()
-    shutil.copy(PRESETS_DIR / "const-pose-recall.yaml", pdir / "cp.yaml")
-    res["per_frame_tune"] = {"recall": 0.0, "precision": 0.0}
-    res["chosen_variant"]["const-pose-recall"]["recall"] = {"index": 1, "change": variants[1], "label": "x"}
-    written = write_presets(res, "const-pose-recall", {"recall": "cp"}, presets_dir=pdir)
-    assert written == [pdir / "cp.yaml"]
-    cfg = load_config(pdir / "cp.yaml")
-    op = res["chosen"]["const-pose-recall"]["recall"]
-    want = apply_changes(load_preset("const-pose-recall"), variants[1])
-    assert cfg.motion == want.motion and cfg.association == want.association
-    assert abs(cfg.output.tau_t / op["tau_t"] - 1) < 1e-3 and abs(cfg.output.tau_r / op["tau_r"] - 1) < 1e-3
-    res["per_frame_tune"] = {"recall": 2.0, "precision": 2.0}  # unreachable: nothing written
-    assert write_presets(res, "const-pose-recall", {"recall": "cp"}, presets_dir=pdir) == []
+    for row in res["rows"]:
+        op = OperatingPoint(row["config"]["output"]["tau_t"], row["config"]["output"]["tau_r"],
+                            row["tuning"]["recall"], row["tuning"]["precision"])
+        assert row["met"] == meets_rule(row["kind"], op, pf)
+        assert (row["fallback"] is None) == row["met"]
+    # the same result where the per-frame estimates were better than any operating point
+    res["rows"][0] = {**res["rows"][0], "met": False, "fallback": "no operating point reached ..."}
+    table = markdown_table([res])
+    assert f"| const-pose (recall) {MARK} |" in table and f"| const-pose (precision) {MARK} |" not in table
 
 
-def test_run_experiments_writes_tables_figures_and_reuses_its_cache(tmp_path):
+def test_make_experiments_writes_tuned_configs_outside_the_package_and_a_row_reproduces(tmp_path, capsys):
+    from tracker.cli import main
+    from tracker.eval.scoring import EvalSettings, evaluate
     from tracker.experiments import run_experiments
 
-    root, csv = _tiny_with_measurements(tmp_path)
+    def package_state():
+        return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(PRESETS_DIR.iterdir())}
+
+    before = package_state()
+    root, csvs = _tiny(tmp_path, scenes=3, seeds=(3, 4))
+    out, work = tmp_path / "results", tmp_path / "work"
     logs: list[str] = []
-    path = run_experiments((root, csv), None, tmp_path / "results", workers=1, n_tune=1, ablation=False,
-                           video_dir=tmp_path / "work", commands=["tracker experiments (test)"], log=logs.append)
+    path = run_experiments((root, csvs), None, out, workers=1, n_tune=1, ablation=False, video_dir=work,
+                           commands=["tracker experiments (test)"], log=logs.append)
+    assert package_state() == before  # nothing written into tracker/presets
+    tuned = sorted(p.name for p in (out / "tuned").iterdir())
+    assert tuned == [f"cosypose_Exp_{t}.yaml" for t in sorted(
+        ["const-pose-recall", "const-pose-precision", "const-velocity-recall", "const-velocity-precision",
+         "short-horizon"])]
     text = path.read_text()
-    for row in ("| per-frame |", "| const-pose (recall) |", "| const-velocity (precision) |", "| short-horizon |"):
-        assert row in text
-    assert "Exp (dataset seed 7, measurement seed 3)" in text
-    assert (tmp_path / "results/figures/Exp_pr.png").stat().st_size > 0
-    assert (tmp_path / "results/figures/Exp_figure1.png").stat().st_size > 0
-    assert not any("reusing" in line for line in logs)
+    assert "\u00b1" in text and "--config " in text and "tracker eval" in text
+    assert "the tracker's measurement covariance model" in text.lower()
+    stored = json.loads((out / "experiments.json").read_text())[0]
+    assert stored["test_scenes"] == [1, 2] and len(stored["per_seed"]) == 2
+    cell = stored["table"]["const-pose (recall)"]
+    vals = [s["const-pose-recall"]["recall"] for s in stored["per_seed"]]
+    assert cell["recall"] == pytest.approx(np.mean(vals)) and cell["recall_std"] == pytest.approx(np.std(vals, ddof=1))
+    header = " ".join(ln[2:] for ln in (out / "tuned/cosypose_Exp_const-pose-recall.yaml").read_text().splitlines()
+                      if ln.startswith("# "))
+    assert "tuning scenes [0]" in header and "measurement seed 3" in header and "rule recall-oriented" in header
+
+    # the row from its written config, as a user would: tracker run --config, tracker eval on the scored scenes
+    row_csv = tmp_path / "repro_Exp-test.csv"
+    capsys.readouterr()
+    assert main(["run", str(root), "--detections", str(csvs[0]), "--config",
+                 str(out / "tuned/cosypose_Exp_const-pose-recall.yaml"), "--scenes", "1", "2",
+                 "--out", str(row_csv)]) == 0
+    (res,) = evaluate(root, [row_csv], EvalSettings(visib_min=0.05, scene_ids=(1, 2)))
+    want = stored["per_seed"][0]["const-pose-recall"]
+    assert want["recall"] > 0 and want["precision"] > 0
+    assert (res.summary()["AR"], res.summary()["AP"]) == (want["recall"], want["precision"])  # exact
+    assert main(["run", str(root), "--detections", str(csvs[0]), "--out", str(tmp_path / "x.csv")]) == 2
+    assert "--preset" in capsys.readouterr().err
+
+    # a rerun on the same inputs: every result reused and every output byte-identical
+    files = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
     logs.clear()
-    assert run_experiments((root, csv), None, tmp_path / "results", workers=1, n_tune=1, ablation=False,
-                           video_dir=tmp_path / "work", log=logs.append).read_text().count("| const-pose") == 2
-    assert any("inputs unchanged, reusing" in line for line in logs)
+    run_experiments((root, csvs), None, out, workers=1, n_tune=1, ablation=False, video_dir=work,
+                    commands=["tracker experiments (test)"], log=logs.append)
+    assert sum("inputs unchanged, reusing" in ln for ln in logs) == 2  # tuning and the seeds' scores
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == files
+
+
+def test_experiments_cli_refuses_to_score_on_tuning_scenes(tmp_path, capsys):
+    from tracker.cli import main
+
+    root, csvs = _tiny(tmp_path)
+    code = main(["experiments", "--static", str(root), "--static-detections", str(csvs[0]), "--tune-scenes", "1",
+                 "--score-scenes", "0", "1", "--out", str(tmp_path / "res"), "--work", str(tmp_path / "w")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "tuning scenes" in err
+    assert not (tmp_path / "res").exists() and not (tmp_path / "w").exists()

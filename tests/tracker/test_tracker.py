@@ -28,7 +28,9 @@ def static_run(preset="const-pose-recall", n=60, seed=0, n_px=40000.0):
     return tr, T_wo, np.array(errs)
 
 
-@pytest.mark.parametrize("preset", ["const-pose-recall", "const-velocity-recall"])
+# the authors' parameters: the tuned presets change with every `make experiments` (const-velocity-recall is tuned
+# on moving objects)
+@pytest.mark.parametrize("preset", ["authors-const-pose-recall", "authors-const-velocity-recall"])
 def test_static_object_converges_well_below_measurement_error(preset):
     tr, T_wo, errs = static_run(preset)
     (s,) = tr.predict(59 / FPS)

@@ -1,7 +1,54 @@
-# Constant pose, precision-oriented.
+# Constant pose, precision-oriented, tuned on SynthHOPEStatic (not the authors' values).
+# Source: `tracker experiments` (make experiments) on SynthHOPEStatic (dataset seed 0) with cosypose estimates
+# (measurement seed 0), tuning scenes [0, 1, 2]; rule precision-oriented (the highest precision with recall >= the
+# per-frame recall): met. Values: preset authors-const-pose-recall with motion variant [gate_r_deg=20] and the
+# sweep's thresholds tau_t 2.37e-10 m^3, tau_r 4.22e-6 rad^3.
+# Until `make experiments` runs on the regenerated datasets these are the values its previous run chose (commit
+# cf93b0b's results/experiments.md, on datasets since regenerated: those rows cannot be reproduced any more). After
+# a run, copy results/tuned/cosypose_SynthHOPEStatic_const-pose-precision.yaml over this file
+# (tests/tracker/test_experiments.py checks that the two agree where that file exists).
 method: factor_graph
-motion: {model: constant_pose, pose_noise_t: 1.000e-08, pose_noise_r: 1.000e-07}
-graph: {horizon: 30, marginalize: true}
-output: {tau_t: 2.371e-10, tau_r: 4.217e-06}
-association: {gate_t: 0.1, gate_r_deg: 20.0}
-# tuned: precision-oriented rule on SynthHOPEStatic scenes [0, 1, 2] (tracker experiments): gate_r_deg=20
+covariance:
+  xy_a: 0.0026
+  xy_b: 2.0e-05
+  z_a: 0.022
+  z_b: 1.5e-05
+  rot_a: 0.14
+  rot_b: 3.7e-05
+  min_sigma_t: 0.0001
+  min_sigma_r: 0.0001
+  translation: decoupled
+  pixel_dependent: true
+  constant_n_px: 10000.0
+  frame: cprime
+camera:
+  sigma_t: 0.0005
+  sigma_r: 0.0005
+motion:
+  model: constant_pose
+  pose_noise_t: 1.0e-08
+  pose_noise_r: 1.0e-07
+  accel_noise_t: 0.1
+  accel_noise_r: 1.0
+  init_velocity_sigma_t: 0.5
+  init_velocity_sigma_r: 2.0
+  min_dt: 0.001
+graph:
+  horizon: 30
+  marginalize: true
+  reseed_every: 2000
+  relinearize_threshold: 0.01
+  relinearize_skip: 10
+association:
+  gate_t: 0.1
+  gate_r_deg: 20.0
+  assignment: hungarian
+tracks:
+  max_unseen_s: 1.0
+  max_tracks: 500
+  max_detections_per_frame: 200
+output:
+  tau_t: 2.37e-10
+  tau_r: 4.22e-06
+  suppress: true
+  suppress_radius_scale: 1.0

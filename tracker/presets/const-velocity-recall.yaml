@@ -1,8 +1,54 @@
-# Constant velocity, recall-oriented (the authors' SynthHOPEDynamic parameters, SI units).
-# accel_noise_t / accel_noise_r: velocity random-walk intensity (white-noise-on-acceleration PSD) of the body
-# twist, 0.1 m^2/s^3 and 1 rad^2/s^3: the twist covariance grows by accel_noise * dt, the pose by
-# accel_noise * dt^3 / 3 (GTSAM's WNOA motion prior). pose_noise_* is not used by constant velocity.
+# Constant velocity, recall-oriented, tuned on SynthHOPEDynamic (not the authors' values).
+# Source: `tracker experiments` (make experiments) on SynthHOPEDynamic (dataset seed 1) with cosypose estimates
+# (measurement seed 0), tuning scenes [0, 1, 2]; rule recall-oriented (the highest recall with precision >= the
+# per-frame precision): met. Values: preset authors-const-velocity-recall with motion variant [accel_noise_t=1,
+# accel_noise_r=2, gate_r_deg=30] and the sweep's thresholds tau_t 1.0e-7 m^3, tau_r 1.78e-3 rad^3.
+# Until `make experiments` runs on the regenerated datasets these are the values its previous run chose (commit
+# cf93b0b's results/experiments.md, on datasets since regenerated: those rows cannot be reproduced any more). After
+# a run, copy results/tuned/cosypose_SynthHOPEDynamic_const-velocity-recall.yaml over this file
+# (tests/tracker/test_experiments.py checks that the two agree where that file exists).
 method: factor_graph
-motion: {model: constant_velocity, accel_noise_t: 0.1, accel_noise_r: 1.0}
-graph: {horizon: 30, marginalize: true}
-output: {tau_t: 5.0e-6, tau_r: 1.87e-3}
+covariance:
+  xy_a: 0.0026
+  xy_b: 2.0e-05
+  z_a: 0.022
+  z_b: 1.5e-05
+  rot_a: 0.14
+  rot_b: 3.7e-05
+  min_sigma_t: 0.0001
+  min_sigma_r: 0.0001
+  translation: decoupled
+  pixel_dependent: true
+  constant_n_px: 10000.0
+  frame: cprime
+camera:
+  sigma_t: 0.0005
+  sigma_r: 0.0005
+motion:
+  model: constant_velocity
+  pose_noise_t: 1.0e-08
+  pose_noise_r: 1.0e-07
+  accel_noise_t: 1.0
+  accel_noise_r: 2.0
+  init_velocity_sigma_t: 0.5
+  init_velocity_sigma_r: 2.0
+  min_dt: 0.001
+graph:
+  horizon: 30
+  marginalize: true
+  reseed_every: 2000
+  relinearize_threshold: 0.01
+  relinearize_skip: 10
+association:
+  gate_t: 0.1
+  gate_r_deg: 30.0
+  assignment: hungarian
+tracks:
+  max_unseen_s: 1.0
+  max_tracks: 500
+  max_detections_per_frame: 200
+output:
+  tau_t: 1.0e-07
+  tau_r: 0.00178
+  suppress: true
+  suppress_radius_scale: 1.0

@@ -1,7 +1,55 @@
-# The paper's short-horizon baseline: the same method (constant pose, recall-oriented) on the last 3 frames.
-# Older information is forgotten rather than marginalised, and so is a track unseen for 3 frames (0.1 s).
+# The paper's short-horizon baseline (constant pose, last 3 frames), tuned on SynthHOPEStatic.
+# Source: `tracker experiments` (make experiments) on SynthHOPEStatic (dataset seed 0) with cosypose estimates
+# (measurement seed 0), tuning scenes [0, 1, 2]; rule recall-oriented (the highest recall with precision >= the
+# per-frame precision): met. Window: 3 states, older ones forgotten (not marginalised), a track unseen for 0.1 s
+# dropped (tracker.experiments.SHORT_HORIZON). Values: preset authors-const-pose-recall with motion variant
+# [gate_r_deg=20] and the sweep's thresholds tau_t 7.5e-7 m^3, tau_r 1.78e-3 rad^3.
+# Until `make experiments` runs on the regenerated datasets these are the values its previous run chose (commit
+# cf93b0b's results/experiments.md, on datasets since regenerated: those rows cannot be reproduced any more). After
+# a run, copy results/tuned/cosypose_SynthHOPEStatic_short-horizon.yaml over this file
+# (tests/tracker/test_experiments.py checks that the two agree where that file exists).
 method: factor_graph
-motion: {model: constant_pose, pose_noise_t: 1.0e-8, pose_noise_r: 1.0e-7}
-graph: {horizon: 3, marginalize: false}
-tracks: {max_unseen_s: 0.1}
-output: {tau_t: 2.5e-5, tau_r: 1.2e-4}
+covariance:
+  xy_a: 0.0026
+  xy_b: 2.0e-05
+  z_a: 0.022
+  z_b: 1.5e-05
+  rot_a: 0.14
+  rot_b: 3.7e-05
+  min_sigma_t: 0.0001
+  min_sigma_r: 0.0001
+  translation: decoupled
+  pixel_dependent: true
+  constant_n_px: 10000.0
+  frame: cprime
+camera:
+  sigma_t: 0.0005
+  sigma_r: 0.0005
+motion:
+  model: constant_pose
+  pose_noise_t: 1.0e-08
+  pose_noise_r: 1.0e-07
+  accel_noise_t: 0.1
+  accel_noise_r: 1.0
+  init_velocity_sigma_t: 0.5
+  init_velocity_sigma_r: 2.0
+  min_dt: 0.001
+graph:
+  horizon: 3
+  marginalize: false
+  reseed_every: 2000
+  relinearize_threshold: 0.01
+  relinearize_skip: 10
+association:
+  gate_t: 0.1
+  gate_r_deg: 20.0
+  assignment: hungarian
+tracks:
+  max_unseen_s: 0.1
+  max_tracks: 500
+  max_detections_per_frame: 200
+output:
+  tau_t: 7.5e-07
+  tau_r: 0.00178
+  suppress: true
+  suppress_radius_scale: 1.0
