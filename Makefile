@@ -40,14 +40,16 @@ measurements: install
 		test -d $(DATA)/$$d || { echo "$(DATA)/$$d is missing: run make datasets"; exit 2; }; \
 		$(PY) -m synth measure $(DATA)/$$d --profile cosypose --out $(MEAS) --quiet; done
 
+# Writes results/ only (tables, results/tuned/*.yaml, figures: a rerun on the same data rewrites them byte for
+# byte); the simulated estimates of every profile and seed go to $(MEAS) (the first seed, as `make measurements`)
+# and $(MEAS)/seedS, runs, row CSVs, videos and the cache to $(DATA)/experiments. Never writes into the package.
+SEEDS ?= 0 1 2
+
 experiments: install
 	@test -f $(DATA)/SynthHOPEStatic/test_targets_bop19.json || $(MAKE) static
 	@test -f $(DATA)/SynthHOPEDynamic/test_targets_bop19.json || $(MAKE) dynamic
-	$(MAKE) measurements
-	$(PY) -m tracker experiments --static $(DATA)/SynthHOPEStatic \
-		--static-detections $(MEAS)/cosypose_SynthHOPEStatic-test.csv --dynamic $(DATA)/SynthHOPEDynamic \
-		--dynamic-detections $(MEAS)/cosypose_SynthHOPEDynamic-test.csv --out results --work $(DATA)/experiments \
-		--workers $(WORKERS) --update-presets
+	$(PY) -m tracker experiments --static $(DATA)/SynthHOPEStatic --dynamic $(DATA)/SynthHOPEDynamic \
+		--measurements $(MEAS) --seeds $(SEEDS) --out results --work $(DATA)/experiments --workers $(WORKERS)
 
 bench: install
 	$(PY) benchmarks/bench_render.py

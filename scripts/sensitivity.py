@@ -31,8 +31,8 @@ PROFILES: dict[str, list[str]] = {
                                "false_positives.wrong_label.mean_frames=1"],
 }
 TRACKERS: dict[str, tuple[str, dict]] = {
-    "authors' constant velocity (0.1 / 1, gate 10 deg)": ("const-velocity-recall", {}),
-    "constant velocity 2 / 5, gate 30 deg": ("const-velocity-recall", {
+    "authors' constant velocity (0.1 / 1, gate 10 deg)": ("authors-const-velocity-recall", {}),
+    "constant velocity 2 / 5, gate 30 deg": ("authors-const-velocity-recall", {
         "motion": {"accel_noise_t": 2.0, "accel_noise_r": 5.0}, "association": {"gate_r_deg": 30.0}}),
 }
 
@@ -43,7 +43,7 @@ def main() -> int:
     from bop.results import read_results
     from synth.measure import load_profile, measure_dataset
     from tracker.config import load_preset
-    from tracker.experiments import TrackOutputs, _score, apply_changes, choose, pareto_front, sweep
+    from tracker.experiments import TrackOutputs, apply_changes, choose, pareto_front, recall_precision, sweep
     from tracker.offline import run_dataset
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -65,7 +65,8 @@ def main() -> int:
             measure_dataset(args.dataset, load_profile("cosypose", overrides), meas, seed=args.seed,
                             scene_ids=args.scenes, progress=False)
             csv = next(meas.glob("*.csv"))
-            pf = _score(args.dataset, [("pf", read_results(csv, strict=False)[0])], args.scenes, args.workers)["pf"]
+            pf = recall_precision(args.dataset, [("pf", read_results(csv, strict=False)[0])], args.scenes,
+                                  args.workers)[0]
             for tname, (preset, change) in TRACKERS.items():
                 out = Path(tmp) / f"t{len(rows)}_{args.dataset.name}-test.csv"
                 run_dataset(args.dataset, csv, apply_changes(load_preset(preset), change), out, scene_ids=args.scenes)

@@ -14,8 +14,10 @@ Protocol (the paper's, made explicit):
   paper's rule: recall-oriented = the highest recall with precision at least the per-frame estimates'
   precision; precision-oriented = the highest precision with recall at least the per-frame recall. Where no
   point meets the rule the closest one is taken and the row is marked (``met: false``). The short-horizon
-  baseline (the same method on the last 3 frames, older information forgotten) is tuned the same way: its own
-  variants (those of the dataset's main motion model) and threshold sweep, recall-oriented rule;
+  baseline (the same method on the last 3 frames, older information forgotten) gets thresholds of its own: the
+  main motion model's recall-oriented variant on the short horizon, its own sweep, the recall-oriented rule.
+  Estimators after the first try only the variants the first one's rule chose (their thresholds are swept
+  anew): the variant search is the expensive part and the misspecified profile is about the same errors;
 - the chosen configurations (``results/tuned/*.yaml``: full configs for ``tracker run --config``) are run on the
   scoring scenes, which must not overlap the tuning scenes, for every measurement seed (the other seeds re-run
   the chosen configurations only, no tuning); each row is written as the BOP results CSV ``tracker run`` would
@@ -229,7 +231,7 @@ class TrackOutputs:
 
 
 # ------------------------------------------------------------------------------------------- evaluation
-def _evaluate(dataset: Path, items: Sequence[Path | tuple[str, Sequence[Estimate]]], scene_ids: Sequence[int],
+def recall_precision(dataset: Path, items: Sequence[Path | tuple[str, Sequence[Estimate]]], scene_ids: Sequence[int],
               workers: int) -> list[tuple[float, float]]:
     """(recall, precision) of each item (a results CSV or named estimates), in order, one evaluation pass
     (shared renders and error cache)."""
@@ -259,7 +261,7 @@ def sweeps(dataset: Path, outputs: Sequence[TrackOutputs], radius: dict[int, flo
         items: list = [] if start else list(extra)
         for o in chunk:
             items += _grid_estimates(o, radius)
-        scores = _evaluate(dataset, items, scene_ids, workers)
+        scores = recall_precision(dataset, items, scene_ids, workers)
         if not start:
             extra_scores, scores = scores[:len(extra)], scores[len(extra):]
         for k in range(len(chunk)):
@@ -433,15 +435,15 @@ def _run_key(cfg: TrackerConfig) -> str:
 # ------------------------------------------------------------------------------------------------ tuning
 def tune_dataset(setup: ExperimentSetup, out_dir: Path, workers: int = 2,
                  log: Callable[[str], None] = print) -> dict:
-    """Choose the operating points on the tuning scenes of the first detections: every motion model's and the
-    short horizon's variants tracked there, their sweeps pooled, the paper's rule. Returns the rows (the full
-    config of each, the rule's outcome), the sweeps and the runs."""
+    """Choose the operating points on the tuning scenes of the first detections: every motion model's variants
+    tracked there, their sweeps pooled, the paper's rule; then the short horizon with the main model's
+    recall-oriented variant, its own sweep and the recall-oriented rule. Returns the rows (the full config of
+    each, the rule's outcome), the sweeps and the runs."""
     tune, score = split_scenes(setup.dataset, setup.n_tune, setup.score_scenes)
     radius = _radius(setup.dataset)
     det0 = setup.detections[0]
     log(f"{setup.tag}: tuning on scenes {tune} of {det0}, scoring on {score}")
     groups: dict[str, list[dict]] = {m: list(setup.variants_of(m)) for m in setup.models}
-    groups[SHORT] = list(setup.variants_of(setup.main_model))
 
     def config_of(group: str, change: dict) -> TrackerConfig:
         if group == SHORT:
@@ -449,7 +451,7 @@ def tune_dataset(setup: ExperimentSetup, out_dir: Path, workers: int = 2,
         return apply_changes(base_config(group), change)
 
     result: dict = {"dataset": setup.name, "estimator": setup.estimator, "tune_scenes": tune, "test_scenes": score,
-                    "sweeps": {}, "variants": {g: [] for g in groups}, "runs_tune": {}, "rows": []}
+                    "sweeps": {}, "variants": {g: [] for g in [*groups, SHORT]}, "runs_tune": {}, "rows": []}
     per_frame, _ = read_results(det0, strict=False)
 
     def try_variants(pairs: list[tuple[str, int]], first: bool) -> tuple[float, float] | None:
@@ -485,6 +487,9 @@ def tune_dataset(setup: ExperimentSetup, out_dir: Path, workers: int = 2,
                 groups[g].append({**groups[g][vi], "covariance": fitted})
                 again.append((g, len(groups[g]) - 1))
         try_variants(again, False)
+    # the short horizon: the main model's recall-oriented variant on the last frames, thresholds of its own
+    groups[SHORT] = [groups[setup.main_model][pooled_choice(setup.main_model)[1]["recall"]]]
+    try_variants([(SHORT, 0)], False)
     for g in groups:
         chosen, which = pooled_choice(g)
         result["sweeps"][g] = [p for v in result["variants"][g] for p in v["points"]]
@@ -557,7 +562,7 @@ def score_seeds(setup: ExperimentSetup, tuning: dict, out_dir: Path, workers: in
             csv = folder / _csv_name(r["tag"], setup.name)
             write_results(csv, outputs[k].estimates_of(row_config(r), radius))
             items.append(csv)
-    scores = _evaluate(setup.dataset, items, score, workers)
+    scores = recall_precision(setup.dataset, items, score, workers)
     per_seed = []
     n = len(rows) + 1
     for si in range(len(setup.detections)):
@@ -658,6 +663,21 @@ def write_tuned(setup: ExperimentSetup, tuning: dict, out_dir: Path, seeds: dict
     return paths
 
 
+def stale_presets(tuned: Sequence[Path]) -> list[tuple[str, Path]]:
+    """Shipped presets that name one of the ``tuned`` files (``results/tuned/NAME.yaml`` in their comment: they
+    are copies of it) but hold another config: (preset, file) pairs to copy by hand."""
+    from tracker.config import PRESETS_DIR, load_config
+
+    by_name = {Path(p).name: Path(p) for p in tuned}
+    out = []
+    for name in preset_names():
+        for word in (PRESETS_DIR / f"{name}.yaml").read_text().split():
+            src = by_name.get(Path(word).name) if word.startswith("results/tuned/") else None
+            if src is not None and _config_dict(load_preset(name)) != _config_dict(load_config(src)):
+                out.append((name, src))
+    return out
+
+
 def shipped_preset_for(cfg: TrackerConfig) -> str | None:
     """The shipped preset whose config equals ``cfg`` (names aside), if any."""
     want = _config_dict(cfg)
@@ -739,7 +759,9 @@ def write_report(results: Sequence[dict], out_dir: Path, commands: Sequence[str]
             f"Mean \u00b1 sample standard deviation over {'/'.join(map(str, seeds))} measurement seed(s) of the "
             "per-frame estimates (the rows' configurations chosen on the first seed's tuning scenes, re-run "
             "unchanged on the others); every row scored on the held-out scenes below. "
-            f"{MARK}: the operating-point rule could not be met (see the notes).", "",
+            f"{MARK}: the operating-point rule could not be met (see the notes). The \u00b1 figures are over "
+            "measurement seeds (the simulated estimator's randomness), not a bootstrap over scenes; the datasets are "
+            "one dataset seed each, so they do not include the spread of scene draws.", "",
             markdown_table(results), ""]
     notes = []
     for r in results:
@@ -823,10 +845,11 @@ def run_ablation(setup: ExperimentSetup, tuning: dict, scored: dict, out_dir: Pa
             for i, ch in enumerate(ABLATION.values()) if ch]
     h5s = run_configs(setup.dataset, jobs, out_dir / "runs" / "ablation", [*tune, *score], workers, log)
     paper = [Path(tuning["runs_tune"][f"{main['group']}_v{main['variant']}"]), Path(scored["runs"][main["tag"]])]
-    outputs = []
-    for i, ch in enumerate(ABLATION.values()):
-        outputs.append(TrackOutputs.from_h5(paper if not ch else h5s[f"ablation{i}"]))
-    points, _ = sweeps(setup.dataset, outputs, radius, tune, workers)
+    outputs = [TrackOutputs.from_h5(paper if not ch else h5s[f"ablation{i}"]) for i, ch in enumerate(ABLATION.values())]
+    new_points, _ = sweeps(setup.dataset, outputs[1:], radius, tune, workers)
+    # the paper model's sweep is the tuning's: same run, same scenes
+    paper_points = next(v["points"] for v in tuning["variants"][main["group"]] if v["index"] == main["variant"])
+    points = [[OperatingPoint(**p) for p in paper_points], *new_points]
     items, chosen, names = [], {}, []
     folder = out_dir / "rows" / "ablation"
     folder.mkdir(parents=True, exist_ok=True)
@@ -838,7 +861,7 @@ def run_ablation(setup: ExperimentSetup, tuning: dict, scored: dict, out_dir: Pa
             write_results(csv, outs.estimates(op.tau_t, op.tau_r, radius))
             items.append(csv)
             names.append(name)
-    scores = _evaluate(setup.dataset, items, score, workers)
+    scores = recall_precision(setup.dataset, items, score, workers)
     return {"dataset": setup.name, "estimator": setup.estimator, "model": setup.main_model,
             "variant": main["variant_label"], "tune_scenes": tune, "test_scenes": score, "chosen": chosen,
             "table": {n: {"recall": r, "precision": p} for n, (r, p) in zip(names, scores, strict=True)},
@@ -966,6 +989,15 @@ def dataset_setup(kind: str, dataset: Path, detections: Sequence[Path], estimato
                            fit_covariance, tuple(measure_commands))
 
 
+def chosen_variants_of(tuning: dict) -> dict[str, tuple[dict, ...]]:
+    """Per motion model, the variants its rows use (each once, in row order)."""
+    out: dict[str, list[dict]] = {}
+    for row in tuning["rows"]:
+        if row["group"] != SHORT and row["change"] not in out.setdefault(row["group"], []):
+            out[row["group"]].append(row["change"])
+    return {m: tuple(v) for m, v in out.items()}
+
+
 def experiment_result(setup: ExperimentSetup, work: Path, workers: int = 2, log: Callable[[str], None] = print
                       ) -> dict:
     """Tuning (cached) and the seeds' scores (cached) of one setup, with the table (mean +- std over seeds)."""
@@ -1017,17 +1049,23 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
             continue
         for prof in profiles or default_profiles():
             csvs, cmds = measure(dataset, prof, list(seeds), Path(measurements or work / "measurements"), log)
-            setups.append(dataset_setup(kind, dataset, csvs, prof, n_tune, list(seeds), fit_covariance, cmds,
+            estimator = Path(prof).stem  # a bundled profile's name, or a profile file's stem
+            setups.append(dataset_setup(kind, dataset, csvs, estimator, n_tune, list(seeds), fit_covariance, cmds,
                                         score_scenes))
     figs = out_dir / "figures"
     figs.mkdir(parents=True, exist_ok=True)
-    results, ablations = [], []
+    results, ablations, written = [], [], []
     first = setups[0].estimator if setups else ""
+    chosen_variants: dict[str, dict[str, tuple[dict, ...]]] = {}
     for setup in setups:
         t0 = time.perf_counter()
+        if setup.estimator != first and setup.name in chosen_variants:
+            setup.variants = chosen_variants[setup.name]  # the variants the first estimator's rule chose
         res = experiment_result(setup, work, workers, log)
+        if setup.estimator == first:
+            chosen_variants[setup.name] = chosen_variants_of(res)
         results.append(res)
-        write_tuned(setup, res, out_dir, res["seeds"])
+        written += write_tuned(setup, res, out_dir, res["seeds"])
         suffix = "" if setup.estimator == first else f"_{setup.estimator}"
         figures(res, figs / f"{setup.name}{suffix}_pr.png")
         if setup.estimator == first:
@@ -1039,6 +1077,9 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
                     lambda setup=setup, res=res, folder=folder: run_ablation(setup, res, res["_scored"], folder,
                                                                              workers, log), log))
         log(f"{setup.tag}: done in {time.perf_counter() - t0:.1f} s")
+    for name, src in stale_presets(written):
+        log(f"note: the shipped preset {name} is a copy of {src} from an earlier run: copy the new one over "
+            f"tracker/presets/{name}.yaml to ship these values")
     path = write_report(results, out_dir, commands, out_dir_text)
     if ablations:
         lines = ["", "## Covariance-model ablation", ""]
@@ -1048,6 +1089,9 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
             lines.append("")
             lines.append(markdown_table([ab]))
             lines.append("")
+        if any(not row["met"] for ab in ablations for row in ab["rows"]):
+            lines += [f"{MARK}: no operating point met the rule on the tuning scenes; the closest one is shown "
+                      "(the highest precision for recall-oriented, the highest recall for precision-oriented).", ""]
         with open(path, "a") as fh:
             fh.write("\n".join(lines))
         (out_dir / "ablation.json").write_text(json.dumps(ablations, indent=1, default=_jsonable) + "\n")

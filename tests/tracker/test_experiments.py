@@ -234,6 +234,11 @@ def test_make_experiments_writes_tuned_configs_outside_the_package_and_a_row_rep
                     commands=["tracker experiments (test)"], log=logs.append)
     assert sum("inputs unchanged, reusing" in ln for ln in logs) == 2  # tuning and the seeds' scores
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == files
+    # and from scratch (no cache): the same tables and tuned configs (experiments.json names the work folder)
+    run_experiments((root, csvs), None, out, workers=1, n_tune=1, ablation=False, video_dir=tmp_path / "work2",
+                    commands=["tracker experiments (test)"], log=logs.append)
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file() and p.name != "experiments.json"} == \
+        {p: b for p, b in files.items() if p.name != "experiments.json"}
 
 
 def test_experiments_cli_refuses_to_score_on_tuning_scenes(tmp_path, capsys):

@@ -367,6 +367,9 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
         K = scene.camera[im_id].K
         img = _ImageEval(ds, scene, scene_id, im_id, K, ren, settings, ths, mspd_scale)
         row_cache: dict[tuple, np.ndarray] = {}
+        # files often share their evaluated estimates of an (image, object) (a threshold sweep of one tracker
+        # run): the matches depend only on those poses in score order, so match each such list once
+        match_cache: dict[tuple, dict[str, np.ndarray]] = {}
         objs_with_targets = {o for o in inst if any(valid[g] for g in range(len(gts)) if gt_objs[g] == o)}
         for fi, f in enumerate(files):
             by_obj = grouped[fi].get(im_id, {})
@@ -389,18 +392,22 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
                 if not len(evaluated) or not valid_ids:
                     continue
                 model = models[obj_id]
+                poses = tuple(f.T_co[i].tobytes() for i in evaluated)
+                hits = match_cache.get((obj_id, poses))
+                if hits is None:
+                    hits = {}
+                    for m in metrics:
+                        th, _ = ths[m]
+                        rows = []
+                        for i, pose in zip(evaluated, poses, strict=True):
+                            key = (obj_id, m, pose)  # each estimate's errors once (files share estimates)
+                            if key not in row_cache:
+                                row_cache[key] = img.error_row(m, obj_id, model, valid_ids, f.T_co[i])
+                            rows.append(row_cache[key])
+                        hits[m] = (match_greedy(np.stack(rows), th) >= 0).sum(axis=0)
+                    match_cache[(obj_id, poses)] = hits
                 for m in metrics:
-                    th, _ = ths[m]
-                    rows = []
-                    for i in evaluated:
-                        # files often share estimates (operating points of one tracker run): compute each once
-                        key = (obj_id, m, f.T_co[i].tobytes())
-                        if key not in row_cache:
-                            row_cache[key] = img.error_row(m, obj_id, model, valid_ids, f.T_co[i])
-                        rows.append(row_cache[key])
-                    err = np.stack(rows)
-                    matched = match_greedy(err, th)
-                    t.tp[m] += (matched >= 0).sum(axis=0)
+                    t.tp[m] += hits[m]
     return out
 
 
