@@ -155,8 +155,12 @@ def _cmd_experiments(args: argparse.Namespace) -> int:
         for f in det or ():
             if not Path(f).is_file():
                 raise UserError(f"{opt} {f}: file is missing")
-    if len(set(args.seeds)) != len(args.seeds):
-        raise UserError(f"--seeds: repeated seed in {args.seeds}")
+    if (args.static_detections or args.dynamic_detections) and (args.profiles or args.seeds):
+        raise UserError("--profiles / --seeds simulate the estimates; with --static-detections / "
+                        "--dynamic-detections (one CSV per seed) leave them out")
+    seeds = args.seeds or [0, 1, 2]
+    if len(set(seeds)) != len(seeds):
+        raise UserError(f"--seeds: repeated seed in {seeds}")
     check_output_path(args.out, "--out", folder=True)
 
     def pair(ds, det):
@@ -165,7 +169,7 @@ def _cmd_experiments(args: argparse.Namespace) -> int:
     path = run_experiments(pair(args.static, args.static_detections), pair(args.dynamic, args.dynamic_detections),
                            args.out, workers=args.workers, n_tune=args.tune_scenes, ablation=not args.no_ablation,
                            video_dir=args.work, fit_covariance=args.fit_covariance, profiles=args.profiles,
-                           seeds=args.seeds, measurements=args.measurements, score_scenes=args.score_scenes,
+                           seeds=seeds, measurements=args.measurements, score_scenes=args.score_scenes,
                            commands=[" ".join(["tracker", *_sys.argv[1:]])], out_dir_text=str(args.out))
     print(path.read_text())
     return 0
@@ -229,7 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profiles", nargs="+", default=None,
                    help="synth measure profiles to simulate the estimates with (default: cosypose, and "
                         "cosypose-misspecified where bundled)")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2],
+    p.add_argument("--seeds", type=int, nargs="+", default=None,
                    help="measurement seeds (default 0 1 2); the first tunes, the others re-run the chosen configs")
     p.add_argument("--measurements", type=Path, default=None,
                    help="where the simulated estimates go: the first seed here, the others in seedS/ "

@@ -1014,6 +1014,11 @@ def experiment_result(setup: ExperimentSetup, work: Path, workers: int = 2, log:
             "runs": scored["runs"], "csv": scored["csv"], "_setup": setup, "_scored": scored}
 
 
+def _detections_of(pair: tuple) -> list[Path]:
+    dets = pair[1]
+    return [Path(dets)] if isinstance(dets, (str, Path)) else [Path(d) for d in dets or ()]
+
+
 def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[Path, Sequence[Path]] | None,
                     out_dir: Path, workers: int = 2, n_tune: int = 3, ablation: bool = True,
                     video_dir: Path | None = None, commands: Sequence[str] = (),
@@ -1035,13 +1040,17 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
     t_start = time.perf_counter()
     setups: list[ExperimentSetup] = []
     for pair in (static, dynamic):
-        if pair is not None:  # refuse a bad split before any work
+        if pair is not None:  # refuse a bad split or profile before any work
             split_scenes(Path(pair[0]), n_tune, score_scenes)
+            if not _detections_of(pair):
+                from synth.measure import load_profile
+
+                for prof in profiles or default_profiles():
+                    load_profile(prof)
     for kind, pair in (("static", static), ("dynamic", dynamic)):
         if pair is None:
             continue
-        dataset, dets = Path(pair[0]), [Path(d) for d in (pair[1] if not isinstance(pair[1], (str, Path))
-                                                          else [pair[1]])]
+        dataset, dets = Path(pair[0]), _detections_of(pair)
         if dets:
             name = dets[0].stem.split("_")[0]
             setups.append(dataset_setup(kind, dataset, dets, name, n_tune, fit_covariance=fit_covariance,

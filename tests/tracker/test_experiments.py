@@ -241,6 +241,31 @@ def test_make_experiments_writes_tuned_configs_outside_the_package_and_a_row_rep
         {p: b for p, b in files.items() if p.name != "experiments.json"}
 
 
+def test_profiles_get_rows_side_by_side_each_over_three_measurement_seeds(tmp_path):
+    from synth.measure.profile import PROFILES_DIR
+    from tracker.experiments import run_experiments
+
+    root, _ = _tiny(tmp_path, seeds=())
+    alt = tmp_path / "cosypose-alt.yaml"  # another estimator: a copy of the bundled profile with coarser noise
+    alt.write_text((PROFILES_DIR / "cosypose.yaml").read_text().replace("method: cosypose", "method: cosyposealt")
+                   .replace("scale: 0.7", "scale: 1.4"))
+    out, meas = tmp_path / "results", tmp_path / "meas"
+    path = run_experiments((root, []), None, out, workers=1, n_tune=1, ablation=False, video_dir=tmp_path / "work",
+                           log=lambda *_: None, profiles=["cosypose", str(alt)], seeds=(0, 1, 2), measurements=meas)
+    assert (meas / "cosypose_Exp-test.csv").is_file() and (meas / "seed2/cosyposealt_Exp-test.csv").is_file()
+    stored = json.loads((out / "experiments.json").read_text())
+    assert [r["estimator"] for r in stored] == ["cosypose", "cosypose-alt"]
+    assert all(len(r["per_seed"]) == 3 and r["seeds"]["measurements"] == [0, 1, 2] for r in stored)
+    # the second estimator tries the variants the first one's rule chose, with thresholds of its own
+    used = [json.dumps(r["change"]) for r in stored[0]["rows"] if r["group"] != "short-horizon"]
+    tried = [json.dumps(v["change"]) for g, vs in stored[1]["variants"].items() if g != "short-horizon" for v in vs]
+    assert set(tried) == set(used) and len(tried) == len(set(tried))
+    text = path.read_text()
+    assert "| cosypose | const-pose (recall)" in text and "| cosypose-alt | const-pose (recall)" in text
+    assert (out / "tuned/cosypose-alt_Exp_short-horizon.yaml").is_file()
+    assert "synth measure" in text and "--seed 0" in text
+
+
 def test_experiments_cli_refuses_to_score_on_tuning_scenes(tmp_path, capsys):
     from tracker.cli import main
 
@@ -250,3 +275,6 @@ def test_experiments_cli_refuses_to_score_on_tuning_scenes(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and "tuning scenes" in err
     assert not (tmp_path / "res").exists() and not (tmp_path / "w").exists()
+    code = main(["experiments", "--static", str(root), "--static-detections", str(csvs[0]), "--seeds", "0", "1",
+                 "--out", str(tmp_path / "res")])
+    assert code == 2 and "--seeds" in capsys.readouterr().err and not (tmp_path / "res").exists()
