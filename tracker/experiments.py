@@ -85,6 +85,15 @@ POSE_VARIANTS: tuple[dict, ...] = (
 # is forgotten rather than marginalised, and so is a track unseen for 3 frames.
 SHORT_HORIZON: dict = {"graph": {"horizon": 3, "marginalize": False}, "tracks": {"max_unseen_s": 0.1}}
 SHORT = "short-horizon"
+# The shipped presets that are copies of tuned rows (``results/tuned/{file}.yaml``), copied by hand after a run:
+# results never feed back into the package by themselves.
+SHIPPED_TUNED = {
+    "const-pose-recall": "cosypose_SynthHOPEStatic_const-pose-recall",
+    "const-pose-precision": "cosypose_SynthHOPEStatic_const-pose-precision",
+    "const-velocity-recall": "cosypose_SynthHOPEDynamic_const-velocity-recall",
+    "const-velocity-precision": "cosypose_SynthHOPEDynamic_const-velocity-precision",
+    "short-horizon": "cosypose_SynthHOPEStatic_short-horizon",
+}
 KINDS = ("recall", "precision")
 MARK = "\u2020"  # dagger: the operating-point rule could not be met on the tuning scenes
 
@@ -651,31 +660,32 @@ def _tuned_header(setup: ExperimentSetup, tuning: dict, row: dict, seeds: dict) 
     ]
 
 
-def write_tuned(setup: ExperimentSetup, tuning: dict, out_dir: Path, seeds: dict) -> list[Path]:
+def write_tuned(setup: ExperimentSetup, tuning: dict, out_dir: Path, seeds: dict, out_dir_text: str | None = None
+                ) -> list[Path]:
     """``out_dir/tuned/{estimator}_{dataset}_{row}.yaml`` for every row: the full config with a header saying
     where its values came from (no date: a rerun on the same inputs writes the same bytes)."""
+    shipped = {v: k for k, v in SHIPPED_TUNED.items()}
     paths = []
     for row in tuning["rows"]:
         p = tuned_path(out_dir, setup.tag, row["tag"])
+        header = _tuned_header(setup, tuning, row, seeds)
+        where = f"File: {Path(out_dir_text or out_dir) / 'tuned' / p.name}"
+        if p.stem in shipped:
+            where += f"; the shipped preset {shipped[p.stem]} is a copy of it (copied by hand after a run)."
         p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(config_yaml(row_config(row), _tuned_header(setup, tuning, row, seeds)))
+        p.write_text(config_yaml(row_config(row), [*header[:-1], where, header[-1]]))
         paths.append(p)
     return paths
 
 
 def stale_presets(tuned: Sequence[Path]) -> list[tuple[str, Path]]:
-    """Shipped presets that name one of the ``tuned`` files (``results/tuned/NAME.yaml`` in their comment: they
-    are copies of it) but hold another config: (preset, file) pairs to copy by hand."""
-    from tracker.config import PRESETS_DIR, load_config
+    """Shipped presets (``SHIPPED_TUNED``) whose row is among the ``tuned`` files but that hold another config:
+    (preset, file) pairs to copy by hand."""
+    from tracker.config import load_config
 
-    by_name = {Path(p).name: Path(p) for p in tuned}
-    out = []
-    for name in preset_names():
-        for word in (PRESETS_DIR / f"{name}.yaml").read_text().split():
-            src = by_name.get(Path(word).name) if word.startswith("results/tuned/") else None
-            if src is not None and _config_dict(load_preset(name)) != _config_dict(load_config(src)):
-                out.append((name, src))
-    return out
+    by_name = {Path(p).stem: Path(p) for p in tuned}
+    return [(name, by_name[src]) for name, src in SHIPPED_TUNED.items()
+            if src in by_name and _config_dict(load_preset(name)) != _config_dict(load_config(by_name[src]))]
 
 
 def shipped_preset_for(cfg: TrackerConfig) -> str | None:
@@ -772,12 +782,16 @@ def write_report(results: Sequence[dict], out_dir: Path, commands: Sequence[str]
                              f"{row['tuning']['precision']:.3f}).")
     if notes:
         text += ["Rows where the rule fell back:", "", *notes, ""]
+    others = [e for e in dict.fromkeys(r["estimator"] for r in results) if e != "cosypose"]
     text += [
         "The tracker's measurement covariance model (translation sigmas across / along the camera-to-object ray "
         "in the frame C', rotation isotropic, sigma(n_px) = a exp(-b n_px)) is the model the simulator draws the "
         "default profile's (`cosypose`) errors from: on those rows the tracker knows the form of its input's "
-        "noise by construction. Rows of other estimators (e.g. `cosypose-misspecified`: errors in the camera "
-        "frame, heavy-tailed, sigma not of that form) show it on errors its covariance model does not describe.",
+        "noise by construction. " + (
+            f"The rows of {', '.join(f'`{e}`' for e in others)} show it on other errors (`cosypose-misspecified`: "
+            "errors in the camera frame, heavy-tailed, sigma not of that form, at the same per-frame recall and "
+            "precision)." if others else
+            "No other estimator in this run (`cosypose-misspecified` is used where `synth measure` bundles it)."),
         ""]
     text += ["## Operating points", ""]
     for r in results:
@@ -1074,7 +1088,7 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
         if setup.estimator == first:
             chosen_variants[setup.name] = chosen_variants_of(res)
         results.append(res)
-        written += write_tuned(setup, res, out_dir, res["seeds"])
+        written += write_tuned(setup, res, out_dir, res["seeds"], out_dir_text)
         suffix = "" if setup.estimator == first else f"_{setup.estimator}"
         figures(res, figs / f"{setup.name}{suffix}_pr.png")
         if setup.estimator == first:

@@ -112,16 +112,18 @@ def test_shipped_presets_authors_values_and_descriptions(capsys):
 
 
 def test_shipped_tuned_presets_agree_with_the_results_they_were_copied_from():
-    # tracker/presets/X.yaml names the results/tuned file it is a copy of; once `make experiments` has written
-    # that file, the two must hold the same config (a stale preset fails here)
+    from tracker.experiments import SHIPPED_TUNED
+
+    # each tuned preset names the results/tuned file it is a copy of; once `make experiments` has written that
+    # file, the two must hold the same config (a stale preset fails here: copy the file over it)
     checked = 0
-    for name in preset_names():
-        text = (PRESETS_DIR / f"{name}.yaml").read_text()
-        for word in text.split():
-            if word.startswith("results/tuned/") and (REPO / word).is_file():
-                src = load_config(REPO / word).to_dict() | {"name": ""}
-                assert load_preset(name).to_dict() | {"name": ""} == src, f"{name} differs from {word}"
-                checked += 1
+    for name, src in SHIPPED_TUNED.items():
+        assert f"results/tuned/{src}.yaml" in (PRESETS_DIR / f"{name}.yaml").read_text(), name
+        path = REPO / "results" / "tuned" / f"{src}.yaml"
+        if path.is_file():
+            want = load_config(path).to_dict() | {"name": ""}
+            assert load_preset(name).to_dict() | {"name": ""} == want, f"{name} differs from {path}"
+            checked += 1
     if not checked:
         pytest.skip("no results/tuned file yet (make experiments writes them)")
 
