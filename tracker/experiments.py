@@ -240,8 +240,8 @@ class TrackOutputs:
 
 
 # ------------------------------------------------------------------------------------------- evaluation
-def recall_precision(dataset: Path, items: Sequence[Path | tuple[str, Sequence[Estimate]]], scene_ids: Sequence[int],
-              workers: int) -> list[tuple[float, float]]:
+def recall_precision(dataset: Path, items: Sequence[Path | tuple[str, Sequence[Estimate]]],
+                     scene_ids: Sequence[int], workers: int) -> list[tuple[float, float]]:
     """(recall, precision) of each item (a results CSV or named estimates), in order, one evaluation pass
     (shared renders and error cache)."""
     from tracker.eval.scoring import EvalSettings, evaluate
@@ -292,8 +292,8 @@ class ExperimentSetup:
 
     ``detections``: the estimator's per-frame estimates, one CSV per measurement seed (``seeds``; None where
     unknown); the first tunes. ``models``: motion models (``const-pose``, ``const-velocity``) with their
-    ``variants``; ``main``: the one whose variants the short horizon uses. ``n_tune``: the first scenes tune;
-    ``score_scenes``: the scored ones (default: all the others; never a tuning scene)."""
+    ``variants``; ``main``: the one whose recall-oriented variant the short horizon uses. ``n_tune``: the first
+    scenes tune; ``score_scenes``: the scored ones (default: all the others; never a tuning scene)."""
 
     name: str
     dataset: Path
