@@ -788,9 +788,10 @@ def write_report(results: Sequence[dict], out_dir: Path, commands: Sequence[str]
         "in the frame C', rotation isotropic, sigma(n_px) = a exp(-b n_px)) is the model the simulator draws the "
         "default profile's (`cosypose`) errors from: on those rows the tracker knows the form of its input's "
         "noise by construction. " + (
-            f"The rows of {', '.join(f'`{e}`' for e in others)} show it on other errors (`cosypose-misspecified`: "
-            "errors in the camera frame, heavy-tailed, sigma not of that form, at the same per-frame recall and "
-            "precision)." if others else
+            f"The rows of {', '.join(f'`{e}`' for e in others)} show it on errors of another kind" + (
+                " (`cosypose-misspecified`: errors in the camera frame, heavy-tailed, sigma not of that form, at "
+                "the same per-frame recall and precision)" if "cosypose-misspecified" in others else "") + "."
+            if others else
             "No other estimator in this run (`cosypose-misspecified` is used where `synth measure` bundles it)."),
         ""]
     text += ["## Operating points", ""]
@@ -1101,8 +1102,8 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
                                                                              workers, log), log))
         log(f"{setup.tag}: done in {time.perf_counter() - t0:.1f} s")
     for name, src in stale_presets(written):
-        log(f"note: the shipped preset {name} is a copy of {src} from an earlier run: copy the new one over "
-            f"tracker/presets/{name}.yaml to ship these values")
+        log(f"note: the shipped preset {name} (a copy of an earlier {src.name}) differs from this run's {src}: "
+            f"copy it over tracker/presets/{name}.yaml to ship these values")
     path = write_report(results, out_dir, commands, out_dir_text)
     if ablations:
         lines = ["", "## Covariance-model ablation", ""]
