@@ -75,7 +75,7 @@ def cmd_measure(args: argparse.Namespace) -> int:
 
     profile = load_profile(args.profile, args.set or [])
     report = measure_dataset(Path(args.dataset), profile, Path(args.out), seed=args.seed, split=args.split,
-                             scene_ids=args.scenes, progress=not args.quiet)
+                             scene_ids=args.scenes, progress=not args.quiet, workers=args.workers)
     print(report)
     return 0
 
@@ -139,6 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--split", default="test")
     m.add_argument("--scenes", type=int, nargs="*", default=None, help="scene ids (default: all)")
     m.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a profile key (repeatable)")
+    m.add_argument("--workers", type=int, default=1, help="processes, one scene each (same bytes for any number)")
     m.add_argument("--quiet", action="store_true", help="no progress bar")
     m.set_defaults(func=cmd_measure)
 

@@ -119,12 +119,43 @@ class MeasureReport:
                 f"(+ {self.sidecar.name}); {kinds}")
 
 
+@dataclass
+class _SceneMeasurements:
+    scene_id: int
+    rows: list[Estimate]
+    cols: dict[str, list]
+    frames: dict
+
+
+def _measure_scene_job(job: tuple) -> _SceneMeasurements:
+    """One scene's estimates (a process-pool job: everything it needs comes in ``job``)."""
+    layout, sid, width, height, profile, infos, seed = job
+    sc = load_scene(layout, sid, width, height)
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sid,)))
+    sim = SceneSimulator(profile, infos, rng)
+    rows: list[Estimate] = []
+    cols: dict[str, list] = {"n_px": [], "bbox": [], "t": [], "gt_id": [], "error": []}
+    for k, fr in enumerate(sc.frames):
+        dets: list[SimDetection] = sim.frame(fr)
+        time_s = round(profile.timing.base_s + profile.timing.per_detection_s * len(dets), 6)
+        for d in dets:
+            rows.append(Estimate(sid, fr.im_id, d.obj_id, d.score, d.T_co, time_s))
+            cols["n_px"].append(float(d.n_px))
+            cols["bbox"].append([int(v) for v in d.bbox])
+            cols["t"].append(float(sc.t[k]))
+            cols["gt_id"].append(int(d.gt_id))
+            cols["error"].append(ERROR_NAMES[d.error])
+    frames = {"im_id": [f.im_id for f in sc.frames], "t": sc.t.tolist(), "T_wc": sc.T_wc.reshape(-1, 16).tolist()}
+    return _SceneMeasurements(sid, rows, cols, frames)
+
+
 def measure_dataset(dataset: Path, profile: Profile, out_dir: Path, seed: int = 0, split: str = "test",
                     scene_ids: Sequence[int] | None = None, dataset_name: str | None = None,
-                    progress: bool = True) -> MeasureReport:
+                    progress: bool = True, workers: int = 1) -> MeasureReport:
     """Simulate ``profile``'s estimator on every (or the given) scene of ``dataset`` and write
     ``out_dir/{method}_{dataset}-{split}.csv`` (BOP results, t in mm, ``time`` = simulated seconds per image)
-    and its sidecar ``*.sidecar.json``. Deterministic: the same seed gives the same bytes.
+    and its sidecar ``*.sidecar.json``. Deterministic: the same seed gives the same bytes, whatever ``workers``
+    (processes, one scene each).
 
     ConfigError (the CLI's exit 2) for a folder that is not a BOP dataset with ground truth."""
     from tqdm import tqdm
@@ -157,25 +188,25 @@ def measure_dataset(dataset: Path, profile: Profile, out_dir: Path, seed: int = 
     rows: list[Estimate] = []
     cols: dict[str, list] = {"n_px": [], "bbox": [], "t": [], "gt_id": [], "error": []}
     frames_out: dict[str, dict] = {}
-    for sid in tqdm(ids, desc="scenes", unit="sc", disable=not progress):
-        sc = load_scene(layout, sid, cam.width, cam.height)
-        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sid,)))
-        sim = SceneSimulator(profile, infos, rng)
-        for k, fr in enumerate(sc.frames):
-            dets: list[SimDetection] = sim.frame(fr)
-            time_s = round(profile.timing.base_s + profile.timing.per_detection_s * len(dets), 6)
-            for d in dets:
-                rows.append(Estimate(sid, fr.im_id, d.obj_id, d.score, d.T_co, time_s))
-                cols["n_px"].append(float(d.n_px))
-                cols["bbox"].append([int(v) for v in d.bbox])
-                cols["t"].append(float(sc.t[k]))
-                cols["gt_id"].append(int(d.gt_id))
-                cols["error"].append(ERROR_NAMES[d.error])
-                report.kinds[ERROR_NAMES[d.error]] += 1
-        frames_out[str(sid)] = {"im_id": [f.im_id for f in sc.frames], "t": sc.t.tolist(),
-                                "T_wc": sc.T_wc.reshape(-1, 16).tolist()}
+    jobs = [(layout, sid, cam.width, cam.height, profile, infos, seed) for sid in ids]
+    if workers > 1 and len(jobs) > 1:
+        import multiprocessing as mp
+
+        # scenes draw from their own seeded generators, so the pool's scheduling cannot change a byte
+        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            parts = list(tqdm(pool.imap(_measure_scene_job, jobs), total=len(jobs), desc="scenes", unit="sc",
+                              disable=not progress))
+    else:
+        parts = [_measure_scene_job(j) for j in tqdm(jobs, desc="scenes", unit="sc", disable=not progress)]
+    for part in parts:
+        rows += part.rows
+        for key, values in part.cols.items():
+            cols[key] += values
+        for e in part.cols["error"]:
+            report.kinds[e] += 1
+        frames_out[str(part.scene_id)] = part.frames
         report.scenes += 1
-        report.frames += len(sc.frames)
+        report.frames += len(part.frames["im_id"])
     report.rows = write_results(csv_path, rows)
     side = {
         "format": SIDECAR_FORMAT, "version": SIDECAR_VERSION, "csv": csv_path.name, "rows": report.rows,

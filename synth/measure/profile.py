@@ -1,13 +1,15 @@
 """Estimator profiles: the parameters of the simulated per-frame pose estimator, as frozen dataclasses loaded
 from YAML with :mod:`synth.schema` (unknown keys, wrong types and out-of-range values name the file and key).
 
-Units: metres, radians, seconds, pixels. ``sigma(n_px) = a * exp(-b * n_px)`` (a in m or rad, b per pixel).
+Units: metres, radians, seconds, pixels, degrees where a key ends in ``_deg``. ``sigma(n_px) = a * exp(-b *
+n_px)`` (a in m or rad, b per pixel), or a power law (``form: power``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 from synth.schema import ConfigError, apply_override, bounded, from_dict, load_yaml, to_dict
 
@@ -16,12 +18,17 @@ PROFILES_DIR = Path(__file__).resolve().parent.parent / "profiles"
 
 @dataclass(frozen=True)
 class SigmaModel:
-    """``sigma(n_px) = scale * a * exp(-b * n_px)``, floored at ``min``."""
+    """``sigma(n_px) = scale * a * exp(-b * n_px)`` (``form: exp``, the tracker's model) or ``scale * a * (1 +
+    n_px / px_ref) ** -power`` (``form: power``, a heavier tail towards large objects that the tracker's model
+    does not describe), floored at ``min``. ``b`` is unused with ``power``, ``px_ref`` / ``power`` with ``exp``."""
 
     a: float = bounded(1e-2, 0.0, None, "sigma at zero pixels (m or rad)")
     b: float = bounded(2e-5, 0.0, None, "decay per visible pixel")
     scale: float = bounded(1.0, 0.0, None, "multiplier on a (calibration knob)")
     min: float = bounded(0.0, 0.0, None, "floor on sigma")
+    form: Literal["exp", "power"] = "exp"
+    px_ref: float = bounded(1000.0, 1.0, None, "power form: pixel count at which sigma has halved ** power")
+    power: float = bounded(0.5, 0.0, 10.0, "power form: exponent")
 
 
 @dataclass(frozen=True)
@@ -50,17 +57,30 @@ class DetectionModel:
 
 @dataclass(frozen=True)
 class NoiseModel:
-    """Pose error of a correct detection. Translation in frame C' (camera origin, z along the ray to the object),
-    rotation in the object frame (right perturbation ``R_co Exp(w)``). ``correlation``: AR(1) coefficient per
-    frame of the standardised error of one object track (stationary variance sigma^2). ``blur_scale``: sigma
-    multiplier on blurred frames. ``a``, ``b`` default to the paper's fit on HOPE-Video; the bundled ``cosypose``
-    profile scales them by 0.7 (calibration, results/calibration.md)."""
+    """Pose error of a correct detection. Translation in frame C' (``frame: cprime``: camera origin, z along the
+    ray to the object) or in the camera frame (``frame: camera``: xy sigma along camera x and y, z sigma along the
+    optical axis, which the tracker's C' model does not describe off-axis), rotation in the object frame (right
+    perturbation ``R_co Exp(w)``). ``correlation``: AR(1) coefficient per frame of the standardised error of one
+    object track (stationary variance sigma^2; ``temporal.process: frame`` only). ``blur_scale``: sigma multiplier
+    on blurred frames; ``occlusion_scale`` / ``truncation_scale``: sigma multiplied by ``1 + occlusion_scale * (1
+    - visib_fract)`` and ``1 + truncation_scale * f_out`` (the image raises the error beyond ``sigma(n_px)``).
+    ``tail_dof``: 0 for Gaussian errors, else each standardised component is mapped to a Student-t with that many
+    degrees of freedom, rescaled to unit variance (same correlation structure, heavy tails). ``a``, ``b`` default
+    to the paper's fit on HOPE-Video (results/calibration.md has the bundled profile's scale)."""
 
     xy: SigmaModel = field(default_factory=lambda: SigmaModel(2.6e-3, 2.0e-5))
     z: SigmaModel = field(default_factory=lambda: SigmaModel(2.2e-2, 1.5e-5))
     rot: SigmaModel = field(default_factory=lambda: SigmaModel(0.14, 3.7e-5))
     correlation: float = bounded(0.9, 0.0, 0.999)
     blur_scale: float = bounded(1.5, 0.0, None)
+    occlusion_scale: float = bounded(0.0, 0.0, None, "sigma x (1 + this * (1 - visib_fract))")
+    truncation_scale: float = bounded(0.0, 0.0, None, "sigma x (1 + this * fraction outside the image)")
+    frame: Literal["cprime", "camera"] = "cprime"
+    tail_dof: float = bounded(0.0, 0.0, None, "0 = Gaussian; > 2: Student-t degrees of freedom (unit variance)")
+
+    def check(self) -> None:
+        if 0.0 < self.tail_dof <= 2.0:
+            raise ConfigError(f"tail_dof: {self.tail_dof} must be 0 (Gaussian) or above 2 (finite variance)")
 
 
 @dataclass(frozen=True)
@@ -77,7 +97,8 @@ class GrossMode:
 class GrossModel:
     """Gross errors. ``flip``: near-symmetric pose (180 deg about a box axis; a rotation about the axis of
     cans and bottles, angle uniform in [flip_min_deg, 360 - flip_min_deg]). ``depth``: translation scaled along
-    the ray by ``1 + N(0, depth_sigma)`` (drawn once per stretch). ``confusion``: the estimate is put on another
+    the ray by ``1 + d``, ``d = depth_sigma * n + depth_min * sign(n)``, ``n ~ N(0, 1)`` (drawn once per stretch;
+    ``depth_min`` keeps depth errors gross, e.g. above the 100 mm that persistence reports count as gross). ``confusion``: the estimate is put on another
     visible instance of the same label (only where one exists). ``occlusion_boost``: entry rates are multiplied
     by ``1 + occlusion_boost * (1 - visib_fract)``, ``blur_boost`` likewise on blurred frames."""
 
@@ -85,6 +106,7 @@ class GrossModel:
     depth: GrossMode = field(default_factory=lambda: GrossMode(0.03, 10.0))
     confusion: GrossMode = field(default_factory=lambda: GrossMode(0.05, 10.0))
     depth_sigma: float = bounded(0.15, 0.0, 1.0)
+    depth_min: float = bounded(0.0, 0.0, 0.8, "smallest relative depth error of a depth error")
     flip_min_deg: float = bounded(60.0, 0.0, 180.0)
     occlusion_boost: float = bounded(1.0, 0.0, None)
     blur_boost: float = bounded(1.0, 0.0, None)
@@ -104,16 +126,63 @@ class FalsePositiveModel:
 
 
 @dataclass(frozen=True)
-class TemporalModel:
-    """How errors persist. A real estimator's error is a function of the image: it persists while the object's
-    appearance stays the same and changes when the object turns or moves across the view. ``view_deg``: the
-    change of the object's orientation relative to the line of sight (frame C', see ``bop.poses.ray_frame``)
-    over which every latent process decorrelates by ``1/e``: per frame the AR(1) coefficients of detection and
-    noise are multiplied by ``d = exp(-dtheta / view_deg)`` (``dtheta`` the view change since the previous frame),
-    and the probability that a gross-error / wrong-label stretch goes on is ``(1 - 1 / mean_frames) * d`` (entry
-    rates follow, so the stationary fractions stay). ``0`` turns this off (persistence in frames only)."""
+class ViewField:
+    """A smooth random function of the object's orientation relative to the line of sight (frame C'), one per
+    object instance (``synth.measure.viewfield``): its correlation between two views is ``k(sqrt((dtheta /
+    view_deg)^2 + (dpsi / roll_deg)^2))`` with ``dtheta`` the change of the viewing direction in the object frame,
+    ``dpsi`` the in-plane rotation about the line of sight and ``k`` a Matern kernel of smoothness ``nu`` scaled
+    to ``k(1) = 1/e`` (``nu`` 0.5: the exponential ``exp(-r)``, falling linearly from 1 at small view changes;
+    1.5 or more: flat at zero), times ``1 - iid``: a fraction ``iid`` of the variance is drawn afresh every frame
+    (what a real estimator's image noise does). ``roll_deg`` must exceed ``view_deg / sqrt(2)`` (a tilt of the
+    view also turns the in-plane axes)."""
 
+    view_deg: float = bounded(10.0, 0.1, None, "viewing-direction change for 1/e correlation (deg)")
+    roll_deg: float = bounded(30.0, 0.1, None, "in-plane rotation for 1/e correlation (deg)")
+    iid: float = bounded(0.05, 0.0, 1.0, "fraction of the variance independent per frame")
+    nu: float = bounded(1.5, 0.25, 10.0, "Matern smoothness of the kernel (0.5: exponential)")
+
+    def check(self) -> None:
+        if self.roll_deg <= self.view_deg / 2**0.5:
+            raise ConfigError(f"roll_deg: {self.roll_deg} must exceed view_deg / sqrt(2) = "
+                              f"{self.view_deg / 2**0.5:.3g}")
+
+
+@dataclass(frozen=True)
+class ViewProcess:
+    """Fields of ``temporal.process: view``: one per error axis of the non-gross error (``x``, ``y`` and ``z`` of
+    the translation frame, ``rot`` for the three rotation components), ``gross`` for the gross-error state (which
+    mode, and its flip / depth parameters) and ``wrong_label`` for wrong-label detections. ``features``: random
+    Fourier features per field component (more: closer to the exact correlation, slower)."""
+
+    x: ViewField = field(default_factory=lambda: ViewField(16.0, 30.0, 0.05))
+    y: ViewField = field(default_factory=lambda: ViewField(7.0, 14.0, 0.05))
+    z: ViewField = field(default_factory=lambda: ViewField(7.0, 14.0, 0.05))
+    rot: ViewField = field(default_factory=lambda: ViewField(12.0, 24.0, 0.05))
+    gross: ViewField = field(default_factory=lambda: ViewField(20.0, 40.0, 0.05))
+    wrong_label: ViewField = field(default_factory=lambda: ViewField(20.0, 40.0, 0.05))
+    features: int = bounded(128, 4, 4096, "random Fourier features per field component")
+
+
+@dataclass(frozen=True)
+class TemporalModel:
+    """How errors persist. ``process: frame`` (the default, what profiles without the key get): the standardised
+    pose error is an AR(1) process over frames (``noise.correlation``) and gross-error / wrong-label states are
+    Markov chains with mean durations ``mean_frames``. ``process: view``: the non-gross error and the gross and
+    wrong-label states are smooth random functions of the object's pose relative to the camera (``view``, see
+    :class:`ViewProcess`), so an object seen again from the same view gets about the same error, whatever the
+    time between; ``noise.correlation`` and every ``mean_frames`` are then unused (the gross modes' ``fraction``
+    still sets how often they occur). Detection stays an AR(1) process over frames in both.
+
+    ``view_deg`` (frame processes only): the change of the object's orientation relative to the line of sight
+    (frame C', see ``bop.poses.ray_frame``) over which the frame processes decorrelate by ``1/e``: per frame the
+    AR(1) coefficients are multiplied by ``d = exp(-dtheta / view_deg)`` (``dtheta`` the view change since the
+    previous frame), and the probability that a gross-error / wrong-label stretch goes on is ``(1 - 1 /
+    mean_frames) * d`` (entry rates follow, so the stationary fractions stay). ``0`` turns this off. With
+    ``process: view`` it applies to detection alone."""
+
+    process: Literal["frame", "view"] = "frame"
     view_deg: float = bounded(0.0, 0.0, 180.0, "deg of view change for 1/e decorrelation; 0 = off")
+    view: ViewProcess = field(default_factory=ViewProcess)
 
 
 @dataclass(frozen=True)

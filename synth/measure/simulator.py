@@ -15,6 +15,25 @@ Per frame and GT instance (the instance index of ``scene_gt.json``, stable over 
    (Poisson per frame) at random places.
 5. **Score**: a logistic of a noisy latent quality (visibility, pose error, gross / false-positive flags).
 
+How errors persist (``temporal.process``):
+
+- ``frame`` (the default; profiles written before the key existed): ``z`` is an AR(1) process over frames and
+  the gross-error / wrong-label states are Markov chains with mean durations in frames, optionally shortened by
+  the view change per frame (``temporal.view_deg``).
+- ``view``: what the estimator gets wrong is what the image shows, so errors are tied to the view, not to the
+  clock. Per instance, random fields of the view (:mod:`synth.measure.viewfield`, drawn once from the scene's
+  generator) give ``z = sqrt(1 - iid) f(view) + sqrt(iid) e_t`` per error axis, ``e_t`` independent per frame;
+  an object that returns to a view gets its old error back, one that turns decorrelates at the rate it turns.
+  The gross-error state is tied to view REGIONS, not to frame counts: a latent field ``g`` of the view (plus
+  its own small independent part) puts the detection in a gross mode where ``Phi(g) > 1 - fraction * boost``;
+  a second field picks which mode (in proportion to the modes' fractions) and a third the flip / depth /
+  confusion parameters, so a region of views where the estimator flips a box always flips it the same way.
+  Stretches therefore last as long as the view stays in the region (short for a fast-turning object, the
+  whole sequence for a still one), and their rate follows the view change per frame by construction; the
+  fractions stay those of the profile, raised by occlusion and blur through ``boost``. Wrong-label
+  detections likewise follow a field. This is chosen over scaling Markov switching rates by the view change
+  because it gives the same answer for the same view seen twice, which a rate model cannot.
+
 Frames: ``T_co`` object in camera (metres, OpenCV camera), ``T_wc`` camera in world. Randomness comes from one
 ``numpy.random.Generator`` per scene, seeded from ``SeedSequence(seed, spawn_key=(scene_id,))`` (the child
 ``spawn`` would give), so a scene's measurements do not depend on which other scenes are measured.
@@ -30,7 +49,8 @@ from scipy.spatial.transform import Rotation
 
 from bop.models import ModelInfo
 from bop.poses import ray_frame
-from synth.measure.profile import GrossMode, Profile, SigmaModel
+from synth.measure.profile import GrossMode, GrossModel, Profile, SigmaModel
+from synth.measure.viewfield import RandomViewField, view_rotation
 
 # Error kinds recorded per row in the sidecar's ``sim.error`` column.
 OK, FLIP, DEPTH, CONFUSION, WRONG_LABEL, SPURIOUS = 0, 1, 2, 3, 4, 5
@@ -38,8 +58,24 @@ ERROR_NAMES = ("ok", "flip", "depth", "confusion", "wrong_label", "spurious")
 
 
 def sigma(m: SigmaModel, n_px: float) -> float:
-    """``max(scale * a * exp(-b * n_px), min)`` (m or rad); negative pixel counts count as 0."""
-    return max(m.scale * m.a * math.exp(-m.b * max(float(n_px), 0.0)), m.min)
+    """``max(scale * a * exp(-b * n_px), min)`` (``form: exp``) or ``max(scale * a * (1 + n_px / px_ref) **
+    -power, min)`` (``form: power``), m or rad; negative pixel counts count as 0."""
+    n = max(float(n_px), 0.0)
+    if m.form == "power":
+        return max(m.scale * m.a * (1.0 + n / m.px_ref) ** -m.power, m.min)
+    return max(m.scale * m.a * math.exp(-m.b * n), m.min)
+
+
+def student_t_scores(z: np.ndarray, dof: float) -> np.ndarray:
+    """Standard-normal scores mapped through the normal CDF to Student-t quantiles with ``dof`` degrees of
+    freedom, rescaled to unit variance (a Gaussian copula: correlations kept, tails heavy)."""
+    from scipy.special import ndtr
+    from scipy.stats import t as student_t
+
+    z = np.asarray(z, float)
+    # from the lower tail on both sides (ndtr(z) rounds to 1 from z ~ 8); |z| capped where ndtr(-|z|) underflows
+    q = np.sign(z) * -student_t.ppf(ndtr(-np.minimum(np.abs(z), 37.0)), dof)
+    return q * math.sqrt((dof - 2.0) / dof)
 
 
 def _sigmoid(x: float) -> float:
@@ -128,6 +164,7 @@ class _Track:
     wrong_dt: np.ndarray = field(default_factory=lambda: np.zeros(3))
     R_view: np.ndarray | None = None  # object orientation in C' at the previous frame
     decay: float = 1.0  # this frame's view decorrelation factor exp(-dtheta / view_deg)
+    field: RandomViewField | None = None  # process 'view': this instance's fields of the view
 
 
 def _rates(mode: GrossMode, total: float, decay: float = 1.0) -> tuple[float, float]:
@@ -136,6 +173,14 @@ def _rates(mode: GrossMode, total: float, decay: float = 1.0) -> tuple[float, fl
     leave = 1.0 - (1.0 - 1.0 / mode.mean_frames) * decay
     enter = leave * mode.fraction / max(1.0 - total, 1e-6)
     return min(enter, 1.0), leave
+
+
+def _depth_scale(g: GrossModel, n: float) -> float:
+    """Scale of a depth error along the ray from a standard-normal draw ``n`` (``GrossModel``), at least 0.2."""
+    d = g.depth_sigma * n
+    if g.depth_min > 0:
+        d += math.copysign(g.depth_min, n)
+    return float(max(1.0 + d, 0.2))
 
 
 def view_change(R_prev: np.ndarray, R_now: np.ndarray) -> float:
@@ -159,6 +204,16 @@ class SceneSimulator:
         self._total = g.flip.fraction + g.depth.fraction + g.confusion.fraction
         self._modes = {FLIP: g.flip, DEPTH: g.depth, CONFUSION: g.confusion}
         self._view_rad = math.radians(profile.temporal.view_deg)
+        self._by_view = profile.temporal.process == "view"
+        if self._by_view:
+            # a stream of its own, spawned after the four above so that those draw as before
+            (self.rng_view,) = rng.spawn(1)
+            v = profile.temporal.view
+            self._fields = (v.x, v.y, v.z, v.rot, v.gross, v.wrong_label)
+            # field components: noise x, y, z, rot (3); gross state, mode, parameter, depth; wrong-label state
+            self._counts = (1, 1, 1, 3, 4, 1)
+            iid = np.array([v.x.iid, v.y.iid, v.z.iid, v.rot.iid, v.rot.iid, v.rot.iid])
+            self._w_field, self._w_iid = np.sqrt(1.0 - iid), np.sqrt(iid)
 
     def _shape(self, obj_id: int) -> ObjectShape:
         if obj_id not in self.shapes:
@@ -177,7 +232,11 @@ class SceneSimulator:
 
     def _track(self, gt_id: int) -> _Track:
         if gt_id not in self.tracks:
-            self.tracks[gt_id] = _Track(u_det=float(self.rng.standard_normal()), z=self.rng_noise.standard_normal(6))
+            tr = _Track(u_det=float(self.rng.standard_normal()), z=self.rng_noise.standard_normal(6))
+            if self._by_view:
+                (rng,) = self.rng_view.spawn(1)  # one child per instance, in creation (gt id) order
+                tr.field = RandomViewField(self._fields, self._counts, self.p.temporal.view.features, rng)
+            self.tracks[gt_id] = tr
         return self.tracks[gt_id]
 
     def detection_probability(self, fr: FrameInput, i: int) -> float:
@@ -215,7 +274,7 @@ class SceneSimulator:
                 if kind == FLIP:
                     tr.flip_R = self._flip_rotation(int(fr.obj_ids[i]))
                 elif kind == DEPTH:
-                    tr.depth_scale = float(max(1.0 + g.depth_sigma * self.rng.standard_normal(), 0.2))
+                    tr.depth_scale = _depth_scale(g, float(self.rng.standard_normal()))
                 else:
                     tr.confuse_with = int(same_label[int(self.rng.integers(len(same_label)))])
                 return
@@ -239,10 +298,13 @@ class SceneSimulator:
             # latent processes evolve every frame, detected or not
             r_d, r_n = rho_d * tr.decay, rho_n * tr.decay
             tr.u_det = r_d * tr.u_det + math.sqrt(1 - r_d**2) * float(self.rng.standard_normal())
-            tr.z = r_n * tr.z + math.sqrt(1 - r_n**2) * self.rng_noise.standard_normal(6)
             same = [j for j in visible if j != i and fr.obj_ids[j] == fr.obj_ids[i]]
-            self._step_gross(tr, fr, i, same)
-            self._step_wrong(tr, fr, i)
+            if self._by_view:
+                self._step_by_view(tr, fr, i, same)
+            else:
+                tr.z = r_n * tr.z + math.sqrt(1 - r_n**2) * self.rng_noise.standard_normal(6)
+                self._step_gross(tr, fr, i, same)
+                self._step_wrong(tr, fr, i)
             if i not in visible:
                 continue
             if _phi(tr.u_det) < self.detection_probability(fr, i):
@@ -255,12 +317,63 @@ class SceneSimulator:
         return out
 
     def _step_view(self, tr: _Track, T_co: np.ndarray) -> None:
-        """This frame's decorrelation factor from the object's view change (``TemporalModel``)."""
-        if self._view_rad <= 0.0:
+        """This frame's view ``R_view`` (process 'view') and decorrelation factor from the object's view change
+        (``TemporalModel.view_deg``)."""
+        if self._view_rad <= 0.0 and not self._by_view:
             return
-        R_view = ray_frame(T_co[:3, 3]).T @ T_co[:3, :3]
+        R_view = view_rotation(T_co)
+        if self._view_rad <= 0.0:
+            tr.R_view = R_view
+            return
         tr.decay = 1.0 if tr.R_view is None else math.exp(-view_change(tr.R_view, R_view) / self._view_rad)
         tr.R_view = R_view
+
+    def _step_by_view(self, tr: _Track, fr: FrameInput, i: int, same_label: list[int]) -> None:
+        """``temporal.process: view``: this frame's error, gross state and wrong-label state from the instance's
+        fields at its current view (module docstring)."""
+        assert tr.field is not None and tr.R_view is not None
+        f = tr.field(tr.R_view)
+        tr.z = self._w_field * f[:6] + self._w_iid * self.rng_noise.standard_normal(6)
+        e_gross, e_wrong = self.rng_view.standard_normal(2)
+        v, g = self.p.temporal.view, self.p.gross
+        # gross state: the latent's upper tail, widened by occlusion and blur as the frame process's entry rates
+        boost = 1.0 + g.occlusion_boost * (1.0 - float(np.clip(fr.visib[i], 0, 1)))
+        if fr.blurred:
+            boost *= 1.0 + g.blur_boost
+        latent = math.sqrt(1.0 - v.gross.iid) * f[6] + math.sqrt(v.gross.iid) * e_gross
+        tr.state = OK
+        if self._total > 0 and _phi(latent) > 1.0 - min(self._total * boost, 0.999):
+            pick, param = _phi(f[7]) * self._total, _phi(f[8])
+            kind = FLIP if pick < g.flip.fraction else DEPTH if pick < g.flip.fraction + g.depth.fraction \
+                else CONFUSION
+            if kind == FLIP:
+                tr.flip_R = self._flip_from(int(fr.obj_ids[i]), param)
+            elif kind == DEPTH:
+                tr.depth_scale = _depth_scale(g, float(f[9]))
+            elif same_label:
+                tr.confuse_with = int(same_label[min(int(param * len(same_label)), len(same_label) - 1)])
+            if kind != CONFUSION or same_label:
+                tr.state = kind
+        m = self.p.false_positives.wrong_label
+        latent = math.sqrt(1.0 - v.wrong_label.iid) * f[10] + math.sqrt(v.wrong_label.iid) * e_wrong
+        on = m.fraction > 0 and _phi(latent) > 1.0 - m.fraction and len(self.labels) > 1
+        if on and not tr.wrong_on:  # a new stretch: its label and offset
+            others = self.labels[self.labels != fr.obj_ids[i]]
+            tr.wrong_label = int(others[int(self.rng_view.integers(len(others)))])
+            tr.wrong_R = Rotation.from_rotvec(self.rng_view.normal(0.0, 0.5, 3)).as_matrix()
+            tr.wrong_dt = self.rng_view.normal(0.0, self.p.false_positives.near_sigma, 3)
+        tr.wrong_on = on
+
+    def _flip_from(self, obj_id: int, u: float) -> np.ndarray:
+        """The flip of ``_flip_rotation`` chosen by ``u`` in [0, 1] instead of a random draw."""
+        sh = self._shape(obj_id)
+        axis = np.zeros(3)
+        if sh.kind == "revolution":
+            lo = math.radians(self.p.gross.flip_min_deg)
+            axis[sh.axis] = lo + u * (2 * math.pi - 2 * lo)
+        else:
+            axis[min(int(3 * u), 2)] = math.pi
+        return Rotation.from_rotvec(axis).as_matrix()
 
     def _estimate(self, tr: _Track, fr: FrameInput, i: int) -> SimDetection:
         p = self.p
@@ -268,15 +381,21 @@ class SceneSimulator:
         T = np.array(fr.T_co[src], dtype=np.float64)
         n_px = float(fr.px[i])
         f = p.noise.blur_scale if fr.blurred else 1.0
+        if p.noise.occlusion_scale > 0:
+            f *= 1.0 + p.noise.occlusion_scale * (1.0 - float(np.clip(fr.visib[i], 0.0, 1.0)))
+        if p.noise.truncation_scale > 0:
+            f *= 1.0 + p.noise.truncation_scale * float(np.clip(fr.trunc[i], 0.0, 1.0))
         s_xy, s_z, s_r = (f * sigma(p.noise.xy, n_px), f * sigma(p.noise.z, n_px), f * sigma(p.noise.rot, n_px))
+        z = tr.z if p.noise.tail_dof <= 0 else student_t_scores(tr.z, p.noise.tail_dof)
         t = T[:3, 3]
-        T[:3, 3] = t + ray_frame(t) @ (np.array([s_xy, s_xy, s_z]) * tr.z[:3])
-        T[:3, :3] = T[:3, :3] @ Rotation.from_rotvec(s_r * tr.z[3:]).as_matrix()
+        axes = ray_frame(t) if p.noise.frame == "cprime" else np.eye(3)
+        T[:3, 3] = t + axes @ (np.array([s_xy, s_xy, s_z]) * z[:3])
+        T[:3, :3] = T[:3, :3] @ Rotation.from_rotvec(s_r * z[3:]).as_matrix()
         if tr.state == FLIP:
             T[:3, :3] = T[:3, :3] @ tr.flip_R
         elif tr.state == DEPTH:
             T[:3, 3] *= tr.depth_scale
-        err = float(np.linalg.norm(tr.z)) / math.sqrt(6.0)
+        err = float(np.linalg.norm(z)) / math.sqrt(6.0)
         score = self._score(float(fr.visib[i]), err, tr.state != OK, False)
         bbox = tuple(int(v) for v in fr.bbox[src if tr.state == CONFUSION else i])
         return SimDetection(int(fr.obj_ids[i]), T, score, float(fr.px[src]), bbox, i, tr.state)

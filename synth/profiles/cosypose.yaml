@@ -33,10 +33,19 @@ false_positives:
   near_sigma: 0.02
   spurious_rate: 0.1
   spurious_depth: [0.3, 1.2]
-# Errors persist in frames only (view_deg 0). view_deg > 0 also decorrelates them as the object turns relative
-# to the line of sight (results/experiments.md has what that changes on SynthHOPEDynamic).
+# Errors follow the view (docs/measurements.md, synth/measure/viewfield.py): correlation lengths per error axis,
+# calibrated against real CosyPose's persistence figures (results/calibration.md).
 temporal:
+  process: view
   view_deg: 0.0
+  view:
+    features: 128
+    x: {view_deg: 16.0, roll_deg: 32.0, iid: 0.05}
+    y: {view_deg: 7.0, roll_deg: 14.0, iid: 0.05}
+    z: {view_deg: 7.0, roll_deg: 14.0, iid: 0.05}
+    rot: {view_deg: 24.0, roll_deg: 48.0, iid: 0.05}
+    gross: {view_deg: 20.0, roll_deg: 40.0, iid: 0.05}
+    wrong_label: {view_deg: 20.0, roll_deg: 40.0, iid: 0.05}
 score:
   bias: 2.0
   visib_gain: 2.0

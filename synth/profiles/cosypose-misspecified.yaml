@@ -1,0 +1,60 @@
+# CosyPose-like per-frame estimator (default profile of `synth measure`). Every key is documented in
+# synth/measure/profile.py and docs/measurements.md. Units: m, rad, s, px; sigma(n_px) = scale * a * exp(-b n_px).
+# Calibrated so that the evaluator (visib >= 0.05, all frames, vsd/mssd/mspd) gives the paper's CosyPose
+# recall / precision on SynthHOPEStatic and SynthHOPEDynamic (results/calibration.md).
+method: cosyposemis
+description: CosyPose-like estimator whose errors the tracker does not model (camera frame, Student-t, power-law sigma)
+detection:
+  p_max: 0.8
+  visib_mid: 0.3
+  visib_width: 0.08
+  px_mid: 500.0
+  px_width: 0.45
+  truncation_penalty: 0.5
+  blur_factor: 0.6
+  speed_px_scale: 200.0
+  correlation: 0.8
+noise:
+  frame: camera
+  tail_dof: 3.0
+  xy: {a: 2.6e-3, scale: 0.7, min: 0.0, form: power, px_ref: 2000.0, power: 0.5}
+  z: {a: 2.2e-2, scale: 0.7, min: 0.0, form: power, px_ref: 2000.0, power: 0.5}
+  rot: {a: 0.14, scale: 0.7, min: 0.0, form: power, px_ref: 2000.0, power: 0.5}
+  correlation: 0.9
+  blur_scale: 1.5
+gross:
+  flip: {fraction: 0.05, mean_frames: 15.0}
+  depth: {fraction: 0.03, mean_frames: 10.0}
+  confusion: {fraction: 0.05, mean_frames: 10.0}
+  depth_sigma: 0.15
+  flip_min_deg: 60.0
+  occlusion_boost: 1.0
+  blur_boost: 1.0
+false_positives:
+  wrong_label: {fraction: 0.025, mean_frames: 8.0}
+  near_sigma: 0.02
+  spurious_rate: 0.1
+  spurious_depth: [0.3, 1.2]
+# Errors follow the view (docs/measurements.md, synth/measure/viewfield.py): correlation lengths per error axis,
+# calibrated against real CosyPose's persistence figures (results/calibration.md).
+temporal:
+  process: view
+  view_deg: 0.0
+  view:
+    features: 128
+    x: {view_deg: 16.0, roll_deg: 32.0, iid: 0.05}
+    y: {view_deg: 7.0, roll_deg: 14.0, iid: 0.05}
+    z: {view_deg: 7.0, roll_deg: 14.0, iid: 0.05}
+    rot: {view_deg: 24.0, roll_deg: 48.0, iid: 0.05}
+    gross: {view_deg: 20.0, roll_deg: 40.0, iid: 0.05}
+    wrong_label: {view_deg: 20.0, roll_deg: 40.0, iid: 0.05}
+score:
+  bias: 2.0
+  visib_gain: 2.0
+  error_gain: 0.3
+  gross_penalty: 1.0
+  fp_penalty: 1.5
+  noise: 1.0
+timing:
+  base_s: 0.05
+  per_detection_s: 0.004
