@@ -5,7 +5,7 @@
 method: cosyposemis
 description: CosyPose-like estimator whose errors the tracker does not model (camera frame, Student-t, power-law sigma)
 detection:
-  p_max: 0.8
+  p_max: 0.76
   visib_mid: 0.3
   visib_width: 0.08
   px_mid: 500.0
@@ -17,23 +17,24 @@ detection:
 noise:
   frame: camera
   tail_dof: 3.0
-  xy: {a: 2.6e-3, scale: 0.7, min: 0.0, form: power, px_ref: 2000.0, power: 0.5}
-  z: {a: 2.2e-2, scale: 0.7, min: 0.0, form: power, px_ref: 2000.0, power: 0.5}
-  rot: {a: 0.14, scale: 0.7, min: 0.0, form: power, px_ref: 2000.0, power: 0.5}
+  xy: {a: 2.6e-3, scale: 1.11, min: 0.0, form: power, px_ref: 2000.0, power: 0.25}
+  z: {a: 2.2e-2, scale: 0.52, min: 0.0, form: power, px_ref: 2000.0, power: 0.25}
+  rot: {a: 0.14, scale: 1.2, min: 0.0, form: power, px_ref: 2000.0, power: 0.25}
   correlation: 0.9
   blur_scale: 1.5
 gross:
-  flip: {fraction: 0.05, mean_frames: 15.0}
-  depth: {fraction: 0.03, mean_frames: 10.0}
+  flip: {fraction: 0.06, mean_frames: 15.0}
+  depth: {fraction: 0.04, mean_frames: 10.0}
   confusion: {fraction: 0.05, mean_frames: 10.0}
   depth_sigma: 0.15
+  depth_min: 0.25
   flip_min_deg: 60.0
   occlusion_boost: 1.0
   blur_boost: 1.0
 false_positives:
   wrong_label: {fraction: 0.025, mean_frames: 8.0}
   near_sigma: 0.02
-  spurious_rate: 0.1
+  spurious_rate: 0.15
   spurious_depth: [0.3, 1.2]
 # Errors follow the view (docs/measurements.md, synth/measure/viewfield.py): correlation lengths per error axis,
 # calibrated against real CosyPose's persistence figures (results/calibration.md).
@@ -42,10 +43,10 @@ temporal:
   view_deg: 0.0
   view:
     features: 128
-    x: {view_deg: 16.0, roll_deg: 32.0, iid: 0.05}
-    y: {view_deg: 7.0, roll_deg: 14.0, iid: 0.05}
-    z: {view_deg: 7.0, roll_deg: 14.0, iid: 0.05}
-    rot: {view_deg: 24.0, roll_deg: 48.0, iid: 0.05}
+    x: {view_deg: 60.0, roll_deg: 120.0, iid: 0.01, nu: 1.5}
+    y: {view_deg: 11.0, roll_deg: 14.0, iid: 0.01, nu: 2.5}
+    z: {view_deg: 16.0, roll_deg: 32.0, iid: 0.01, nu: 1.0}
+    rot: {view_deg: 100.0, roll_deg: 71.0, iid: 0.01, nu: 0.7}
     gross: {view_deg: 20.0, roll_deg: 40.0, iid: 0.05}
     wrong_label: {view_deg: 20.0, roll_deg: 40.0, iid: 0.05}
 score:
