@@ -97,10 +97,11 @@ class GrossMode:
 class GrossModel:
     """Gross errors. ``flip``: near-symmetric pose (180 deg about a box axis; a rotation about the axis of
     cans and bottles, angle uniform in [flip_min_deg, 360 - flip_min_deg]). ``depth``: translation scaled along
-    the ray by ``1 + d``, ``d = depth_sigma * n + depth_min * sign(n)``, ``n ~ N(0, 1)`` (drawn once per stretch;
-    ``depth_min`` keeps depth errors gross, e.g. above the 100 mm that persistence reports count as gross). ``confusion``: the estimate is put on another
-    visible instance of the same label (only where one exists). ``occlusion_boost``: entry rates are multiplied
-    by ``1 + occlusion_boost * (1 - visib_fract)``, ``blur_boost`` likewise on blurred frames."""
+    the ray by ``1 + d``, ``d = depth_sigma * n + depth_min * sign(n)``, ``n ~ N(0, 1)`` (drawn once per
+    stretch; ``depth_min`` keeps depth errors gross, e.g. above the 100 mm that persistence reports count as
+    gross). ``confusion``: the estimate is put on another visible instance of the same label (only where one
+    exists). ``occlusion_boost``: entry rates (``process: view``: the gross tail) are multiplied by ``1 +
+    occlusion_boost * (1 - visib_fract)``, ``blur_boost`` likewise on blurred frames."""
 
     flip: GrossMode = field(default_factory=lambda: GrossMode(0.05, 15.0))
     depth: GrossMode = field(default_factory=lambda: GrossMode(0.03, 10.0))

@@ -8,14 +8,15 @@ the object frame and the in-plane rotation about the ray, and nothing about the 
 
 Kernel: the view is embedded as the three C' axes expressed in the object frame (the rows of ``R_vo``), the
 viewing direction scaled by ``1 / l_d`` and the two in-plane axes by ``1 / l_r``; the field has a Matern kernel
-``k(|x1 - x2|)`` of smoothness ``nu`` (``ViewField.nu``) in that embedding, scaled so that ``k(1) = 1/e`` (``nu = 0.5``: the
-exponential ``exp(-r)``, rough at small view changes; ``nu = 1.5``: ``(1 + a r) exp(-a r)``, flat at zero, what a
-deterministic function of a smoothly changing image gives). For two views differing by a rotation of ``phi``
-about an axis ``n`` (in C') the squared distance is ``4 sin^2(phi / 2) sum_i w_i (1 - n_i^2)``, so a tilt of the
-viewing direction by ``dtheta`` gives ``r = dtheta / view_deg`` and an in-plane rotation by ``dpsi`` gives ``r =
-dpsi / roll_deg`` (to first order), with ``1 / view_deg^2 = 1 / l_d^2 + 1 / l_r^2`` and ``1 / roll_deg^2 = 2 /
-l_r^2``. The kernel depends only on the relative rotation in C', so not on how the object's model frame is
-chosen, and it is positive definite on any subset of R^9, hence a valid covariance on SO(3).
+``k(|x1 - x2|)`` of smoothness ``nu`` (``ViewField.nu``) in that embedding, scaled so that ``k(1) = 1/e``
+(``nu = 0.5``: the exponential ``exp(-r)``, rough at small view changes; ``nu = 1.5``: ``(1 + a r) exp(-a r)``,
+flat at zero, what a deterministic function of a smoothly changing image gives). For two views differing by a
+rotation of ``phi`` about an axis ``n`` (in C'), the squared distance is ``4 sin^2(phi / 2) sum_i w_i (1 -
+n_i^2)``: a tilt of the viewing direction by ``dtheta`` gives ``r = dtheta / view_deg`` and an in-plane
+rotation by ``dpsi`` gives ``r = dpsi / roll_deg`` (to first order), with ``1 / view_deg^2 = 1 / l_d^2 + 1 /
+l_r^2`` and ``1 / roll_deg^2 = 2 / l_r^2``. The kernel depends only on the relative rotation in C', so not on how
+the object's model frame is chosen, and it is positive definite on any subset of R^9, hence a valid covariance
+on SO(3).
 
 Sampling: random Fourier features (Rahimi and Recht 2007). The spectral density of a Matern kernel of
 smoothness ``nu`` in R^9 is a multivariate Student-t with ``2 nu`` degrees of freedom, so frequencies are ``w =

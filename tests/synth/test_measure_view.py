@@ -20,8 +20,8 @@ from tests.synth.conftest import tiny_config
 K = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
 NO_GROSS = ["gross.flip.fraction=0", "gross.depth.fraction=0", "gross.confusion.fraction=0",
             "false_positives.wrong_label.fraction=0", "false_positives.spurious_rate=0", "detection.p_max=1.0",
-            "detection.correlation=0", "detection.visib_mid=0.0", "detection.truncation_penalty=0", "detection.px_mid=1.0",
-            "detection.visib_width=0.01"]
+            "detection.correlation=0", "detection.visib_mid=0.0", "detection.visib_width=0.01",
+            "detection.truncation_penalty=0", "detection.px_mid=1.0"]
 # the view process with fixed lengths, so that the tests do not follow the bundled profile's calibration
 VIEW = ["temporal.process=view", "temporal.view.x={view_deg: 16, roll_deg: 32, iid: 0.01, nu: 1.5}",
         "temporal.view.y={view_deg: 7, roll_deg: 14, iid: 0.01, nu: 1.5}",
@@ -88,7 +88,7 @@ def test_same_view_seen_twice_gives_the_same_error_and_turning_decorrelates():
     errs = [_standardised_errors(sim.frame(_frame(k, [_turned(v)])), _turned(v)) for k, v in enumerate(views)]
     E = np.array(errs)
     there, back = E[:60], E[120:60:-1]  # frames k and 120 - k
-    s_z, s_r = sigma(p.noise.z, 8000), sigma(p.noise.rot, 8000)
+    s_z = sigma(p.noise.z, 8000)
     # same view: only the small independent part differs (iid 0.01 of the variance here)
     assert np.abs(there[:, 2] - back[:, 2]).max() < 0.6 * s_z
     assert np.corrcoef(there[:, 2], back[:, 2])[0, 1] > 0.9
