@@ -28,10 +28,10 @@ def tiny(tmp_path_factory):
 
 
 def _clean_profile(**kw) -> Profile:
-    """The default profile without gross errors or false positives (pure noise model)."""
-    return load_profile("cosypose", ["gross.flip.fraction=0", "gross.depth.fraction=0",
-                                     "gross.confusion.fraction=0", "false_positives.wrong_label.fraction=0",
-                                     "false_positives.spurious_rate=0", *[f"{k}={v}" for k, v in kw.items()]])
+    """The frame-process profile (the previous default) without gross errors or false positives."""
+    return load_profile("cosypose-ar1", ["gross.flip.fraction=0", "gross.depth.fraction=0",
+                                         "gross.confusion.fraction=0", "false_positives.wrong_label.fraction=0",
+                                         "false_positives.spurious_rate=0", *[f"{k}={v}" for k, v in kw.items()]])
 
 
 def _frame(im_id, T_co, px, visib=1.0, blurred=False, obj_ids=None):
@@ -94,8 +94,8 @@ def _spinning(k: int, deg_per_frame: float) -> np.ndarray:
 def test_view_change_decorrelates_errors_and_shortens_gross_stretches():
     # temporal.view_deg: errors persist while the view stays, decorrelate as the object turns
     def run(view_deg, deg_per_frame, n=3000, **kw):
-        sim = _sim(load_profile("cosypose", ["detection.p_max=1.0", f"temporal.view_deg={view_deg}",
-                                             *[f"{k}={v}" for k, v in kw.items()]]))
+        sim = _sim(load_profile("cosypose-ar1", ["detection.p_max=1.0", f"temporal.view_deg={view_deg}",
+                                                 *[f"{k}={v}" for k, v in kw.items()]]))
         return [sim.frame(_frame(k, [_spinning(k, deg_per_frame)], 5000)) for k in range(n)]
 
     def depth_errors(frames):
@@ -134,8 +134,8 @@ def test_no_detection_when_fully_occluded_and_fewer_on_blurred_frames():
 
 
 def test_gross_errors_persist_and_false_positives_appear():
-    p = load_profile("cosypose", ["gross.flip.fraction=0.3", "gross.flip.mean_frames=20",
-                                  "false_positives.spurious_rate=1.0", "detection.p_max=1.0"])
+    p = load_profile("cosypose-ar1", ["gross.flip.fraction=0.3", "gross.flip.mean_frames=20",
+                                      "false_positives.spurious_rate=1.0", "detection.p_max=1.0"])
     sim = _sim(p)
     T = _pose(0.0, 0.0, 0.5)
     kinds = []
