@@ -79,8 +79,12 @@ class RandomViewField:
         scales = np.concatenate([np.tile(one_over_e_distance(f.nu) * embedding_scales(f), (c, 1)) for f, c in pairs])
         nu = np.concatenate([np.full(c, f.nu) for f, c in pairs])
         n = len(scales)
+        from scipy.special import gammaincinv
+
         g = rng.standard_normal((n, features, 9))
-        chi2 = rng.chisquare(np.repeat(2.0 * nu[:, None, None], features, axis=1))
+        # chi-square with 2 nu dof by inverting its CDF: a fixed number of draws whatever nu, so that changing one
+        # field's smoothness leaves the other fields' draws as they were (and moves its own monotonically)
+        chi2 = 2.0 * gammaincinv(nu[:, None, None], rng.random((n, features, 1)))
         # chi2 == 0 has probability zero; the floor only keeps a pathological draw finite
         mix = np.sqrt(2.0 * nu[:, None, None] / np.maximum(chi2, 1e-300))
         self.freq = g * mix * scales[:, None, :]

@@ -17,9 +17,9 @@ detection:
 noise:
   frame: camera
   tail_dof: 3.0
-  xy: {a: 2.6e-3, scale: 1.11, min: 0.0, form: power, px_ref: 2000.0, power: 0.25}
-  z: {a: 2.2e-2, scale: 0.52, min: 0.0, form: power, px_ref: 2000.0, power: 0.25}
-  rot: {a: 0.14, scale: 1.2, min: 0.0, form: power, px_ref: 2000.0, power: 0.25}
+  xy: {a: 2.6e-3, scale: 1.05, min: 0.0, form: power, px_ref: 2000.0, power: 0.25}
+  z: {a: 2.2e-2, scale: 0.49, min: 0.0, form: power, px_ref: 2000.0, power: 0.25}
+  rot: {a: 0.14, scale: 1.14, min: 0.0, form: power, px_ref: 2000.0, power: 0.25}
   correlation: 0.9
   blur_scale: 1.5
 gross:
@@ -44,9 +44,9 @@ temporal:
   view:
     features: 128
     x: {view_deg: 60.0, roll_deg: 120.0, iid: 0.01, nu: 1.5}
-    y: {view_deg: 11.0, roll_deg: 14.0, iid: 0.01, nu: 2.5}
+    y: {view_deg: 8.0, roll_deg: 8.0, iid: 0.01, nu: 2.5}
     z: {view_deg: 16.0, roll_deg: 32.0, iid: 0.01, nu: 1.0}
-    rot: {view_deg: 100.0, roll_deg: 71.0, iid: 0.01, nu: 0.7}
+    rot: {view_deg: 100.0, roll_deg: 71.0, iid: 0.01, nu: 0.6}
     gross: {view_deg: 20.0, roll_deg: 40.0, iid: 0.05}
     wrong_label: {view_deg: 20.0, roll_deg: 40.0, iid: 0.05}
 score:

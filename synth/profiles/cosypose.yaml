@@ -15,7 +15,7 @@ detection:
   speed_px_scale: 200.0
   correlation: 0.8
 noise:
-  xy: {a: 2.6e-3, b: 2.0e-5, scale: 0.75, min: 0.0}
+  xy: {a: 2.6e-3, b: 2.0e-5, scale: 0.72, min: 0.0}
   z: {a: 2.2e-2, b: 1.5e-5, scale: 0.34, min: 0.0}
   rot: {a: 0.14, b: 3.7e-5, scale: 0.95, min: 0.0}
   correlation: 0.9
@@ -42,9 +42,9 @@ temporal:
   view:
     features: 128
     x: {view_deg: 60.0, roll_deg: 120.0, iid: 0.01, nu: 1.5}
-    y: {view_deg: 11.0, roll_deg: 14.0, iid: 0.01, nu: 2.5}
+    y: {view_deg: 8.0, roll_deg: 8.0, iid: 0.01, nu: 2.5}
     z: {view_deg: 16.0, roll_deg: 32.0, iid: 0.01, nu: 1.0}
-    rot: {view_deg: 100.0, roll_deg: 71.0, iid: 0.01, nu: 0.7}
+    rot: {view_deg: 100.0, roll_deg: 71.0, iid: 0.01, nu: 0.6}
     gross: {view_deg: 20.0, roll_deg: 40.0, iid: 0.05}
     wrong_label: {view_deg: 20.0, roll_deg: 40.0, iid: 0.05}
 score:
