@@ -1,7 +1,8 @@
-# CosyPose-like per-frame estimator (default profile of `synth measure`). Every key is documented in
-# synth/measure/profile.py and docs/measurements.md. Units: m, rad, s, px; sigma(n_px) = scale * a * exp(-b n_px).
-# Calibrated so that the evaluator (visib >= 0.05, all frames, vsd/mssd/mspd) gives the paper's CosyPose
-# recall / precision on SynthHOPEStatic and SynthHOPEDynamic (results/calibration.md).
+# The previous bundled CosyPose-like profile, kept unchanged so that earlier results can be reproduced (it gives
+# the same CSV bytes as before): errors persist over FRAMES (AR(1) 0.9, Markov gross states), unlike real
+# CosyPose's, which follow the view (the bundled `cosypose` profile). Calibrated on the first SynthHOPE datasets
+# (camera orbit, not the paper's motion). Every key is documented in synth/measure/profile.py and
+# docs/measurements.md. Units: m, rad, s, px; sigma(n_px) = scale * a * exp(-b n_px).
 method: cosypose
 description: CosyPose-like RGB estimator calibrated on SynthHOPEStatic / SynthHOPEDynamic
 detection:
@@ -36,6 +37,7 @@ false_positives:
 # Errors persist in frames only (view_deg 0). view_deg > 0 also decorrelates them as the object turns relative
 # to the line of sight (results/experiments.md has what that changes on SynthHOPEDynamic).
 temporal:
+  process: frame
   view_deg: 0.0
 score:
   bias: 2.0

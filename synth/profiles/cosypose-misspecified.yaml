@@ -1,7 +1,8 @@
-# CosyPose-like per-frame estimator (default profile of `synth measure`). Every key is documented in
-# synth/measure/profile.py and docs/measurements.md. Units: m, rad, s, px; sigma(n_px) = scale * a * exp(-b n_px).
-# Calibrated so that the evaluator (visib >= 0.05, all frames, vsd/mssd/mspd) gives the paper's CosyPose
-# recall / precision on SynthHOPEStatic and SynthHOPEDynamic (results/calibration.md).
+# A CosyPose-like estimator whose errors the tracker's covariance model does NOT describe: translation errors in
+# the camera frame (not C'), Student-t with 3 degrees of freedom (heavy tails), sigma a power law in n_px (not
+# a * exp(-b n_px)). Otherwise the bundled `cosypose` profile (view process, gross errors, false positives), with
+# the sigma scales calibrated to the same per-frame recall / precision on SynthHOPEStatic and SynthHOPEDynamic
+# (results/calibration.md). Keys: synth/measure/profile.py, docs/measurements.md.
 method: cosyposemis
 description: CosyPose-like estimator whose errors the tracker does not model (camera frame, Student-t, power-law sigma)
 detection:
@@ -20,24 +21,24 @@ noise:
   xy: {a: 2.6e-3, scale: 1.05, min: 0.0, form: power, px_ref: 2000.0, power: 0.25}
   z: {a: 2.2e-2, scale: 0.49, min: 0.0, form: power, px_ref: 2000.0, power: 0.25}
   rot: {a: 0.14, scale: 1.14, min: 0.0, form: power, px_ref: 2000.0, power: 0.25}
-  correlation: 0.9
   blur_scale: 1.5
 gross:
-  flip: {fraction: 0.06, mean_frames: 15.0}
-  depth: {fraction: 0.04, mean_frames: 10.0}
-  confusion: {fraction: 0.05, mean_frames: 10.0}
+  flip: {fraction: 0.06}
+  depth: {fraction: 0.04}
+  confusion: {fraction: 0.05}
   depth_sigma: 0.15
   depth_min: 0.25
   flip_min_deg: 60.0
   occlusion_boost: 1.0
   blur_boost: 1.0
 false_positives:
-  wrong_label: {fraction: 0.025, mean_frames: 8.0}
+  wrong_label: {fraction: 0.025}
   near_sigma: 0.02
   spurious_rate: 0.15
   spurious_depth: [0.3, 1.2]
-# Errors follow the view (docs/measurements.md, synth/measure/viewfield.py): correlation lengths per error axis,
-# calibrated against real CosyPose's persistence figures (results/calibration.md).
+# Errors, gross errors and wrong labels follow the view (docs/measurements.md, synth/measure/viewfield.py):
+# per error axis the change (deg) of the viewing direction (view_deg) and in-plane (roll_deg) for 1/e correlation,
+# the share of per-frame noise (iid) and the kernel smoothness (nu). noise.correlation and mean_frames are unused.
 temporal:
   process: view
   view_deg: 0.0

@@ -1,7 +1,10 @@
 # CosyPose-like per-frame estimator (default profile of `synth measure`). Every key is documented in
-# synth/measure/profile.py and docs/measurements.md. Units: m, rad, s, px; sigma(n_px) = scale * a * exp(-b n_px).
-# Calibrated so that the evaluator (visib >= 0.05, all frames, vsd/mssd/mspd) gives the paper's CosyPose
-# recall / precision on SynthHOPEStatic and SynthHOPEDynamic (results/calibration.md).
+# synth/measure/profile.py and docs/measurements.md. Units: m, rad, s, px, deg for *_deg; sigma(n_px) = scale * a *
+# exp(-b n_px), errors in C': the tracker's covariance model. Errors follow the VIEW, as real CosyPose's do
+# (temporal.process: view). Calibrated (results/calibration.md) so that on SynthHOPEStatic `synth measure-report`
+# gives real CosyPose's persistence figures (correlation versus view change, lag autocorrelations, scatter) and
+# the evaluator (visib >= 0.05, all frames, vsd/mssd/mspd) the paper's CosyPose recall / precision on
+# SynthHOPEStatic and SynthHOPEDynamic.
 method: cosypose
 description: CosyPose-like RGB estimator calibrated on SynthHOPEStatic / SynthHOPEDynamic
 detection:
@@ -18,24 +21,24 @@ noise:
   xy: {a: 2.6e-3, b: 2.0e-5, scale: 0.72, min: 0.0}
   z: {a: 2.2e-2, b: 1.5e-5, scale: 0.34, min: 0.0}
   rot: {a: 0.14, b: 3.7e-5, scale: 0.95, min: 0.0}
-  correlation: 0.9
   blur_scale: 1.5
 gross:
-  flip: {fraction: 0.06, mean_frames: 15.0}
-  depth: {fraction: 0.04, mean_frames: 10.0}
-  confusion: {fraction: 0.05, mean_frames: 10.0}
+  flip: {fraction: 0.06}
+  depth: {fraction: 0.04}
+  confusion: {fraction: 0.05}
   depth_sigma: 0.15
   depth_min: 0.25
   flip_min_deg: 60.0
   occlusion_boost: 1.0
   blur_boost: 1.0
 false_positives:
-  wrong_label: {fraction: 0.025, mean_frames: 8.0}
+  wrong_label: {fraction: 0.025}
   near_sigma: 0.02
   spurious_rate: 0.15
   spurious_depth: [0.3, 1.2]
-# Errors follow the view (docs/measurements.md, synth/measure/viewfield.py): correlation lengths per error axis,
-# calibrated against real CosyPose's persistence figures (results/calibration.md).
+# Errors, gross errors and wrong labels follow the view (docs/measurements.md, synth/measure/viewfield.py):
+# per error axis the change (deg) of the viewing direction (view_deg) and in-plane (roll_deg) for 1/e correlation,
+# the share of per-frame noise (iid) and the kernel smoothness (nu). noise.correlation and mean_frames are unused.
 temporal:
   process: view
   view_deg: 0.0
