@@ -21,7 +21,7 @@ noise:
   xy: {a: 2.6e-3, b: 2.0e-5, scale: 0.72, min: 0.0}
   z: {a: 2.2e-2, b: 1.5e-5, scale: 0.34, min: 0.0}
   rot: {a: 0.14, b: 3.7e-5, scale: 0.95, min: 0.0}
-  blur_scale: 1.5
+  blur_scale: 1.1
 gross:
   flip: {fraction: 0.06}
   depth: {fraction: 0.04}
@@ -30,7 +30,7 @@ gross:
   depth_min: 0.25
   flip_min_deg: 60.0
   occlusion_boost: 1.0
-  blur_boost: 1.0
+  blur_boost: 0.5
 false_positives:
   wrong_label: {fraction: 0.025}
   near_sigma: 0.02
