@@ -37,7 +37,8 @@ def tiny_bop(tmp_path_factory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("bad_input")
     ds = root / "Tiny"
     generate_dataset(tiny_config(), ds, workers=1, progress=False)
-    rep = measure_dataset(ds, load_profile(), root / "det", seed=0, progress=False)
+    # a fixed profile: several cases count rows per image of this CSV, which the default profile's calibration moves
+    rep = measure_dataset(ds, load_profile("cosypose-ar1"), root / "det", seed=0, progress=False)
     return ds, rep.csv
 
 
