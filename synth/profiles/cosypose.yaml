@@ -1,11 +1,14 @@
 # CosyPose-like per-frame estimator (default profile of `synth measure`). Every key is documented in
-# synth/measure/profile.py and docs/measurements.md. Units: m, rad, s, px; sigma(n_px) = scale * a * exp(-b n_px).
-# Calibrated so that the evaluator (visib >= 0.05, all frames, vsd/mssd/mspd) gives the paper's CosyPose
-# recall / precision on SynthHOPEStatic and SynthHOPEDynamic (results/calibration.md).
+# synth/measure/profile.py and docs/measurements.md. Units: m, rad, s, px, deg for *_deg; sigma(n_px) = scale * a *
+# exp(-b n_px), errors in C': the tracker's covariance model. Errors follow the VIEW, as real CosyPose's do
+# (temporal.process: view). Calibrated (results/calibration.md) so that on SynthHOPEStatic `synth measure-report`
+# gives real CosyPose's persistence figures (correlation versus view change, lag autocorrelations, scatter) and
+# the evaluator (visib >= 0.05, all frames, vsd/mssd/mspd) the paper's CosyPose recall / precision on
+# SynthHOPEStatic and SynthHOPEDynamic.
 method: cosypose
 description: CosyPose-like RGB estimator calibrated on SynthHOPEStatic / SynthHOPEDynamic
 detection:
-  p_max: 0.8
+  p_max: 0.76
   visib_mid: 0.3
   visib_width: 0.08
   px_mid: 500.0
@@ -15,28 +18,38 @@ detection:
   speed_px_scale: 200.0
   correlation: 0.8
 noise:
-  xy: {a: 2.6e-3, b: 2.0e-5, scale: 0.7, min: 0.0}
-  z: {a: 2.2e-2, b: 1.5e-5, scale: 0.7, min: 0.0}
-  rot: {a: 0.14, b: 3.7e-5, scale: 0.7, min: 0.0}
-  correlation: 0.9
-  blur_scale: 1.5
+  xy: {a: 2.6e-3, b: 2.0e-5, scale: 0.72, min: 0.0}
+  z: {a: 2.2e-2, b: 1.5e-5, scale: 0.34, min: 0.0}
+  rot: {a: 0.14, b: 3.7e-5, scale: 0.95, min: 0.0}
+  blur_scale: 1.1
 gross:
-  flip: {fraction: 0.05, mean_frames: 15.0}
-  depth: {fraction: 0.03, mean_frames: 10.0}
-  confusion: {fraction: 0.05, mean_frames: 10.0}
+  flip: {fraction: 0.06}
+  depth: {fraction: 0.04}
+  confusion: {fraction: 0.05}
   depth_sigma: 0.15
+  depth_min: 0.25
   flip_min_deg: 60.0
   occlusion_boost: 1.0
-  blur_boost: 1.0
+  blur_boost: 0.5
 false_positives:
-  wrong_label: {fraction: 0.025, mean_frames: 8.0}
+  wrong_label: {fraction: 0.025}
   near_sigma: 0.02
-  spurious_rate: 0.1
+  spurious_rate: 0.15
   spurious_depth: [0.3, 1.2]
-# Errors persist in frames only (view_deg 0). view_deg > 0 also decorrelates them as the object turns relative
-# to the line of sight (results/experiments.md has what that changes on SynthHOPEDynamic).
+# Errors, gross errors and wrong labels follow the view (docs/measurements.md, synth/measure/viewfield.py):
+# per error axis the change (deg) of the viewing direction (view_deg) and in-plane (roll_deg) for 1/e correlation,
+# the share of per-frame noise (iid) and the kernel smoothness (nu). noise.correlation and mean_frames are unused.
 temporal:
+  process: view
   view_deg: 0.0
+  view:
+    features: 128
+    x: {view_deg: 60.0, roll_deg: 120.0, iid: 0.01, nu: 1.5}
+    y: {view_deg: 8.0, roll_deg: 8.0, iid: 0.01, nu: 2.5}
+    z: {view_deg: 16.0, roll_deg: 32.0, iid: 0.01, nu: 1.0}
+    rot: {view_deg: 100.0, roll_deg: 71.0, iid: 0.01, nu: 0.6}
+    gross: {view_deg: 20.0, roll_deg: 40.0, iid: 0.05}
+    wrong_label: {view_deg: 20.0, roll_deg: 40.0, iid: 0.05}
 score:
   bias: 2.0
   visib_gain: 2.0
