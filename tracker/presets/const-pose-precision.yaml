@@ -1,12 +1,13 @@
-# Constant pose, precision-oriented, tuned on SynthHOPEStatic (not the authors' values).
+# const-pose (precision), tuned on SynthHOPEStatic with cosypose estimates (tracker experiments).
 # Source: `tracker experiments` (make experiments) on SynthHOPEStatic (dataset seed 0) with cosypose estimates
-# (measurement seed 0), tuning scenes [0, 1, 2]; rule precision-oriented (the highest precision with recall >= the
-# per-frame recall): met. Values: preset authors-const-pose-recall with motion variant [gate_r_deg=20] and the
-# sweep's thresholds tau_t 2.37e-10 m^3, tau_r 4.22e-6 rad^3.
-# Until `make experiments` runs on the regenerated datasets these are the values its previous run chose (commit
-# cf93b0b's results/experiments.md, on datasets since regenerated: those rows cannot be reproduced any more). After
-# a run, copy results/tuned/cosypose_SynthHOPEStatic_const-pose-precision.yaml over this file
-# (tests/tracker/test_experiments.py checks that the two agree where that file exists).
+# (measurement seed 0, cosypose_SynthHOPEStatic-test.csv), tuning scenes [0, 1, 2] (per-frame recall 0.5774,
+# precision 0.7315 there); rule precision-oriented (the highest precision with recall >= the per-frame recall): met.
+# Values: preset authors-const-pose-recall with motion variant [gate_r_deg=20] and the sweep's thresholds tau_t
+# 3.16e-11 m^3, tau_r 4.22e-06 rad^3 (tuning recall 0.5836, precision 0.9563). Scored on scenes [3, 4, 5, 6, 7, 8,
+# 9]: results/experiments.md.
+# File: results/tuned/cosypose_SynthHOPEStatic_const-pose-precision.yaml; the shipped preset const-pose-precision is
+# a copy of it (copied by hand after a run).
+# Use: tracker run DATASET --detections CSV --config THIS_FILE --out OUT.csv
 method: factor_graph
 covariance:
   xy_a: 0.0026
@@ -47,8 +48,9 @@ tracks:
   max_unseen_s: 1.0
   max_tracks: 500
   max_detections_per_frame: 200
+  max_range: 20.0
 output:
-  tau_t: 2.37e-10
+  tau_t: 3.16e-11
   tau_r: 4.22e-06
   suppress: true
   suppress_radius_scale: 1.0

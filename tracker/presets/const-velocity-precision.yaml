@@ -1,12 +1,13 @@
-# Constant velocity, precision-oriented, tuned on SynthHOPEDynamic (not the authors' values).
+# const-velocity (precision), tuned on SynthHOPEDynamic with cosypose estimates (tracker experiments).
 # Source: `tracker experiments` (make experiments) on SynthHOPEDynamic (dataset seed 1) with cosypose estimates
-# (measurement seed 0), tuning scenes [0, 1, 2]; rule precision-oriented (the highest precision with recall >= the
-# per-frame recall): met. Values: preset authors-const-velocity-recall with motion variant [accel_noise_t=5,
-# accel_noise_r=20, gate_r_deg=30] and the sweep's thresholds tau_t 5.62e-6 m^3, tau_r 1.78e-3 rad^3.
-# Until `make experiments` runs on the regenerated datasets these are the values its previous run chose (commit
-# cf93b0b's results/experiments.md, on datasets since regenerated: those rows cannot be reproduced any more). After
-# a run, copy results/tuned/cosypose_SynthHOPEDynamic_const-velocity-precision.yaml over this file
-# (tests/tracker/test_experiments.py checks that the two agree where that file exists).
+# (measurement seed 0, cosypose_SynthHOPEDynamic-test.csv), tuning scenes [0, 1, 2] (per-frame recall 0.4459,
+# precision 0.6676 there); rule precision-oriented (the highest precision with recall >= the per-frame recall): met.
+# Values: preset authors-const-velocity-recall with motion variant [accel_noise_t=1, accel_noise_r=2, gate_r_deg=30]
+# and the sweep's thresholds tau_t 7.5e-07 m^3, tau_r 0.00178 rad^3 (tuning recall 0.4486, precision 0.6877). Scored
+# on scenes [3, 4, 5, 6, 7, 8, 9]: results/experiments.md.
+# File: results/tuned/cosypose_SynthHOPEDynamic_const-velocity-precision.yaml; the shipped preset
+# const-velocity-precision is a copy of it (copied by hand after a run).
+# Use: tracker run DATASET --detections CSV --config THIS_FILE --out OUT.csv
 method: factor_graph
 covariance:
   xy_a: 0.0026
@@ -28,8 +29,8 @@ motion:
   model: constant_velocity
   pose_noise_t: 1.0e-08
   pose_noise_r: 1.0e-07
-  accel_noise_t: 5.0
-  accel_noise_r: 20.0
+  accel_noise_t: 1.0
+  accel_noise_r: 2.0
   init_velocity_sigma_t: 0.5
   init_velocity_sigma_r: 2.0
   min_dt: 0.001
@@ -47,8 +48,9 @@ tracks:
   max_unseen_s: 1.0
   max_tracks: 500
   max_detections_per_frame: 200
+  max_range: 20.0
 output:
-  tau_t: 5.62e-06
+  tau_t: 7.5e-07
   tau_r: 0.00178
   suppress: true
   suppress_radius_scale: 1.0
