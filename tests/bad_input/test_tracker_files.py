@@ -271,8 +271,12 @@ def test_a_byte_order_mark_is_accepted_transparently(case, capsys):
     bom.parent.mkdir()
     bom.write_bytes(b"\xef\xbb\xbf" + case.plain.read_bytes())
     ref = case.tmp / "ref" / "tracked_Tiny-test.csv"
-    assert main([str(a) for a in case.run(detections=case.plain)[:-1] + [ref]]) == 0
-    assert main([str(a) for a in case.run(detections=bom)]) == 0
+    # output thresholds that let 3-frame tracks through, so that there is output to compare
+    loose = case.tmp / "loose.yaml"
+    loose.write_text("output: {tau_t: 1.0, tau_r: 1.0}\n")
+    run = case.run(detections=case.plain)
+    assert main([str(a) for a in run[:-1] + [ref, "--config", loose]]) == 0
+    assert main([str(a) for a in case.run("--config", loose, detections=bom)]) == 0
     assert _tracked(case.out) == _tracked(ref) and _tracked(ref)
     assert read_results(bom)[1].skipped == 0
 

@@ -259,8 +259,10 @@ def test_profiles_get_rows_side_by_side_each_over_three_measurement_seeds(tmp_pa
     assert [r["estimator"] for r in stored] == ["cosypose", "cosypose-alt"]
     assert all(len(r["per_seed"]) == 3 and r["seeds"]["measurements"] == [0, 1, 2] for r in stored)
     # the second estimator tries the variants the first one's rule chose, with thresholds of its own
-    used = [json.dumps(r["change"]) for r in stored[0]["rows"] if r["group"] != "short-horizon"]
-    tried = [json.dumps(v["change"]) for g, vs in stored[1]["variants"].items() if g != "short-horizon" for v in vs]
+    # (per motion model: two models may both choose their unchanged variant)
+    used = [(r["group"], json.dumps(r["change"])) for r in stored[0]["rows"] if r["group"] != "short-horizon"]
+    tried = [(g, json.dumps(v["change"])) for g, vs in stored[1]["variants"].items() if g != "short-horizon"
+             for v in vs]
     assert set(tried) == set(used) and len(tried) == len(set(tried))
     text = path.read_text()
     assert "| cosypose | const-pose (recall)" in text and "| cosypose-alt | const-pose (recall)" in text
