@@ -67,7 +67,8 @@ def test_bounded_waypoint_rotation_limits_the_turn_between_waypoints():
     from synth.motion.object_paths import DmpPathConfig, dmp_object_path
 
     ws = [[-0.2, -0.2, 0.3], [0.2, 0.2, 0.7]]
-    path = dmp_object_path(np.random.default_rng(3), 6.0, ws, DmpPathConfig(segment_s=1.0, max_waypoint_rotation_deg=30.0))
+    path = dmp_object_path(np.random.default_rng(3), 6.0, ws,
+                           DmpPathConfig(segment_s=1.0, max_waypoint_rotation_deg=30.0))
     R = path.waypoints[:, :3, :3]
     angles = [np.degrees(np.arccos(np.clip((np.trace(R[k].T @ R[k + 1]) - 1) / 2, -1, 1))) for k in range(len(R) - 1)]
     assert max(angles) <= 30.0 + 1e-6
