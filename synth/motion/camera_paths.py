@@ -61,8 +61,9 @@ def hemisphere_key_walk(cfg: CameraPathConfig, n_frames: int, fps: float, rng: n
     """``T_wc`` (n_frames, 4, 4): the authors' keyframed camera. Keys every ``cfg.key_interval_s`` s on the sphere
     of ``cfg.radius`` around ``cfg.target``; each key moves from the previous one by an angle drawn from an
     exponential distribution of mean ``cfg.key_step_deg`` (capped at 3x the mean) in a uniformly random direction
-    (elevation reflected into ``cfg.elevation_deg``). Azimuth and elevation are joined by cubic splines (C2), so the speed varies within and
-    between key intervals: its median / p90 ratio (~2.7) is that of the authors' camera paths."""
+    (elevation reflected into ``cfg.elevation_deg``). Azimuth and elevation are joined by cubic splines (C2), so the
+    speed varies within and between key intervals: its median / p90 ratio (~2.7) is that of the authors' camera
+    paths."""
     lo, hi = cfg.elevation_deg
     key_frames = cfg.key_interval_s * fps
     n_keys = int(np.ceil(max(n_frames - 1, 1) / key_frames)) + 2
