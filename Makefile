@@ -51,7 +51,7 @@ SEEDS ?= 0 1 2
 experiments: install
 	@test -f $(DATA)/SynthHOPEStatic/test_targets_bop19.json || $(MAKE) static
 	@test -f $(DATA)/SynthHOPEDynamic/test_targets_bop19.json || $(MAKE) dynamic
-	$(PY) -m tracker experiments --static $(DATA)/SynthHOPEStatic --dynamic $(DATA)/SynthHOPEDynamic \
+	$(PY) -m research --static $(DATA)/SynthHOPEStatic --dynamic $(DATA)/SynthHOPEDynamic \
 		--measurements $(MEAS) --seeds $(SEEDS) --out results --work $(DATA)/experiments --workers $(WORKERS)
 
 bench: install

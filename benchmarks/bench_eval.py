@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from bop.images import depth_to_png, write_png
-from bop.models import ModelInfo, write_models_info
-from bop.results import Estimate, write_results
-from bop.scene import (
+from posebop.images import depth_to_png, write_png
+from posebop.models import ModelInfo, write_models_info
+from posebop.results import Estimate, write_results
+from posebop.scene import (
     CameraFrame,
     CameraIntrinsics,
     GtInfo,
@@ -64,7 +64,7 @@ def _rot(rng, scale=None):
 
 
 def make_dataset(root: Path, n_scenes: int, n_frames: int, n_obj: int, width: int, height: int) -> list[Estimate]:
-    from tracker.eval.depth_render import ModelDepthRenderer, RenderMesh
+    from poseeval.depth_render import ModelDepthRenderer, RenderMesh
 
     rng = np.random.default_rng(0)
     models = hope_like_models(n_obj)
@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--keep", type=Path, default=None, help="write the synthetic dataset here and keep it")
     args = ap.parse_args(argv)
 
-    from tracker.eval.scoring import EvalSettings, evaluate
+    from poseeval.scoring import EvalSettings, evaluate
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_eval_")) if args.keep is None else args.keep
     try:

@@ -16,11 +16,11 @@ from pathlib import Path
 
 os.environ.setdefault("LP_NUM_THREADS", "1")
 
-from render.backend import select_backend  # noqa: E402
+from poserender.backend import select_backend  # noqa: E402
 
 BACKEND = select_backend()
 
-from render.renderer import OffscreenRenderer  # noqa: E402
+from poserender.renderer import OffscreenRenderer  # noqa: E402
 from synth.config import load_config  # noqa: E402
 from synth.generate import generate_dataset, intrinsics_matrix, load_scene_models, render_scene  # noqa: E402
 from synth.plan import plan_scene  # noqa: E402

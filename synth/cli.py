@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from bop.cli import EXIT_BAD_INPUT, add_verbose, check_options, run_command
+from posebop.cli import EXIT_BAD_INPUT, add_verbose, check_options, run_command
 from synth.schema import ConfigError
 
 __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
@@ -32,11 +32,11 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
     cfg = load_config(Path(args.config), _overrides(args))
     if args.backend:
-        from render.backend import select_backend
+        from poserender.backend import select_backend
 
         select_backend(args.backend)
     elif cfg.scene.render.backend != "auto":
-        from render.backend import select_backend
+        from poserender.backend import select_backend
 
         select_backend(cfg.scene.render.backend)
     from synth.generate import check_scene_inputs, generate_dataset
@@ -79,7 +79,7 @@ def cmd_measure(args: argparse.Namespace) -> int:
 
 
 def cmd_measure_report(args: argparse.Namespace) -> int:
-    from bop.cli import check_output_path
+    from posebop.cli import check_output_path
     from synth.measure.persistence import format_persistence, persistence_report, write_persistence_json
 
     if args.out:

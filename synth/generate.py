@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from bop.images import depth_to_png, write_png
-from bop.layout import DatasetLayout
-from bop.poses import invert
-from bop.scene import (
+from posebop.images import depth_to_png, write_png
+from posebop.layout import DatasetLayout
+from posebop.poses import invert
+from posebop.scene import (
     CameraFrame,
     CameraIntrinsics,
     GtInfo,
@@ -107,7 +107,7 @@ def _write_h5(path: Path, cfg: DatasetConfig, plan: ScenePlan) -> None:
 def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: Path,
                  on_frame: Callable[[int], None] | None = None, io_threads: int = 2) -> None:
     """Render every frame of ``plan`` and write the scene's BOP files into ``scene_dir``."""
-    from render.renderer import OffscreenRenderer
+    from poserender.renderer import OffscreenRenderer
     from synth.groundtruth import instance_ground_truth, ray_norms
     from synth.scene import BuiltScene, SceneSpec
 

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bop.scene import GtInfo
-from render.renderer import OffscreenRenderer, Window
+from posebop.scene import GtInfo
+from poserender.renderer import OffscreenRenderer, Window
 
 VISIB_DELTA = 0.015  # m, bop_toolkit's delta for visibility
 

@@ -9,14 +9,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from render.backend import select_backend
+from poserender.backend import select_backend
 
 select_backend()
 
 import mujoco  # noqa: E402
 
-from render.camera import R_CV_MJ, configure_camera, rotation_to_quat_wxyz  # noqa: E402
-from render.renderer import GROUP_SCENERY, GROUP_TARGET  # noqa: E402
+from poserender.camera import R_CV_MJ, configure_camera, rotation_to_quat_wxyz  # noqa: E402
+from poserender.renderer import GROUP_SCENERY, GROUP_TARGET  # noqa: E402
 from synth.objects.library import ObjectModel  # noqa: E402
 
 TABLE_HALF = (0.6, 0.6, 0.02)  # m; the table top is the plane z = 0

@@ -14,7 +14,7 @@ from typing import Any, TypeVar
 
 import yaml
 
-from bop.errors import UserError
+from posebop.errors import UserError
 
 T = TypeVar("T")
 

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bop.errors import BopFormatError
-from bop.layout import DatasetLayout
+from posebop.errors import BopFormatError
+from posebop.layout import DatasetLayout
 from synth.schema import ConfigError
 
 # name -> (unit, label, short label of the per-scene table); the order is the order of the printed tables
@@ -267,7 +267,7 @@ def format_stats(stats: dict) -> str:
 
 def write_stats_json(path: Path, stats: dict) -> None:
     """Write ``motion_stats``' result atomically (temporary file, then rename)."""
-    from bop.jsonio import write_json
+    from posebop.jsonio import write_json
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

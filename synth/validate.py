@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from bop.errors import BopFormatError
-from bop.images import read_depth, read_mask, read_rgb
-from bop.layout import SCENE_FILES, DatasetLayout
-from bop.models import model_path, read_models_info, read_ply
-from bop.poses import invert
-from bop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info, read_targets
+from posebop.errors import BopFormatError
+from posebop.images import read_depth, read_mask, read_rgb
+from posebop.layout import SCENE_FILES, DatasetLayout
+from posebop.models import model_path, read_models_info, read_ply
+from posebop.poses import invert
+from posebop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info, read_targets
 
 # A visible point may lie up to bop_toolkit's visibility delta (15 mm) behind the surface that is seen (e.g. where
 # two moving objects interpenetrate), so "some visible point is on the seen surface" is checked with that delta.

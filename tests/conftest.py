@@ -4,6 +4,6 @@ import os
 
 os.environ.setdefault("LP_NUM_THREADS", "1")
 
-from render.backend import select_backend  # noqa: E402
+from poserender.backend import select_backend  # noqa: E402
 
 select_backend()

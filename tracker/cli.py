@@ -1,5 +1,5 @@
 """``tracker`` command line: thin wrappers over the library (``run``, ``replay``, ``fit-covariance``,
-``presets``; ``eval`` when ``tracker.eval`` is installed)."""
+``presets``; ``eval`` when ``poseeval`` is installed)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bop.cli import add_verbose, check_options, check_output_path, run_command
-from bop.errors import UserError
+from posebop.cli import add_verbose, check_options, check_output_path, run_command
+from posebop.errors import UserError
 from tracker.config import ConfigError, load_config, preset_description, preset_names
 
 # Numeric options and their meaningful ranges, checked before any command runs: (lo, hi, lo excluded).
@@ -93,8 +93,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from bop.layout import DatasetLayout
-    from bop.models import read_models_info
+    from posebop.layout import DatasetLayout
+    from posebop.models import read_models_info
     from tracker.measurements import read_measurements
     from tracker.replay import replay
 
@@ -141,42 +141,8 @@ def _cmd_fit_covariance(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_experiments(args: argparse.Namespace) -> int:
-    import sys as _sys
-
-    from tracker.experiments import run_experiments
-
-    if args.static is None and args.dynamic is None:
-        raise UserError("give --static DATASET and/or --dynamic DATASET")
-    for opt, ds, det in (("--static-detections", args.static, args.static_detections),
-                         ("--dynamic-detections", args.dynamic, args.dynamic_detections)):
-        if det and ds is None:
-            raise UserError(f"{opt}: give its dataset too ({opt.split('-detections')[0]} DATASET)")
-        for f in det or ():
-            if not Path(f).is_file():
-                raise UserError(f"{opt} {f}: file is missing")
-    if (args.static_detections or args.dynamic_detections) and (args.profiles or args.seeds):
-        raise UserError("--profiles / --seeds simulate the estimates; with --static-detections / "
-                        "--dynamic-detections (one CSV per seed) leave them out")
-    seeds = args.seeds or [0, 1, 2]
-    if len(set(seeds)) != len(seeds):
-        raise UserError(f"--seeds: repeated seed in {seeds}")
-    check_output_path(args.out, "--out", folder=True)
-
-    def pair(ds, det):
-        return None if ds is None else (Path(ds), [Path(d) for d in det or ()])
-
-    path = run_experiments(pair(args.static, args.static_detections), pair(args.dynamic, args.dynamic_detections),
-                           args.out, workers=args.workers, n_tune=args.tune_scenes, ablation=not args.no_ablation,
-                           video_dir=args.work, fit_covariance=args.fit_covariance, profiles=args.profiles,
-                           seeds=seeds, measurements=args.measurements, score_scenes=args.score_scenes,
-                           commands=[" ".join(["tracker", *_sys.argv[1:]])], out_dir_text=str(args.out))
-    print(path.read_text())
-    return 0
-
-
 def _cmd_viz(args: argparse.Namespace) -> int:
-    from bop.results import read_results
+    from posebop.results import read_results
     from tracker.viz import write_scene_overlays
 
     per_frame = read_results(args.estimates, strict=False)[0] if args.estimates else []
@@ -222,34 +188,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_fit_covariance)
     p = sub.add_parser("presets", help="list the parameter presets")
     p.set_defaults(func=_cmd_presets)
-    p = sub.add_parser("experiments", help="the paper's tables and figures: sweeps, tuned operating points "
-                                           "(OUT/tuned/*.yaml), mean +- std over seeds, ablation, overlays")
-    p.add_argument("--static", type=Path, help="SynthHOPEStatic-like dataset")
-    p.add_argument("--static-detections", type=Path, nargs="+",
-                   help="its per-frame estimates (BOP CSVs, one per seed, the first tunes); default: simulated "
-                        "with --profiles and --seeds")
-    p.add_argument("--dynamic", type=Path, help="SynthHOPEDynamic-like dataset")
-    p.add_argument("--dynamic-detections", type=Path, nargs="+", help="as --static-detections")
-    p.add_argument("--profiles", nargs="+", default=None,
-                   help="synth measure profiles to simulate the estimates with (default: cosypose, and "
-                        "cosypose-misspecified where bundled)")
-    p.add_argument("--seeds", type=int, nargs="+", default=None,
-                   help="measurement seeds (default 0 1 2); the first tunes, the others re-run the chosen configs")
-    p.add_argument("--measurements", type=Path, default=None,
-                   help="where the simulated estimates go: the first seed here, the others in seedS/ "
-                        "(default WORK/measurements)")
-    p.add_argument("--out", type=Path, default=Path("results"),
-                   help="tables, tuned configs (OUT/tuned), figures; a rerun on the same inputs rewrites them "
-                        "identically")
-    p.add_argument("--work", type=Path, default=None, help="tracker runs, row CSVs, videos, cache (default OUT/work)")
-    p.add_argument("--workers", type=int, default=2, help="processes for tracker runs and evaluation")
-    p.add_argument("--tune-scenes", type=int, default=3, help="the first N scenes tune, the others score")
-    p.add_argument("--score-scenes", type=int, nargs="+", default=None,
-                   help="scene ids to score (default: all but the tuning scenes; a tuning scene is refused)")
-    p.add_argument("--no-ablation", action="store_true")
-    p.add_argument("--fit-covariance", action="store_true",
-                   help="also try the chosen variants with sigma(n_px) fitted to the estimates on the tuning scenes")
-    p.set_defaults(func=_cmd_experiments)
     p = sub.add_parser("viz", help="overlay per-frame (red) and tracked (green) estimates on a scene's frames")
     p.add_argument("dataset", type=Path)
     p.add_argument("--scene", type=int, default=0)
@@ -262,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", default="test")
     p.set_defaults(func=_cmd_viz)
     try:
-        from tracker.eval import cli as eval_cli
+        from poseeval import cli as eval_cli
     except ImportError:
         eval_cli = None
     if eval_cli is not None and hasattr(eval_cli, "add_parser"):

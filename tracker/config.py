@@ -13,7 +13,7 @@ from typing import Any
 
 import yaml
 
-from bop.errors import UserError
+from posebop.errors import UserError
 
 PRESETS_DIR = Path(__file__).parent / "presets"
 

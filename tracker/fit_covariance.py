@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from bop.layout import DatasetLayout
-from bop.poses import ray_frame
-from bop.scene import read_scene_gt
+from posebop.layout import DatasetLayout
+from posebop.poses import ray_frame
+from posebop.scene import read_scene_gt
 from tracker.config import CovarianceConfig
 from tracker.covariance import save_covariance_yaml
 from tracker.measurements import read_measurements

@@ -27,13 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from bop.cli import check_number
-from bop.errors import BopFormatError
-from bop.layout import DatasetLayout, missing_files_error
-from bop.models import model_path, read_models_info, read_ply
-from bop.poses import invert
-from bop.results import Estimate, read_results, summarize_problems, unknown_id_problem
-from bop.scene import read_camera_json, read_scene_camera
+from posebop.cli import check_number
+from posebop.errors import BopFormatError
+from posebop.layout import DatasetLayout, missing_files_error
+from posebop.models import model_path, read_models_info, read_ply
+from posebop.poses import invert
+from posebop.results import Estimate, read_results, summarize_problems, unknown_id_problem
+from posebop.scene import read_camera_json, read_scene_camera
 from tracker.types import Detection
 
 log = logging.getLogger("tracker")
@@ -194,7 +194,7 @@ def _csv_files(path: Path) -> list[Path]:
 
 def load_detections(path: Path) -> dict[tuple[int, int], list[Estimate]]:
     """Estimates per (scene_id, im_id) from a BOP results CSV, or from every ``*.csv`` in a folder. Bad rows are
-    skipped and logged (bop.results reports them with line numbers). No sidecar, no n_px."""
+    skipped and logged (posebop.results reports them with line numbers). No sidecar, no n_px."""
     out: dict[tuple[int, int], list[Estimate]] = {}
     for f in _csv_files(path):
         rows, report = read_results(f, strict=False)

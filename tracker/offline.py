@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from bop.cli import check_output_path
-from bop.layout import DatasetLayout
-from bop.models import read_models_info
-from bop.poses import invert
-from bop.results import Estimate, write_results
+from posebop.cli import check_output_path
+from posebop.layout import DatasetLayout
+from posebop.models import read_models_info
+from posebop.poses import invert
+from posebop.results import Estimate, write_results
 from tracker.config import TrackerConfig
 from tracker.measurements import Frame, PixelCounter, load_detections, read_measurements, scene_frames
 from tracker.tracker import Tracker

@@ -84,7 +84,7 @@ class Tracker:
     """Multi-object pose tracker (the paper's method).
 
     ``config``: a ``TrackerConfig`` (e.g. ``load_preset("const-pose-recall")``). ``models_info``: obj_id ->
-    ``bop.models.ModelInfo`` (or anything with ``bounding_sphere_radius`` in metres, or a float radius); ids
+    ``posebop.models.ModelInfo`` (or anything with ``bounding_sphere_radius`` in metres, or a float radius); ids
     outside it are rejected. ``None`` accepts every id and disables same-label suppression.
 
     ``stats``: counters of what was processed and of every rejected or repaired input, and of every GTSAM

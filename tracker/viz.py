@@ -11,11 +11,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from bop.images import read_rgb
-from bop.layout import DatasetLayout
-from bop.models import PlyMesh, model_path, read_ply
-from bop.results import Estimate
-from bop.scene import read_scene_camera, read_scene_gt
+from posebop.images import read_rgb
+from posebop.layout import DatasetLayout
+from posebop.models import PlyMesh, model_path, read_ply
+from posebop.results import Estimate
+from posebop.scene import read_scene_camera, read_scene_gt
 
 RED = (230, 40, 40)
 GREEN = (40, 220, 60)

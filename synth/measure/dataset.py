@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
-from bop.layout import DatasetLayout
-from bop.models import read_models_info
-from bop.poses import invert
-from bop.results import Estimate, write_results
-from bop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info
+from posebop.layout import DatasetLayout
+from posebop.models import read_models_info
+from posebop.poses import invert
+from posebop.results import Estimate, write_results
+from posebop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info
 from synth.measure.profile import Profile
 from synth.measure.simulator import ERROR_NAMES, FrameInput, SceneSimulator, SimDetection
 from synth.schema import ConfigError

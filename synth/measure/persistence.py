@@ -30,11 +30,11 @@ from pathlib import Path
 
 import numpy as np
 
-from bop.errors import BopFormatError, UserError
-from bop.layout import DatasetLayout, missing_files_error
-from bop.poses import invert
-from bop.results import Estimate, parse_results_name, read_results, summarize_problems
-from bop.scene import read_scene_camera, read_scene_gt, read_scene_gt_info
+from posebop.errors import BopFormatError, UserError
+from posebop.layout import DatasetLayout, missing_files_error
+from posebop.poses import invert
+from posebop.results import Estimate, parse_results_name, read_results, summarize_problems
+from posebop.scene import read_scene_camera, read_scene_gt, read_scene_gt_info
 
 AXES = ("x", "y", "z", "rot", "rotvec")
 REFERENCE_AXES = ("x", "y", "z", "rot")  # the axes the real CosyPose figures exist for
@@ -548,8 +548,8 @@ def format_persistence(report: dict) -> str:
 
 
 def write_persistence_json(path: Path, report: dict) -> None:
-    """Write :func:`persistence_report`'s result atomically (bop.jsonio: temporary file, then rename)."""
-    from bop.jsonio import write_json
+    """Write :func:`persistence_report`'s result atomically (posebop.jsonio: temporary file, then rename)."""
+    from posebop.jsonio import write_json
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -47,8 +47,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from bop.models import ModelInfo
-from bop.poses import ray_frame
+from posebop.models import ModelInfo
+from posebop.poses import ray_frame
 from synth.measure.profile import GrossMode, GrossModel, Profile, SigmaModel
 from synth.measure.viewfield import RandomViewField, view_rotation
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from bop.models import ply_bytes
+from posebop.models import ply_bytes
 from synth.objects.catalog import HOPE_OBJECTS, HopeObject, by_id
 from synth.objects.shapes import build_mesh, vertex_normals
 from synth.objects.textures import make_texture

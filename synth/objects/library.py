@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bop.models import read_ply
+from posebop.models import read_ply
 from synth.objects.catalog import HOPE_OBJECTS
 
 DEFAULT_RGBA: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)

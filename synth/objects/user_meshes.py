@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bop.models import write_ply
+from posebop.models import write_ply
 from synth.config import UserMeshConfig
 from synth.objects.build import diameter
 from synth.objects.library import ObjectModel

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bop.errors import BopFormatError, UserError
-from bop.results import read_results
+from posebop.errors import BopFormatError, UserError
+from posebop.results import read_results
 from tests.synth.conftest import tiny_config
 from tracker.cli import main
 
@@ -229,7 +229,7 @@ def test_verbose_adds_the_traceback_before_the_line(case, capsys):
 def test_real_entry_points_exit_2_with_one_line(case):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     for args, name in ((["-m", "tracker", *case.run("--fps", "0", detections=case.plain)], "--fps"),
-                       (["-m", "tracker.eval", *case.eval(results=_binary(case))], "png_Tiny-test.csv: line 1")):
+                       (["-m", "poseeval", *case.eval(results=_binary(case))], "png_Tiny-test.csv: line 1")):
         proc = subprocess.run([sys.executable, *map(str, args)], env=env, cwd=ROOT, capture_output=True, text=True,
                               timeout=120)
         assert proc.returncode == 2, proc.stderr
@@ -253,9 +253,9 @@ def test_synth_cli_reports_user_errors_the_same_way(tiny_bop, tmp_path, capsys):
 
 
 def test_every_user_error_type_is_one_type():
+    from poseeval.dataset import DatasetError
     from synth.schema import ConfigError as SynthConfigError
     from tracker.config import ConfigError as TrackerConfigError
-    from tracker.eval.dataset import DatasetError
 
     for cls in (BopFormatError, DatasetError, SynthConfigError, TrackerConfigError):
         assert issubclass(cls, UserError) and issubclass(cls, ValueError)
@@ -299,14 +299,14 @@ def test_partly_bad_rows_are_reported_by_reason_with_line_numbers(case, capsys, 
 
 
 def test_eval_leaves_out_targets_of_objects_without_a_model_with_a_warning(case, caplog):
-    from tracker.eval.scoring import EvalSettings, evaluate
+    from poseeval.scoring import EvalSettings, evaluate
 
     settings = EvalSettings(metrics=("mssd",))
     full = evaluate(case.ds, [case.csv], settings)[0]
     per_obj = full.summary()["per_object"]
     gone = min(per_obj)  # an object of the scene: its model entry is removed below
     _edit_json(case.ds / "models" / "models_info.json", lambda d: d.pop(str(gone)))
-    with caplog.at_level("WARNING", logger="tracker.eval"):
+    with caplog.at_level("WARNING", logger="poseeval"):
         part = evaluate(case.ds, [case.csv], settings)[0]
     dropped = per_obj[gone]["targets"]
     assert dropped > 0 and part.counts["targets_without_model"] == dropped
@@ -318,7 +318,7 @@ def test_eval_leaves_out_targets_of_objects_without_a_model_with_a_warning(case,
 
 
 def test_api_refuses_out_of_range_settings():
-    from tracker.eval.scoring import EvalSettings
+    from poseeval.scoring import EvalSettings
     from tracker.measurements import read_measurements
 
     with pytest.raises(UserError, match="visib_min"):

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from bop.images import read_mask, read_rgb
+from posebop.images import read_mask, read_rgb
 from synth.generate import generate_dataset
 from synth.validate import validate_dataset
 from tests.synth.conftest import TINY, tiny_config

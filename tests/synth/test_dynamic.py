@@ -13,8 +13,8 @@ import h5py
 import numpy as np
 import pytest
 
-from bop.images import read_mask, read_rgb
-from bop.scene import read_scene_gt_info
+from posebop.images import read_mask, read_rgb
+from posebop.scene import read_scene_gt_info
 from synth.cli import main as synth_main
 from synth.generate import generate_dataset, load_scene_models, render_scene
 from synth.motion.robot import camera_poses, load_panda  # noqa: F401  (pinocchio model cached for the test)
@@ -175,7 +175,7 @@ def test_user_mesh_scene_from_the_example_config_renders_and_validates(tmp_path)
 
 
 def test_trajectory_files_drive_objects_and_camera(tmp_path):
-    from bop.scene import read_scene_gt
+    from posebop.scene import read_scene_gt
     from synth.motion.camera_paths import look_at
 
     n = 3

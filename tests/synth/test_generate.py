@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bop.layout import DatasetLayout
-from bop.models import model_path, read_ply
-from bop.scene import read_scene_gt, write_scene_gt
+from posebop.layout import DatasetLayout
+from posebop.models import model_path, read_ply
+from posebop.scene import read_scene_gt, write_scene_gt
 from synth.cli import main as synth_main
 from synth.generate import generate_dataset
 from synth.placement import _obb, obb_overlap
@@ -150,7 +150,7 @@ def test_object_depth_beyond_the_uint16_range_fails_the_scene_instead_of_writing
 
 
 def test_a_random_background_does_not_enter_the_object_masks(tmp_path):
-    from bop.images import read_mask, read_rgb
+    from posebop.images import read_mask, read_rgb
 
     # a low camera sees the sky behind the objects
     view = "scene.camera.trajectory={elevation_deg: [6, 6], radius: 0.4, angular_speed_deg: 0}"

@@ -2,10 +2,10 @@
 
 import numpy as np
 
-from bop.images import read_depth, read_mask
-from bop.layout import DatasetLayout
-from bop.models import model_path, read_ply
-from bop.scene import read_camera_json, read_scene_gt, read_scene_gt_info
+from posebop.images import read_depth, read_mask
+from posebop.layout import DatasetLayout
+from posebop.models import model_path, read_ply
+from posebop.scene import read_camera_json, read_scene_gt, read_scene_gt_info
 
 
 def _frames(root):

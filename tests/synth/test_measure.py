@@ -6,7 +6,7 @@ import shutil
 import numpy as np
 import pytest
 
-from bop.poses import ray_frame
+from posebop.poses import ray_frame
 from synth.cli import main as synth_main
 from synth.measure import load_profile, measure_dataset
 from synth.measure.profile import Profile
@@ -48,7 +48,7 @@ def _pose(x, y, z):
 
 
 def _sim(profile, seed=0):
-    from bop.models import ModelInfo
+    from posebop.models import ModelInfo
 
     infos = {i: ModelInfo(i, 0.1, np.full(3, -0.03), np.full(3, 0.06)) for i in (1, 2)}
     return SceneSimulator(profile, infos, np.random.default_rng(seed))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from bop.errors import BopFormatError
+from posebop.errors import BopFormatError
 from synth.cli import main as synth_main
 from synth.generate import generate_dataset
 from synth.schema import ConfigError

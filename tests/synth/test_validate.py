@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bop.images import read_depth, write_png
-from bop.layout import DatasetLayout
-from bop.scene import read_scene_camera, read_scene_gt, write_scene_camera, write_scene_gt
+from posebop.images import read_depth, write_png
+from posebop.layout import DatasetLayout
+from posebop.scene import read_scene_camera, read_scene_gt, write_scene_camera, write_scene_gt
 from synth.cli import main as synth_main
 from synth.generate import generate_dataset
 from synth.validate import JUMP_FLOOR_M, pose_track_jumps, validate_dataset

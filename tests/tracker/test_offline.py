@@ -4,11 +4,11 @@ import h5py
 import numpy as np
 import trimesh
 
-from bop.layout import DatasetLayout
-from bop.models import ModelInfo, write_models_info
-from bop.poses import invert
-from bop.results import Estimate, read_results, write_results
-from bop.scene import CameraFrame, CameraIntrinsics, GtPose, write_camera_json, write_scene_camera, write_scene_gt
+from posebop.layout import DatasetLayout
+from posebop.models import ModelInfo, write_models_info
+from posebop.poses import invert
+from posebop.results import Estimate, read_results, write_results
+from posebop.scene import CameraFrame, CameraIntrinsics, GtPose, write_camera_json, write_scene_camera, write_scene_gt
 from tests.tracker.helpers import noisy
 from tracker.cli import main
 from tracker.motion import exp_se3

@@ -5,11 +5,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from bop.images import read_mask
-from bop.layout import DatasetLayout
-from bop.models import model_path, read_ply
-from bop.results import Estimate
-from bop.scene import read_camera_json, read_scene_gt
+from posebop.images import read_mask
+from posebop.layout import DatasetLayout
+from posebop.models import model_path, read_ply
+from posebop.results import Estimate
+from posebop.scene import read_camera_json, read_scene_gt
 from tracker.viz import AngleSeries, angle_series, plot_angle_series, plot_pr_curves, silhouette, write_scene_overlays
 
 

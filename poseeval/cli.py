@@ -1,0 +1,97 @@
+"""``tracker eval DATASET RESULTS.csv [RESULTS2.csv ...]``: BOP19 AR and precision of results files.
+
+Thin: parses arguments, calls :func:`poseeval.scoring.evaluate`, prints tables, writes JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from posebop.cli import check_number, check_output_path
+from posebop.errors import UserError
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register the ``eval`` subcommand on an argparse ``subparsers`` object (sets ``func=run``)."""
+    p = subparsers.add_parser(
+        "eval", help="score BOP results files (VSD, MSSD, MSPD: average recall and precision)",
+        description="Score BOP results CSVs against a BOP dataset with bop_toolkit's BOP19 errors and matching; "
+                    "reports average recall (AR) and precision (AP = mean over thresholds of matched / submitted). "
+                    "Several results files give a comparison table.")
+    p.add_argument("dataset", type=Path, help="BOP dataset folder (camera.json, models/, test/...)")
+    p.add_argument("results", type=Path, nargs="+", help="results CSV(s): scene_id,im_id,obj_id,score,R,t,time")
+    p.add_argument("--out", type=Path, default=None, help="write the full report (JSON) here")
+    p.add_argument("--visib-min", type=float, default=0.05,
+                   help="GT instances with visib_fract below this are not targets (default 0.05, the paper; "
+                        "BOP uses 0.1); ignored with --targets bop19")
+    p.add_argument("--metrics", default="vsd,mssd,mspd", help="comma-separated subset of vsd,mssd,mspd")
+    p.add_argument("--targets", choices=("all", "bop19"), default="all",
+                   help="all: every visible GT instance in every frame (default); bop19: test_targets_bop19.json")
+    p.add_argument("--scenes", default=None, help="comma-separated scene ids (default: every scene)")
+    p.add_argument("--split", default="test", help="dataset split folder (default test)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="worker processes, one scene at a time each (default: the number of CPUs)")
+    p.add_argument("--strict", action="store_true", help="reject a results file with any bad row "
+                                                         "(default: skip bad rows and report them)")
+    p.add_argument("--breakdown", choices=("none", "object", "scene", "both"), default="object",
+                   help="per-object / per-scene tables for a single results file (default object)")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from posebop.results import summarize_problems
+    from poseeval import report
+    from poseeval.scoring import EvalSettings, evaluate
+
+    check_number("--visib-min", args.visib_min, 0.0, 1.0)
+    check_number("--workers", args.workers, 1)
+    metrics = tuple(m.strip().lower() for m in args.metrics.split(",") if m.strip())
+    try:
+        scenes = tuple(int(s) for s in args.scenes.split(",")) if args.scenes else None
+    except ValueError:
+        raise UserError(f"--scenes: expected comma-separated scene ids, got {args.scenes!r}") from None
+    for sid in scenes or ():
+        check_number("--scenes", sid, 0)
+    if args.out:
+        check_output_path(args.out, "--out")
+    try:
+        settings = EvalSettings(visib_min=args.visib_min, targets=args.targets, metrics=metrics, scene_ids=scenes,
+                                split=args.split, workers=args.workers, strict=args.strict)
+    except UserError:
+        raise
+    except ValueError as exc:  # an unknown metric
+        raise UserError(f"--metrics: {exc}") from None
+    t0 = time.perf_counter()
+    shown = []
+
+    def progress(k: int, n: int) -> None:
+        shown.append(k)
+        print(f"\rscenes {k}/{n}", end="", file=sys.stderr, flush=True)
+
+    try:
+        results = evaluate(args.dataset, args.results, settings, progress=progress)
+    finally:
+        if shown:  # end the progress line, also before an error message
+            print(file=sys.stderr)
+    for r in results:
+        if r.problems:
+            print(f"{r.path or r.name}: skipped {len(r.problems)} of {r.counts['rows']} rows:\n  "
+                  + "\n  ".join(summarize_problems(r.problems)), file=sys.stderr)
+    print(report.summary_table(results))
+    if len(results) == 1 and args.breakdown != "none":
+        for by in (("object", "scene") if args.breakdown == "both" else (args.breakdown,)):
+            print()
+            print(report.breakdown_table(results[0], by))
+    print()
+    for r in results:
+        print(report.counts_line(r))
+    print(f"evaluated in {time.perf_counter() - t0:.1f} s")
+    if args.out:
+        report.write_json(args.out, report.to_json(results, settings, str(args.dataset)))
+        print(f"wrote {args.out}")
+    return 0

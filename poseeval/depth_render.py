@@ -1,0 +1,212 @@
+"""Model depth rendering with MuJoCo for VSD: one model per dataset holding every object, one pose per render.
+
+The camera sits at the world origin with the OpenCV orientation, so an object's world pose is its ``T_co``.
+Each object is a mocap body with a mesh geom at the body origin (MuJoCo re-centres a mesh at its inertial frame
+and puts the compensating offset in the geom pose, so the body pose is the model pose; a test checks rendered
+depth against ray casting of the triangles). Objects not being rendered are in a disabled geom group (and
+parked behind the camera), so each render holds one object's triangles only.
+
+Renders are cropped: only a window of the image containing the object's silhouette (the bounding box of its
+projected convex-hull vertices, plus a margin) is rasterised, by giving MuJoCo's scene camera the sub-frustum of
+that window. Pixel centres stay exactly where they are in the full image (u = fx X/Z + cx at integer u), so a
+crop equals the same pixels of a full render (tested); outside the window the model has no surface.
+
+MuJoCo is imported lazily, after :func:`poserender.backend.select_backend`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+Window = tuple[int, int, int, int]  # (u0, v0, width, height) in pixels of the full image
+_HIDDEN_GROUP = 5  # geom group of the objects not being rendered (disabled in the scene options)
+
+
+@dataclass(frozen=True)
+class RenderMesh:
+    """A triangle mesh in the model frame, metres."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+
+def _hull_points(vertices: np.ndarray) -> np.ndarray:
+    try:
+        from scipy.spatial import ConvexHull
+
+        return vertices[ConvexHull(vertices).vertices]
+    except Exception:  # degenerate (flat) models: all vertices
+        return vertices
+
+
+class ModelDepthRenderer:
+    """Renders the depth (metres, planar z, 0 where the model is absent) of one object at one pose.
+
+    ``meshes``: obj_id -> RenderMesh (metres). ``width`` x ``height``: the full image size (the largest window).
+    ``znear`` / ``zfar``: clip planes in metres.
+    """
+
+    def __init__(self, meshes: Mapping[int, RenderMesh], width: int, height: int, znear: float = 0.01,
+                 zfar: float = 20.0) -> None:
+        from poserender.backend import select_backend
+
+        select_backend()
+        import mujoco
+
+        from poserender.camera import mj_camera_pose, rotation_to_quat_wxyz
+
+        self._mj = mujoco
+        self.width, self.height = int(width), int(height)
+        spec = mujoco.MjSpec()
+        spec.modelname = "vsd_depth"
+        spec.visual.global_.offwidth = self.width
+        spec.visual.global_.offheight = self.height
+        spec.visual.quality.offsamples = 0  # no multisampling: one depth sample at each pixel centre, fast reads
+        spec.stat.extent = 1.0
+        spec.visual.map.znear = float(znear)
+        spec.visual.map.zfar = float(zfar)
+        spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+        self._ids: dict[int, int] = {}
+        self._hull: dict[int, np.ndarray] = {}
+        for k, (obj_id, mesh) in enumerate(sorted(meshes.items())):
+            v = np.asarray(mesh.vertices, dtype=np.float64)
+            f = np.asarray(mesh.faces, dtype=np.int64)
+            m = spec.add_mesh(name=f"obj_{obj_id}", uservert=v.reshape(-1).tolist(),
+                              userface=f.reshape(-1).tolist())
+            m.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+            body = spec.worldbody.add_body(name=f"body_{obj_id}", mocap=True, mass=1.0,
+                                           inertia=[1e-3, 1e-3, 1e-3])
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"obj_{obj_id}", contype=0, conaffinity=0)
+            self._ids[obj_id] = k
+            self._hull[obj_id] = _hull_points(v)
+        cam = spec.worldbody.add_camera(name="cam")
+        pos, xmat = mj_camera_pose(np.eye(4))
+        cam.pos = pos
+        cam.quat = rotation_to_quat_wxyz(xmat)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self._park_all()
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+        self._gl = mujoco.GLContext(self.width, self.height)
+        self._gl.make_current()
+        self._ctx = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
+        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        self._scene = mujoco.MjvScene(self.model, maxgeom=max(16, 2 * len(meshes)))
+        self._opt = mujoco.MjvOption()
+        self._opt.geomgroup[:] = 0
+        self._opt.geomgroup[0] = 1
+        self.model.geom_group[:] = _HIDDEN_GROUP
+        self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._cam.fixedcamid = 0
+        self.znear = float(self.model.vis.map.znear * self.model.stat.extent)
+        self.zfar = float(self.model.vis.map.zfar * self.model.stat.extent)
+        zf, zn = np.float32(self.zfar), np.float32(self.znear)
+        c = -(zf + zn) / (zf - zn)
+        d = -(np.float32(2) * zf * zn) / (zf - zn)
+        self._c = np.float32(-0.5) * c - np.float32(0.5)
+        self._d = np.float32(-0.5) * d
+        self._quat = rotation_to_quat_wxyz
+        self._active: int | None = None
+
+    @property
+    def obj_ids(self) -> list[int]:
+        return sorted(self._ids)
+
+    def _park_all(self) -> None:
+        self.data.mocap_pos[:] = np.array([0.0, 0.0, -1000.0])
+        self.data.mocap_quat[:] = np.array([1.0, 0.0, 0.0, 0.0])
+
+    def window(self, obj_id: int, T_co: np.ndarray, K: np.ndarray, margin: int = 2) -> Window | None:
+        """The crop holding the silhouette of ``obj_id`` at ``T_co`` (None when it lies outside the image).
+
+        When part of the model is not in front of the near plane, the whole image is used.
+        """
+        pts = self._hull[obj_id] @ T_co[:3, :3].T + T_co[:3, 3]
+        if np.any(pts[:, 2] <= self.znear * 1.01):
+            return (0, 0, self.width, self.height) if np.any(pts[:, 2] > 0) else None
+        u = K[0, 0] * pts[:, 0] / pts[:, 2] + K[0, 2]
+        v = K[1, 1] * pts[:, 1] / pts[:, 2] + K[1, 2]
+        u0 = max(0, math.floor(u.min()) - margin)
+        v0 = max(0, math.floor(v.min()) - margin)
+        u1 = min(self.width, math.ceil(u.max()) + margin + 1)
+        v1 = min(self.height, math.ceil(v.max()) + margin + 1)
+        if u1 <= u0 or v1 <= v0:
+            return None
+        return (u0, v0, u1 - u0, v1 - v0)
+
+    def render(self, obj_id: int, T_co: np.ndarray, K: np.ndarray, window: Window | None = None) -> np.ndarray:
+        """Depth (metres, float64; 0 = no model surface) of ``obj_id`` at ``T_co`` seen with intrinsics ``K``,
+        over ``window`` = (u0, v0, w, h) of the full image (default: the full image)."""
+        mj = self._mj
+        u0, v0, w, h = window if window is not None else (0, 0, self.width, self.height)
+        if w > self.width or h > self.height:
+            raise ValueError(f"window {window} larger than the {self.width}x{self.height} render buffer")
+        k = self._ids[obj_id]
+        if self._active != k:  # only the rendered object's geom is in a visible group
+            if self._active is not None:
+                self.model.geom_group[self._active] = _HIDDEN_GROUP
+                self.data.mocap_pos[self._active] = (0.0, 0.0, -1000.0)
+            self.model.geom_group[k] = 0
+        self._active = k
+        self.data.mocap_pos[k] = T_co[:3, 3]
+        self.data.mocap_quat[k] = self._quat(T_co[:3, :3])
+        mj.mj_kinematics(self.model, self.data)
+        mj.mjv_updateScene(self.model, self.data, self._opt, None, self._cam, mj.mjtCatBit.mjCAT_ALL.value,
+                           self._scene)
+        self._scene.flags[mj.mjtRndFlag.mjRND_SEGMENT] = True
+        self._scene.flags[mj.mjtRndFlag.mjRND_IDCOLOR] = True
+        fx, fy, cx, cy = float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2])
+        for cam in self._scene.camera:  # mjr_render averages the two (stereo) scene cameras
+            n = cam.frustum_near
+            left, right = n * (u0 - 0.5 - cx) / fx, n * (u0 + w - 0.5 - cx) / fx
+            cam.frustum_center = 0.5 * (left + right)
+            cam.frustum_width = 0.5 * (right - left)
+            cam.frustum_top = -n * (v0 - 0.5 - cy) / fy
+            cam.frustum_bottom = -n * (v0 + h - 0.5 - cy) / fy
+        rect = mj.MjrRect(0, 0, w, h)
+        self._gl.make_current()
+        mj.mjr_render(rect, self._scene, self._ctx)
+        buf = np.empty((h, w), dtype=np.float32)
+        mj.mjr_readPixels(None, buf, rect, self._ctx)
+        depth = (self._d / (np.flipud(buf).astype(np.float64) + self._c)).astype(np.float32).astype(np.float64)
+        depth[depth >= self.zfar * 0.999] = 0.0
+        return depth
+
+    def render_cropped(self, obj_id: int, T_co: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, Window] | None:
+        """``(depth crop, window)`` covering the object's silhouette, or None when it is outside the image."""
+        win = self.window(obj_id, T_co, K)
+        if win is None:
+            return None
+        return self.render(obj_id, T_co, K, win), win
+
+    def render_full(self, obj_id: int, T_co: np.ndarray, K: np.ndarray) -> np.ndarray:
+        """Full-image depth (metres, 0 = absent) of one object, rendered through its crop."""
+        out = np.zeros((self.height, self.width))
+        res = self.render_cropped(obj_id, T_co, K)
+        if res is not None:
+            d, (u0, v0, w, h) = res
+            out[v0:v0 + h, u0:u0 + w] = d
+        return out
+
+    def render_scene(self, objects: list[tuple[int, np.ndarray]], K: np.ndarray) -> np.ndarray:
+        """Depth of several objects together (per-pixel nearest surface; each object rendered alone, so only
+        for building test scenes, where objects do not interpenetrate)."""
+        out = np.zeros((self.height, self.width))
+        for obj_id, T in objects:
+            d = self.render_full(obj_id, T, K)
+            m = (d > 0) & ((out == 0) | (d < out))
+            out[m] = d[m]
+        return out
+
+    def close(self) -> None:
+        if getattr(self, "_gl", None) is not None:
+            self._ctx.free()
+            self._gl.free()
+            self._gl = None

@@ -1,0 +1,507 @@
+"""BOP19 scoring of results files against a dataset: average recall (AR) as bop_toolkit, and precision.
+
+Protocol (bop_toolkit ``eval_bop19_pose.py`` + ``eval_calc_errors.py`` + ``eval_calc_scores.py``):
+
+- Targets: ``targets='all'`` (default, the paper's setting): every GT instance with ``visib_fract >= visib_min``
+  (default 0.05) in every image; ``targets='bop19'``: ``test_targets_bop19.json`` (there ``visib_min`` is not used:
+  the valid GTs are the ``inst_count`` most visible instances, bop_toolkit's ``visib_gt_min = -1``).
+- Per target (image, object): the estimates of that object in that image are sorted by score and the top
+  ``n_top = inst_count`` are evaluated against the valid GT instances of that object: VSD (delta 15 mm, tau 0.05..0.5
+  x diameter, thresholds 0.05..0.5: 100 combinations), MSSD (thresholds 0.05..0.5 x diameter), MSPD (thresholds
+  5..50 px x width / 640), with bop_toolkit's shortcuts (VSD error 1 when the projected bounding spheres do not
+  overlap, MSSD inf when the centres are a diameter or more apart). Greedy matching: :mod:`poseeval.matching`.
+- Recall per threshold = matched GT / #valid GT; AR_metric = mean over its thresholds; AR = mean over the metrics.
+
+Precision (the paper's addition) = matched estimates / submitted estimates, with the same errors, thresholds and
+matches; AP_metric = mean over its thresholds, AP = mean over the metrics. *Submitted* estimates are all rows of the
+results file for the evaluated images (every image of the evaluated scenes with ``targets='all'``; the images in
+the targets file with ``'bop19'``), whatever their object, except rows that can stand for an insufficiently visible
+instance: per (image, object), of the estimates beyond the evaluated top ``inst_count``, up to as many as there are
+GT instances of that object below the visibility threshold are *ignored* (neither true nor false positives, like
+bop_toolkit's detection mode ignores detections of GTs below visib_gt_min). Everything else that is not matched is
+a false positive: estimates of objects absent from the image, and estimates beyond inst_count (duplicates).
+Rows for images outside the evaluated set are counted as ``not_evaluated`` and do not enter precision.
+
+Units: poses in metres in the API; errors are computed in millimetres as bop_toolkit does.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from posebop.cli import check_number
+from posebop.errors import BopFormatError
+from posebop.results import Estimate, read_results, unknown_id_problem
+from posebop.scene import Target, read_scene_gt
+from poseeval import errors as E
+from poseeval.dataset import EvalDataset, EvalModel
+from poseeval.matching import match_greedy, top_estimates, valid_gt_mask
+
+METRICS = ("vsd", "mssd", "mspd")
+
+log = logging.getLogger("poseeval")
+
+
+def metric_thresholds(metric: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(thresholds (n_c,), tau index per combination or None)``; VSD has tau-major 10 x 10 combinations."""
+    if metric == "vsd":
+        n_t, n_th = len(E.VSD_TAUS), len(E.VSD_THRESHOLDS)
+        return np.tile(E.VSD_THRESHOLDS, n_t), np.repeat(np.arange(n_t), n_th)
+    if metric == "mssd":
+        return E.MSSD_THRESHOLDS.copy(), None
+    if metric == "mspd":
+        return E.MSPD_THRESHOLDS.copy(), None
+    raise ValueError(f"unknown metric '{metric}' (choose from {', '.join(METRICS)})")
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """Evaluation options. ``scene_ids`` None = every scene of the split; ``workers``: processes for scenes;
+    ``strict``: a bad results row raises instead of being skipped and reported."""
+
+    visib_min: float = 0.05
+    targets: str = "all"
+    metrics: tuple[str, ...] = METRICS
+    vsd_delta_mm: float = E.VSD_DELTA_MM
+    scene_ids: tuple[int, ...] | None = None
+    split: str = "test"
+    workers: int = 1
+    strict: bool = False
+
+    def __post_init__(self) -> None:
+        check_number("visib_min", self.visib_min, 0.0, 1.0)
+        check_number("workers", self.workers, 1)
+        for m in self.metrics:
+            metric_thresholds(m)
+        if self.targets not in ("all", "bop19"):
+            raise ValueError(f"targets must be 'all' or 'bop19', got '{self.targets}'")
+
+
+@dataclass
+class Tally:
+    """Counts for one (scene, object): valid GT targets, submitted estimates, true positives per threshold."""
+
+    targets: int = 0
+    submitted: int = 0
+    tp: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def add(self, other: Tally) -> None:
+        self.targets += other.targets
+        self.submitted += other.submitted
+        for m, v in other.tp.items():
+            self.tp[m] = self.tp[m] + v if m in self.tp else v.copy()
+
+
+@dataclass
+class EstimateSet:
+    """Estimates of one results file in one scene, as arrays: ``T_co`` (n, 4, 4) in metres."""
+
+    im_id: np.ndarray
+    obj_id: np.ndarray
+    score: np.ndarray
+    T_co: np.ndarray
+
+    @classmethod
+    def from_estimates(cls, ests: Sequence[Estimate]) -> EstimateSet:
+        n = len(ests)
+        return cls(np.array([e.im_id for e in ests], dtype=np.int64).reshape(n),
+                   np.array([e.obj_id for e in ests], dtype=np.int64).reshape(n),
+                   np.array([e.score for e in ests], dtype=np.float64).reshape(n),
+                   np.array([e.T_co for e in ests], dtype=np.float64).reshape(n, 4, 4))
+
+
+@dataclass
+class SceneTally:
+    tallies: dict[int, Tally]
+    counts: dict[str, int]
+
+
+@dataclass
+class FileResult:
+    """Scores of one results file. ``tallies[(scene_id, obj_id)]``; ``counts``: rows read, skipped (bad),
+    not_evaluated (images outside the evaluated set), evaluated (top inst_count), beyond_top, ignored,
+    submitted, targets_without_model (GT targets left out: their object has no model); ``problems``: (line,
+    message) of skipped rows."""
+
+    name: str
+    path: str
+    metrics: tuple[str, ...]
+    tallies: dict[tuple[int, int], Tally]
+    counts: dict[str, int]
+    problems: list[tuple[int, str]]
+
+    def _total(self, keys) -> Tally:
+        t = Tally(tp={m: np.zeros(len(metric_thresholds(m)[0]), dtype=np.int64) for m in self.metrics})
+        for k in keys:
+            t.add(self.tallies[k])
+        return t
+
+    @staticmethod
+    def _rates(t: Tally, metrics, undefined) -> dict:
+        out: dict = {}
+        ars, aps = [], []
+        for m in metrics:
+            tp = t.tp[m].astype(np.float64)
+            ar = float(np.mean(tp / t.targets)) if t.targets else undefined
+            ap = float(np.mean(tp / t.submitted)) if t.submitted else undefined
+            out[f"AR_{m}"], out[f"AP_{m}"] = ar, ap
+            ars.append(ar)
+            aps.append(ap)
+        out["AR"] = float(np.mean(ars)) if all(a is not None for a in ars) else None
+        out["AP"] = float(np.mean(aps)) if all(a is not None for a in aps) else None
+        out["targets"], out["submitted"] = int(t.targets), int(t.submitted)
+        return out
+
+    def summary(self) -> dict:
+        """Overall AR/AP (0 when undefined, as bop_toolkit's calc_recall), per metric, and per-object and
+        per-scene breakdowns (None when undefined); recall/precision per threshold in ``curves``."""
+        keys = list(self.tallies)
+        total = self._total(keys)
+        out = self._rates(total, self.metrics, 0.0)
+        out["curves"] = {}
+        for m in self.metrics:
+            tp = total.tp[m].astype(np.float64)
+            out["curves"][m] = {
+                "recall": (tp / total.targets if total.targets else tp * 0).tolist(),
+                "precision": (tp / total.submitted if total.submitted else tp * 0).tolist(),
+            }
+        objs = sorted({o for _, o in keys})
+        scenes = sorted({s for s, _ in keys})
+        out["per_object"] = {o: self._rates(self._total([k for k in keys if k[1] == o]), self.metrics, None)
+                             for o in objs}
+        out["per_scene"] = {s: self._rates(self._total([k for k in keys if k[0] == s]), self.metrics, None)
+                            for s in scenes}
+        return out
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Reading and checking results files
+
+
+def load_results(path: Path, known_images: dict[int, set[int]], known_objects: set[int],
+                 strict: bool = False) -> tuple[list[Estimate], list[tuple[int, str]]]:
+    """Read a results CSV and check it against the dataset: malformed rows, NaN, non-rotations (posebop.results),
+    and unknown scene / image / object ids. Bad rows raise BopFormatError with the line number when ``strict``,
+    else are skipped and returned as ``(line, message)``."""
+    ests, report = read_results(path, strict=strict)
+    lines = report.kept_lines
+    problems = list(report.problems)
+    kept = []
+    for line_no, e in zip(lines, ests, strict=True):
+        msg = unknown_id_problem(e, known_images, known_objects)
+        if msg is None:
+            kept.append(e)
+        elif strict:
+            raise BopFormatError(f"{path}: line {line_no}: {msg}")
+        else:
+            problems.append((line_no, msg))
+    problems.sort()
+    return kept, problems
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Per-scene evaluation (runs in worker processes)
+
+_RENDERERS: dict = {}
+_MODELS: dict = {}
+
+
+def _dataset_models(ds: EvalDataset) -> dict[int, EvalModel]:
+    """Every model of the dataset, loaded once per process."""
+    key = str(ds.models_root)
+    if key not in _MODELS:
+        _MODELS[key] = ds.load_models()
+    return _MODELS[key]
+
+
+def _renderer(ds: EvalDataset, models: dict[int, EvalModel], width: int, height: int):
+    """One depth renderer per dataset and process, holding every object of the dataset."""
+    key = (str(ds.models_root), width, height)
+    if key not in _RENDERERS:
+        from poseeval.depth_render import ModelDepthRenderer, RenderMesh
+
+        _RENDERERS[key] = ModelDepthRenderer(
+            {o: RenderMesh(m.vertices_m, m.faces) for o, m in models.items()}, width, height)
+    return _RENDERERS[key]
+
+
+def _read_depth_mm(path: Path, depth_scale: float) -> np.ndarray:
+    import cv2
+
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if raw is None or raw.dtype != np.uint16 or raw.ndim != 2:
+        raise BopFormatError(f"{path}: depth must be a readable single-channel uint16 PNG")
+    return raw.astype(np.float64) * depth_scale
+
+
+def _mm(T: np.ndarray) -> np.ndarray:
+    T = np.array(T, dtype=np.float64)
+    T[:3, 3] *= 1000.0
+    return T
+
+
+def _paste(win, crop, union) -> np.ndarray:
+    u0, v0, w, h = union
+    out = np.zeros((h, w))
+    if crop is not None:
+        d, (a, b, cw, ch) = crop
+        out[b - v0:b - v0 + ch, a - u0:a - u0 + cw] = d
+    return out
+
+
+def _union(wins):
+    wins = [w for w in wins if w is not None]
+    u0 = min(w[0] for w in wins)
+    v0 = min(w[1] for w in wins)
+    u1 = max(w[0] + w[2] for w in wins)
+    v1 = max(w[1] + w[3] for w in wins)
+    return (u0, v0, u1 - u0, v1 - v0)
+
+
+@dataclass
+class _ImageEval:
+    """Per-image state of the error computation: the scene depth (read once) and GT renders (made once)."""
+
+    ds: EvalDataset
+    scene: object
+    scene_id: int
+    im_id: int
+    K: np.ndarray
+    ren: object
+    settings: EvalSettings
+    ths: dict
+    mspd_scale: float
+    depth_mm: np.ndarray | None = None
+    gt_renders: dict = field(default_factory=dict)
+
+    def error_row(self, m: str, obj_id: int, model: EvalModel, valid_ids: list[int], T_co: np.ndarray) -> np.ndarray:
+        """Errors of one estimate ``T_co`` (m) against every valid GT instance of this (image, object)."""
+        th, tau_idx = self.ths[m]
+        gts = self.scene.gt[self.im_id]
+        T_gs = [_mm(gts[g].T_co) for g in valid_ids]
+        diam = model.diameter_mm
+        K = self.K
+        Te = _mm(T_co)
+        if m == "vsd":
+            if self.depth_mm is None:
+                self.depth_mm = _read_depth_mm(self.ds.layout.depth(self.scene_id, self.im_id),
+                                               self.scene.camera[self.im_id].depth_scale)
+            row = np.ones((len(T_gs), len(E.VSD_TAUS)))
+            est_render = None
+            for b, (g, Tg) in enumerate(zip(valid_ids, T_gs, strict=True)):
+                if not E.overlapping_sphere_projections(0.5 * diam, Te[:3, 3], Tg[:3, 3]):
+                    continue
+                if g not in self.gt_renders:
+                    self.gt_renders[g] = self.ren.render_cropped(obj_id, gts[g].T_co, K)
+                if est_render is None:
+                    est_render = (self.ren.render_cropped(obj_id, T_co, K),)
+                re_, rg = est_render[0], self.gt_renders[g]
+                if re_ is None and rg is None:
+                    continue  # union empty: error 1
+                win = _union([r[1] for r in (re_, rg) if r is not None])
+                u0, v0, w, h = win
+                row[b] = E.vsd(_paste(win, re_, win) * 1000.0, _paste(win, rg, win) * 1000.0,
+                               self.depth_mm[v0:v0 + h, u0:u0 + w], K, self.settings.vsd_delta_mm, E.VSD_TAUS,
+                               diam, (u0, v0))
+            return row[:, tau_idx]
+        if m == "mssd":
+            row = np.full(len(T_gs), np.inf)
+            cap = float(th.max()) * diam * (1 + 1e-9)
+            for b, Tg in enumerate(T_gs):
+                if np.linalg.norm(Te[:3, 3] - Tg[:3, 3]) < diam:
+                    row[b] = E.mssd(Te, Tg, model.hull_mm, model.syms_mm, cap) / diam
+            return row
+        cap = float(th.max()) / self.mspd_scale * (1 + 1e-9)
+        return np.array([self.mspd_scale * E.mspd(Te, Tg, K, model.pts_mm, model.syms_mm, cap) for Tg in T_gs])
+
+
+def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[EstimateSet],
+                   settings: EvalSettings) -> list[SceneTally]:
+    """Tallies of each results file (``files``, estimates of this scene) for one scene."""
+    ds = EvalDataset(Path(root), settings.split)
+    scene = ds.scene(scene_id)
+    models = _dataset_models(ds)
+    cam = ds.camera()
+    width, height = cam.width, cam.height
+    metrics = settings.metrics
+    ths = {m: metric_thresholds(m) for m in metrics}
+    mspd_scale = 640.0 / width
+    inst_by_im: dict[int, dict[int, int]] = {}
+    for t in targets:
+        inst_by_im.setdefault(t.im_id, {})[t.obj_id] = t.inst_count
+    images = sorted(scene.gt) if settings.targets == "all" else sorted(i for i in inst_by_im if i in scene.gt)
+    ren = _renderer(ds, models, width, height) if "vsd" in metrics else None
+
+    # Estimates grouped per file -> image -> object -> indices.
+    grouped = []
+    for f in files:
+        g: dict[int, dict[int, list[int]]] = {}
+        for i, (im, ob) in enumerate(zip(f.im_id.tolist(), f.obj_id.tolist(), strict=True)):
+            g.setdefault(im, {}).setdefault(ob, []).append(i)
+        grouped.append(g)
+    out = [SceneTally({}, dict.fromkeys(("evaluated", "beyond_top", "ignored", "submitted", "not_evaluated"), 0))
+           for _ in files]
+    image_set = set(images)
+    for fi in range(len(files)):
+        out[fi].counts["not_evaluated"] = int(sum(len(ix) for im, d in grouped[fi].items() if im not in image_set
+                                                  for ix in d.values()))
+
+    def tally(fi: int, obj_id: int) -> Tally:
+        tl = out[fi].tallies
+        if obj_id not in tl:
+            tl[obj_id] = Tally(tp={m: np.zeros(len(ths[m][0]), dtype=np.int64) for m in metrics})
+        return tl[obj_id]
+
+    for im_id in images:
+        gts = scene.gt[im_id]
+        visib = [i.visib_fract for i in scene.gt_info[im_id]]
+        gt_objs = [g.obj_id for g in gts]
+        inst = inst_by_im.get(im_id, {})
+        valid = valid_gt_mask(gt_objs, visib, inst)
+        K = scene.camera[im_id].K
+        img = _ImageEval(ds, scene, scene_id, im_id, K, ren, settings, ths, mspd_scale)
+        row_cache: dict[tuple, np.ndarray] = {}
+        # files often share their evaluated estimates of an (image, object) (a threshold sweep of one tracker
+        # run): the matches depend only on those poses in score order, so match each such list once
+        match_cache: dict[tuple, dict[str, np.ndarray]] = {}
+        objs_with_targets = {o for o in inst if any(valid[g] for g in range(len(gts)) if gt_objs[g] == o)}
+        for fi, f in enumerate(files):
+            by_obj = grouped[fi].get(im_id, {})
+            for obj_id in sorted(set(by_obj) | objs_with_targets):
+                idx = np.asarray(by_obj.get(obj_id, []), dtype=np.int64)
+                gt_ids = [g for g in range(len(gts)) if gt_objs[g] == obj_id]
+                valid_ids = [g for g in gt_ids if valid[g]]
+                t = tally(fi, obj_id)
+                t.targets += len(valid_ids)
+                n_top = inst.get(obj_id, 0)
+                evaluated = idx[top_estimates(f.score[idx], n_top)] if (n_top > 0 and len(idx)) else idx[:0]
+                extra = len(idx) - len(evaluated)
+                ignored = min(extra, len(gt_ids) - len(valid_ids))
+                t.submitted += len(idx) - ignored
+                c = out[fi].counts
+                c["evaluated"] += len(evaluated)
+                c["ignored"] += ignored
+                c["beyond_top"] += extra - ignored
+                c["submitted"] += len(idx) - ignored
+                if not len(evaluated) or not valid_ids:
+                    continue
+                model = models[obj_id]
+                poses = tuple(f.T_co[i].tobytes() for i in evaluated)
+                hits = match_cache.get((obj_id, poses))
+                if hits is None:
+                    hits = {}
+                    for m in metrics:
+                        th, _ = ths[m]
+                        rows = []
+                        for i, pose in zip(evaluated, poses, strict=True):
+                            key = (obj_id, m, pose)  # each estimate's errors once (files share estimates)
+                            if key not in row_cache:
+                                row_cache[key] = img.error_row(m, obj_id, model, valid_ids, f.T_co[i])
+                            rows.append(row_cache[key])
+                        hits[m] = (match_greedy(np.stack(rows), th) >= 0).sum(axis=0)
+                    match_cache[(obj_id, poses)] = hits
+                for m in metrics:
+                    t.tp[m] += hits[m]
+    return out
+
+
+def _scene_job(args):
+    return evaluate_scene(*args)
+
+
+def _worker_init() -> None:
+    for k in ("LP_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[k] = "1"
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Whole-dataset evaluation
+
+
+def _targets_with_models(targets: dict[int, list[Target]], known_objects: set[int],
+                         models_info: Path) -> tuple[dict[int, list[Target]], int]:
+    """The targets whose object has a model. GT instances of an object missing from models_info.json cannot be
+    matched by any estimate (its rows are refused as unknown), so counting them would only lower recall; they
+    are left out with one warning naming the objects and the number of targets dropped (returned too)."""
+    dropped: dict[int, int] = {}
+    out = {}
+    for sid, ts in targets.items():
+        out[sid] = [t for t in ts if t.obj_id in known_objects]
+        for t in ts:
+            if t.obj_id not in known_objects:
+                dropped[t.obj_id] = dropped.get(t.obj_id, 0) + t.inst_count
+    if dropped:
+        log.warning("%s: no model for obj_id %s: %d GT target instance(s) of them left out of the evaluation",
+                    models_info, ", ".join(map(str, sorted(dropped))), sum(dropped.values()))
+    return out, sum(dropped.values())
+
+
+def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Estimate]]],
+             settings: EvalSettings = EvalSettings(), progress=None) -> list[FileResult]:
+    """Score results against a BOP dataset. ``results``: CSV paths, or ``(name, estimates)`` pairs.
+
+    Raises DatasetError when the dataset lacks files, BopFormatError for a bad results file (or, with
+    ``settings.strict``, a bad row). ``progress(done, total)`` is called after each scene.
+    """
+    ds = EvalDataset(Path(dataset_root), settings.split)
+    scene_ids = ds.check(list(settings.scene_ids) if settings.scene_ids is not None else None,
+                         need_depth="vsd" in settings.metrics, need_targets=settings.targets == "bop19")
+    known_images = {s: set(read_scene_gt(ds.layout.scene_file(s, "scene_gt.json"))) for s in ds.layout.scene_ids()}
+    known_objects = set(ds.models_info())
+    loaded = []
+    for r in results:
+        if isinstance(r, tuple):
+            name, ests = r
+            problems: list[tuple[int, str]] = []
+            n_rows = len(ests)
+            ests = [e for e in ests if e.scene_id in known_images and e.im_id in known_images[e.scene_id]
+                    and e.obj_id in known_objects]
+            if len(ests) != n_rows:
+                problems.append((0, f"{n_rows - len(ests)} estimates with unknown scene/image/object ids"))
+            loaded.append((name, "", ests, problems, n_rows))
+        else:
+            path = Path(r)
+            ests, problems = load_results(path, known_images, known_objects, settings.strict)
+            name = path.stem.split("_")[0] if "_" in path.stem else path.stem
+            loaded.append((name, str(path), ests, problems, len(ests) + len(problems)))
+    targets, no_model = _targets_with_models(ds.targets(settings.targets, scene_ids, settings.visib_min), known_objects,
+                                   ds.models_root / "models_info.json")
+    scene_set = set(scene_ids)
+    jobs = []
+    for sid in scene_ids:
+        sets = [EstimateSet.from_estimates([e for e in ests if e.scene_id == sid]) for _, _, ests, _, _ in loaded]
+        jobs.append((str(ds.root), sid, targets[sid], sets, settings))
+    if settings.workers > 1 and len(jobs) > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(min(settings.workers, len(jobs)), initializer=_worker_init) as pool:
+            scene_out = []
+            for k, res in enumerate(pool.imap(_scene_job, jobs)):
+                scene_out.append(res)
+                if progress:
+                    progress(k + 1, len(jobs))
+    else:
+        scene_out = []
+        for k, job in enumerate(jobs):
+            scene_out.append(_scene_job(job))
+            if progress:
+                progress(k + 1, len(jobs))
+    results_out = []
+    for fi, (name, path, ests, problems, n_rows) in enumerate(loaded):
+        tallies: dict[tuple[int, int], Tally] = {}
+        counts = {"rows": n_rows, "skipped": len(problems),
+                  "outside_scenes": sum(1 for e in ests if e.scene_id not in scene_set),
+                  "targets_without_model": no_model}
+        for sid, st in zip(scene_ids, scene_out, strict=True):
+            for o, t in st[fi].tallies.items():
+                tallies[(sid, o)] = t
+            for k, v in st[fi].counts.items():
+                counts[k] = counts.get(k, 0) + v
+        results_out.append(FileResult(name, path, tuple(settings.metrics), tallies, counts, problems))
+    return results_out

@@ -1,8 +1,0 @@
-"""BOP evaluation: VSD / MSSD / MSPD errors, bop_toolkit's matching, average recall and precision.
-
-Faithful to bop_toolkit's BOP19 protocol (``eval_bop19_pose.py``): errors of the top ``inst_count`` estimates per
-target, greedy matching by score with strict thresholds, recall per threshold and its mean (AR). Precision uses
-the same errors and thresholds (see :mod:`tracker.eval.scoring` for which estimates count as submitted).
-
-Nothing here imports MuJoCo at import time: only :mod:`tracker.eval.depth_render` does, lazily, for VSD.
-"""
