@@ -11,9 +11,9 @@ import time
 
 import numpy as np
 
+from posebop.geometry import se3_exp
 from tracker.config import load_preset
 from tracker.covariance import measurement_cov
-from tracker.motion import exp_se3
 from tracker.tracker import Tracker
 from tracker.types import Detection
 
@@ -22,16 +22,16 @@ def run(preset: str, n_obj: int, n_frames: int, seed: int = 0) -> dict:
     rng = np.random.default_rng(seed)
     cfg = load_preset(preset)
     tr = Tracker(cfg, {1: 0.05})
-    T0 = [exp_se3(np.r_[rng.normal(size=3), 0.25 * i - 1.2, 0.0, 1.0]) for i in range(n_obj)]
+    T0 = [se3_exp(np.r_[rng.normal(size=3), 0.25 * i - 1.2, 0.0, 1.0]) for i in range(n_obj)]
     tw = [np.r_[rng.normal(0, 0.2, 3), rng.normal(0, 0.05, 3)] for _ in range(n_obj)]
     upd = np.empty(n_frames)
     for k in range(n_frames):
         t = k / 30.0
         dets = []
         for T, w in zip(T0, tw, strict=True):
-            T_true = T @ exp_se3(w * 2.0 * np.sin(0.5 * t))  # smooth, bounded back-and-forth motion
+            T_true = T @ se3_exp(w * 2.0 * np.sin(0.5 * t))  # smooth, bounded back-and-forth motion
             xi = rng.multivariate_normal(np.zeros(6), measurement_cov(T_true, 40000.0, cfg.covariance))
-            dets.append(Detection(1, T_true @ exp_se3(xi), 40000.0))
+            dets.append(Detection(1, T_true @ se3_exp(xi), 40000.0))
         a = time.perf_counter()
         tr.update(t, np.eye(4), dets)
         upd[k] = time.perf_counter() - a

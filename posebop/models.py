@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import BopFormatError
+from posebop.geometry import so3_exp
 from posebop.jsonio import read_json, write_json
 
 
@@ -81,13 +82,6 @@ def write_models_info(path: Path, infos: Mapping[int, ModelInfo]) -> None:
     write_json(path, {str(k): infos[k].to_json() for k in sorted(infos)})
 
 
-def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    axis = np.asarray(axis, dtype=np.float64)
-    axis = axis / np.linalg.norm(axis)
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
-
-
 def symmetry_transformations(info: ModelInfo, max_sym_disc_step: float = 0.01) -> np.ndarray:
     """All symmetry transforms ``S`` (n, 4, 4; metres) of a model, as bop_toolkit builds them.
 
@@ -97,9 +91,10 @@ def symmetry_transformations(info: ModelInfo, max_sym_disc_step: float = 0.01) -
     disc = [np.eye(4)] + [np.asarray(S, dtype=np.float64) for S in info.symmetries_discrete]
     cont = []
     for axis, offset in info.symmetries_continuous:
+        unit = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
         steps = int(math.ceil(math.pi / max_sym_disc_step))
         for i in range(steps):
-            R = _axis_rotation(axis, i * 2.0 * math.pi / steps)
+            R = so3_exp(unit * (i * 2.0 * math.pi / steps))
             S = np.eye(4)
             S[:3, :3] = R
             S[:3, 3] = -R @ offset + offset

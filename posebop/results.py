@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import BopFormatError
-from posebop.poses import is_rotation, pose_from_bop, pose_to_bop
+from posebop.geometry import is_rotation, nearest_rotation
+from posebop.poses import pose_from_bop, pose_to_bop
 
 HEADER = ("scene_id", "im_id", "obj_id", "score", "R", "t", "time")
 
@@ -150,8 +151,7 @@ def read_results(path: Path, strict: bool = True, rotation_tol: float = 1e-2) ->
             if not is_rotation(R, rotation_tol):
                 bad(line_no, "R is not a rotation matrix")
                 continue
-            U, _, Vt = np.linalg.svd(R)
-            R = U @ Vt
+            R = nearest_rotation(R)
             key = (scene_id, im_id)
             if key in image_time and image_time[key][0] != time:
                 bad(line_no, f"time {time} differs from {image_time[key][0]} on line {image_time[key][1]} for "

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import BopFormatError
+from posebop.geometry import convex_hull_points
 from posebop.layout import SCENE_FILES, DatasetLayout, missing_files_error
 from posebop.models import ModelInfo, model_path, read_models_info, read_ply, symmetry_transformations
 from posebop.scene import (
@@ -56,12 +57,7 @@ class EvalModel:
 def load_model(models_root: Path, info: ModelInfo) -> EvalModel:
     mesh = read_ply(model_path(models_root, info.obj_id))
     pts = mesh.vertices * 1000.0
-    try:
-        from scipy.spatial import ConvexHull
-
-        hull = pts[ConvexHull(pts).vertices]
-    except Exception:  # flat or degenerate model: use every vertex
-        hull = pts
+    hull = convex_hull_points(pts)  # every vertex for a flat model
     syms = symmetry_transformations(info).copy()
     syms[:, :3, 3] *= 1000.0
     return EvalModel(info.obj_id, info, info.diameter * 1000.0, pts, hull, syms, mesh.vertices, mesh.faces)

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from posebop.geometry import convex_hull_points
+
 Window = tuple[int, int, int, int]  # (u0, v0, width, height) in pixels of the full image
 _HIDDEN_GROUP = 5  # geom group of the objects not being rendered (disabled in the scene options)
 
@@ -32,15 +34,6 @@ class RenderMesh:
 
     vertices: np.ndarray
     faces: np.ndarray
-
-
-def _hull_points(vertices: np.ndarray) -> np.ndarray:
-    try:
-        from scipy.spatial import ConvexHull
-
-        return vertices[ConvexHull(vertices).vertices]
-    except Exception:  # degenerate (flat) models: all vertices
-        return vertices
 
 
 class ModelDepthRenderer:
@@ -82,7 +75,7 @@ class ModelDepthRenderer:
                                            inertia=[1e-3, 1e-3, 1e-3])
             body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"obj_{obj_id}", contype=0, conaffinity=0)
             self._ids[obj_id] = k
-            self._hull[obj_id] = _hull_points(v)
+            self._hull[obj_id] = convex_hull_points(v)
         cam = spec.worldbody.add_camera(name="cam")
         pos, xmat = mj_camera_pose(np.eye(4))
         cam.pos = pos

@@ -40,8 +40,8 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import UserError
+from posebop.geometry import invert
 from posebop.models import read_models_info
-from posebop.poses import invert
 from posebop.results import Estimate, read_results, write_results
 from tracker.config import TrackerConfig, load_preset, preset_names
 from tracker.output import confidence_scores, suppress

@@ -11,6 +11,7 @@ measurements the track had so far, and for the states with the smallest rotation
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -22,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 def main() -> int:
     import h5py
 
+    from posebop.geometry import relative_rotation_angle
     from posebop.layout import DatasetLayout
     from posebop.results import read_results
     from posebop.scene import read_scene_camera, read_scene_gt
@@ -43,8 +45,7 @@ def main() -> int:
             if o == obj:
                 d = float(np.linalg.norm(T[:3, 3] - G[:3, 3]))
                 if best is None or d < best[0]:
-                    c = (np.trace(T[:3, :3].T @ G[:3, :3]) - 1.0) / 2.0
-                    best = (d, float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))))
+                    best = (d, math.degrees(relative_rotation_angle(T[:3, :3], G[:3, :3])))
         return best is not None and best[0] < args.max_t and best[1] < args.max_deg
 
     raw, states = [], []

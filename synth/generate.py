@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from posebop.geometry import invert, so3_log
 from posebop.images import depth_to_png, write_png
 from posebop.layout import DatasetLayout
-from posebop.poses import invert
 from posebop.scene import (
     CameraFrame,
     CameraIntrinsics,
@@ -59,8 +59,6 @@ def intrinsics_matrix(cfg: DatasetConfig) -> np.ndarray:
 def body_twists(T: np.ndarray, dt: float) -> np.ndarray:
     """Body-frame velocities ``[omega; v]`` (n, 6) of a pose sequence (n, 4, 4) by central differences:
     omega in the body frame (rad/s), v the velocity of the frame origin expressed in the body frame (m/s)."""
-    from scipy.spatial.transform import Rotation
-
     n = len(T)
     out = np.zeros((n, 6))
     if n < 2:
@@ -69,7 +67,7 @@ def body_twists(T: np.ndarray, dt: float) -> np.ndarray:
         a, b = max(k - 1, 0), min(k + 1, n - 1)
         span = (b - a) * dt
         R_ab = T[a, :3, :3].T @ T[b, :3, :3]
-        out[k, :3] = Rotation.from_matrix(R_ab).as_rotvec() / span
+        out[k, :3] = so3_log(R_ab) / span
         out[k, 3:] = T[k, :3, :3].T @ (T[b, :3, 3] - T[a, :3, 3]) / span
     return out
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import BopFormatError
+from posebop.geometry import so3_log
 from posebop.layout import DatasetLayout
 from synth.schema import ConfigError
 
@@ -103,14 +104,6 @@ def read_scene_motion(path: Path) -> SceneMotion:
 
 # --- finite differences: pure functions on (n, ...) sequences -------------------------------------------------
 
-def _rotvecs(R: np.ndarray) -> np.ndarray:
-    """Rotation vectors (..., 3) of rotation matrices (..., 3, 3), angle in [0, pi]."""
-    from scipy.spatial.transform import Rotation
-
-    flat = R.reshape(-1, 3, 3)
-    return Rotation.from_matrix(flat).as_rotvec().reshape(*R.shape[:-2], 3)
-
-
 def _per_step(x: np.ndarray, dt: np.ndarray) -> np.ndarray:
     """``x`` (n-1, ...) divided by the step ``dt`` (n-1,), broadcast over the trailing axes."""
     return x / dt.reshape(-1, *([1] * (x.ndim - 1)))
@@ -134,7 +127,7 @@ def pose_rates(T: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]:
     velocity = _per_step(np.diff(T[..., :3, 3], axis=0), dt)
     R = T[..., :3, :3]
     R_step = np.einsum("...ji,...jk->...ik", R[:-1], R[1:])  # R_k^T R_{k+1}
-    omega = _per_step(_rotvecs(R_step), dt)
+    omega = _per_step(so3_log(R_step), dt)
     return {"linear_speed": np.linalg.norm(velocity, axis=-1), "angular_speed": np.linalg.norm(omega, axis=-1),
             "linear_acceleration": _second_difference(velocity, dt),
             "angular_acceleration": _second_difference(omega, dt)}

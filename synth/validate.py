@@ -20,10 +20,10 @@ import numpy as np
 from tqdm import tqdm
 
 from posebop.errors import BopFormatError
+from posebop.geometry import invert
 from posebop.images import read_depth, read_mask, read_rgb
 from posebop.layout import SCENE_FILES, DatasetLayout
 from posebop.models import model_path, read_models_info, read_ply
-from posebop.poses import invert
 from posebop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info, read_targets
 
 # A visible point may lie up to bop_toolkit's visibility delta (15 mm) behind the surface that is seen (e.g. where
@@ -182,7 +182,7 @@ def _check_against_h5(report: ValidationReport, h5_path: Path, sid: int, im_ids:
                       T_cw: np.ndarray, T_wc: np.ndarray) -> None:
     import h5py
 
-    from synth.motion.se3 import rotation_angle
+    from posebop.geometry import rotation_angle
 
     try:
         with h5py.File(h5_path, "r") as f:

@@ -11,26 +11,10 @@ import math
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
-from scipy.spatial.transform import Rotation
+
+from posebop.geometry import so3_log_batch
 
 GATED = np.inf
-
-
-def _log_so3(R: np.ndarray) -> np.ndarray:
-    """Rotation vectors (..., 3) of rotation matrices (..., 3, 3), vectorised: angle ``atan2(sin, cos)`` from the
-    skew part and the trace (accurate near 0), axis from the skew part. Near pi the axis is ill-conditioned but
-    the angle is right, which is all the gates need there; at pi itself scipy gives the axis."""
-    s = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
-                       axis=-1)
-    sin = np.linalg.norm(s, axis=-1)
-    cos = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)
-    theta = np.arctan2(sin, cos)
-    scale = np.where(sin > 1e-12, theta / np.maximum(sin, 1e-300), 1.0)
-    rotvec = s * scale[..., None]
-    flip = (sin < 1e-6) & (cos < 0.0)  # angle ~pi: no axis in the skew part, take it from R + I
-    if flip.any():
-        rotvec[flip] = Rotation.from_matrix(R[flip]).as_rotvec()
-    return rotvec
 
 
 def pose_errors(T_pred: np.ndarray, T_meas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -42,7 +26,7 @@ def pose_errors(T_pred: np.ndarray, T_meas: np.ndarray) -> tuple[np.ndarray, np.
     Rp = T_pred[:, :3, :3]
     Rm = T_meas[:, :3, :3]
     R_rel = np.einsum("nji,mjk->mnik", Rp, Rm)  # R_p^T R_m
-    rotvec = _log_so3(R_rel)
+    rotvec = so3_log_batch(R_rel)
     dp = T_meas[:, None, :3, 3] - T_pred[None, :, :3, 3]
     v = np.einsum("nji,mnj->mni", Rp, dp)
     e = np.concatenate([rotvec, v], axis=2)

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from posebop.geometry import adjoint, invert
 from tracker.config import ConfigError, CovarianceConfig
 
 
@@ -68,21 +69,6 @@ def measurement_cov(T_co: np.ndarray, n_px: float, cfg: CovarianceConfig) -> np.
     return cov
 
 
-def skew(w: np.ndarray) -> np.ndarray:
-    """The 3x3 matrix with skew(w) @ x == cross(w, x)."""
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-
-
-def adjoint(T: np.ndarray) -> np.ndarray:
-    """Adjoint of the SE(3) element ``T`` for ``[omega; v]`` twists: [[R, 0], [skew(t) R, R]] (GTSAM's)."""
-    R = T[:3, :3]
-    Ad = np.zeros((6, 6))
-    Ad[:3, :3] = R
-    Ad[3:, 3:] = R
-    Ad[3:, :3] = skew(T[:3, 3]) @ R
-    return Ad
-
-
 def camera_cov(sigma_t: float, sigma_r: float) -> np.ndarray:
     """Diagonal 6x6 covariance ``[omega; v]`` of the measured camera pose (camera frame)."""
     return np.diag([sigma_r**2] * 3 + [sigma_t**2] * 3)
@@ -94,12 +80,7 @@ def world_measurement_cov(T_co: np.ndarray, cov_obj: np.ndarray, cov_cam: np.nda
     With ``T_wc = T~_wc Exp(e_c)`` and ``T_co = T~_co Exp(e_o)``: ``T_wo = T~_wo Exp(Ad(T~_co^-1) e_c + e_o)``,
     so the camera factor of the paper, marginalised per track, adds ``Ad(T_oc) Sigma_C Ad(T_oc)^T``.
     """
-    R_oc = T_co[:3, :3].T
-    t_oc = -R_oc @ T_co[:3, 3]
-    Ad = np.zeros((6, 6))  # adjoint(T_oc)
-    Ad[:3, :3] = R_oc
-    Ad[3:, 3:] = R_oc
-    Ad[3:, :3] = skew(t_oc) @ R_oc
+    Ad = adjoint(invert(T_co))  # Ad(T_oc)
     return cov_obj + Ad @ cov_cam @ Ad.T
 
 

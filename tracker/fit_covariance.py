@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from posebop.geometry import ray_frame, so3_log
 from posebop.layout import DatasetLayout
-from posebop.poses import ray_frame
 from posebop.scene import read_scene_gt
 from tracker.config import CovarianceConfig
 from tracker.covariance import save_covariance_yaml
@@ -120,12 +120,6 @@ def fit_sigma(n_px: np.ndarray, residuals: np.ndarray, trim: float = 3.0, bins: 
     return SigmaFit(a, bs / scale, int(inl.sum()), int(r.size if k else 0), cs, ss)
 
 
-def _so3_log(R: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(R).as_rotvec()
-
-
 @dataclass
 class MatchedErrors:
     """Per matched detection: ``n_px``, translation error in C' (N,3; m), rotation error in the object frame
@@ -161,7 +155,7 @@ def matched_errors(dataset: Path, detections: Path, split: str = "test", gate_t:
                     continue
                 T = cands[j]
                 ts.append(ray_frame(T[:3, 3]).T @ (d.T_co[:3, 3] - T[:3, 3]))
-                rs.append(_so3_log(T[:3, :3].T @ d.T_co[:3, :3]))
+                rs.append(so3_log(T[:3, :3].T @ d.T_co[:3, :3]))
                 ns.append(d.n_px)
     return MatchedErrors(np.array(ns, dtype=np.float64), np.array(ts).reshape(-1, 3), np.array(rs).reshape(-1, 3),
                          unmatched)

@@ -29,9 +29,9 @@ import numpy as np
 
 from posebop.cli import check_number
 from posebop.errors import BopFormatError
+from posebop.geometry import invert
 from posebop.layout import DatasetLayout, missing_files_error
 from posebop.models import model_path, read_models_info, read_ply
-from posebop.poses import invert
 from posebop.results import Estimate, read_results, summarize_problems, unknown_id_problem
 from posebop.scene import read_camera_json, read_scene_camera
 from tracker.types import Detection

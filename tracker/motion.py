@@ -1,45 +1,16 @@
-"""Motion models as pure functions: SE(3) exponential, extrapolation, process noise and its growth.
+"""Motion models as pure functions: extrapolation, process noise and its growth.
 
-Tangent order ``[omega; v]`` (GTSAM); twists are body-frame: ``T(t + dt) = T(t) @ exp_se3(twist * dt)``.
+Tangent order ``[omega; v]`` (GTSAM); twists are body-frame: ``T(t + dt) = T(t) @ se3_exp(twist * dt)``
+(``posebop.geometry``).
 """
 
 from __future__ import annotations
 
-import math
-
 import gtsam
 import numpy as np
 
+from posebop.geometry import se3_exp_batch
 from tracker.config import MotionConfig
-from tracker.covariance import skew
-
-
-def exp_so3(w: np.ndarray) -> np.ndarray:
-    """Rotation matrix of the rotation vector ``w`` (rad), Rodrigues' formula."""
-    th = math.sqrt(float(w @ w))
-    K = skew(w)
-    if th < 1e-8:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + (math.sin(th) / th) * K + ((1.0 - math.cos(th)) / th**2) * K @ K
-
-
-def exp_se3(xi: np.ndarray) -> np.ndarray:
-    """4x4 ``Exp(xi)`` for ``xi = [omega; v]`` (rad, m), equal to ``gtsam.Pose3.Expmap(xi).matrix()``."""
-    w, v = xi[:3], xi[3:]
-    th = math.sqrt(float(w @ w))
-    K = skew(w)
-    K2 = K @ K
-    if th < 1e-8:
-        R = np.eye(3) + K + 0.5 * K2
-        V = np.eye(3) + 0.5 * K + K2 / 6.0
-    else:
-        s, c = math.sin(th), math.cos(th)
-        R = np.eye(3) + (s / th) * K + ((1.0 - c) / th**2) * K2
-        V = np.eye(3) + ((1.0 - c) / th**2) * K + ((th - s) / th**3) * K2
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = V @ v
-    return T
 
 
 def pose_noise(cfg: MotionConfig, dt: float) -> np.ndarray:
@@ -133,7 +104,7 @@ def extrapolate_pose(T: np.ndarray, twist: np.ndarray | None, dt: float) -> np.n
     """Pose after ``dt`` seconds: unchanged without a twist (constant pose), ``T Exp(twist dt)`` otherwise."""
     if twist is None or dt <= 0.0:
         return T
-    return T @ gtsam.Pose3.Expmap(np.asarray(twist, dtype=np.float64) * dt).matrix()  # = exp_se3, in C++
+    return T @ gtsam.Pose3.Expmap(np.asarray(twist, dtype=np.float64) * dt).matrix()  # = se3_exp, in C++
 
 
 def extrapolate_cov(cfg: MotionConfig, cov_pose: np.ndarray, cov_twist: np.ndarray | None, dt: float) -> np.ndarray:
@@ -148,32 +119,6 @@ def extrapolate_cov(cfg: MotionConfig, cov_pose: np.ndarray, cov_twist: np.ndarr
     return cov_pose + cov_twist * (dt * dt) + np.diag(wnoa_psd(cfg)) * (dt**3 / 3.0)
 
 
-def exp_se3_batch(xi: np.ndarray) -> np.ndarray:
-    """(n, 4, 4) ``Exp(xi[i])`` for (n, 6) twists ``[omega; v]``: :func:`exp_se3` for many at once (numpy)."""
-    xi = np.asarray(xi, dtype=np.float64)
-    n = xi.shape[0]
-    w, v = xi[:, :3], xi[:, 3:]
-    th2 = np.einsum("ij,ij->i", w, w)
-    th = np.sqrt(th2)
-    K = np.zeros((n, 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    K2 = K @ K
-    small = th < 1e-8
-    ths = np.where(small, 1.0, th)
-    s, c = np.sin(ths), np.cos(ths)
-    a = np.where(small, 1.0, s / ths)
-    b = np.where(small, 0.5, (1.0 - c) / ths**2)
-    d = np.where(small, 1.0 / 6.0, (ths - s) / ths**3)
-    eye = np.eye(3)
-    T = np.zeros((n, 4, 4))
-    T[:, :3, :3] = eye + a[:, None, None] * K + b[:, None, None] * K2
-    V = eye + b[:, None, None] * K + d[:, None, None] * K2
-    T[:, :3, 3] = np.einsum("nij,nj->ni", V, v)
-    T[:, 3, 3] = 1.0
-    return T
-
-
 def extrapolate_poses(T: np.ndarray, twist: np.ndarray, has_twist: np.ndarray, dt: np.ndarray) -> np.ndarray:
     """:func:`extrapolate_pose` for (n, 4, 4) poses, (n, 6) twists, (n,) flags (False: constant pose) and (n,)
     non-negative dt at once. Rows without a twist or with ``dt <= 0`` are returned unchanged (the same array
@@ -182,7 +127,7 @@ def extrapolate_poses(T: np.ndarray, twist: np.ndarray, has_twist: np.ndarray, d
     if not move.any():
         return T
     out = np.array(T, dtype=np.float64)
-    out[move] = T[move] @ exp_se3_batch(twist[move] * dt[move, None])
+    out[move] = T[move] @ se3_exp_batch(twist[move] * dt[move, None])
     return out
 
 

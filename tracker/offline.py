@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from posebop.cli import check_output_path
+from posebop.geometry import invert
 from posebop.layout import DatasetLayout
 from posebop.models import read_models_info
-from posebop.poses import invert
 from posebop.results import Estimate, write_results
 from tracker.config import TrackerConfig
 from tracker.measurements import Frame, PixelCounter, load_detections, read_measurements, scene_frames

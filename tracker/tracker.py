@@ -18,6 +18,7 @@ from typing import Any
 import gtsam
 import numpy as np
 
+from posebop.geometry import is_rotation
 from tracker.association import assign, gated_costs
 from tracker.config import TrackerConfig
 from tracker.covariance import camera_cov, measurement_cov, world_measurement_cov
@@ -30,7 +31,6 @@ from tracker.types import Detection, TrackState
 log = logging.getLogger("tracker")
 
 _LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
-_I3 = np.eye(3)
 
 
 def _readonly(a: np.ndarray | None) -> np.ndarray | None:
@@ -53,10 +53,7 @@ def clean_pose(T: object, tol: float = 1e-3) -> np.ndarray | None:
     if np.abs(T[3] - _LAST_ROW).max() > tol:
         return None
     R = T[:3, :3]
-    E = R.T @ R - _I3
-    det = (R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1]) - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
-           + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0]))
-    if max(np.abs(E).max(), abs(det - 1.0)) > tol:
+    if not is_rotation(R, tol):
         return None
     out = np.eye(4)
     out[:3, :3] = gtsam.Rot3.ClosestTo(R).matrix()  # nearest rotation (SVD, in C++)

@@ -4,6 +4,7 @@ precision-recall curves. Software rasterisation with OpenCV (no MuJoCo), matplot
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -11,6 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from posebop.geometry import relative_rotation_angle
 from posebop.images import read_rgb
 from posebop.layout import DatasetLayout
 from posebop.models import PlyMesh, model_path, read_ply
@@ -99,11 +101,6 @@ def write_scene_overlays(dataset: Path, scene_id: int, per_frame: Sequence[Estim
     return written
 
 
-def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
-    c = (np.trace(R_a.T @ R_b) - 1.0) / 2.0
-    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
-
-
 @dataclass(frozen=True)
 class AngleSeries:
     """Angular distance (deg) of estimates of one GT instance to a fixed reference orientation, over time."""
@@ -134,7 +131,7 @@ def angle_series(dataset: Path, scene_id: int, gt_id: int, estimates: Sequence[E
         cam = cams[e.im_id]
         T_wc = np.linalg.inv(cam.T_cw) if cam.T_cw is not None else np.eye(4)
         ts.append(e.im_id / fps)
-        angles.append(rotation_angle_deg(R_ref, (T_wc @ e.T_co)[:3, :3]))
+        angles.append(math.degrees(relative_rotation_angle(R_ref, (T_wc @ e.T_co)[:3, :3])))
     order = np.argsort(ts)
     return AngleSeries(label, np.asarray(ts)[order], np.asarray(angles)[order])
 

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+from posebop.geometry import invert
 from posebop.layout import DatasetLayout
 from posebop.models import read_models_info
-from posebop.poses import invert
 from posebop.results import Estimate, write_results
 from posebop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info
 from synth.measure.profile import Profile

@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import BopFormatError, UserError
+from posebop.geometry import invert, so3_log
 from posebop.layout import DatasetLayout, missing_files_error
-from posebop.poses import invert
 from posebop.results import Estimate, parse_results_name, read_results, summarize_problems
 from posebop.scene import read_scene_camera, read_scene_gt, read_scene_gt_info
 
@@ -115,11 +115,9 @@ def rotation_median(R: np.ndarray, iterations: int = 30, tol_rad: float = 1e-7) 
 
 
 def _is_moving(T_wo: np.ndarray) -> bool:
-    from scipy.spatial.transform import Rotation
-
     dt = np.linalg.norm(T_wo[:, :3, 3] - T_wo[0, :3, 3], axis=1).max() * 1000.0
     dR = np.einsum("ji,njk->nik", T_wo[0, :3, :3], T_wo[:, :3, :3])
-    angle = np.degrees(np.linalg.norm(Rotation.from_matrix(dR).as_rotvec(), axis=1)).max()
+    angle = np.degrees(np.linalg.norm(so3_log(dR), axis=1)).max()
     return bool(dt > MOVING_MM or angle > MOVING_DEG)
 
 
@@ -128,8 +126,6 @@ def track_errors(scene_id: int, gt_id: int, obj_id: int, n_frames: int, frame: n
     """Errors of one track's matched estimates ``T_co_est`` (m, 4, 4) against its reference (module docstring),
     with the GT poses ``T_co_gt`` and true cameras ``T_wc`` of the same frames; ``moving``: whether its GT world
     pose moves (decides ``auto``)."""
-    from scipy.spatial.transform import Rotation
-
     use = ("gt" if moving else "median") if reference == "auto" else reference
     if use == "gt":
         T_ref = T_co_gt
@@ -142,7 +138,7 @@ def track_errors(scene_id: int, gt_id: int, obj_id: int, n_frames: int, frame: n
         T_ref = T_cw @ T_wo_ref
     t_err = (T_co_est[:, :3, 3] - T_ref[:, :3, 3]) * 1000.0
     R_ref, R_est = T_ref[:, :3, :3], T_co_est[:, :3, :3]
-    rotvec = Rotation.from_matrix(np.einsum("nij,nkj->nik", R_est, R_ref)).as_rotvec()  # R_est R_ref^T
+    rotvec = so3_log(np.einsum("nij,nkj->nik", R_est, R_ref))  # R_est R_ref^T
     angle = np.degrees(np.linalg.norm(rotvec, axis=1))  # also the angle of R_ref^T R_est
     t_gt = T_co_gt[:, :3, 3]
     view = -np.einsum("nji,nj->ni", T_co_gt[:, :3, :3], t_gt)  # R^T (-t): the camera seen from the object

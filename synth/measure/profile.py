@@ -175,7 +175,7 @@ class TemporalModel:
     still sets how often they occur). Detection stays an AR(1) process over frames in both.
 
     ``view_deg`` (frame processes only): the change of the object's orientation relative to the line of sight
-    (frame C', see ``posebop.poses.ray_frame``) over which the frame processes decorrelate by ``1/e``: per frame the
+    (frame C', see ``posebop.geometry.ray_frame``) over which the frame processes decorrelate by ``1/e``: per frame the
     AR(1) coefficients are multiplied by ``d = exp(-dtheta / view_deg)`` (``dtheta`` the view change since the
     previous frame), and the probability that a gross-error / wrong-label stretch goes on is ``(1 - 1 /
     mean_frames) * d`` (entry rates follow, so the stationary fractions stay). ``0`` turns this off. With

@@ -47,8 +47,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from posebop.geometry import ray_frame, relative_rotation_angle
 from posebop.models import ModelInfo
-from posebop.poses import ray_frame
 from synth.measure.profile import GrossMode, GrossModel, Profile, SigmaModel
 from synth.measure.viewfield import RandomViewField, view_rotation
 
@@ -181,12 +181,6 @@ def _depth_scale(g: GrossModel, n: float) -> float:
     if g.depth_min > 0:
         d += math.copysign(g.depth_min, n)
     return float(max(1.0 + d, 0.2))
-
-
-def view_change(R_prev: np.ndarray, R_now: np.ndarray) -> float:
-    """Angle (rad) between two orientations of an object relative to the line of sight (C' frame)."""
-    c = 0.5 * (float(np.trace(R_prev.T @ R_now)) - 1.0)
-    return math.acos(min(max(c, -1.0), 1.0))
 
 
 class SceneSimulator:
@@ -325,7 +319,7 @@ class SceneSimulator:
         if self._view_rad <= 0.0:
             tr.R_view = R_view
             return
-        tr.decay = 1.0 if tr.R_view is None else math.exp(-view_change(tr.R_view, R_view) / self._view_rad)
+        tr.decay = 1.0 if tr.R_view is None else math.exp(-relative_rotation_angle(tr.R_view, R_view) / self._view_rad)
         tr.R_view = R_view
 
     def _step_by_view(self, tr: _Track, fr: FrameInput, i: int, same_label: list[int]) -> None:

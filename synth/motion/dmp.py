@@ -63,19 +63,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synth.motion.se3 import (
-    make_continuous,
-    pose_from_pq,
-    quat_conj,
-    quat_exp,
-    quat_from_rotvec,
-    quat_mul,
+from posebop.geometry import (
+    pose_from_pq_wxyz,
+    quat_conj_wxyz,
+    quat_exp_wxyz,
+    quat_from_rotvec_wxyz,
+    quat_make_continuous,
+    quat_mul_wxyz,
     quat_normalize,
+    quat_rotvec_between_wxyz,
     quat_shortest,
-    quat_to_matrix,
-    quat_to_rotvec,
+    quat_step_wxyz,
+    quat_to_matrix_wxyz,
+    quat_to_rotvec_wxyz,
     so3_exp,
     so3_left_jacobian,
+    so3_left_jacobian_apply,
+    so3_left_jacobian_rate,
 )
 
 ALPHA_X_DEFAULT = math.log(100.0)  # x(T) = 0.01
@@ -112,12 +116,12 @@ class DmpRollout:
 
     def poses(self) -> np.ndarray:
         """``T_wo`` (n, 4, 4)."""
-        return pose_from_pq(self.p, self.q)
+        return pose_from_pq_wxyz(self.p, self.q)
 
     def body_twists(self) -> np.ndarray:
         """Body-frame twists (n, 6) ``[omega_b; v_b]`` with ``omega_b = R^T omega``, ``v_b = R^T v``, so that
         ``T(t + dt) ~= T(t) @ se3_exp(twist * dt)``."""
-        R = quat_to_matrix(self.q)
+        R = quat_to_matrix_wxyz(self.q)
         return np.concatenate([np.einsum("nji,nj->ni", R, self.omega), np.einsum("nji,nj->ni", R, self.v)], axis=1)
 
 
@@ -127,35 +131,6 @@ def _quintic(s: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, n
     c3, c4, c5 = 10 * a - 4 * b, -15 * a + 7 * b, 6 * a - 3 * b
     s = s[:, None]
     return c3 * s**3 + c4 * s**4 + c5 * s**5, 3 * c3 * s**2 + 4 * c4 * s**3 + 5 * c5 * s**4
-
-
-def _left_jacobian_rate(r: np.ndarray, r_dot: np.ndarray) -> np.ndarray:
-    """``(d/dt J_l(r(t))) r'`` (3,) for one rotation vector ``r`` moving at ``r_dot``. With
-    ``J_l d = d + A(th) r x d + B(th) r x (r x d)`` it is
-    ``A' th' (r x r') + B' th' r x (r x r') + B r' x (r x r')``."""
-    th = float(np.linalg.norm(r))
-    rd = float(r @ r_dot)  # th * th'
-    if th < 1e-2:  # series (the closed forms cancel badly here): A'/th, B'/th and B to O(th^4)
-        t2 = th * th
-        da, db, bb = (-1.0 / 12.0 + t2 / 180.0) * rd, (-1.0 / 60.0 + t2 / 1260.0) * rd, 1.0 / 6.0 - t2 / 120.0
-    else:
-        sn, cs = math.sin(th), math.cos(th)
-        da = (th * sn - 2.0 * (1.0 - cs)) / th**4 * rd
-        db = (th * (1.0 - cs) - 3.0 * (th - sn)) / th**5 * rd
-        bb = (th - sn) / th**3
-    rxd = np.cross(r, r_dot)
-    return da * rxd + db * np.cross(r, rxd) + bb * np.cross(r_dot, rxd)
-
-
-def _left_jacobian_apply(r: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Rows ``J_l(r_k) d_k`` (n, 3) of the SO(3) left Jacobian, vectorised."""
-    th = np.linalg.norm(r, axis=1, keepdims=True)
-    small = th < 1e-6
-    ths = np.where(small, 1.0, th)
-    a = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
-    b = np.where(small, 1.0 / 6.0 - th**2 / 120.0, (ths - np.sin(ths)) / ths**3)
-    rxd = np.cross(r, d)
-    return d + a * rxd + b * np.cross(r, rxd)
 
 
 class CartesianDMP:
@@ -210,21 +185,22 @@ class CartesianDMP:
         squares (one global fit per dimension)."""
         t = np.asarray(t, float)
         p = np.asarray(p, float)
-        q = make_continuous(quat_normalize(q))
+        q = quat_make_continuous(quat_normalize(q))
         s = t - t[0]
         tau = s[-1]
         v = np.gradient(p, s, axis=0, edge_order=2)
         acc = np.gradient(v, s, axis=0, edge_order=2)
         dq = np.gradient(q, s, axis=0, edge_order=2)
-        omega = 2.0 * quat_mul(dq, quat_conj(q))[:, 1:]
+        omega = 2.0 * quat_mul_wxyz(dq, quat_conj_wxyz(q))[:, 1:]
         domega = np.gradient(omega, s, axis=0, edge_order=2)
         a, b = self.alpha_z, self.beta_z
         g, vg = p[-1], v[-1]
         gm = g + np.outer(s - tau, vg)
         f_p = tau**2 * acc - a * (b * (gm - p) + tau * vg - tau * v)
         gq, wg = q[-1], omega[-1]
-        gqm = quat_mul(quat_exp(0.5 * np.outer(s - tau, wg)), gq)
-        err = quat_to_rotvec(quat_shortest(quat_mul(gqm, quat_conj(q)), _IDENTITY))  # short way, as rollout
+        gqm = quat_mul_wxyz(quat_exp_wxyz(0.5 * np.outer(s - tau, wg)), gq)
+        # the short way, as the rollout
+        err = quat_to_rotvec_wxyz(quat_shortest(quat_mul_wxyz(gqm, quat_conj_wxyz(q)), _IDENTITY))
         f_o = tau**2 * domega - a * (b * err + tau * wg - tau * omega)
         Phi = self.basis_matrix(self.phase(s / tau))
         A = Phi.T @ Phi + ridge * np.trace(Phi.T @ Phi) * np.eye(self.n_basis)
@@ -270,7 +246,7 @@ class CartesianDMP:
         f_o = Phi @ np.asarray(W.orientation, float).T
         tg = sgrid * T - T
         gm = g + np.outer(tg, vg)
-        gqm = quat_mul(quat_exp(0.5 * np.outer(tg, wg)), gq)
+        gqm = quat_mul_wxyz(quat_exp_wxyz(0.5 * np.outer(tg, wg)), gq)
         a, b = self.alpha_z, self.beta_z
         if a0 is not None or omega_dot0 is not None:
             u = sgrid / blend
@@ -278,7 +254,7 @@ class CartesianDMP:
             if a0 is not None:  # tau^2 a0 minus what the plain DMP would start with
                 f_p = f_p + fade * (T * T * np.asarray(a0, float) - (a * (b * (gm[0] - p0) + T * vg - T * v0) + f_p[0]))
             if omega_dot0 is not None:
-                err0 = quat_to_rotvec(quat_shortest(quat_mul(gqm[0], quat_conj(q0)), _IDENTITY))
+                err0 = quat_to_rotvec_wxyz(quat_shortest(quat_mul_wxyz(gqm[0], quat_conj_wxyz(q0)), _IDENTITY))
                 f_o = f_o + fade * (T * T * np.asarray(omega_dot0, float) - (a * (b * err0 + T * wg - T * w0) + f_o[0]))
         P, Q, V, Om, Ap, Ao = self._integrate(p0, q0, T * v0, T * w0, gm, gqm, T * vg, T * wg, f_p, f_o, h / T)
         V /= T
@@ -287,7 +263,7 @@ class CartesianDMP:
         # terminal residuals of the raw rollout
         dp = g - P[-1]
         dv = vg - V[-1]
-        r_T = quat_to_rotvec(quat_shortest(quat_mul(gq, quat_conj(Q[-1])), _IDENTITY))
+        r_T = quat_to_rotvec_wxyz(quat_shortest(quat_mul_wxyz(gq, quat_conj_wxyz(Q[-1])), _IDENTITY))
         R_T = so3_exp(r_T)
         dr_dot = np.linalg.solve(so3_left_jacobian(r_T), wg - R_T @ Om[-1])
         residual = np.stack([dp, dv, r_T, wg - Om[-1]])
@@ -297,7 +273,7 @@ class CartesianDMP:
         wd_raw = Ao / T**2
         if terminal_correction:
             w_r = so3_left_jacobian(r_T) @ dr_dot
-            wd_end = _left_jacobian_rate(r_T, dr_dot) + np.cross(w_r, R_T @ Om[-1]) + R_T @ wd_raw
+            wd_end = so3_left_jacobian_rate(r_T, dr_dot) + np.cross(w_r, R_T @ Om[-1]) + R_T @ wd_raw
         else:
             wd_end = wd_raw
 
@@ -321,8 +297,9 @@ class CartesianDMP:
             Vs = Vs + dc / T
             r, dr = _quintic(s, r_T, dr_dot * T)
             dr = dr / T
-            Qs = quat_normalize(quat_mul(quat_from_rotvec(r), Qs))
-            Os = _left_jacobian_apply(r, dr) + np.einsum("nij,nj->ni", quat_to_matrix(quat_from_rotvec(r)), Os)
+            Qs = quat_normalize(quat_mul_wxyz(quat_from_rotvec_wxyz(r), Qs))
+            R_c = quat_to_matrix_wxyz(quat_from_rotvec_wxyz(r))
+            Os = so3_left_jacobian_apply(r, dr) + np.einsum("nij,nj->ni", R_c, Os)
         return DmpRollout(ts, Ps, Qs, Vs, Os, residual, a_end, wd_end)
 
     def _integrate(self, y, q, z, eta, gm, gqm, zg, etag, f_p, f_o, hs):
@@ -334,38 +311,26 @@ class CartesianDMP:
         ab = a * b
         half = 0.5 * hs
         damp = 1.0 / (1.0 + half * a)
-        sqrt, atan2, cos, sin = math.sqrt, math.atan2, math.cos, math.sin
+        rotvec_between, step = quat_rotvec_between_wxyz, quat_step_wxyz  # locals: looked up once
         gm, gqm, f_p, f_o = gm.tolist(), gqm.tolist(), f_p.tolist(), f_o.tolist()
         # scalars, unrolled over x, y, z: this loop is the generator's DMP cost
         y0, y1, y2 = (float(c) for c in y)
         z0, z1, z2 = (float(c) for c in z)
         e0, e1, e2 = (float(c) for c in eta)
-        qw, qx, qy, qz = (float(c) for c in q)
+        q = tuple(float(c) for c in q)
         zg0, zg1, zg2 = (a * float(c) for c in zg)
         eg0, eg1, eg2 = (a * float(c) for c in etag)
 
-        def goal_error(k):  # 2 log(gqm_k * conj(q)), the short way (angle <= pi, as the reference)
-            gw, gx, gy, gz = gqm[k]
-            ew = gw * qw + gx * qx + gy * qy + gz * qz
-            ex = -gw * qx + gx * qw - gy * qz + gz * qy
-            ey = -gw * qy + gx * qz + gy * qw - gz * qx
-            ez = -gw * qz - gx * qy + gy * qx + gz * qw
-            if ew < 0.0:
-                ew, ex, ey, ez = -ew, -ex, -ey, -ez
-            nu = sqrt(ex * ex + ey * ey + ez * ez)
-            sc = 2.0 * atan2(nu, ew) / nu if nu > 1e-12 else 2.0
-            return sc * ex, sc * ey, sc * ez
-
         # accelerations = pull - a * velocity, pull = a (b (g - y) + velocity feed-forward) + f
         g, fp, fo = gm[0], f_p[0], f_o[0]
-        r0, r1, r2 = goal_error(0)
+        r0, r1, r2 = rotvec_between(gqm[0], q)  # goal error 2 log(gqm_k * conj(q)), short way
         ap0 = ab * (g[0] - y0) + zg0 + fp[0] - a * z0
         ap1 = ab * (g[1] - y1) + zg1 + fp[1] - a * z1
         ap2 = ab * (g[2] - y2) + zg2 + fp[2] - a * z2
         ao0 = ab * r0 + eg0 + fo[0] - a * e0
         ao1 = ab * r1 + eg1 + fo[1] - a * e1
         ao2 = ab * r2 + eg2 + fo[2] - a * e2
-        rows = [(y0, y1, y2, qw, qx, qy, qz, z0, z1, z2, e0, e1, e2)]
+        rows = [(y0, y1, y2, *q, z0, z1, z2, e0, e1, e2)]
         for k in range(1, n + 1):
             # half kick, drift
             z0 += half * ap0
@@ -378,25 +343,17 @@ class CartesianDMP:
             e1 += half * ao1
             e2 += half * ao2
             # q <- Exp(hs * eta_half) * q  (quaternion of the rotation vector hs * eta_half)
-            vx, vy, vz = half * e0, half * e1, half * e2
-            th = sqrt(vx * vx + vy * vy + vz * vz)
-            c = cos(th)
-            s = sin(th) / th if th > 1e-12 else 1.0
-            dw, dx, dy, dz = c, s * vx, s * vy, s * vz
-            qw, qx, qy, qz = (dw * qw - dx * qx - dy * qy - dz * qz, dw * qx + dx * qw + dy * qz - dz * qy,
-                              dw * qy - dx * qz + dy * qw + dz * qx, dw * qz + dx * qy - dy * qx + dz * qw)
-            nq = sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-            qw, qx, qy, qz = qw / nq, qx / nq, qy / nq, qz / nq
+            q = step(q, (half * e0, half * e1, half * e2))
             # closing half kick, damping implicit: v_k+1 = (v_half + half pull) / (1 + half a)
             g, fp, fo = gm[k], f_p[k], f_o[k]
-            r0, r1, r2 = goal_error(k)
+            r0, r1, r2 = rotvec_between(gqm[k], q)
             p0, p1, p2 = ab * (g[0] - y0) + zg0 + fp[0], ab * (g[1] - y1) + zg1 + fp[1], ab * (g[2] - y2) + zg2 + fp[2]
             o0, o1, o2 = ab * r0 + eg0 + fo[0], ab * r1 + eg1 + fo[1], ab * r2 + eg2 + fo[2]
             z0, z1, z2 = (z0 + half * p0) * damp, (z1 + half * p1) * damp, (z2 + half * p2) * damp
             e0, e1, e2 = (e0 + half * o0) * damp, (e1 + half * o1) * damp, (e2 + half * o2) * damp
             ap0, ap1, ap2 = p0 - a * z0, p1 - a * z1, p2 - a * z2
             ao0, ao1, ao2 = o0 - a * e0, o1 - a * e1, o2 - a * e2
-            rows.append((y0, y1, y2, qw, qx, qy, qz, z0, z1, z2, e0, e1, e2))
+            rows.append((y0, y1, y2, *q, z0, z1, z2, e0, e1, e2))
         out = np.array(rows)
         acc_p, acc_o = np.array([ap0, ap1, ap2]), np.array([ao0, ao1, ao2])
         return out[:, :3], out[:, 3:7], out[:, 7:10], out[:, 10:13], acc_p, acc_o

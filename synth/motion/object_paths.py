@@ -40,20 +40,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synth.motion.dmp import CartesianDMP, DmpRollout
-from synth.motion.se3 import (
-    make_continuous,
-    matrix_to_quat,
-    pose_from_pq,
-    quat_conj,
-    quat_from_rotvec,
-    quat_mul,
+from posebop.geometry import (
+    matrix_to_quat_wxyz,
+    pose_from_pq_wxyz,
+    quat_conj_wxyz,
+    quat_from_rotvec_wxyz,
+    quat_make_continuous,
+    quat_mul_wxyz,
     quat_normalize,
     quat_shortest,
-    quat_to_matrix,
-    quat_to_rotvec,
-    random_quaternion,
+    quat_to_matrix_wxyz,
+    quat_to_rotvec_wxyz,
+    random_quat_wxyz,
 )
+from synth.motion.dmp import CartesianDMP, DmpRollout
 
 
 @dataclass(frozen=True)
@@ -118,22 +118,22 @@ class ObjectPath:
             v[sel] = seg.v[i] * (1 - fr) + seg.v[i + 1] * fr
             w[sel] = seg.omega[i] * (1 - fr) + seg.omega[i + 1] * fr
             q[sel] = quat_normalize(seg.q[i] * (1 - fr) + seg.q[i + 1] * fr)
-        R = quat_to_matrix(q)
+        R = quat_to_matrix_wxyz(q)
         twist = np.concatenate([np.einsum("nji,nj->ni", R, w), np.einsum("nji,nj->ni", R, v)], axis=1)
-        return pose_from_pq(p, q), twist
+        return pose_from_pq_wxyz(p, q), twist
 
 
 def _waypoint_orientations(rng: np.random.Generator, n: int, max_step_deg: float) -> np.ndarray:
     """``n`` waypoint quaternions: the first uniformly random; each next one uniformly random (180 deg) or a
     rotation of the previous one about a random axis by an angle uniform in [0, ``max_step_deg``]."""
     if max_step_deg >= 180.0:
-        return np.stack([random_quaternion(rng) for _ in range(n)])
-    q = [random_quaternion(rng)]
+        return np.stack([random_quat_wxyz(rng) for _ in range(n)])
+    q = [random_quat_wxyz(rng)]
     for _ in range(n - 1):
         axis = rng.normal(size=3)
         axis /= np.linalg.norm(axis)
         angle = np.radians(rng.uniform(0.0, max_step_deg))
-        q.append(quat_normalize(quat_mul(q[-1], quat_from_rotvec(axis * angle))))
+        q.append(quat_normalize(quat_mul_wxyz(q[-1], quat_from_rotvec_wxyz(axis * angle))))
     return np.stack(q)
 
 
@@ -183,7 +183,7 @@ def dmp_object_path(rng: np.random.Generator, t_end: float, workspace, cfg: DmpP
             a_start, omega_dot_start = seg.a_end, seg.omega_dot_end
     wp_times = t_start + T * np.arange(n_seg + 1)
     qs = np.concatenate([[segs[0].q[0]], [s.q[-1] for s in segs]])
-    return ObjectPath(float(t_start), T, tuple(segs), wp_times, pose_from_pq(wp_p, qs))
+    return ObjectPath(float(t_start), T, tuple(segs), wp_times, pose_from_pq_wxyz(wp_p, qs))
 
 
 def dmp_object_trajectory(rng: np.random.Generator, n_frames: int, fps: float, workspace,
@@ -204,9 +204,9 @@ def waypoint_velocity_changes(path: ObjectPath, fps: float) -> dict[str, np.ndar
     acceleration jump at the waypoints shows as waypoint values well above the mid ones."""
     times = np.arange(math.floor((path.t_end - path.t_start) * fps + 1e-9) + 1) / float(fps) + path.t_start
     T, _ = path.at(times)
-    q = make_continuous(matrix_to_quat(T[:, :3, :3]))
+    q = quat_make_continuous(matrix_to_quat_wxyz(T[:, :3, :3]))
     v = np.diff(T[:, :3, 3], axis=0) * fps
-    w = quat_to_rotvec(quat_shortest(quat_mul(q[1:], quat_conj(q[:-1])), np.array([1.0, 0, 0, 0]))) * fps
+    w = quat_to_rotvec_wxyz(quat_shortest(quat_mul_wxyz(q[1:], quat_conj_wxyz(q[:-1])), np.array([1.0, 0, 0, 0]))) * fps
     dv = np.linalg.norm(np.diff(v, axis=0), axis=1)  # at frames 1 .. n-2
     dw = np.linalg.norm(np.diff(w, axis=0), axis=1)
     frames = np.arange(1, len(times) - 1)

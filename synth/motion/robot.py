@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synth.motion.se3 import se3_exp
+from posebop.geometry import se3_exp
 
 N_ARM = 7
 FLANGE_FRAME = "panda_hand"

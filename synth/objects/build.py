@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from posebop.geometry import convex_hull_points
 from posebop.models import ply_bytes
 from synth.objects.catalog import HOPE_OBJECTS, HopeObject, by_id
 from synth.objects.shapes import build_mesh, vertex_normals
@@ -68,13 +69,7 @@ def png_bytes(image: np.ndarray) -> bytes:
 
 def diameter(points: np.ndarray) -> float:
     """Exact largest distance between two of the points (same units), via their convex hull."""
-    P = np.asarray(points, dtype=np.float64)
-    try:
-        from scipy.spatial import ConvexHull
-
-        P = P[ConvexHull(P).vertices]
-    except Exception:  # degenerate (flat) point sets or no scipy: brute force on all points
-        pass
+    P = convex_hull_points(points)  # all points for flat sets: brute force on those
     best = 0.0
     for i in range(0, len(P), 512):
         d2 = ((P[i : i + 512, None, :] - P[None, :, :]) ** 2).sum(-1)

@@ -3,40 +3,40 @@
 import numpy as np
 import pytest
 
-from synth.motion.dmp import CartesianDMP
-from synth.motion.se3 import (
-    make_continuous,
-    matrix_to_quat,
-    quat_conj,
-    quat_from_rotvec,
-    quat_mul,
-    quat_to_matrix,
-    quat_to_rotvec,
-    random_quaternion,
+from posebop.geometry import (
+    matrix_to_quat_wxyz,
+    quat_conj_wxyz,
+    quat_from_rotvec_wxyz,
+    quat_make_continuous,
+    quat_mul_wxyz,
+    quat_to_matrix_wxyz,
+    quat_to_rotvec_wxyz,
+    random_quat_wxyz,
     rotation_angle,
     se3_exp,
     se3_log,
 )
+from synth.motion.dmp import CartesianDMP
 
 
 def _angle(qa, qb):
-    return rotation_angle(np.swapaxes(quat_to_matrix(qa), -1, -2) @ quat_to_matrix(qb))
+    return rotation_angle(np.swapaxes(quat_to_matrix_wxyz(qa), -1, -2) @ quat_to_matrix_wxyz(qb))
 
 
 def test_se3_helpers_roundtrip():
     rng = np.random.default_rng(0)
     for _ in range(20):
-        q = random_quaternion(rng)
-        assert np.allclose(matrix_to_quat(quat_to_matrix(q)), q)
+        q = random_quat_wxyz(rng)
+        assert np.allclose(matrix_to_quat_wxyz(quat_to_matrix_wxyz(q)), q)
         r = rng.normal(size=3)
-        assert np.allclose(quat_to_rotvec(quat_from_rotvec(r * 0.9)), r * 0.9)
+        assert np.allclose(quat_to_rotvec_wxyz(quat_from_rotvec_wxyz(r * 0.9)), r * 0.9)
         xi = rng.normal(size=6) * 0.5
         assert np.allclose(se3_log(se3_exp(xi)), xi)
     # w-first Hamilton product composes like matrices
-    a, b = random_quaternion(rng), random_quaternion(rng)
-    assert np.allclose(quat_to_matrix(quat_mul(a, b)), quat_to_matrix(a) @ quat_to_matrix(b))
+    a, b = random_quat_wxyz(rng), random_quat_wxyz(rng)
+    assert np.allclose(quat_to_matrix_wxyz(quat_mul_wxyz(a, b)), quat_to_matrix_wxyz(a) @ quat_to_matrix_wxyz(b))
     q = np.array([[1.0, 0, 0, 0], [-1.0, 0, 0, 0], [-0.9, 0.1, 0, 0]])
-    assert np.all(np.sum(make_continuous(q)[1:] * make_continuous(q)[:-1], axis=1) > 0)
+    assert np.all(np.sum(quat_make_continuous(q)[1:] * quat_make_continuous(q)[:-1], axis=1) > 0)
 
 
 @pytest.fixture
@@ -44,8 +44,8 @@ def rollout_case():
     rng = np.random.default_rng(7)
     dmp = CartesianDMP()
     W = dmp.sample_weights(rng, 125.0, 125.0)
-    case = dict(p0=np.array([0.0, 0.1, 0.4]), q0=random_quaternion(rng), p_goal=np.array([0.2, -0.1, 0.6]),
-                q_goal=-random_quaternion(rng), v0=np.array([0.2, -0.1, 0.05]), omega0=np.array([0.0, 1.0, -0.5]),
+    case = dict(p0=np.array([0.0, 0.1, 0.4]), q0=random_quat_wxyz(rng), p_goal=np.array([0.2, -0.1, 0.6]),
+                q_goal=-random_quat_wxyz(rng), v0=np.array([0.2, -0.1, 0.05]), omega0=np.array([0.0, 1.0, -0.5]),
                 v_goal=np.array([0.0, 0.3, -0.2]), omega_goal=np.array([0.7, 0.0, 0.2]))
     return dmp, W, case
 
@@ -68,7 +68,7 @@ def test_reaches_goal_and_honours_velocities(rollout_case):
     assert np.abs(v_fd - r.v[1:-1]).max() < 0.2
     # near the ends (low acceleration) much tighter: velocity at t=0 and t=T seen in the positions
     assert np.allclose((r.p[-1] - r.p[-11]) / (10 * h), c["v_goal"], atol=0.02)
-    rv_end = quat_to_rotvec(quat_mul(r.q[-1], quat_conj(r.q[-11]))) / (10 * h)
+    rv_end = quat_to_rotvec_wxyz(quat_mul_wxyz(r.q[-1], quat_conj_wxyz(r.q[-11]))) / (10 * h)
     assert np.allclose(rv_end, c["omega_goal"], atol=0.02)
     # at the start the acceleration is large (~100 m/s^2, ~300 rad/s^2): one-step FD is off by h * a; with a
     # 0.1 ms step the positions themselves show the start velocity
@@ -76,7 +76,7 @@ def test_reaches_goal_and_honours_velocities(rollout_case):
                                          omega0=c["omega0"], v_goal=c["v_goal"], omega_goal=c["omega_goal"])
     hf = fine.t[1] - fine.t[0]
     assert np.allclose((fine.p[1] - fine.p[0]) / hf, c["v0"], atol=0.03)
-    rv_start = quat_to_rotvec(quat_mul(fine.q[1], quat_conj(fine.q[0]))) / hf
+    rv_start = quat_to_rotvec_wxyz(quat_mul_wxyz(fine.q[1], quat_conj_wxyz(fine.q[0]))) / hf
     assert np.allclose(rv_start, c["omega0"], atol=0.05)
 
 
@@ -106,7 +106,7 @@ def test_sampling_at_given_times(rollout_case):
 
 def test_zero_weights_without_velocity_is_classical_dmp():
     dmp = CartesianDMP()
-    r = dmp.rollout(np.zeros(3), [1, 0, 0, 0], [0.3, 0, 0], quat_from_rotvec([0, 0, 1.0]), 1.0)
+    r = dmp.rollout(np.zeros(3), [1, 0, 0, 0], [0.3, 0, 0], quat_from_rotvec_wxyz([0, 0, 1.0]), 1.0)
     assert np.all(np.diff(r.p[:, 0]) >= -1e-12)  # critically damped: monotone approach
     assert np.abs(r.residual).max() < 1e-3
 
@@ -117,7 +117,7 @@ def _demo():
     s = t / t[-1]
     p = np.stack([0.3 * s**2 * (3 - 2 * s), 0.1 * np.sin(2 * np.pi * s), 0.05 * s + 0.04 * np.sin(np.pi * s)], 1)
     r = np.stack([1.2 * s, 0.4 * np.sin(np.pi * s), -0.3 * s**2], 1)
-    q = quat_from_rotvec(r)
+    q = quat_from_rotvec_wxyz(r)
     return t, p, q
 
 
@@ -125,7 +125,7 @@ def test_imitation_reproduces_demo_by_dmp():
     rng = np.random.default_rng(11)
     dmp = CartesianDMP()
     W = dmp.sample_weights(rng, 100.0, 100.0)
-    demo = dmp.rollout([0, 0, 0], [1, 0, 0, 0], [0.2, 0.1, 0.0], quat_from_rotvec([0.5, 0.2, 1.0]), 1.0, W,
+    demo = dmp.rollout([0, 0, 0], [1, 0, 0, 0], [0.2, 0.1, 0.0], quat_from_rotvec_wxyz([0.5, 0.2, 1.0]), 1.0, W,
                        v0=[0.1, 0, 0], v_goal=[0, 0.2, 0], omega_goal=[0, 0, 0.5], terminal_correction=False)
     W2 = dmp.fit(demo.t, demo.p, demo.q)
     rep = dmp.rollout(demo.p[0], demo.q[0], demo.p[-1], demo.q[-1], 1.0, W2, v0=demo.v[0], omega0=demo.omega[0],
@@ -140,7 +140,7 @@ def test_imitation_reproduces_analytic_demo():
     W = dmp.fit(t, p, q)
     v = np.gradient(p, t, axis=0, edge_order=2)
     dq = np.gradient(q, t, axis=0, edge_order=2)
-    om = 2.0 * quat_mul(dq, quat_conj(q))[:, 1:]
+    om = 2.0 * quat_mul_wxyz(dq, quat_conj_wxyz(q))[:, 1:]
     rep = dmp.rollout(p[0], q[0], p[-1], q[-1], t[-1], W, v0=v[0], omega0=om[0], v_goal=v[-1], omega_goal=om[-1],
                       times=t)
     assert np.abs(rep.p - p).max() < 1e-3
@@ -180,28 +180,27 @@ def test_start_acceleration_is_realised_and_end_acceleration_reported(rollout_ca
 
 
 def test_left_jacobian_rate_matches_finite_differences():
-    from synth.motion.dmp import _left_jacobian_rate
-    from synth.motion.se3 import so3_left_jacobian
+    from posebop.geometry import so3_left_jacobian, so3_left_jacobian_rate
 
     rng = np.random.default_rng(4)
     for scale in (2.5, 1.0, 0.05, 5e-3):
         r, rd = rng.normal(size=3) * scale, rng.normal(size=3)
         eps = 1e-6
         fd = (so3_left_jacobian(r + eps * rd) - so3_left_jacobian(r - eps * rd)) / (2 * eps) @ rd
-        assert np.allclose(_left_jacobian_rate(r, rd), fd, atol=1e-7)
+        assert np.allclose(so3_left_jacobian_rate(r, rd), fd, atol=1e-7)
     # the small-angle series (below 0.01 rad) joins the closed form
     d, rd = rng.normal(size=3), rng.normal(size=3)
     d /= np.linalg.norm(d)
-    below, above = _left_jacobian_rate(0.999e-2 * d, rd), _left_jacobian_rate(1.001e-2 * d, rd)
+    below, above = so3_left_jacobian_rate(0.999e-2 * d, rd), so3_left_jacobian_rate(1.001e-2 * d, rd)
     assert np.allclose(below, above, rtol=1e-2, atol=1e-12) and np.allclose(below / 0.999, above / 1.001, rtol=1e-5)
-    assert np.allclose(_left_jacobian_rate(np.zeros(3), rd), 0.0)
+    assert np.allclose(so3_left_jacobian_rate(np.zeros(3), rd), 0.0)
 
 
 def test_second_order_integration():
     """Halving the internal step cuts the raw rollout's error about four-fold (second order)."""
     rng = np.random.default_rng(3)
     W = CartesianDMP().sample_weights(rng, 125.0, 500.0)
-    args = (np.zeros(3), random_quaternion(rng), np.array([0.2, -0.1, 0.3]), random_quaternion(rng), 1.0, W)
+    args = (np.zeros(3), random_quat_wxyz(rng), np.array([0.2, -0.1, 0.3]), random_quat_wxyz(rng), 1.0, W)
     t = np.linspace(0.0, 1.0, 51)
     runs = [CartesianDMP(dt=dt).rollout(*args, times=t, terminal_correction=False) for dt in (2e-3, 1e-3, 1.25e-4)]
     e_p = [np.abs(r.p - runs[-1].p).max() for r in runs[:2]]

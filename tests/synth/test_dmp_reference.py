@@ -19,8 +19,8 @@ import pytest
 reference = pytest.importorskip(
     "movement_primitives.dmp", reason="movement_primitives (test-only dependency in requirements.lock) not installed")
 
+from posebop.geometry import quat_to_matrix_wxyz, random_quat_wxyz, rotation_angle  # noqa: E402
 from synth.motion.dmp import CartesianDMP  # noqa: E402
-from synth.motion.se3 import quat_to_matrix, random_quaternion, rotation_angle  # noqa: E402
 
 SCALE, LIFT = 0.25, np.array([0.0, 0.0, 0.55])  # the authors' unit space -> world
 N_SAMPLES = 200  # the authors sampled 201 poses per segment
@@ -56,7 +56,7 @@ def test_path_matches_reference(duration, int_dt, seed):
     ours = CartesianDMP()  # n_basis 10, alpha 25, beta 6.25: the authors' and the reference's defaults
     W = ours.sample_weights(rng, 500.0, 500.0)
     p0, g = rng.uniform(-1.0, 1.0, 3), rng.uniform(-1.0, 1.0, 3)
-    q0, qg = random_quaternion(rng), random_quaternion(rng)
+    q0, qg = random_quat_wxyz(rng), random_quat_wxyz(rng)
     t, y = _reference_rollout(duration, int_dt, p0, q0, g, qg, W)
     W_world = type(W)(W.position * SCALE, W.orientation)
     r = ours.rollout(SCALE * p0 + LIFT, q0, SCALE * g + LIFT, qg, duration, W_world, times=t,
@@ -64,8 +64,8 @@ def test_path_matches_reference(duration, int_dt, seed):
     p_ref = SCALE * y[:, :3] + LIFT
     assert np.ptp(p_ref, axis=0).max() > 0.1  # non-trivial motion: decimetres, and large turns
     dist = np.linalg.norm(r.p - p_ref, axis=1)
-    angle = np.degrees(rotation_angle(np.swapaxes(quat_to_matrix(r.q), -1, -2) @ quat_to_matrix(y[:, 3:])))
-    assert np.degrees(rotation_angle(quat_to_matrix(q0).T @ quat_to_matrix(y[-1, 3:]))) > 30.0
+    angle = np.degrees(rotation_angle(np.swapaxes(quat_to_matrix_wxyz(r.q), -1, -2) @ quat_to_matrix_wxyz(y[:, 3:])))
+    assert np.degrees(rotation_angle(quat_to_matrix_wxyz(q0).T @ quat_to_matrix_wxyz(y[-1, 3:]))) > 30.0
     # measured: <= 0.6 mm and 0.13 deg (1 s), <= 0.35 mm and 0.08 deg (200/30 s); the issue asks 5 mm, 0.5 deg
     assert dist.max() < 2e-3
     assert angle.max() < 0.25

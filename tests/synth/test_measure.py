@@ -6,7 +6,7 @@ import shutil
 import numpy as np
 import pytest
 
-from posebop.poses import ray_frame
+from posebop.geometry import ray_frame
 from synth.cli import main as synth_main
 from synth.measure import load_profile, measure_dataset
 from synth.measure.profile import Profile

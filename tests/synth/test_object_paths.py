@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
+from posebop.geometry import matrix_to_quat_wxyz, quat_conj_wxyz, quat_mul_wxyz, quat_to_rotvec_wxyz, rotation_angle
 from synth.motion.object_paths import (
     DmpPathConfig,
     dmp_object_path,
     dmp_object_trajectory,
     waypoint_velocity_changes,
 )
-from synth.motion.se3 import matrix_to_quat, quat_conj, quat_mul, quat_to_rotvec, rotation_angle
 
 WS = np.array([[-0.2, -0.2, 0.3], [0.2, 0.2, 0.7]])
 
@@ -41,9 +41,9 @@ def test_c1_at_waypoints_and_in_workspace():
         T, _ = path.at(np.array([tw - 2 * h, tw - h, tw, tw + h, tw + 2 * h]))
         v = np.diff(T[:, :3, 3], axis=0) / h
         assert np.abs(np.diff(v, axis=0)).max() < 0.5  # |a| h with |a| < 500 m/s^2: no velocity step
-        qs = matrix_to_quat(T[:, :3, :3])
+        qs = matrix_to_quat_wxyz(T[:, :3, :3])
         qs *= np.sign(np.sum(qs * qs[2], axis=1))[:, None]
-        w = np.stack([quat_to_rotvec(quat_mul(qs[i + 1], quat_conj(qs[i]))) / h for i in range(4)])
+        w = np.stack([quat_to_rotvec_wxyz(quat_mul_wxyz(qs[i + 1], quat_conj_wxyz(qs[i]))) / h for i in range(4)])
         assert np.abs(np.diff(w, axis=0)).max() < 1.0
     # waypoint poses are hit
     T, _ = path.at(path.waypoint_times)

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from posebop.poses import invert
+from posebop.geometry import invert
 from posebop.results import Estimate, write_results
 from posebop.scene import CameraFrame, CameraIntrinsics, GtPose, write_camera_json, write_scene_camera, write_scene_gt
 from synth.cli import main as synth_main

@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from posebop.geometry import se3_exp
 from tracker.config import CovarianceConfig
 from tracker.covariance import measurement_cov
-from tracker.motion import exp_se3
 from tracker.types import Detection
 
 RADIUS = {1: 0.05, 2: 0.05}
 
 
 def pose(t=(0.0, 0.0, 0.6), rotvec=(0.0, 0.0, 0.0)) -> np.ndarray:
-    return exp_se3(np.r_[np.asarray(rotvec, float), 0.0, 0.0, 0.0]) @ _trans(t)
+    return se3_exp(np.r_[np.asarray(rotvec, float), 0.0, 0.0, 0.0]) @ _trans(t)
 
 
 def _trans(t) -> np.ndarray:
@@ -26,7 +26,7 @@ def noisy(T_co: np.ndarray, n_px: float, rng: np.random.Generator, cfg: Covarian
     """``T_co Exp(xi)`` with xi drawn from the paper's measurement covariance at ``n_px``."""
     cov = measurement_cov(T_co, n_px, cfg or CovarianceConfig())
     xi = rng.multivariate_normal(np.zeros(6), cov)
-    return T_co @ exp_se3(xi)
+    return T_co @ se3_exp(xi)
 
 
 def det(obj_id: int, T_co: np.ndarray, n_px: float = 40000.0, score: float = 1.0) -> Detection:

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from posebop.geometry import se3_exp
 from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import MotionConfig, load_preset
 from tracker.covariance import measurement_cov, world_measurement_cov
@@ -14,7 +15,6 @@ from tracker.motion import (
     MAX_MOTION_STIFFNESS,
     conditioned_pose_noise,
     conditioned_wnoa_psd,
-    exp_se3,
     pose_noise,
     wnoa_psd,
 )
@@ -42,7 +42,7 @@ def _final_error(preset: str, fps: float, seed: int, moving: bool, span: float =
     n = int(round(span * fps)) + 1
 
     def truth(t):
-        return T0 @ exp_se3(TWIST * t) if moving else T0
+        return T0 @ se3_exp(TWIST * t) if moving else T0
 
     for k in range(n):
         tr.update(k / fps, np.eye(4), [det(1, noisy(truth(k / fps), N_PX, rng), N_PX)])

@@ -6,6 +6,7 @@ import gtsam
 import numpy as np
 import pytest
 
+from posebop.geometry import se3_exp
 from tracker.association import assign, gated_costs
 from tracker.config import ConfigError, CovarianceConfig, MotionConfig
 from tracker.covariance import (
@@ -18,7 +19,7 @@ from tracker.covariance import (
     sigma_of_pixels,
     world_measurement_cov,
 )
-from tracker.motion import exp_se3, extrapolate_cov, integration_noise
+from tracker.motion import extrapolate_cov, integration_noise
 from tracker.output import confidence_score, suppress
 
 
@@ -31,7 +32,7 @@ def test_sigma_follows_exponential_and_treats_bad_counts_as_zero():
 def test_translation_covariance_is_largest_along_the_ray_in_the_object_frame():
     cfg = CovarianceConfig()
     T_co = np.eye(4)
-    T_co[:3, :3] = exp_se3(np.array([0.3, -0.2, 1.0, 0, 0, 0]))[:3, :3]
+    T_co[:3, :3] = se3_exp(np.array([0.3, -0.2, 1.0, 0, 0, 0]))[:3, :3]
     T_co[:3, 3] = [0.2, -0.1, 0.7]
     cov = measurement_cov(T_co, 10000.0, cfg)
     z_c = ray_direction(T_co[:3, 3])
@@ -68,8 +69,8 @@ def test_exp_se3_matches_gtsam():
     rng = np.random.default_rng(1)
     for _ in range(20):
         xi = rng.normal(size=6)
-        assert np.allclose(exp_se3(xi), gtsam.Pose3.Expmap(xi).matrix(), atol=1e-12)
-    assert np.allclose(exp_se3(np.r_[1e-10, 0, 0, 1, 2, 3]), gtsam.Pose3.Expmap(np.r_[1e-10, 0, 0, 1, 2, 3]).matrix())
+        assert np.allclose(se3_exp(xi), gtsam.Pose3.Expmap(xi).matrix(), atol=1e-12)
+    assert np.allclose(se3_exp(np.r_[1e-10, 0, 0, 1, 2, 3]), gtsam.Pose3.Expmap(np.r_[1e-10, 0, 0, 1, 2, 3]).matrix())
 
 
 def test_covariance_grows_with_time_in_both_models():
@@ -97,7 +98,7 @@ def test_gates_and_hungarian_beat_greedy_on_crossing_pairs():
 
 def test_rotation_gate_rejects_flip():
     T = np.eye(4)[None]
-    flip = exp_se3(np.r_[0, 0, math.pi, 0, 0, 0])[None]
+    flip = se3_exp(np.r_[0, 0, math.pi, 0, 0, 0])[None]
     assert np.isinf(gated_costs(T, flip, np.eye(6)[None], 0.1, math.radians(10))).all()
 
 

@@ -4,7 +4,7 @@ import logging
 
 import numpy as np
 
-from posebop.poses import invert
+from posebop.geometry import invert
 from posebop.results import Estimate, read_results, write_results
 from posebop.scene import read_scene_camera
 from tests.tracker.test_offline import make_dataset

@@ -6,10 +6,11 @@ import math
 import gtsam
 import numpy as np
 
+from posebop.geometry import se3_exp
 from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import load_preset
 from tracker.graph import SmootherGraph, V, X, make_graph
-from tracker.motion import exp_se3, integration_noise, velocity_noise
+from tracker.motion import integration_noise, velocity_noise
 from tracker.tracker import Tracker
 
 FPS = 30.0
@@ -35,7 +36,7 @@ def test_motion_factor_is_exact_for_a_constant_twist_and_has_the_integrated_cova
     values = gtsam.Values()
     values.insert(X(0), gtsam.Pose3(T0))
     values.insert(V(0), TWIST)
-    values.insert(X(1), gtsam.Pose3(T0 @ exp_se3(TWIST * dt)))
+    values.insert(X(1), gtsam.Pose3(T0 @ se3_exp(TWIST * dt)))
     values.insert(V(1), TWIST)
     assert np.abs(f.unwhitenedError(values)).max() < 1e-12
     # covariance [Q dt^3/3, Q dt^2/2; Q dt^2/2, Q dt]: pose block = integration_noise, twist block = velocity_noise
@@ -52,7 +53,7 @@ def test_constant_velocity_follows_a_constant_twist_linear_and_angular():
     T0 = pose((-0.1, 0.05, 0.7), (0.2, -0.1, 0.3))
 
     def truth(t):
-        return T0 @ exp_se3(TWIST * t)
+        return T0 @ se3_exp(TWIST * t)
 
     for k in range(90):
         tr.update(k / FPS, np.eye(4), [det(1, noisy(truth(k / FPS), 40000.0, rng))])
@@ -72,7 +73,7 @@ def test_constant_velocity_covariance_grows_while_unseen_and_shrinks_when_seen()
     rng = np.random.default_rng(12)
     tr = Tracker(_cv_config(0.1), RADIUS)
     for k in range(40):
-        tr.update(k / FPS, np.eye(4), [det(1, noisy(pose() @ exp_se3(TWIST * k / FPS), 40000.0, rng))])
+        tr.update(k / FPS, np.eye(4), [det(1, noisy(pose() @ se3_exp(TWIST * k / FPS), 40000.0, rng))])
     t_last = 39 / FPS
     states = [tr.predict(t_last + dt)[0] for dt in (0.0, 0.1, 0.3, 0.9)]
     for a, b in zip(states, states[1:], strict=False):
@@ -82,7 +83,7 @@ def test_constant_velocity_covariance_grows_while_unseen_and_shrinks_when_seen()
         tr.update(k / FPS, np.eye(4), [])
     unseen = tr.predict(55 / FPS)[0].vol_t
     assert unseen > states[0].vol_t
-    tr.update(55 / FPS, np.eye(4), [det(1, noisy(pose() @ exp_se3(TWIST * 55 / FPS), 40000.0, rng))])
+    tr.update(55 / FPS, np.eye(4), [det(1, noisy(pose() @ se3_exp(TWIST * 55 / FPS), 40000.0, rng))])
     assert tr.stats["tracks_created"] == 1  # re-associated after 0.5 s unseen
     assert tr.predict(55 / FPS)[0].vol_t < unseen
 
@@ -94,11 +95,11 @@ def test_window_stays_bounded_with_the_newest_state_marginal_and_after_reseed():
     cov = np.diag([1e-3] * 3 + [1e-5] * 3)
     g = make_graph(cfg, 0.0, pose(), cov, phase=3)
     for k in range(1, 130):
-        g.add(k / FPS, noisy(pose() @ exp_se3(TWIST * k / FPS), 40000.0, rng), cov)
+        g.add(k / FPS, noisy(pose() @ se3_exp(TWIST * k / FPS), 40000.0, rng), cov)
         assert len(g.window) <= 10
         assert g.isam.getLinearizationPoint().size() <= 2 * 10
     e = g.estimate
-    assert np.linalg.norm(e.T_wo[:3, 3] - (pose() @ exp_se3(TWIST * 129 / FPS))[:3, 3]) < 0.02
+    assert np.linalg.norm(e.T_wo[:3, 3] - (pose() @ se3_exp(TWIST * 129 / FPS))[:3, 3]) < 0.02
     assert np.all(np.linalg.eigvalsh(e.cov) > 0) and np.all(np.linalg.eigvalsh(e.cov_twist) > 0)
     # the newest state's marginal equals a batch solve's (up to the linearisation point)
     marg = gtsam.Marginals(g.isam.getFactorsUnsafe(), g.isam.calculateEstimate())
@@ -115,10 +116,10 @@ def test_short_window_constant_velocity_without_marginalisation_follows_the_twis
     rng = np.random.default_rng(14)
     tr = Tracker(cfg, RADIUS)
     for k in range(40):
-        tr.update(k / FPS, np.eye(4), [det(1, noisy(pose() @ exp_se3(TWIST * k / FPS), 40000.0, rng))])
+        tr.update(k / FPS, np.eye(4), [det(1, noisy(pose() @ se3_exp(TWIST * k / FPS), 40000.0, rng))])
     (s,) = tr.predict(39 / FPS)
     assert tr.stats["tracks_created"] == 1
-    assert np.linalg.norm(s.T_wo[:3, 3] - (pose() @ exp_se3(TWIST * 39 / FPS))[:3, 3]) < 0.02
+    assert np.linalg.norm(s.T_wo[:3, 3] - (pose() @ se3_exp(TWIST * 39 / FPS))[:3, 3]) < 0.02
     assert np.all(np.isfinite(s.twist)) and np.all(np.linalg.eigvalsh(s.cov) > 0)
 
 

@@ -4,14 +4,13 @@ import h5py
 import numpy as np
 import trimesh
 
+from posebop.geometry import invert, se3_exp
 from posebop.layout import DatasetLayout
 from posebop.models import ModelInfo, write_models_info
-from posebop.poses import invert
 from posebop.results import Estimate, read_results, write_results
 from posebop.scene import CameraFrame, CameraIntrinsics, GtPose, write_camera_json, write_scene_camera, write_scene_gt
 from tests.tracker.helpers import noisy
 from tracker.cli import main
-from tracker.motion import exp_se3
 
 K = np.array([[614.193, 0, 326.268], [0, 614.193, 238.851], [0, 0, 1.0]])
 
@@ -27,11 +26,11 @@ def make_dataset(root, n_frames=20, seed=0):
     write_models_info(lay.models_dir / "models_info.json",
                       {1: ModelInfo(1, float(np.linalg.norm(ext)), -ext / 2, ext)})
     lay.scene_dir(0).mkdir(parents=True)
-    T_wo = exp_se3(np.r_[0.1, 0.2, 0.3, 0.0, 0.0, 0.0])
+    T_wo = se3_exp(np.r_[0.1, 0.2, 0.3, 0.0, 0.0, 0.0])
     T_wo[:3, 3] = [0.0, 0.0, 0.0]
     cams, gt, ests = {}, {}, []
     for k in range(n_frames):
-        T_wc = exp_se3(np.r_[0.0, 0.02 * k, 0.0, 0.0, 0.0, 0.0])
+        T_wc = se3_exp(np.r_[0.0, 0.02 * k, 0.0, 0.0, 0.0, 0.0])
         T_wc[:3, 3] = [0.01 * k, 0.0, -0.6]
         T_co = invert(T_wc) @ T_wo
         cams[k] = CameraFrame(K, 1.0, invert(T_wc))

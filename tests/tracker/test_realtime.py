@@ -11,9 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from posebop.geometry import se3_exp, se3_exp_batch
 from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import load_preset
-from tracker.motion import exp_se3, exp_se3_batch, extrapolate_cov, extrapolate_covs, extrapolate_poses
+from tracker.motion import extrapolate_cov, extrapolate_covs, extrapolate_poses
 from tracker.realtime import RealtimeTracker, WorkerDied
 from tracker.snapshot import SnapshotBatch
 from tracker.tracker import Tracker
@@ -26,11 +27,11 @@ def stream(n=40, seed=0):
     rng = np.random.default_rng(seed)
     out = []
     for k in range(n):
-        T1 = pose((-0.1, 0.0, 0.6)) @ exp_se3(np.r_[0, 0, 0.3, 0.15, 0, 0] * k / FPS)
+        T1 = pose((-0.1, 0.0, 0.6)) @ se3_exp(np.r_[0, 0, 0.3, 0.15, 0, 0] * k / FPS)
         T2 = pose((0.2, 0.0, 0.7), (0.0, 0.4, 0.0))
         dets = [det(1, noisy(T1, 40000.0, rng)), det(2, noisy(T2, 20000.0, rng), score=0.7)]
         if k % 7 == 3:
-            dets.append(det(1, noisy(T1 @ exp_se3(np.r_[0, 0, 3.14, 0, 0, 0]), 40000.0, rng)))  # flipped hypothesis
+            dets.append(det(1, noisy(T1 @ se3_exp(np.r_[0, 0, 3.14, 0, 0, 0]), 40000.0, rng)))  # flipped hypothesis
         if k % 11 == 5:
             dets = dets[:1]
         out.append((k / FPS, np.eye(4), dets))
@@ -214,11 +215,11 @@ def test_batched_motion_matches_the_per_track_functions():
     rng = np.random.default_rng(4)
     cfg = load_preset("const-velocity-recall").motion
     xi = np.vstack([rng.normal(size=(5, 6)), np.zeros((1, 6)), np.r_[1e-10, 0, 0, 0.1, 0, 0]])
-    E = exp_se3_batch(xi)
+    E = se3_exp_batch(xi)
     for i in range(len(xi)):
-        assert np.allclose(E[i], exp_se3(xi[i]), atol=1e-13)
+        assert np.allclose(E[i], se3_exp(xi[i]), atol=1e-13)
     n = len(xi)
-    T = np.stack([exp_se3(rng.normal(size=6)) for _ in range(n)])
+    T = np.stack([se3_exp(rng.normal(size=6)) for _ in range(n)])
     A = rng.normal(size=(n, 6, 6)) * 0.01
     cov = A @ A.transpose(0, 2, 1) + np.eye(6) * 1e-6
     cov_tw = cov * 3.0
@@ -227,7 +228,7 @@ def test_batched_motion_matches_the_per_track_functions():
     P = extrapolate_poses(T, xi, has, dt)
     C = extrapolate_covs(cfg, cov, cov_tw, has, dt)
     for i in range(n):
-        exp_T = T[i] @ exp_se3(xi[i] * dt[i]) if has[i] and dt[i] > 0 else T[i]
+        exp_T = T[i] @ se3_exp(xi[i] * dt[i]) if has[i] and dt[i] > 0 else T[i]
         assert np.allclose(P[i], exp_T, atol=1e-12)
         assert np.allclose(C[i], extrapolate_cov(cfg, cov[i], cov_tw[i] if has[i] else None, dt[i]), rtol=1e-12,
                            atol=1e-18)

@@ -7,9 +7,9 @@ import threading
 import numpy as np
 import pytest
 
+from posebop.geometry import se3_exp
 from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import load_preset
-from tracker.motion import exp_se3
 from tracker.tracker import Tracker
 
 FPS = 30.0
@@ -54,7 +54,7 @@ def test_covariance_shrinks_with_measurements_and_grows_while_unseen():
 
 def moving_truth(k):
     """Object moving at 0.15 m/s along x and 0.3 rad/s about its z axis."""
-    return pose((-0.1, 0.0, 0.6)) @ exp_se3(np.r_[0, 0, 0.3, 0.15, 0, 0] * k / FPS)
+    return pose((-0.1, 0.0, 0.6)) @ se3_exp(np.r_[0, 0, 0.3, 0.15, 0, 0] * k / FPS)
 
 
 def test_constant_velocity_follows_through_one_second_occlusion():
@@ -100,7 +100,7 @@ def test_flip_becomes_second_track_and_confident_one_is_output():
     rng = np.random.default_rng(5)
     tr = Tracker(load_preset("const-pose-recall"), RADIUS)
     T = pose((0, 0, 0.6))
-    flip = T @ exp_se3(np.r_[0, 0, math.pi, 0, 0, 0])
+    flip = T @ se3_exp(np.r_[0, 0, math.pi, 0, 0, 0])
     for k in range(40):
         z = noisy(flip if k % 10 == 5 else T, 40000.0, rng)
         tr.update(k / FPS, np.eye(4), [det(1, z)])
@@ -148,7 +148,7 @@ def test_moving_camera_gives_the_same_world_estimate():
     tr = Tracker(load_preset("const-pose-recall"), RADIUS)
     T_wo = pose((0.3, 0.2, 0.1))
     for k in range(30):
-        T_wc = exp_se3(np.r_[0.1, -0.2, 0.05 * k / FPS, 0.3, 0.1 + 0.1 * k / FPS, -0.5])
+        T_wc = se3_exp(np.r_[0.1, -0.2, 0.05 * k / FPS, 0.3, 0.1 + 0.1 * k / FPS, -0.5])
         T_co = np.linalg.inv(T_wc) @ T_wo
         tr.update(k / FPS, T_wc, [det(1, noisy(T_co, 40000.0, rng))])
     (s,) = tr.predict(29 / FPS)
