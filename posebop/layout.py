@@ -9,6 +9,53 @@ from pathlib import Path
 from posebop.errors import BopFormatError
 
 SCENE_FILES = ("scene_gt.json", "scene_camera.json", "scene_gt_info.json")
+IMAGE_FOLDERS = ("rgb", "depth", "mask", "mask_visib")
+MODELS_INFO = "models_info.json"
+
+
+def scene_dir_name(scene_id: int) -> str:
+    """The name of a scene's folder in a split: ``{scene_id:06d}``."""
+    return f"{scene_id:06d}"
+
+
+@dataclass(frozen=True)
+class SceneLayout:
+    """Paths of the files of one scene folder ``dir``: ``{split}/{scene_id:06d}`` of a dataset, or a folder
+    a scene is written into before it is renamed into place."""
+
+    dir: Path
+
+    def file(self, name: str) -> Path:
+        return Path(self.dir) / name
+
+    @property
+    def scene_gt(self) -> Path:
+        return self.file("scene_gt.json")
+
+    @property
+    def scene_camera(self) -> Path:
+        return self.file("scene_camera.json")
+
+    @property
+    def scene_gt_info(self) -> Path:
+        return self.file("scene_gt_info.json")
+
+    @property
+    def scene_extra(self) -> Path:
+        """The project's per-scene HDF5 with what the JSON files lack (posebop.formats.scene_extra)."""
+        return self.file("scene_extra.h5")
+
+    def rgb(self, im_id: int) -> Path:
+        return Path(self.dir) / "rgb" / f"{im_id:06d}.png"
+
+    def depth(self, im_id: int) -> Path:
+        return Path(self.dir) / "depth" / f"{im_id:06d}.png"
+
+    def mask(self, im_id: int, gt_id: int) -> Path:
+        return Path(self.dir) / "mask" / f"{im_id:06d}_{gt_id:06d}.png"
+
+    def mask_visib(self, im_id: int, gt_id: int) -> Path:
+        return Path(self.dir) / "mask_visib" / f"{im_id:06d}_{gt_id:06d}.png"
 
 
 @dataclass(frozen=True)
@@ -31,11 +78,18 @@ class DatasetLayout:
         return Path(self.root) / "models"
 
     @property
+    def models_info(self) -> Path:
+        return self.models_dir / MODELS_INFO
+
+    @property
     def targets_json(self) -> Path:
         return Path(self.root) / "test_targets_bop19.json"
 
     def scene_dir(self, scene_id: int) -> Path:
-        return self.split_dir / f"{scene_id:06d}"
+        return self.split_dir / scene_dir_name(scene_id)
+
+    def scene(self, scene_id: int) -> SceneLayout:
+        return SceneLayout(self.scene_dir(scene_id))
 
     def scene_ids(self) -> list[int]:
         """Scene ids with a finished scene folder (digits-only names; temporary folders are skipped)."""
@@ -68,23 +122,23 @@ class DatasetLayout:
         return missing
 
     def scene_file(self, scene_id: int, name: str) -> Path:
-        return self.scene_dir(scene_id) / name
+        return self.scene(scene_id).file(name)
 
     def rgb(self, scene_id: int, im_id: int) -> Path:
-        return self.scene_dir(scene_id) / "rgb" / f"{im_id:06d}.png"
+        return self.scene(scene_id).rgb(im_id)
 
     def depth(self, scene_id: int, im_id: int) -> Path:
-        return self.scene_dir(scene_id) / "depth" / f"{im_id:06d}.png"
+        return self.scene(scene_id).depth(im_id)
 
     def mask(self, scene_id: int, im_id: int, gt_id: int) -> Path:
-        return self.scene_dir(scene_id) / "mask" / f"{im_id:06d}_{gt_id:06d}.png"
+        return self.scene(scene_id).mask(im_id, gt_id)
 
     def mask_visib(self, scene_id: int, im_id: int, gt_id: int) -> Path:
-        return self.scene_dir(scene_id) / "mask_visib" / f"{im_id:06d}_{gt_id:06d}.png"
+        return self.scene(scene_id).mask_visib(im_id, gt_id)
 
     def scene_h5(self, scene_id: int) -> Path:
         """The project's per-scene HDF5 with what the JSON files lack (world poses, velocities, config)."""
-        return self.scene_dir(scene_id) / "scene_extra.h5"
+        return self.scene(scene_id).scene_extra
 
 
 def _id_list(ids: Sequence[int], limit: int = 10) -> str:

@@ -40,6 +40,8 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import UserError
+from posebop.formats.sidecar import read_sidecar, sidecar_path
+from posebop.formats.tracks import iter_scenes
 from posebop.models import read_models_info
 from posebop.poses import invert
 from posebop.results import Estimate, read_results, write_results
@@ -190,32 +192,23 @@ class TrackOutputs:
 
     @classmethod
     def from_h5(cls, paths: Path | Sequence[Path], scene_ids: Sequence[int] | None = None) -> TrackOutputs:
-        import h5py
-
         frames: dict[tuple[int, int], tuple] = {}
         for path in [paths] if isinstance(paths, (str, Path)) else paths:
-            with h5py.File(path, "r") as h5:
-                for name, g in h5.items():
-                    if not name.startswith("scene_"):
-                        continue
-                    sid = int(name.split("_")[1])
-                    if scene_ids is not None and sid not in scene_ids:
-                        continue
-                    T_cw = {int(i): invert(T) for i, T in zip(g["camera/im_id"][:], g["camera/T_wc"][:], strict=True)}
-                    per_im: dict[int, list] = {}
-                    for tname in sorted(n for n in g if n.startswith("track_")):  # track-id order, as predict
-                        tg = g[tname]
-                        obj = int(tg.attrs["obj_id"])
-                        for im, T, cov in zip(tg["im_id"][:], tg["T_wo"][:], tg["cov"][:], strict=True):
-                            per_im.setdefault(int(im), []).append((obj, T, cov))
-                    for im, rows in per_im.items():
-                        T_wo = np.stack([r[1] for r in rows])
-                        cov = np.stack([r[2] for r in rows])
-                        # as tracker.snapshot.predict_tracks and tracker.offline.run_dataset compute them
-                        vt = np.sqrt(np.maximum(np.linalg.det(cov[:, 3:, 3:]), 0.0))
-                        vr = np.sqrt(np.maximum(np.linalg.det(cov[:, :3, :3]), 0.0))
-                        T_co = np.stack([T_cw[im] @ T for T in T_wo])
-                        frames[(sid, im)] = (T_co, np.array([r[0] for r in rows]), T_wo[:, :3, 3], vt, vr)
+            for scene in iter_scenes(path, scene_ids):
+                sid = scene.scene_id
+                T_cw = {int(i): invert(T) for i, T in zip(scene.camera_im_id, scene.camera_T_wc, strict=True)}
+                per_im: dict[int, list] = {}
+                for tr in scene.tracks.values():  # track-id order, as predict
+                    for im, T, cov in zip(tr.im_id, tr.T_wo, tr.cov, strict=True):
+                        per_im.setdefault(int(im), []).append((tr.obj_id, T, cov))
+                for im, rows in per_im.items():
+                    T_wo = np.stack([r[1] for r in rows])
+                    cov = np.stack([r[2] for r in rows])
+                    # as tracker.snapshot.predict_tracks and tracker.offline.run_dataset compute them
+                    vt = np.sqrt(np.maximum(np.linalg.det(cov[:, 3:, 3:]), 0.0))
+                    vr = np.sqrt(np.maximum(np.linalg.det(cov[:, :3, :3]), 0.0))
+                    T_co = np.stack([T_cw[im] @ T for T in T_wo])
+                    frames[(sid, im)] = (T_co, np.array([r[0] for r in rows]), T_wo[:, :3, 3], vt, vr)
         return cls(dict(sorted(frames.items())))
 
     def estimates(self, tau_t: float, tau_r: float, radius: dict[int, float], suppress_duplicates: bool = True,
@@ -332,9 +325,9 @@ class ExperimentSetup:
 
 
 def _sidecar_seed(detections: Path) -> int | None:
-    side = Path(detections).with_suffix(".sidecar.json")
+    side = sidecar_path(detections)
     if side.is_file():
-        return (json.loads(side.read_text()).get("sim") or {}).get("seed")
+        return (read_sidecar(side).sim or {}).get("seed")
     return None
 
 

@@ -20,8 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 
 def main() -> int:
-    import h5py
-
+    from posebop.formats.tracks import read_tracks
     from posebop.layout import DatasetLayout
     from posebop.results import read_results
     from posebop.scene import read_scene_camera, read_scene_gt
@@ -49,23 +48,19 @@ def main() -> int:
 
     raw, states = [], []
     estimates, _ = read_results(args.detections, strict=False)
-    with h5py.File(args.run, "r") as h5:
-        for sid in args.scenes:
-            sdir = layout.scene_dir(sid)
-            gt = read_scene_gt(sdir / "scene_gt.json")
-            cams = read_scene_camera(sdir / "scene_camera.json")
-            world = {im: [(g.obj_id, np.linalg.inv(cams[im].T_cw) @ g.T_co) for g in gs] for im, gs in gt.items()}
-            raw += [close(np.linalg.inv(cams[e.im_id].T_cw) @ e.T_co, world[e.im_id], e.obj_id)
-                    for e in estimates if e.scene_id == sid]
-            for name, tg in h5[f"scene_{sid:06d}"].items():
-                if not name.startswith("track_"):
-                    continue
-                obj = int(tg.attrs["obj_id"])
-                measured = tg["measured"][:]
-                n_meas = np.cumsum(measured)
-                for k, (im, T, cov) in enumerate(zip(tg["im_id"][:], tg["T_wo"][:], tg["cov"][:], strict=True)):
-                    states.append((close(T, world[int(im)], obj), bool(measured[k]), ellipsoid_volumes(cov)[1],
-                                   int(n_meas[k])))
+    run = read_tracks(args.run, args.scenes)
+    for sid in args.scenes:
+        files = layout.scene(sid)
+        gt = read_scene_gt(files.scene_gt)
+        cams = read_scene_camera(files.scene_camera)
+        world = {im: [(g.obj_id, np.linalg.inv(cams[im].T_cw) @ g.T_co) for g in gs] for im, gs in gt.items()}
+        raw += [close(np.linalg.inv(cams[e.im_id].T_cw) @ e.T_co, world[e.im_id], e.obj_id)
+                for e in estimates if e.scene_id == sid]
+        for tr in run.scenes[sid].tracks.values():
+            n_meas = np.cumsum(tr.measured)
+            for k, (im, T, cov) in enumerate(zip(tr.im_id, tr.T_wo, tr.cov, strict=True)):
+                states.append((close(T, world[int(im)], tr.obj_id), bool(tr.measured[k]), ellipsoid_volumes(cov)[1],
+                               int(n_meas[k])))
     good = np.array([s[0] for s in states])
     meas = np.array([s[1] for s in states])
     vol_r = np.array([s[2] for s in states])

@@ -20,8 +20,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from posebop.formats.scene_extra import SceneExtra, write_scene_extra
 from posebop.images import depth_to_png, write_png
-from posebop.layout import DatasetLayout
+from posebop.layout import IMAGE_FOLDERS, MODELS_INFO, DatasetLayout, SceneLayout, scene_dir_name
 from posebop.poses import invert
 from posebop.scene import (
     CameraFrame,
@@ -75,33 +76,18 @@ def body_twists(T: np.ndarray, dt: float) -> np.ndarray:
 
 
 def _write_h5(path: Path, cfg: DatasetConfig, plan: ScenePlan) -> None:
-    import h5py
-
     dt = 1.0 / cfg.scene.fps
-    with h5py.File(path, "w", track_order=True) as f:
-        kw = dict(track_times=False)
-        f.attrs["seed"] = int(cfg.seed)
-        f.attrs["scene_id"] = int(plan.scene_id)
-        f.attrs["scene_seed_entropy"] = str(scene_seed(cfg.seed, plan.scene_id).entropy)
-        f.attrs["config_yaml"] = yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
-        f.attrs["conventions"] = ("T_ab maps frame b to frame a, metres; OpenCV camera; twists [omega; v] in the "
-                                  "body frame, v = origin velocity in body axes")
-        f.create_dataset("timestamps", data=plan.timestamps, **kw)
-        f.create_dataset("obj_ids", data=np.asarray(plan.obj_ids, dtype=np.int64), **kw)
-        f.create_dataset("T_wc", data=plan.T_wc, **kw)
-        f.create_dataset("T_wc_measured", data=plan.T_wc_measured, **kw)
-        f.create_dataset("blurred", data=plan.exposure > 0, **kw)
-        f.create_dataset("exposure_s", data=plan.exposure, **kw)
-        if plan.boxes:
-            f.create_dataset("occluder_T_wb", data=plan.T_wb, **kw)
-            f.create_dataset("occluder_present", data=plan.box_present, **kw)
-            f.create_dataset("occluder_half_size", data=np.array([b.half_size for b in plan.boxes]), **kw)
-        f.create_dataset("T_wo", data=plan.T_wo, **kw)
-        f.create_dataset("camera_twist", data=body_twists(plan.T_wc, dt), **kw)
-        f.create_dataset("object_twist", data=np.stack([body_twists(plan.T_wo[:, i], dt)
-                                                        for i in range(plan.T_wo.shape[1])], axis=1), **kw)
-        for key, value in plan.extra.items():
-            f.create_dataset(key, data=np.asarray(value), **kw)
+    boxes = {"occluder_T_wb": plan.T_wb, "occluder_present": plan.box_present,
+             "occluder_half_size": np.array([b.half_size for b in plan.boxes])} if plan.boxes else {}
+    write_scene_extra(path, SceneExtra(
+        timestamps=plan.timestamps, obj_ids=np.asarray(plan.obj_ids, dtype=np.int64), T_wc=plan.T_wc,
+        T_wc_measured=plan.T_wc_measured, blurred=plan.exposure > 0, exposure_s=plan.exposure, **boxes,
+        T_wo=plan.T_wo, camera_twist=body_twists(plan.T_wc, dt),
+        object_twist=np.stack([body_twists(plan.T_wo[:, i], dt) for i in range(plan.T_wo.shape[1])], axis=1),
+        **{key: np.asarray(value) for key, value in plan.extra.items()},  # robot joints and hand-eye
+        seed=int(cfg.seed), scene_id=int(plan.scene_id),
+        scene_seed_entropy=str(scene_seed(cfg.seed, plan.scene_id).entropy),
+        config_yaml=yaml.safe_dump(config_to_dict(cfg), sort_keys=False)))
 
 
 def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: Path,
@@ -123,7 +109,8 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
     renderer = OffscreenRenderer(built.model, W, H, shadows=sc.render.shadows)
     rays = ray_norms(K, W, H)
     scale = sc.render.depth_scale
-    for sub in ("rgb", "depth", "mask", "mask_visib"):
+    files = SceneLayout(scene_dir)
+    for sub in IMAGE_FOLDERS:
         (scene_dir / sub).mkdir(parents=True, exist_ok=True)
     gt: dict[int, list[GtPose]] = {}
     cams: dict[int, CameraFrame] = {}
@@ -147,8 +134,8 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                 scene_dist = depth_q * rays
                 T_cw = invert(T_wc)
                 frame_gt, frame_info = [], []
-                pending.append(pool.submit(write_png, scene_dir / "rgb" / f"{k:06d}.png", rgb))
-                pending.append(pool.submit(write_png, scene_dir / "depth" / f"{k:06d}.png", depth_png))
+                pending.append(pool.submit(write_png, files.rgb(k), rgb))
+                pending.append(pool.submit(write_png, files.depth(k), depth_png))
                 for i, obj in enumerate(objs):
                     T_co = T_cw @ plan.T_wo[k, i]
                     g = instance_ground_truth(renderer, built.data, built.object_geoms[i], obj.vertices, T_co,
@@ -160,9 +147,9 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                             f"stores with scene.render.depth_scale {scale}; raise scene.render.depth_scale")
                     frame_gt.append(GtPose(obj.obj_id, T_co))
                     frame_info.append(g.info)
-                    pending.append(pool.submit(write_png, scene_dir / "mask" / f"{k:06d}_{i:06d}.png",
+                    pending.append(pool.submit(write_png, files.mask(k, i),
                                                g.mask.astype(np.uint8) * 255, "mask"))
-                    pending.append(pool.submit(write_png, scene_dir / "mask_visib" / f"{k:06d}_{i:06d}.png",
+                    pending.append(pool.submit(write_png, files.mask_visib(k, i),
                                                g.mask_visib.astype(np.uint8) * 255, "mask"))
                 gt[k], infos[k] = frame_gt, frame_info
                 cams[k] = CameraFrame(K, scale, T_cw)
@@ -176,10 +163,10 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                 p.result()
     finally:
         renderer.close()
-    write_scene_gt(scene_dir / "scene_gt.json", gt)
-    write_scene_camera(scene_dir / "scene_camera.json", cams)
-    write_scene_gt_info(scene_dir / "scene_gt_info.json", infos)
-    _write_h5(scene_dir / "scene_extra.h5", cfg, plan)
+    write_scene_gt(files.scene_gt, gt)
+    write_scene_camera(files.scene_camera, cams)
+    write_scene_gt_info(files.scene_gt_info, infos)
+    _write_h5(files.scene_extra, cfg, plan)
 
 
 def _boxes_at(plan: ScenePlan, k: int, T_wb: np.ndarray | None = None) -> list[np.ndarray | None]:
@@ -439,8 +426,8 @@ def _generate_one(scene_id: int, split_dir: Path, cfg: DatasetConfig | None = No
         def on_frame(n: int) -> None:
             queue.put(n)
 
-    final = split_dir / f"{scene_id:06d}"
-    tmp = split_dir / f"{TMP_PREFIX}{scene_id:06d}-{os.getpid()}"
+    final = split_dir / scene_dir_name(scene_id)
+    tmp = split_dir / f"{TMP_PREFIX}{scene_dir_name(scene_id)}-{os.getpid()}"
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
@@ -483,7 +470,7 @@ def write_dataset_files(cfg: DatasetConfig, layout: DatasetLayout, models_src: P
         geo = tmp / "models_info_geometric.json"
         if not geo.is_file():
             raise FileNotFoundError(f"{models_src}: symmetries=geometric needs models_info_geometric.json")
-        os.replace(geo, tmp / "models_info.json")
+        os.replace(geo, tmp / MODELS_INFO)
     user = [models[m.obj_id] for m in cfg.scene.objects.meshes]
     if user:
         from synth.objects.user_meshes import add_models_to_folder
@@ -497,8 +484,8 @@ def write_dataset_files(cfg: DatasetConfig, layout: DatasetLayout, models_src: P
 def write_targets_file(cfg: DatasetConfig, layout: DatasetLayout) -> None:
     targets = []
     for sid in layout.scene_ids():
-        gt = read_scene_gt(layout.scene_file(sid, "scene_gt.json"))
-        info = read_scene_gt_info(layout.scene_file(sid, "scene_gt_info.json"))
+        gt = read_scene_gt(layout.scene(sid).scene_gt)
+        info = read_scene_gt_info(layout.scene(sid).scene_gt_info)
         targets += targets_from_gt(sid, gt, info, cfg.targets_visib_min)
     write_targets(layout.targets_json, targets)
 

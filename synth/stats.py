@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import BopFormatError
+from posebop.formats.scene_extra import read_scene_extra
 from posebop.layout import DatasetLayout
 from synth.schema import ConfigError
 
@@ -75,26 +76,13 @@ def read_scene_motion(path: Path) -> SceneMotion:
 
     ConfigError when the file is missing; BopFormatError naming the file and key when a key is missing, has the
     wrong shape, or the time stamps do not increase."""
-    import h5py
-
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: missing; 'synth stats' reads the world poses and time stamps of each scene "
                           "from it (written by 'synth generate')")
-    arrays = {}
-    try:
-        with h5py.File(path, "r") as h5:
-            for key in ("timestamps", "T_wc", "T_wo"):
-                if key not in h5:
-                    raise BopFormatError(f"{path}: no '{key}' dataset")
-                arrays[key] = np.asarray(h5[key][()], dtype=np.float64)
-    except OSError as exc:
-        raise BopFormatError(f"{path}: not a readable HDF5 file ({exc})") from None
-    t, T_wc, T_wo = arrays["timestamps"], arrays["T_wc"], arrays["T_wo"]
+    extra = read_scene_extra(path)
+    t, T_wc, T_wo = extra.timestamps, extra.T_wc, extra.T_wo
     n = len(t)
-    if t.shape != (n,) or T_wc.shape != (n, 4, 4) or T_wo.ndim != 4 or T_wo.shape[0] != n or T_wo.shape[2:] != (4, 4):
-        raise BopFormatError(f"{path}: expected timestamps (n,), T_wc (n, 4, 4), T_wo (n, m, 4, 4); got "
-                             f"{t.shape}, {T_wc.shape}, {T_wo.shape}")
     if n > 1 and not np.all(np.diff(t) > 0):
         k = int(np.argmax(np.diff(t) <= 0))
         raise BopFormatError(f"{path}: timestamps: not increasing at frame {k + 1} ({t[k]} -> {t[k + 1]})")

@@ -20,6 +20,7 @@ import numpy as np
 from tqdm import tqdm
 
 from posebop.errors import BopFormatError
+from posebop.formats.scene_extra import read_scene_extra
 from posebop.images import read_depth, read_mask, read_rgb
 from posebop.layout import SCENE_FILES, DatasetLayout
 from posebop.models import model_path, read_models_info, read_ply
@@ -180,21 +181,16 @@ def _check_camera_poses(report: ValidationReport, layout: DatasetLayout, sid: in
 
 def _check_against_h5(report: ValidationReport, h5_path: Path, sid: int, im_ids: list[int], gt: dict,
                       T_cw: np.ndarray, T_wc: np.ndarray) -> None:
-    import h5py
-
     from synth.motion.se3 import rotation_angle
 
     try:
-        with h5py.File(h5_path, "r") as f:
-            T_wc_h5 = np.asarray(f["T_wc"]) if "T_wc" in f else None
-            T_wo_h5 = np.asarray(f["T_wo"]) if "T_wo" in f else None
-            obj_ids = [int(i) for i in f["obj_ids"]] if "obj_ids" in f else None
-    except OSError as exc:
-        report.add(f"{h5_path}: cannot be read ({exc})")
+        extra = read_scene_extra(h5_path)
+    except BopFormatError as exc:
+        report.add(str(exc))
         return
-    if T_wc_h5 is None:
-        return
-    if T_wc_h5.ndim != 3 or T_wc_h5.shape[1:] != (4, 4) or max(im_ids) >= len(T_wc_h5):
+    T_wc_h5, T_wo_h5 = extra.T_wc, extra.T_wo
+    obj_ids = None if extra.obj_ids is None else [int(i) for i in extra.obj_ids]
+    if max(im_ids) >= len(T_wc_h5):
         report.add(f"{h5_path}: T_wc has shape {T_wc_h5.shape}, not (images, 4, 4) for image ids up to "
                    f"{max(im_ids)}")
         return

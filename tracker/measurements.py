@@ -4,7 +4,7 @@ Per scene and image a :class:`Frame`: time ``t`` (s), measured camera pose ``T_w
 the detections (:class:`tracker.types.Detection`: ``T_co`` in metres, visible pixel count ``n_px``, score) and
 the CSV row index of each detection.
 
-With the sidecar ``{csv stem}.sidecar.json`` (written by ``synth measure``; format in docs/measurements.md)
+With the sidecar ``{csv stem}.sidecar.json`` (written by ``synth measure``; format in docs/formats.md)
 ``n_px``, ``t`` and ``T_wc`` come from it. Without it (a real estimator's plain BOP CSV):
 
 - ``n_px``: area of the filled convex hull of the model's vertices projected at the *estimated* pose, clipped to
@@ -19,7 +19,6 @@ rather than tracking nothing. OpenCV is imported only to count pixels.
 
 from __future__ import annotations
 
-import json
 import logging
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -29,6 +28,7 @@ import numpy as np
 
 from posebop.cli import check_number
 from posebop.errors import BopFormatError
+from posebop.formats.sidecar import read_sidecar, sidecar_path
 from posebop.layout import DatasetLayout, missing_files_error
 from posebop.models import model_path, read_models_info, read_ply
 from posebop.poses import invert
@@ -37,15 +37,6 @@ from posebop.scene import read_camera_json, read_scene_camera
 from tracker.types import Detection
 
 log = logging.getLogger("tracker")
-
-SIDECAR_FORMAT = "pose-measurements-sidecar"
-SIDECAR_VERSIONS = (1,)
-
-
-def sidecar_path(csv_path: Path) -> Path:
-    """Where the sidecar of a results CSV lives: same folder, ``{stem}.sidecar.json``."""
-    csv_path = Path(csv_path)
-    return csv_path.with_name(csv_path.stem + ".sidecar.json")
 
 
 class PixelCounter:
@@ -136,54 +127,6 @@ class MeasurementReport:
         return [f for f in self.files if f not in self.with_sidecar]
 
 
-@dataclass
-class Sidecar:
-    """A parsed sidecar: per row ``n_px``, ``bbox`` (x, y, w, h px), ``t`` (s); per scene the frames' ``im_id``,
-    ``t`` (s) and ``T_wc`` (N,4,4; m)."""
-
-    n_px: np.ndarray
-    bbox: np.ndarray | None
-    t: np.ndarray | None
-    frames: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]
-
-
-def read_sidecar(path: Path, n_rows: int | None = None) -> Sidecar:
-    """Read and check a sidecar (ValueError naming the file and the problem)."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not a readable JSON sidecar ({exc})") from exc
-    if not isinstance(data, dict) or data.get("format") != SIDECAR_FORMAT:
-        raise ValueError(f"{path}: 'format' must be '{SIDECAR_FORMAT}'")
-    if data.get("version") not in SIDECAR_VERSIONS:
-        raise ValueError(f"{path}: unsupported version {data.get('version')!r} (known: {SIDECAR_VERSIONS})")
-    cols = data.get("columns") or {}
-    if "n_px" not in cols:
-        raise ValueError(f"{path}: 'columns.n_px' is missing")
-    n_px = np.asarray(cols["n_px"], dtype=np.float64)
-    n = len(n_px)
-    if n_rows is not None and n != n_rows:
-        raise ValueError(f"{path}: {n} rows in the sidecar but {n_rows} data lines in the CSV")
-    bbox = np.asarray(cols["bbox"], dtype=np.float64).reshape(-1, 4) if "bbox" in cols else None
-    t = np.asarray(cols["t"], dtype=np.float64) if "t" in cols else None
-    for name, arr in (("bbox", bbox), ("t", t)):
-        if arr is not None and len(arr) != n:
-            raise ValueError(f"{path}: 'columns.{name}' has {len(arr)} entries, 'columns.n_px' {n}")
-    frames = {}
-    for sid, fr in (data.get("frames") or {}).items():
-        try:
-            im = np.asarray(fr["im_id"], dtype=np.int64)
-            ts = np.asarray(fr["t"], dtype=np.float64)
-            T = np.asarray(fr["T_wc"], dtype=np.float64).reshape(-1, 4, 4)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"{path}: frames of scene {sid}: need im_id, t, T_wc (16 numbers each) ({exc})") from exc
-        if not (len(im) == len(ts) == len(T)):
-            raise ValueError(f"{path}: frames of scene {sid}: im_id, t and T_wc differ in length")
-        frames[int(sid)] = (im, ts, T)
-    return Sidecar(n_px, bbox, t, frames)
-
-
 def _csv_files(path: Path) -> list[Path]:
     path = Path(path)
     files = sorted(path.glob("*.csv")) if path.is_dir() else [path]
@@ -245,10 +188,10 @@ def read_measurements(dataset: Path, detections: Path, split: str = "test", fps:
                 log.warning("%s; ignoring the sidecar (n_px, t and T_wc derived instead)", exc)
         if side is not None:
             report.with_sidecar.append(f)
-            for sid, (im, ts, T) in side.frames.items():
+            for sid, fr in side.frames.items():
                 d = side_frames.setdefault(sid, {})
-                for k in range(len(im)):
-                    d.setdefault(int(im[k]), (float(ts[k]), T[k]))
+                for k in range(len(fr.im_id)):
+                    d.setdefault(int(fr.im_id[k]), (float(fr.t[k]), fr.T_wc[k]))
         for e, r, line_no in zip(rows, idx, rr.kept_lines, strict=True):
             if e.scene_id in other_scenes:  # a scene of the dataset that was not asked for: not a problem
                 report.outside_scenes += 1

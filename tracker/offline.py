@@ -8,7 +8,6 @@ from the model's projection at the estimated pose, ``t = im_id / fps`` and ``T_w
 from __future__ import annotations
 
 import logging
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.cli import check_output_path
+from posebop.formats.tracks import SceneTracks, TrackRecord, TracksWriter
 from posebop.layout import DatasetLayout
 from posebop.models import read_models_info
 from posebop.poses import invert
@@ -52,6 +52,12 @@ class _TrackLog:
         self.score.append(s.score)
         self.measured.append(s.t_last == s.t)
 
+    def record(self, track_id: int) -> TrackRecord:
+        return TrackRecord(track_id, self.obj_id, np.array(self.im_id, dtype=np.int64), np.array(self.t),
+                           np.array(self.T_wo), np.array(self.cov), np.array(self.valid, dtype=bool),
+                           np.array(self.confident, dtype=bool), np.array(self.measured, dtype=bool),
+                           np.array(self.score))
+
 
 @dataclass
 class RunSummary:
@@ -71,9 +77,7 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
     """Track every scene of ``dataset`` and write BOP results (``out_csv``: score = tracker's score, time =
     update wall time per image) and an HDF5 file (default: ``out_csv`` with suffix ``.h5``) holding, per scene
     and track, the per-frame trajectory ``T_wo`` (N,4,4; m), covariance ``cov`` (N,6,6; [omega; v], object
-    frame), ``valid``, ``confident``, ``score``, ``measured``, ``t`` (s) and ``im_id``."""
-    import h5py
-
+    frame), ``valid``, ``confident``, ``score``, ``measured``, ``t`` (s) and ``im_id`` (posebop.formats.tracks)."""
     h5_path = Path(h5_path) if h5_path is not None else Path(out_csv).with_suffix(".h5")
     for p in (Path(out_csv), h5_path):
         check_output_path(p, "out")
@@ -87,10 +91,7 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
     out_rows: list[Estimate] = []
     Path(out_csv).parent.mkdir(parents=True, exist_ok=True)
     h5_path.parent.mkdir(parents=True, exist_ok=True)
-    h5_tmp = h5_path.with_name(h5_path.name + ".tmp")  # renamed when complete: no half-written file on a crash
-    with h5py.File(h5_tmp, "w") as h5:
-        h5.attrs["config"] = repr(config.to_dict())
-        h5.attrs["units"] = "metres, radians, seconds; cov in GTSAM [omega; v] order, object frame"
+    with TracksWriter(h5_path, config.to_dict()) as h5:  # renamed into place when complete
         for sid in scenes:
             tracker = Tracker(config, infos)
             logs: dict[int, _TrackLog] = {}
@@ -110,22 +111,8 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
                     logs.setdefault(s.track_id, _TrackLog(s.obj_id)).add(fr.im_id, s)
                     if s.valid:
                         out_rows.append(Estimate(sid, fr.im_id, s.obj_id, s.score, T_cw @ s.T_wo, dt))
-            g = h5.create_group(f"scene_{sid:06d}")
-            g.create_dataset("camera/im_id", data=np.array(cam_im, dtype=np.int64))
-            g.create_dataset("camera/T_wc", data=np.array(cam_T).reshape(-1, 4, 4))
-            for tid, lg in logs.items():
-                tg = g.create_group(f"track_{tid:06d}")
-                tg.attrs["obj_id"] = lg.obj_id
-                tg.attrs["track_id"] = tid
-                tg.create_dataset("im_id", data=np.array(lg.im_id, dtype=np.int64))
-                tg.create_dataset("t", data=np.array(lg.t))
-                tg.create_dataset("T_wo", data=np.array(lg.T_wo))
-                tg.create_dataset("cov", data=np.array(lg.cov))
-                for name in ("valid", "confident", "measured"):
-                    tg.create_dataset(name, data=np.array(getattr(lg, name), dtype=bool))
-                tg.create_dataset("score", data=np.array(lg.score))
-            g.attrs["stats"] = repr(dict(tracker.stats))
+            h5.write_scene(SceneTracks(sid, np.array(cam_im, dtype=np.int64), np.array(cam_T).reshape(-1, 4, 4),
+                                       {tid: lg.record(tid) for tid, lg in logs.items()}, dict(tracker.stats)))
             summary.stats[sid] = dict(tracker.stats)
-    os.replace(h5_tmp, h5_path)
     summary.estimates_out = write_results(Path(out_csv), out_rows)
     return summary

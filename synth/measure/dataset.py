@@ -3,14 +3,14 @@ as a BOP results CSV plus a JSON sidecar keyed to its rows (format: docs/measure
 
 from __future__ import annotations
 
-import json
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from posebop.formats.scene_extra import read_scene_extra
+from posebop.formats.sidecar import Sidecar, SidecarFrames, sidecar_path, write_sidecar
 from posebop.layout import DatasetLayout
 from posebop.models import read_models_info
 from posebop.poses import invert
@@ -20,14 +20,7 @@ from synth.measure.profile import Profile
 from synth.measure.simulator import ERROR_NAMES, FrameInput, SceneSimulator, SimDetection
 from synth.schema import ConfigError
 
-SIDECAR_FORMAT = "pose-measurements-sidecar"
-SIDECAR_VERSION = 1
-
-
-def sidecar_path(csv_path: Path) -> Path:
-    """The sidecar of a results CSV: same folder, ``{stem}.sidecar.json``."""
-    csv_path = Path(csv_path)
-    return csv_path.with_name(csv_path.stem + ".sidecar.json")
+__all__ = ["MeasureReport", "SceneData", "load_scene", "measure_dataset", "results_name", "sidecar_path"]
 
 
 def results_name(method: str, dataset: str, split: str) -> str:
@@ -67,17 +60,15 @@ def load_scene(layout: DatasetLayout, scene_id: int, width: int, height: int, fp
     exposure = np.zeros(n)
     h5p = layout.scene_h5(scene_id)
     if h5p.is_file():
-        import h5py
-
-        with h5py.File(h5p, "r") as h5:
-            if "T_wc_measured" in h5 and len(h5["T_wc_measured"]) >= n:
-                T_wc = np.asarray(h5["T_wc_measured"][:n], dtype=np.float64)
-            if "timestamps" in h5 and len(h5["timestamps"]) >= n:
-                t = np.asarray(h5["timestamps"][:n], dtype=np.float64)
-            if "blurred" in h5:
-                blurred = np.asarray(h5["blurred"][:n], dtype=bool)
-            if "exposure_s" in h5:
-                exposure = np.asarray(h5["exposure_s"][:n], dtype=np.float64)
+        extra = read_scene_extra(h5p)
+        if extra.T_wc_measured is not None and len(extra.T_wc_measured) >= n:
+            T_wc = extra.T_wc_measured[:n]
+        if len(extra.timestamps) >= n:
+            t = extra.timestamps[:n]
+        if extra.blurred is not None:
+            blurred = extra.blurred[:n]
+        if extra.exposure_s is not None:
+            exposure = extra.exposure_s[:n]
     frames = []
     prev_uv = None
     for k, im_id in enumerate(im_ids):
@@ -124,7 +115,7 @@ class _SceneMeasurements:
     scene_id: int
     rows: list[Estimate]
     cols: dict[str, list]
-    frames: dict
+    frames: SidecarFrames
 
 
 def _measure_scene_job(job: tuple) -> _SceneMeasurements:
@@ -145,7 +136,7 @@ def _measure_scene_job(job: tuple) -> _SceneMeasurements:
             cols["t"].append(float(sc.t[k]))
             cols["gt_id"].append(int(d.gt_id))
             cols["error"].append(ERROR_NAMES[d.error])
-    frames = {"im_id": [f.im_id for f in sc.frames], "t": sc.t.tolist(), "T_wc": sc.T_wc.reshape(-1, 16).tolist()}
+    frames = SidecarFrames(np.array([f.im_id for f in sc.frames], dtype=np.int64), sc.t, sc.T_wc)
     return _SceneMeasurements(sid, rows, cols, frames)
 
 
@@ -187,7 +178,7 @@ def measure_dataset(dataset: Path, profile: Profile, out_dir: Path, seed: int = 
     report = MeasureReport(csv_path, side_path, kinds={k: 0 for k in ERROR_NAMES})
     rows: list[Estimate] = []
     cols: dict[str, list] = {"n_px": [], "bbox": [], "t": [], "gt_id": [], "error": []}
-    frames_out: dict[str, dict] = {}
+    frames_out: dict[int, SidecarFrames] = {}
     jobs = [(layout, sid, cam.width, cam.height, profile, infos, seed) for sid in ids]
     if workers > 1 and len(jobs) > 1:
         import multiprocessing as mp
@@ -204,19 +195,14 @@ def measure_dataset(dataset: Path, profile: Profile, out_dir: Path, seed: int = 
             cols[key] += values
         for e in part.cols["error"]:
             report.kinds[e] += 1
-        frames_out[str(part.scene_id)] = part.frames
+        frames_out[part.scene_id] = part.frames
         report.scenes += 1
-        report.frames += len(part.frames["im_id"])
+        report.frames += len(part.frames.im_id)
     report.rows = write_results(csv_path, rows)
-    side = {
-        "format": SIDECAR_FORMAT, "version": SIDECAR_VERSION, "csv": csv_path.name, "rows": report.rows,
-        "units": "n_px: visible pixels; bbox: [x, y, w, h] px; t: s; T_wc: camera in world, row-major 4x4, m",
-        "columns": {"n_px": cols["n_px"], "bbox": cols["bbox"], "t": cols["t"]},
-        "frames": frames_out,
-        "sim": {"gt_id": cols["gt_id"], "error": cols["error"], "seed": seed, "dataset": name,
-                "profile": profile.to_dict()},
-    }
-    tmp = side_path.with_name(side_path.name + ".tmp")
-    tmp.write_text(json.dumps(side, separators=(",", ":")) + "\n")
-    os.replace(tmp, side_path)
+    sim = {"gt_id": cols["gt_id"], "error": cols["error"], "seed": seed, "dataset": name,
+           "profile": profile.to_dict()}
+    write_sidecar(side_path, Sidecar(n_px=np.array(cols["n_px"], dtype=np.float64),
+                                     bbox=np.array(cols["bbox"], dtype=np.int64).reshape(-1, 4),
+                                     t=np.array(cols["t"], dtype=np.float64), frames=frames_out,
+                                     csv=csv_path.name, sim=sim))
     return report
