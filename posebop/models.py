@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -10,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import BopFormatError
-from posebop.jsonio import read_json, write_json
+from posebop.jsonio import read_json
 
 
 @dataclass(frozen=True)
@@ -33,22 +35,31 @@ class ModelInfo:
         return 0.5 * self.diameter
 
     def to_json(self) -> dict:
-        out = {"diameter": self.diameter * 1000.0}
+        """The ``models_info.json`` entry (mm): diameter, ``min_*`` / ``size_*``, other fields read with the
+        entry, ``symmetries_continuous`` then ``symmetries_discrete`` (the order of the bundled files)."""
+        out: dict = {"diameter": self.diameter * 1000.0}
         for axis, lo, size in zip("xyz", self.bbox_min * 1000.0, self.bbox_size * 1000.0, strict=True):
             out[f"min_{axis}"] = float(lo)
             out[f"size_{axis}"] = float(size)
+        out.update(self.extra)
+        if self.symmetries_continuous:
+            out["symmetries_continuous"] = [{"axis": _whole_as_int(np.asarray(a, float)),
+                                             "offset": _whole_as_int(np.asarray(o, float) * 1000.0)}
+                                            for a, o in self.symmetries_continuous]
         if self.symmetries_discrete:
             syms = []
             for S in self.symmetries_discrete:
                 S = np.array(S, dtype=np.float64)
                 S[:3, 3] *= 1000.0
-                syms.append(S.reshape(16).tolist())
+                syms.append((S.reshape(16) + 0.0).tolist())  # + 0.0: no -0.0 in the file
             out["symmetries_discrete"] = syms
-        if self.symmetries_continuous:
-            out["symmetries_continuous"] = [{"axis": np.asarray(a, float).tolist(),
-                                             "offset": (np.asarray(o, float) * 1000.0).tolist()}
-                                            for a, o in self.symmetries_continuous]
         return out
+
+
+def _whole_as_int(values: np.ndarray) -> list:
+    """Whole numbers as ints, others as floats: BOP's own files write a continuous symmetry as
+    ``{"axis": [0, 0, 1], "offset": [0, 0, 0]}``."""
+    return [int(v) if float(v).is_integer() else float(v) for v in values]
 
 
 def read_models_info(path: Path) -> dict[int, ModelInfo]:
@@ -78,7 +89,12 @@ def read_models_info(path: Path) -> dict[int, ModelInfo]:
 
 
 def write_models_info(path: Path, infos: Mapping[int, ModelInfo]) -> None:
-    write_json(path, {str(k): infos[k].to_json() for k in sorted(infos)})
+    """Write ``models_info.json`` (mm, objects in id order, two-space indented as the bundled models' files),
+    atomically. The one writer of the file: datasets, bundled assets and user meshes all go through it."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps({str(k): infos[k].to_json() for k in sorted(infos)}, indent=2) + "\n")
+    os.replace(tmp, path)
 
 
 def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:

@@ -5,7 +5,11 @@
   with distance images (along the ray, not planar depth) and the scene depth as stored in the PNG;
 - ``px_count_all``: the alone-silhouette on a canvas 3x the image (so truncated parts count);
 - ``px_count_valid``: silhouette pixels with a valid scene depth; ``visib_fract = px_count_visib / px_count_all``;
-- boxes ``[x, y, w, h]`` with ``w = max - min`` as bop_toolkit's calc_2d_bbox computes them.
+- boxes ``[x, y, w, h]`` with ``w = max - min`` as bop_toolkit's calc_2d_bbox computes them; both
+  ``[-1, -1, -1, -1]`` for an instance with no visible pixel (``bbox_obj`` too, as calc_gt_info.py writes it).
+
+Pixel (u, v) is sampled at its centre's integer coordinates (the project's convention, docs/conventions.md);
+bop_toolkit's renderer samples at (u + 0.5, v + 0.5), so its counts differ slightly (docs/formats.md).
 
 The object-alone depth is rendered only inside the object's projected bounding box (an exact crop), never at
 full size.
@@ -102,7 +106,7 @@ def instance_ground_truth(renderer: OffscreenRenderer, data, geom_ids: np.ndarra
             ys, xs = np.nonzero(vis)
             bbox_visib = _bbox(xs + iu0, ys + iv0)
     bbox_obj = empty
-    if px_all:
+    if px_visib:  # as calc_gt_info.py: an instance with no visible pixel gets no box, its silhouette's neither
         ys, xs = np.nonzero(sil_large)
         bbox_obj = _bbox(xs + window.u0, ys + window.v0)
     fract = px_visib / px_all if px_all else 0.0

@@ -46,6 +46,7 @@ CHORD_FACTOR = 2.0
 JUMP_WINDOW = 5  # steps each side that give the typical step
 CENTRE_MARGIN = 0.1  # of the mask box size, plus 2 px
 MAX_FRAMES_LISTED = 5
+NO_BOX = (-1, -1, -1, -1)  # bop_toolkit's box of an empty mask
 
 
 @dataclass
@@ -300,6 +301,7 @@ def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: di
                 report.add(f"{where}: px_count_visib {inf.px_count_visib} but mask_visib has {visib.sum()}")
             if int(mask.sum()) > inf.px_count_all:
                 report.add(f"{where}: px_count_all {inf.px_count_all} is below the in-image mask {mask.sum()}")
+            _check_boxes(report, where, inf, mask, visib)
             expect = inf.px_count_visib / inf.px_count_all if inf.px_count_all else 0.0
             if abs(inf.visib_fract - expect) > 1e-6:
                 report.add(f"{where}: visib_fract {inf.visib_fract} != px_count_visib / px_count_all")
@@ -316,6 +318,31 @@ def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: di
             if check_geometry and inst.obj_id in verts:
                 _check_instance(report, where, verts[inst.obj_id], inst.T_co, cam.K, mask, visib, near_depth)
     return report
+
+
+def _mask_box(mask: np.ndarray) -> tuple[int, int, int, int]:
+    """``[x, y, max - min, max - min]`` of a mask's pixels (bop_toolkit's calc_2d_bbox); -1s when empty."""
+    ys, xs = np.nonzero(mask)
+    if not len(xs):
+        return NO_BOX
+    return int(xs.min()), int(ys.min()), int(xs.max() - xs.min()), int(ys.max() - ys.min())
+
+
+def _check_boxes(report: ValidationReport, where: str, inf, mask: np.ndarray, visib: np.ndarray) -> None:
+    """``bbox_visib`` is the box of ``mask_visib``; ``bbox_obj`` is -1s when nothing is visible (as bop_toolkit
+    writes it) and otherwise holds the in-image part of ``mask`` (it also covers parts outside the image)."""
+    box_visib = _mask_box(visib)
+    if tuple(inf.bbox_visib) != box_visib:
+        report.add(f"{where}: bbox_visib {list(inf.bbox_visib)} but mask_visib's box is {list(box_visib)}")
+    if inf.px_count_visib == 0:
+        if tuple(inf.bbox_obj) != NO_BOX:
+            report.add(f"{where}: bbox_obj {list(inf.bbox_obj)} for an instance with no visible pixel "
+                       "(bop_toolkit writes [-1, -1, -1, -1])")
+        return
+    x, y, w, h = _mask_box(mask)
+    bx, by, bw, bh = inf.bbox_obj
+    if w >= 0 and (bw < 0 or x < bx or y < by or x + w > bx + bw or y + h > by + bh):
+        report.add(f"{where}: bbox_obj {list(inf.bbox_obj)} does not hold the mask's box {[x, y, w, h]}")
 
 
 def _validate_scene_job(job: tuple) -> ValidationReport:

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import io
-import json
 import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -23,7 +22,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from posebop.models import ply_bytes
+from posebop.layout import MODELS_INFO
+from posebop.models import ModelInfo, ply_bytes, write_models_info
 from synth.objects.catalog import HOPE_OBJECTS, HopeObject, by_id
 from synth.objects.shapes import build_mesh, vertex_normals
 from synth.objects.textures import make_texture
@@ -82,42 +82,36 @@ def diameter(points: np.ndarray) -> float:
     return math.sqrt(best)
 
 
-def _rot(axis: str) -> list[float]:
-    """Row-major 4x4 of a 180-degree rotation about a model axis (t = 0 mm)."""
-    S = np.diag([1.0, 1.0, 1.0, 1.0])
-    for k, a in enumerate("xyz"):
-        if a != axis:
-            S[k, k] = -1.0
-    return [float(v) + 0.0 for v in S.reshape(-1)]
+def _rot(axis: str) -> np.ndarray:
+    """4x4 of a 180-degree rotation about a model axis (t = 0)."""
+    return np.diag([1.0 if a == axis else -1.0 for a in "xyz"] + [1.0])
 
 
-def geometric_symmetries(obj: HopeObject) -> dict:
-    """BOP symmetry fields of the stand-in's shape (ignoring the label, which breaks them all).
+def geometric_symmetries(obj: HopeObject) -> tuple[tuple[np.ndarray, ...], tuple[tuple[np.ndarray, np.ndarray], ...]]:
+    """(discrete ``T_oo'`` 4x4, continuous (axis, offset m)) symmetries of the stand-in's shape (ignoring the
+    label, which breaks them all), as :class:`posebop.models.ModelInfo` holds them.
 
     Boxes: 180-degree turns about x, y and z. Cartons and the flattened bottles: 180 degrees about z. Round
     solids: continuous about z; cans (whose rims are alike at both ends) also a 180-degree flip about x.
     """
     sx, sy, _ = obj.size
-    cont = [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]
+    cont = ((np.array([0.0, 0.0, 1.0]), np.zeros(3)),)
     if obj.kind == "box":
-        return {"symmetries_discrete": [_rot("x"), _rot("y"), _rot("z")]}
+        return (_rot("x"), _rot("y"), _rot("z")), ()
     if obj.kind == "carton" or (obj.kind == "bottle" and sx != sy):
-        return {"symmetries_discrete": [_rot("z")]}
+        return (_rot("z"),), ()
     if obj.kind in ("can", "short_can"):
-        return {"symmetries_continuous": cont, "symmetries_discrete": [_rot("x")]}
-    return {"symmetries_continuous": cont}
+        return (_rot("x"),), cont
+    return (), cont
 
 
-def model_info(obj: HopeObject, vertices_mm: np.ndarray, with_symmetries: bool) -> dict:
-    """One ``models_info.json`` entry (mm): diameter of the stored vertices, bbox min and size."""
-    V = np.asarray(vertices_mm, dtype=np.float32).astype(np.float64)  # what a reader of the PLY sees
-    info: dict = {"diameter": diameter(V)}
-    for k, a in enumerate("xyz"):
-        info[f"min_{a}"] = -0.5 * obj.size_mm[k]
-        info[f"size_{a}"] = obj.size_mm[k]
-    if with_symmetries:
-        info.update(geometric_symmetries(obj))
-    return info
+def model_info(obj: HopeObject, vertices_mm: np.ndarray, with_symmetries: bool) -> ModelInfo:
+    """One ``models_info.json`` entry: diameter of the vertices as the PLY stores them (float32 mm, what a
+    reader of the file sees), the catalog's bounding box."""
+    V = np.asarray(vertices_mm, dtype=np.float32).astype(np.float64)
+    size = np.array(obj.size_mm) / 1000.0
+    disc, cont = geometric_symmetries(obj) if with_symmetries else ((), ())
+    return ModelInfo(obj.obj_id, diameter(V) / 1000.0, -0.5 * size, size, disc, cont)
 
 
 def _write(path: Path, data: bytes | str) -> Path:
@@ -129,8 +123,10 @@ def _write(path: Path, data: bytes | str) -> Path:
     return path
 
 
-def _json(obj: dict) -> str:
-    return json.dumps(obj, indent=2, sort_keys=False) + "\n"
+def _write_info(path: Path, infos: dict[int, ModelInfo]) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_models_info(path, infos)
+    return path
 
 
 def build_assets(
@@ -149,8 +145,8 @@ def build_assets(
     objs = HOPE_OBJECTS if obj_ids is None else tuple(by_id(i) for i in sorted(set(obj_ids)))
     models, mj = out / "models", out / "mujoco"
     written: list[Path] = []
-    infos: dict[str, dict] = {}
-    geo: dict[str, dict] = {}
+    infos: dict[int, ModelInfo] = {}
+    geo: dict[int, ModelInfo] = {}
     for obj in objs:
         V, F, UV = build_mesh(obj)
         N = vertex_normals(V, F)
@@ -163,11 +159,11 @@ def build_assets(
         mtl = f"# {obj.name}\nnewmtl label\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nmap_Kd {stem}.png\n"
         written.append(_write(mj / f"{stem}.mtl", mtl))
         written.append(_write(mj / f"{stem}.png", tex))
-        infos[str(obj.obj_id)] = model_info(obj, V_mm, with_symmetries)
-        geo[str(obj.obj_id)] = model_info(obj, V_mm, True)
-    written.append(_write(models / "models_info.json", _json(infos)))
+        infos[obj.obj_id] = model_info(obj, V_mm, with_symmetries)
+        geo[obj.obj_id] = model_info(obj, V_mm, True)
+    written.append(_write_info(models / MODELS_INFO, infos))
     if geometric_info_name:
-        written.append(_write(models / geometric_info_name, _json(geo)))
+        written.append(_write_info(models / geometric_info_name, geo))
     return written
 
 

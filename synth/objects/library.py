@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.models import read_ply
+from posebop.models import model_path, read_ply
 from synth.objects.catalog import HOPE_OBJECTS
 
 DEFAULT_RGBA: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
@@ -107,7 +107,7 @@ def load_models(
     hope_names = {o.obj_id: o.name for o in HOPE_OBJECTS}
     out: dict[int, ObjectModel] = {}
     for obj_id in ids:
-        path = d / f"obj_{obj_id:06d}.ply"
+        path = model_path(d, obj_id)
         if obj_id not in info and not path.is_file():
             raise ValueError(f"{d}: object {obj_id} is neither in models_info.json nor a PLY file")
         mesh = read_ply(path)

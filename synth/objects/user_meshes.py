@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from posebop.models import write_ply
+from posebop.models import ModelInfo, model_path, read_models_info, write_models_info, write_ply
 from synth.config import UserMeshConfig
 from synth.objects.build import diameter
 from synth.objects.library import ObjectModel
@@ -44,9 +43,12 @@ def load_user_mesh(cfg: UserMeshConfig) -> ObjectModel:
     elif getattr(visual, "kind", None) in ("vertex", "face"):
         colors = np.asarray(visual.vertex_colors if visual.kind == "vertex" else visual.face_colors, float)
         rgba = tuple(float(c) for c in colors[:, :4].mean(axis=0) / 255.0)
+    # the file's own vertex normals when it has them, else trimesh's (face normals averaged at each vertex);
+    # the model PLY carries them, and renderers that shade with PLY normals (bop_toolkit's) need them
+    normals = np.asarray(mesh.vertex_normals, dtype=np.float64)
     return ObjectModel(obj_id=cfg.obj_id, name=cfg.name or path.stem, vertices=V,
                        faces=np.asarray(mesh.faces, dtype=np.int64), uv=uv, texture=texture, rgba=rgba,
-                       diameter=diameter(V), source=path)
+                       diameter=diameter(V), normals=normals, source=path)
 
 
 def add_models_to_folder(models_dir: Path, models: Sequence[ObjectModel]) -> None:
@@ -59,14 +61,11 @@ def add_models_to_folder(models_dir: Path, models: Sequence[ObjectModel]) -> Non
         if m.texture is not None:
             tex_name = f"obj_{m.obj_id:06d}.png"
             Image.fromarray(m.texture).save(models_dir / tex_name)
-        write_ply(models_dir / f"obj_{m.obj_id:06d}.ply", m.vertices, m.faces, uv=m.uv, texture_file=tex_name)
+        write_ply(model_path(models_dir, m.obj_id), m.vertices, m.faces, normals=m.normals, uv=m.uv,
+                  texture_file=tex_name)
     for info_path in sorted(models_dir.glob("models_info*.json")):
-        info = json.loads(info_path.read_text())
+        infos = read_models_info(info_path)
         for m in models:
-            lo, hi = m.vertices.min(axis=0) * 1000.0, m.vertices.max(axis=0) * 1000.0
-            entry = {"diameter": m.diameter * 1000.0}
-            for k, a in enumerate("xyz"):
-                entry[f"min_{a}"] = float(lo[k])
-                entry[f"size_{a}"] = float(hi[k] - lo[k])
-            info[str(m.obj_id)] = entry
-        info_path.write_text(json.dumps(dict(sorted(info.items(), key=lambda kv: int(kv[0]))), indent=2) + "\n")
+            lo, hi = m.vertices.min(axis=0), m.vertices.max(axis=0)
+            infos[m.obj_id] = ModelInfo(m.obj_id, m.diameter, lo, hi - lo)
+        write_models_info(info_path, infos)
