@@ -25,10 +25,12 @@ def check_version(path: Path, found_format: object, found_version: object, expec
         if absent_is_v1:
             return 1
         raise BopFormatError(f"{path}: no 'format' and 'version' fields, so not a {expected_format} file")
+    # HDF5 attributes come back as numpy scalars: compare and show them as plain values
+    found_format, found_version = (v.item() if hasattr(v, "item") else v for v in (found_format, found_version))
     if found_format != expected_format:
         raise BopFormatError(f"{path}: format {found_format!r} is not {expected_format!r}")
     try:
-        version = int(found_version)  # HDF5 attributes come back as numpy integers
+        version = int(found_version) if int(found_version) == found_version else None
     except (TypeError, ValueError):
         version = None
     if version not in known_versions:

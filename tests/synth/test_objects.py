@@ -368,3 +368,29 @@ def test_mujoco_spec_takes_model_arrays_and_texture(models: dict[int, ObjectMode
     top, bottom = img[row(0.025), 80].astype(int), img[row(-0.025), 80].astype(int)
     assert top[0] > 150 and top[2] < 80, top  # upper half red: v not flipped upside down
     assert bottom[2] > 150 and bottom[0] < 80, bottom
+
+
+def test_user_mesh_model_files_carry_normals_and_go_through_the_bop_writer(tmp_path: Path) -> None:
+    """The PLY written for a user mesh has trimesh's unit vertex normals (not zeros, which bop_toolkit's
+    renderer would shade black) and its models_info entry comes from posebop's writer."""
+    from posebop.models import read_models_info, read_ply
+    from synth.config import UserMeshConfig
+    from synth.objects.user_meshes import add_models_to_folder, load_user_mesh
+
+    src = tmp_path / "cyl.stl"
+    trimesh.creation.cylinder(radius=20.0, height=50.0, sections=24).export(src)  # mm
+    model = load_user_mesh(UserMeshConfig(path=src, obj_id=40, scale=0.001))
+    folder = tmp_path / "models"
+    folder.mkdir()
+    (folder / "models_info.json").write_text(json.dumps({"3": {"diameter": 10.0, "min_x": -1.0, "size_x": 2.0,
+                                                              "min_y": -1.0, "size_y": 2.0, "min_z": -1.0,
+                                                              "size_z": 2.0}}))
+    add_models_to_folder(folder, [model])
+    mesh = read_ply(folder / "obj_000040.ply")
+    assert mesh.normals is not None and np.allclose(np.linalg.norm(mesh.normals, axis=1), 1.0, atol=1e-5)
+    expected = trimesh.load(src, force="mesh", process=False).vertex_normals
+    assert np.allclose(mesh.normals, expected, atol=1e-6)
+    infos = read_models_info(folder / "models_info.json")
+    assert sorted(infos) == [3, 40] and infos[3].diameter == 0.01
+    assert np.allclose(infos[40].bbox_size, [0.04, 0.04, 0.05], atol=1e-9)
+    assert infos[40].diameter == pytest.approx(model.diameter)

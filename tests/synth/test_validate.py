@@ -124,3 +124,23 @@ def test_an_object_pose_that_disagrees_with_scene_extra_is_named(tiny_dynamic_da
     write_scene_gt(lay.scene_file(0, "scene_gt.json"), gt)
     text = str(validate_dataset(lay.root))
     assert "scene 0 images 1: object world poses implied by scene_gt and scene_camera differ from T_wo" in text
+
+
+def test_invisible_instances_get_no_boxes_and_validate_checks_both_boxes(tiny_dynamic_dataset, tmp_path):
+    """bop_toolkit's calc_gt_info.py writes bbox_obj [-1, -1, -1, -1] when nothing of the instance is visible."""
+    lay = _copy(tiny_dynamic_dataset, tmp_path / "d")
+    path = lay.scene_file(0, "scene_gt_info.json")
+    info = json.loads(path.read_text())
+    hidden = [(im, g) for im, rows in info.items() for g, r in enumerate(rows) if r["px_count_visib"] == 0]
+    assert hidden  # the occluder hides an instance entirely: the case under test
+    for im, g in hidden:
+        assert info[im][g]["bbox_obj"] == info[im][g]["bbox_visib"] == [-1, -1, -1, -1]
+        assert info[im][g]["px_count_all"] > 0  # its silhouette is in view, behind the occluder
+    im, g = hidden[0]
+    info[im][g]["bbox_obj"] = [10, 10, 5, 5]  # what the project wrote before
+    shown = next((i, k) for i, rows in info.items() for k, r in enumerate(rows) if r["px_count_visib"] > 0)
+    info[shown[0]][shown[1]]["bbox_visib"][2] += 3
+    path.write_text(json.dumps(info))
+    text = str(validate_dataset(lay.root, geometry=False))
+    assert f"image {im} gt {g} (obj" in text and "bbox_obj [10, 10, 5, 5] for an instance with no visible" in text
+    assert f"image {shown[0]} gt {shown[1]} (obj" in text and "but mask_visib's box is" in text
