@@ -1,6 +1,6 @@
 """Offline runs on a BOP dataset: per-frame estimates in, tracked BOP results and trajectories (HDF5) out.
 
-The input is read by :func:`tracker.measurements.read_measurements`: with a sidecar (docs/measurements.md)
+The input is read by :func:`tracker.measurements.read_measurements`: with a sidecar (docs/formats.md)
 the visible pixel counts, timestamps and measured camera poses come from it; without one ``n_px`` is derived
 from the model's projection at the estimated pose, ``t = im_id / fps`` and ``T_wc`` from ``scene_camera.json``.
 """

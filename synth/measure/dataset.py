@@ -1,5 +1,5 @@
 """``measure_dataset``: simulated per-frame estimates for every scene of a BOP dataset with ground truth, written
-as a BOP results CSV plus a JSON sidecar keyed to its rows (format: docs/measurements.md)."""
+as a BOP results CSV plus a JSON sidecar keyed to its rows (format: docs/formats.md)."""
 
 from __future__ import annotations
 
