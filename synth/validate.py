@@ -20,6 +20,7 @@ import numpy as np
 from tqdm import tqdm
 
 from posebop.errors import BopFormatError
+from posebop.formats.scene_extra import read_scene_extra
 from posebop.geometry import invert
 from posebop.images import read_depth, read_mask, read_rgb
 from posebop.layout import SCENE_FILES, DatasetLayout
@@ -45,6 +46,7 @@ CHORD_FACTOR = 2.0
 JUMP_WINDOW = 5  # steps each side that give the typical step
 CENTRE_MARGIN = 0.1  # of the mask box size, plus 2 px
 MAX_FRAMES_LISTED = 5
+NO_BOX = (-1, -1, -1, -1)  # bop_toolkit's box of an empty mask
 
 
 @dataclass
@@ -180,21 +182,17 @@ def _check_camera_poses(report: ValidationReport, layout: DatasetLayout, sid: in
 
 def _check_against_h5(report: ValidationReport, h5_path: Path, sid: int, im_ids: list[int], gt: dict,
                       T_cw: np.ndarray, T_wc: np.ndarray) -> None:
-    import h5py
 
     from posebop.geometry import rotation_angle
 
     try:
-        with h5py.File(h5_path, "r") as f:
-            T_wc_h5 = np.asarray(f["T_wc"]) if "T_wc" in f else None
-            T_wo_h5 = np.asarray(f["T_wo"]) if "T_wo" in f else None
-            obj_ids = [int(i) for i in f["obj_ids"]] if "obj_ids" in f else None
-    except OSError as exc:
-        report.add(f"{h5_path}: cannot be read ({exc})")
+        extra = read_scene_extra(h5_path)
+    except BopFormatError as exc:
+        report.add(str(exc))
         return
-    if T_wc_h5 is None:
-        return
-    if T_wc_h5.ndim != 3 or T_wc_h5.shape[1:] != (4, 4) or max(im_ids) >= len(T_wc_h5):
+    T_wc_h5, T_wo_h5 = extra.T_wc, extra.T_wo
+    obj_ids = None if extra.obj_ids is None else [int(i) for i in extra.obj_ids]
+    if max(im_ids) >= len(T_wc_h5):
         report.add(f"{h5_path}: T_wc has shape {T_wc_h5.shape}, not (images, 4, 4) for image ids up to "
                    f"{max(im_ids)}")
         return
@@ -304,6 +302,7 @@ def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: di
                 report.add(f"{where}: px_count_visib {inf.px_count_visib} but mask_visib has {visib.sum()}")
             if int(mask.sum()) > inf.px_count_all:
                 report.add(f"{where}: px_count_all {inf.px_count_all} is below the in-image mask {mask.sum()}")
+            _check_boxes(report, where, inf, mask, visib)
             expect = inf.px_count_visib / inf.px_count_all if inf.px_count_all else 0.0
             if abs(inf.visib_fract - expect) > 1e-6:
                 report.add(f"{where}: visib_fract {inf.visib_fract} != px_count_visib / px_count_all")
@@ -320,6 +319,31 @@ def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: di
             if check_geometry and inst.obj_id in verts:
                 _check_instance(report, where, verts[inst.obj_id], inst.T_co, cam.K, mask, visib, near_depth)
     return report
+
+
+def _mask_box(mask: np.ndarray) -> tuple[int, int, int, int]:
+    """``[x, y, max - min, max - min]`` of a mask's pixels (bop_toolkit's calc_2d_bbox); -1s when empty."""
+    ys, xs = np.nonzero(mask)
+    if not len(xs):
+        return NO_BOX
+    return int(xs.min()), int(ys.min()), int(xs.max() - xs.min()), int(ys.max() - ys.min())
+
+
+def _check_boxes(report: ValidationReport, where: str, inf, mask: np.ndarray, visib: np.ndarray) -> None:
+    """``bbox_visib`` is the box of ``mask_visib``; ``bbox_obj`` is -1s when nothing is visible (as bop_toolkit
+    writes it) and otherwise holds the in-image part of ``mask`` (it also covers parts outside the image)."""
+    box_visib = _mask_box(visib)
+    if tuple(inf.bbox_visib) != box_visib:
+        report.add(f"{where}: bbox_visib {list(inf.bbox_visib)} but mask_visib's box is {list(box_visib)}")
+    if inf.px_count_visib == 0:
+        if tuple(inf.bbox_obj) != NO_BOX:
+            report.add(f"{where}: bbox_obj {list(inf.bbox_obj)} for an instance with no visible pixel "
+                       "(bop_toolkit writes [-1, -1, -1, -1])")
+        return
+    x, y, w, h = _mask_box(mask)
+    bx, by, bw, bh = inf.bbox_obj
+    if w >= 0 and (bw < 0 or x < bx or y < by or x + w > bx + bw or y + h > by + bh):
+        report.add(f"{where}: bbox_obj {list(inf.bbox_obj)} does not hold the mask's box {[x, y, w, h]}")
 
 
 def _validate_scene_job(job: tuple) -> ValidationReport:
