@@ -60,7 +60,8 @@ class CameraConfig:
 
 @dataclass(frozen=True)
 class MotionConfig:
-    """Motion model. ``model``: ``constant_pose`` or ``constant_velocity``.
+    """Motion model. ``model``: a name in ``tracker.motion_models.MOTION_MODELS`` (``constant_pose``,
+    ``constant_velocity``, ``constant_acceleration``).
 
     constant_pose: pose random walk, covariance diag(pose_noise_r x3, pose_noise_t x3) * dt (rad^2/s, m^2/s).
     constant_velocity: the body twist [omega; v] (rad/s, m/s, object frame) is in the state; white noise on
@@ -69,6 +70,9 @@ class MotionConfig:
     the integrated noise accel_noise * dt^3 / 3 (GTSAM's WNOA motion prior; never a stiff constraint).
     pose_noise_* is not used by constant_velocity. ``init_velocity_sigma_*``: prior on a new track's twist
     (rad/s, m/s). ``min_dt``: floor on dt (s) so repeated stamps cannot make a zero covariance.
+    constant_acceleration: the twist and its rate (rad/s^2, m/s^2) are in the state; white noise on jerk with
+    intensity jerk_noise_r / jerk_noise_t (rad^2/s^5, m^2/s^5: the twist-rate random walk);
+    ``init_twist_rate_sigma_*``: prior on a new track's twist rate (rad/s^2, m/s^2).
     """
 
     model: str = "constant_pose"
@@ -78,6 +82,12 @@ class MotionConfig:
     accel_noise_r: float = 1.0
     init_velocity_sigma_t: float = 0.5
     init_velocity_sigma_r: float = 2.0
+    # constant_acceleration defaults from the measured motion of the paper's generator (design.md 6: linear
+    # acceleration RMS 0.55 m/s^2, angular speed RMS 0.79 rad/s, changing over about a second)
+    jerk_noise_t: float = 0.3
+    jerk_noise_r: float = 3.0
+    init_twist_rate_sigma_t: float = 1.0
+    init_twist_rate_sigma_r: float = 3.0
     min_dt: float = 1.0e-3
 
 
@@ -157,7 +167,6 @@ class TrackerConfig:
 
 _CHOICES = {
     ("method",): ("factor_graph", "passthrough"),
-    ("motion", "model"): ("constant_pose", "constant_velocity"),
     ("association", "assignment"): ("hungarian", "greedy"),
     ("covariance", "translation"): ("decoupled", "isotropic"),
     ("covariance", "frame"): ("cprime", "camera"),
@@ -166,7 +175,9 @@ _CHOICES = {
 
 def validate(cfg: TrackerConfig, source: str = "<config>") -> None:
     """Check choices and positivity; raises ConfigError naming the key."""
-    for path, choices in _CHOICES.items():
+    from tracker.motion_models import MOTION_MODELS  # (imports this module)
+
+    for path, choices in {**_CHOICES, ("motion", "model"): tuple(MOTION_MODELS)}.items():
         obj: Any = cfg
         for p in path:
             obj = getattr(obj, p)

@@ -4,24 +4,23 @@ State per step k (one per associated measurement, at the measurement's time t_k)
 
 * ``X_k = T_wo`` (Pose3): the object pose in the world; perturbations are right (object frame), tangent order
   ``[omega; v]`` (rad, m) as GTSAM's Pose3.
-* constant velocity only: ``V_k`` (Vector6) the body twist ``[omega; v]`` of the object (rad/s, m/s, object
-  frame), so that a constant twist moves the pose as ``X(t + dt) = X(t) Exp(V dt)`` (a screw motion).
+* the motion model's derivatives (``tracker.motion_models``), one Vector6 each in the object frame: none for
+  constant pose; ``V_k`` the body twist ``[omega; v]`` (rad/s, m/s) for constant velocity, so that a constant
+  twist moves the pose as ``X(t + dt) = X(t) Exp(V dt)`` (a screw motion); ``V_k`` and its rate ``A_k`` for
+  constant acceleration.
 
 Factors:
 
 * measurement: ``PriorFactorPose3(X_k, T_wc T~_co, Sigma)``, error ``Log(T~_wo^-1 X_k)`` in the object frame
   (the paper's ``Log(T_O^-1 T_C T~_CO)`` up to sign). ``Sigma`` is the paper's covariance model plus the
   camera factor marginalised per track (``covariance.world_measurement_cov``).
-* constant pose: ``BetweenFactorPose3(X_{k-1}, X_k, I, Q_pose dt)`` (pose random walk).
-* constant velocity: ``WnoaMotionFactorPose3(X_{k-1}, V_{k-1}, X_k, V_k)`` with ``dt = t_k - t_{k-1}``: GTSAM's
-  white-noise-on-acceleration prior on SE(3) (Barfoot's constant-velocity Gaussian process), error
-  ``[Log(X_{k-1}^-1 X_k) - V_{k-1} dt;  J_r^-1(.) V_k - V_{k-1}]`` (pose by integration of the twist, and the
-  paper's velocity-difference residual) with the exact discretised covariance
-  ``[Q dt^3/3, Q dt^2/2; Q dt^2/2, Q dt]``, ``Q = diag(accel_noise_r x3, accel_noise_t x3)`` the velocity
-  random-walk intensity. Never a stiff constraint: the pose block is the integrated velocity noise.
+* motion: the model's factors between consecutive states, ``dt = t_k - t_{k-1}`` apart (constant pose: a pose
+  random walk ``BetweenFactorPose3``; constant velocity: GTSAM's ``WnoaMotionFactorPose3``; constant
+  acceleration: a white-noise-on-jerk ``CustomFactor``; see each model's module), and a prior on the
+  derivatives of a track's first state.
 
 Conditioning: process noise that scales with dt vanishes for tiny dt (a 1 kHz stream) and a far object's
-measurement is very uncertain, and GTSAM's Cholesky then declares the system indeterminant. Both motion factors
+measurement is very uncertain, and GTSAM's Cholesky then declares the system indeterminant. Every motion factor
 therefore have their noise floored at the linked state's largest variance / ``motion.MAX_MOTION_STIFFNESS``
 (never binding at 30 Hz with the shipped presets; see there), so the graph is well-posed for any dt > 0.
 
@@ -47,7 +46,8 @@ import gtsam
 import numpy as np
 
 from tracker.config import TrackerConfig
-from tracker.motion import conditioned_pose_noise, conditioned_wnoa_psd, extrapolate_pose
+from tracker.motion_models import MotionState, cov_name, motion_model
+from tracker.motion_models.base import POSE_SYMBOL
 
 _NEVER = 1 << 30  # iSAM2's own relinearisation period: never (relinearisation is forced per track, see add())
 
@@ -57,10 +57,12 @@ class GraphError(RuntimeError):
 
 
 def X(k: int) -> int:
-    return gtsam.symbol("x", k)
+    """Key of the pose of state ``k``."""
+    return gtsam.symbol(POSE_SYMBOL, k)
 
 
 def V(k: int) -> int:
+    """Key of the twist of state ``k`` (constant velocity and acceleration)."""
     return gtsam.symbol("v", k)
 
 
@@ -68,26 +70,39 @@ def _gaussian(cov: np.ndarray):
     return gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=np.float64))
 
 
-def _diag(cov: np.ndarray):
-    return gtsam.noiseModel.Diagonal.Variances(np.ascontiguousarray(np.diag(cov), dtype=np.float64))
-
-
 @dataclass(frozen=True)
 class GraphEstimate:
     """The newest state of a track: time (s), ``T_wo`` 4x4, its 6x6 covariance ``[omega; v]`` (object frame);
-    for constant velocity the body twist ``[omega; v]`` (6,) and its 6x6 covariance, else None."""
+    ``motion``: the motion model's snapshot fields (e.g. ``twist`` (6,) and ``cov_twist`` (6, 6); empty for
+    constant pose)."""
 
     t: float
     T_wo: np.ndarray
     cov: np.ndarray
-    twist: np.ndarray | None
-    cov_twist: np.ndarray | None
+    motion: MotionState
+
+    @property
+    def twist(self) -> np.ndarray | None:
+        """The body twist ``[omega; v]`` (rad/s, m/s), None when the model has none."""
+        return self.motion.get("twist")
+
+    @property
+    def cov_twist(self) -> np.ndarray | None:
+        return self.motion.get("cov_twist")
+
+
+def _motion_state(model, derivs, covs) -> dict[str, np.ndarray]:
+    """Snapshot fields from the estimated derivatives and their marginal covariances."""
+    out = {}
+    for name, d, c in zip(model.derivatives, derivs, covs, strict=True):
+        out[name], out[cov_name(name)] = d, c
+    return out
 
 
 class _Base:
     def __init__(self, cfg: TrackerConfig):
         self.cfg = cfg
-        self.cv = cfg.motion.model == "constant_velocity"
+        self.model = motion_model(cfg.motion)
         self.k = 0
         self.n_states = 0
         self.estimate: GraphEstimate | None = None
@@ -97,31 +112,16 @@ class _Base:
         """Factors linking state k-1 to state k, ``dt`` seconds later (floored at ``min_dt``). ``ref_cov``
         (6x6): the covariance of the weakest state the factor links, for the conditioning floor of
         ``motion.MAX_MOTION_STIFFNESS`` (so that a tiny dt cannot make a stiff constraint)."""
-        m = self.cfg.motion
-        dt = max(dt, m.min_dt)
-        if not self.cv:
-            cov, floored = conditioned_pose_noise(m, dt, ref_cov)
-            factors = [gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(), _diag(cov))]
-        else:
-            psd, floored = conditioned_wnoa_psd(m, dt, ref_cov)
-            factors = [gtsam.WnoaMotionFactorPose3(gtsam.StateData(X(k - 1), V(k - 1), 0.0),
-                                                   gtsam.StateData(X(k), V(k), dt), psd)]
+        dt = max(dt, self.cfg.motion.min_dt)
+        factors, floored = self.model.motion_factors(self.model.keys(k - 1), self.model.keys(k), dt, ref_cov)
         self.n_floored += floored
         return factors
 
-    def _velocity_prior(self, k: int, twist: np.ndarray | None = None, cov: np.ndarray | None = None):
-        m = self.cfg.motion
-        if cov is None:
-            noise = gtsam.noiseModel.Diagonal.Sigmas(np.array([m.init_velocity_sigma_r] * 3
-                                                              + [m.init_velocity_sigma_t] * 3))
-        else:
-            noise = _gaussian(cov)
-        return gtsam.PriorFactorVector(V(k), np.zeros(6) if twist is None else np.asarray(twist, float), noise)
-
-    def _initial_guess(self, dt: float) -> tuple[gtsam.Pose3, np.ndarray | None]:
+    def _initial_guess(self, dt: float) -> tuple[gtsam.Pose3, tuple[np.ndarray, ...]]:
         est = self.estimate
-        T = extrapolate_pose(est.T_wo, est.twist, dt)
-        return gtsam.Pose3(T), (None if est.twist is None else np.array(est.twist))
+        model = self.model
+        T = model.extrapolate_pose(est.T_wo, est.motion, dt)
+        return gtsam.Pose3(T), model.extrapolate_derivatives(model.derivatives_of(est.motion), dt)
 
 
 class SmootherGraph(_Base):
@@ -134,7 +134,7 @@ class SmootherGraph(_Base):
     def __init__(self, cfg: TrackerConfig, t: float, T_wo: np.ndarray, cov: np.ndarray, phase: int = 0):
         super().__init__(cfg)
         self.phase = int(phase)
-        self._start(t, T_wo, cov, None, None)
+        self._start(t, T_wo, cov, None)
 
     def _new_isam(self) -> gtsam.ISAM2:
         params = gtsam.ISAM2Params()
@@ -144,9 +144,9 @@ class SmootherGraph(_Base):
         return gtsam.ISAM2(params)
 
     def _keys(self, j: int) -> tuple[int, ...]:
-        return (X(j), V(j)) if self.cv else (X(j),)
+        return self.model.keys(j)
 
-    def _start(self, t, T_wo, cov, twist, cov_twist) -> None:
+    def _start(self, t, T_wo, cov, state: MotionState | None) -> None:
         """(Re)start the smoother with one state and priors (measurement, or the current marginal on reseed)."""
         try:
             self.isam = self._new_isam()
@@ -156,9 +156,10 @@ class SmootherGraph(_Base):
             values = gtsam.Values()
             graph.add(gtsam.PriorFactorPose3(X(0), gtsam.Pose3(T_wo), _gaussian(cov)))
             values.insert(X(0), gtsam.Pose3(T_wo))
-            if self.cv:
-                graph.add(self._velocity_prior(0, twist, cov_twist))
-                values.insert(V(0), np.zeros(6) if twist is None else np.asarray(twist, float))
+            for f in self.model.derivative_priors(0, state):
+                graph.add(f)
+            for key, value in zip(self._keys(0)[1:], self.model.initial_derivatives(state), strict=True):
+                values.insert(key, value)
         except (RuntimeError, ValueError) as exc:
             raise GraphError(str(exc)) from exc
         self._update(graph, values, t, relinearize=False)
@@ -180,12 +181,13 @@ class SmootherGraph(_Base):
             isam.update(graph, values, params)
             pose = isam.calculateEstimatePose3(keys[0])
             T = pose.matrix()
-            if self.cv:
-                twist = np.asarray(isam.calculateEstimateVector(keys[1]), dtype=np.float64)
+            if len(keys) > 1:
+                derivs = [np.asarray(isam.calculateEstimateVector(key), dtype=np.float64) for key in keys[1:]]
                 joint = isam.jointMarginalCovariance(keys).fullMatrix()  # one query, on the root clique
-                cov, cov_twist = joint[:6, :6], joint[6:, 6:]
+                cov = joint[:6, :6]
+                blocks = [joint[6 * i:6 * i + 6, 6 * i:6 * i + 6] for i in range(1, len(keys))]
             else:
-                twist = cov_twist = None
+                derivs, blocks = [], []
                 cov = np.asarray(isam.marginalCovariance(keys[0]))
         except (RuntimeError, ValueError) as exc:  # IndeterminantLinearSystem, ValuesKeyDoesNotExist, bad noise
             raise GraphError(str(exc)) from exc
@@ -193,7 +195,7 @@ class SmootherGraph(_Base):
             raise GraphError("non-finite estimate")
         self.n_states += 1
         self._pose = pose
-        self.estimate = GraphEstimate(t, T, cov, twist, cov_twist)
+        self.estimate = GraphEstimate(t, T, cov, _motion_state(self.model, derivs, blocks))
         if len(self.window) > self.cfg.graph.horizon:
             self._marginalize_oldest()
 
@@ -222,19 +224,16 @@ class SmootherGraph(_Base):
         except RuntimeError:
             est = self.estimate
             self.n_states -= 1
-            self._start(est.t, est.T_wo, est.cov, est.twist, est.cov_twist)
+            self._start(est.t, est.T_wo, est.cov, est.motion)
 
-    def _initial_guess(self, dt: float) -> tuple[gtsam.Pose3, np.ndarray | None]:
-        est = self.estimate
-        if est.twist is None or dt <= 0.0:
-            return self._pose, (None if est.twist is None else np.array(est.twist))
-        return self._pose.expmap(est.twist * dt), np.array(est.twist)
+    def _initial_guess(self, dt: float) -> tuple[gtsam.Pose3, tuple[np.ndarray, ...]]:
+        return self.model.extrapolate_pose3(self._pose, self.model.derivatives_of(self.estimate.motion), dt)
 
     def add(self, t: float, T_wo: np.ndarray, cov: np.ndarray) -> GraphEstimate:
         """Add a measurement ``T_wo`` (4x4) with covariance ``cov`` (6x6, object frame) at time ``t`` (s)."""
         est = self.estimate
         if self.k + 1 >= self.cfg.graph.reseed_every:
-            self._start(est.t, est.T_wo, est.cov, est.twist, est.cov_twist)
+            self._start(est.t, est.T_wo, est.cov, est.motion)
         dt = t - est.t
         k = self.k + 1
         try:
@@ -245,10 +244,10 @@ class SmootherGraph(_Base):
             for f in self._motion_factors(k, dt, est.cov):
                 graph.add(f)
             graph.add(gtsam.PriorFactorPose3(X(k), gtsam.Pose3(T_wo), _gaussian(cov)))
-            T0, v0 = self._initial_guess(dt)
+            T0, d0 = self._initial_guess(dt)
             values.insert(X(k), T0)
-            if self.cv:
-                values.insert(V(k), v0)
+            for key, value in zip(self._keys(k)[1:], d0, strict=True):
+                values.insert(key, value)
         except (RuntimeError, ValueError) as exc:
             raise GraphError(str(exc)) from exc
         self.k = k
@@ -266,22 +265,20 @@ class WindowGraph(_Base):
         # each entry: (k, t, measurement factor, motion factors linking k-1 -> k)
         self.states: deque = deque()
         self.values = gtsam.Values()
-        self._push(0, t, T_wo, cov, [], gtsam.Pose3(T_wo), np.zeros(6) if self.cv else None)
+        self._push(0, t, T_wo, cov, [], gtsam.Pose3(T_wo), self.model.initial_derivatives())
 
-    def _push(self, k, t, T_wo, cov, motion, T0, v0) -> None:
+    def _push(self, k, t, T_wo, cov, motion, T0, d0) -> None:
         try:
             meas = gtsam.PriorFactorPose3(X(k), gtsam.Pose3(T_wo), _gaussian(cov))
         except (RuntimeError, ValueError) as exc:
             raise GraphError(str(exc)) from exc
         self.states.append((k, t, meas, motion))
-        self.values.insert(X(k), T0)
-        if self.cv:
-            self.values.insert(V(k), v0)
+        for key, value in zip(self.model.keys(k), (T0, *d0), strict=True):
+            self.values.insert(key, value)
         while len(self.states) > self.cfg.graph.horizon:
             k_old = self.states.popleft()[0]
-            self.values.erase(X(k_old))
-            if self.cv:
-                self.values.erase(V(k_old))
+            for key in self.model.keys(k_old):
+                self.values.erase(key)
         self._solve(t)
 
     def _solve(self, t: float) -> None:
@@ -289,8 +286,8 @@ class WindowGraph(_Base):
         for i, (k, _, meas, motion) in enumerate(self.states):
             graph.add(meas)
             if i == 0:
-                if self.cv:
-                    graph.add(self._velocity_prior(k))
+                for f in self.model.derivative_priors(k):
+                    graph.add(f)
             else:
                 for f in motion:
                     graph.add(f)
@@ -302,31 +299,29 @@ class WindowGraph(_Base):
             marg = gtsam.Marginals(graph, result)
             T = result.atPose3(X(k)).matrix()
             cov = marg.marginalCovariance(X(k))
-            twist = cov_twist = None
-            if self.cv:
-                twist = np.asarray(result.atVector(V(k)), dtype=np.float64)
-                cov_twist = marg.marginalCovariance(V(k))
+            keys = self.model.keys(k)[1:]
+            derivs = [np.asarray(result.atVector(key), dtype=np.float64) for key in keys]
+            blocks = [np.asarray(marg.marginalCovariance(key)) for key in keys]
         except (RuntimeError, ValueError) as exc:
             raise GraphError(str(exc)) from exc
         if not (np.all(np.isfinite(T)) and np.all(np.isfinite(cov))):
             raise GraphError("non-finite estimate")
         self.values = result
         self.n_states += 1
-        cov_v = None if cov_twist is None else np.asarray(cov_twist)
-        self.estimate = GraphEstimate(t, T, np.asarray(cov), twist, cov_v)
+        self.estimate = GraphEstimate(t, T, np.asarray(cov), _motion_state(self.model, derivs, blocks))
 
     def add(self, t: float, T_wo: np.ndarray, cov: np.ndarray) -> GraphEstimate:
         """Add a measurement ``T_wo`` (4x4) with covariance ``cov`` (6x6, object frame) at time ``t`` (s)."""
         dt = t - self.estimate.t
         k = self.states[-1][0] + 1
-        T0, v0 = self._initial_guess(dt)
+        T0, d0 = self._initial_guess(dt)
         try:
             # reference: this measurement's covariance, i.e. a single state's information (the batch
             # elimination order is not the time order, so any state of the window can be a chain end)
             motion = self._motion_factors(k, dt, cov)
         except (RuntimeError, ValueError) as exc:
             raise GraphError(str(exc)) from exc
-        self._push(k, t, T_wo, cov, motion, T0, v0)
+        self._push(k, t, T_wo, cov, motion, T0, d0)
         return self.estimate
 
 

@@ -22,8 +22,9 @@ Shared-memory layout (one block, native byte order, all fields 8 bytes)::
     buffer 0  int64[4] (seq, n, gen, 0) + capacity records
     buffer 1  the same
 
-A record (``RECORD_DTYPE``, 800 bytes): track_id, obj_id, n_meas, flags (1 = has twist, 2 = passthrough
-score), t, score, T_wo (4x4), cov (6x6), twist (6), cov_twist (6x6).
+A record (:func:`record_dtype`, all float64 or int64): track_id, obj_id, n_meas, flags (2 = passthrough
+score), t, score, T_wo (4x4), cov (6x6), then the motion model's snapshot fields (``MotionModel.snapshot_fields``:
+none for constant pose; twist (6) and cov_twist (6x6) for constant velocity; 800 bytes a record there).
 
 Consistency (a seqlock on a double buffer): generation g goes to buffer ``g % 2``; the worker makes that
 buffer's ``seq`` odd, writes ``n`` and the records, makes ``seq`` even again, then sets ``gen = g``. A reader
@@ -51,24 +52,31 @@ import weakref
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from multiprocessing import shared_memory
+from types import MappingProxyType
 
 import numpy as np
 
 from tracker.config import TrackerConfig
 from tracker.inputs import update_args
+from tracker.motion_models import motion_model
 from tracker.snapshot import EMPTY_BATCH, SnapshotBatch, predict_tracks
 from tracker.types import Detection, TrackState
 
 log = logging.getLogger("tracker")
 
-__all__ = ["RECORD_DTYPE", "RealtimeTracker", "WorkerDied"]
+__all__ = ["RealtimeTracker", "WorkerDied", "record_dtype"]
 
-RECORD_DTYPE = np.dtype([
+_RECORD_FIELDS = [
     ("track_id", np.int64), ("obj_id", np.int64), ("n_meas", np.int64), ("flags", np.int64),
     ("t", np.float64), ("score", np.float64), ("T_wo", np.float64, (4, 4)), ("cov", np.float64, (6, 6)),
-    ("twist", np.float64, (6,)), ("cov_twist", np.float64, (6, 6)),
-])
-_HAS_TWIST, _HAS_SCORE = 1, 2
+]
+_HAS_SCORE = 2  # flags bit (bit 1, "has twist", is gone: every record has its model's fields)
+
+
+def record_dtype(config: TrackerConfig) -> np.dtype:
+    """The shared-memory record of one track for ``config``'s motion model (see the module docstring)."""
+    return np.dtype(_RECORD_FIELDS + [(name, np.float64, shape)
+                                      for name, shape in motion_model(config.motion).snapshot_fields()])
 _MAGIC = 0x54524B5348  # "TRKSH"
 _CTRL = 8  # int64 control words
 _BUF_HDR = 4  # int64 words before each buffer's records
@@ -83,8 +91,9 @@ class WorkerDied(RuntimeError):
 class _Layout:
     """Numpy views of the shared block (see the module docstring)."""
 
-    def __init__(self, buf, capacity: int, ring: int = RING):
+    def __init__(self, buf, capacity: int, dtype: np.dtype, ring: int = RING):
         self.capacity, self.ring_size = capacity, ring
+        self.motion_fields = tuple(n for n in dtype.names if n not in {f[0] for f in _RECORD_FIELDS})
         off = 0
         self.ctrl = np.ndarray((_CTRL,), np.int64, buf, off)
         off += _CTRL * 8
@@ -94,12 +103,12 @@ class _Layout:
         for _ in range(2):
             self.hdr.append(np.ndarray((_BUF_HDR,), np.int64, buf, off))
             off += _BUF_HDR * 8
-            self.recs.append(np.ndarray((capacity,), RECORD_DTYPE, buf, off))
-            off += capacity * RECORD_DTYPE.itemsize
+            self.recs.append(np.ndarray((capacity,), dtype, buf, off))
+            off += capacity * dtype.itemsize
 
     @staticmethod
-    def size(capacity: int, ring: int = RING) -> int:
-        return (_CTRL + ring * 3 + 2 * _BUF_HDR) * 8 + 2 * capacity * RECORD_DTYPE.itemsize
+    def size(capacity: int, dtype: np.dtype, ring: int = RING) -> int:
+        return (_CTRL + ring * 3 + 2 * _BUF_HDR) * 8 + 2 * capacity * dtype.itemsize
 
     # ----------------------------------------------------------------- writer (the worker)
     def publish(self, batch: SnapshotBatch) -> int:
@@ -112,10 +121,12 @@ class _Layout:
         hdr[0] += 1  # odd: being written
         r = recs[:n]
         r["track_id"], r["obj_id"], r["n_meas"] = batch.track_id[:n], batch.obj_id[:n], batch.n_meas[:n]
-        r["flags"] = batch.has_twist[:n] * _HAS_TWIST + batch.has_score[:n] * _HAS_SCORE
+        r["flags"] = batch.has_score[:n] * _HAS_SCORE
         r["t"], r["score"] = batch.t[:n], batch.score[:n]
         r["T_wo"], r["cov"] = batch.T_wo[:n], batch.cov[:n]
-        r["twist"], r["cov_twist"] = batch.twist[:n], batch.cov_twist[:n]
+        if n:  # (the empty batch may lack the fields)
+            for name in self.motion_fields:
+                r[name] = batch.motion[name][:n]
         hdr[1] = n
         hdr[2] = g
         hdr[0] += 1  # even: complete
@@ -141,12 +152,11 @@ class _Layout:
         return None
 
 
-def _to_batch(recs: np.ndarray) -> SnapshotBatch:
+def _to_batch(recs: np.ndarray, motion_fields: Sequence[str]) -> SnapshotBatch:
     recs.setflags(write=False)  # the batch's arrays are read-only views of this private copy
-    flags = recs["flags"]
-    return SnapshotBatch(recs["track_id"], recs["obj_id"], recs["t"], recs["T_wo"], recs["cov"], recs["twist"],
-                         recs["cov_twist"], (flags & _HAS_TWIST) != 0, recs["score"], (flags & _HAS_SCORE) != 0,
-                         recs["n_meas"])
+    motion = MappingProxyType({name: recs[name] for name in motion_fields})
+    return SnapshotBatch(recs["track_id"], recs["obj_id"], recs["t"], recs["T_wo"], recs["cov"], motion,
+                         recs["score"], (recs["flags"] & _HAS_SCORE) != 0, recs["n_meas"])
 
 
 # --------------------------------------------------------------------- the worker process
@@ -156,7 +166,7 @@ def _worker_main(shm_name: str, capacity: int, config: TrackerConfig, radius, cm
     from tracker.tracker import Tracker  # gtsam is imported here only
 
     shm = shared_memory.SharedMemory(name=shm_name)
-    lay = _Layout(shm.buf, capacity)
+    lay = _Layout(shm.buf, capacity, record_dtype(config))
     lay.ctrl[_C_PID] = os.getpid()
     parent = mp.parent_process()
     tracker = Tracker(config, radius)
@@ -278,8 +288,9 @@ class RealtimeTracker:
         self._cache: tuple[int, SnapshotBatch] = (0, EMPTY_BATCH)
 
         ctx = mp.get_context("spawn")
-        self._shm = shared_memory.SharedMemory(create=True, size=_Layout.size(self.capacity))
-        self._lay: _Layout | None = _Layout(self._shm.buf, self.capacity)
+        dtype = record_dtype(config)
+        self._shm = shared_memory.SharedMemory(create=True, size=_Layout.size(self.capacity, dtype))
+        self._lay: _Layout | None = _Layout(self._shm.buf, self.capacity, dtype)
         self._lay.ctrl[:] = 0
         self._lay.ctrl[_C_MAGIC], self._lay.ctrl[_C_CAPACITY], self._lay.ctrl[_C_RING] = _MAGIC, self.capacity, RING
         for h in self._lay.hdr:
@@ -429,7 +440,7 @@ class RealtimeTracker:
         if got is None:
             return batch
         g, recs = got
-        new = _to_batch(recs)
+        new = _to_batch(recs, lay.motion_fields)
         if g > self._cache[0]:
             self._cache = (g, new)
         return new

@@ -3,19 +3,21 @@
 ``Tracker.predict`` (in-process) and ``RealtimeTracker.predict`` (snapshot read from shared memory) both call
 :func:`predict_tracks`, so they give the same results from the same snapshot. It works on a
 :class:`SnapshotBatch` (every track's state stacked into arrays, built once per published snapshot) and is
-vectorised over tracks: numpy only, no GTSAM, no per-track Python beyond building the ``TrackState`` records.
+vectorised over tracks (the motion model's ``extrapolate_batch``): numpy only, no GTSAM, no per-track Python
+beyond building the ``TrackState`` records.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 
 from tracker.config import TrackerConfig
 from tracker.inputs import predict_time
-from tracker.motion import extrapolate_covs, extrapolate_poses
+from tracker.motion_models import motion_model
 from tracker.output import confidence_scores, suppress
 from tracker.types import TrackState
 
@@ -23,19 +25,26 @@ from tracker.types import TrackState
 @dataclass(frozen=True)
 class TrackSnapshot:
     """Immutable newest state of one track (what ``predict`` extrapolates). ``t``: time of the state (s);
-    ``T_wo``/``cov``: pose and its 6x6 covariance; ``twist``/``cov_twist``: body twist and its covariance
-    (constant velocity) or None (constant pose); ``score``: set for per-frame passthrough only (the detection's
-    score; the pose is then reported as is)."""
+    ``T_wo``/``cov``: pose and its 6x6 covariance; ``motion``: the motion model's snapshot fields (e.g. the body
+    twist ``twist`` and its covariance ``cov_twist``; empty for constant pose and passthrough); ``score``: set
+    for per-frame passthrough only (the detection's score; the pose is then reported as is)."""
 
     track_id: int
     obj_id: int
     t: float
     T_wo: np.ndarray
     cov: np.ndarray
-    twist: np.ndarray | None
-    cov_twist: np.ndarray | None
+    motion: Mapping[str, np.ndarray]
     n_meas: int
     score: float | None = None
+
+    @property
+    def twist(self) -> np.ndarray | None:
+        return self.motion.get("twist")
+
+    @property
+    def cov_twist(self) -> np.ndarray | None:
+        return self.motion.get("cov_twist")
 
 
 def _ro(a: np.ndarray) -> np.ndarray:
@@ -46,17 +55,16 @@ def _ro(a: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class SnapshotBatch:
     """Every track's state stacked (n tracks; read-only arrays): ids, ``t`` (n,), ``T_wo`` (n, 4, 4), ``cov``
-    (n, 6, 6), ``twist`` (n, 6; zero without one), ``cov_twist`` (n, 6, 6; zero without one), ``has_twist``,
-    ``score`` (n,; passthrough, NaN otherwise), ``has_score``, ``n_meas``."""
+    (n, 6, 6), ``motion`` (the motion model's snapshot fields stacked, e.g. ``twist`` (n, 6) and ``cov_twist``
+    (n, 6, 6); zero for passthrough rows), ``score`` (n,; passthrough, NaN otherwise), ``has_score``,
+    ``n_meas``."""
 
     track_id: np.ndarray
     obj_id: np.ndarray
     t: np.ndarray
     T_wo: np.ndarray
     cov: np.ndarray
-    twist: np.ndarray
-    cov_twist: np.ndarray
-    has_twist: np.ndarray
+    motion: Mapping[str, np.ndarray]
     score: np.ndarray
     has_score: np.ndarray
     n_meas: np.ndarray
@@ -65,32 +73,35 @@ class SnapshotBatch:
         return int(self.t.shape[0])
 
     @staticmethod
-    def of(snaps: Sequence[TrackSnapshot]) -> SnapshotBatch:
+    def of(snaps: Sequence[TrackSnapshot],
+           fields: Sequence[tuple[str, tuple[int, ...]]] = ()) -> SnapshotBatch:
+        """Stack ``snaps``; ``fields``: (name, shape) of the motion model's snapshot fields
+        (``MotionModel.snapshot_fields()``), zero where a snapshot has none (passthrough)."""
         n = len(snaps)
-        has_tw = np.array([s.twist is not None for s in snaps], dtype=bool)
         has_sc = np.array([s.score is not None for s in snaps], dtype=bool)
-        twist = np.zeros((n, 6))
-        cov_tw = np.zeros((n, 6, 6))
-        for i, s in enumerate(snaps):
-            if s.twist is not None:
-                twist[i] = s.twist
-                cov_tw[i] = s.cov_twist
+        motion = {}
+        for name, shape in fields:
+            a = np.zeros((n, *shape))
+            for i, s in enumerate(snaps):
+                if name in s.motion:
+                    a[i] = s.motion[name]
+            motion[name] = _ro(a)
         return SnapshotBatch(
             _ro(np.array([s.track_id for s in snaps], dtype=np.int64)),
             _ro(np.array([s.obj_id for s in snaps], dtype=np.int64)),
             _ro(np.array([s.t for s in snaps], dtype=np.float64)),
             _ro(np.array([s.T_wo for s in snaps], dtype=np.float64).reshape(n, 4, 4)),
             _ro(np.array([s.cov for s in snaps], dtype=np.float64).reshape(n, 6, 6)),
-            _ro(twist), _ro(cov_tw), _ro(has_tw),
+            MappingProxyType(motion),
             _ro(np.array([s.score if s.score is not None else np.nan for s in snaps], dtype=np.float64)),
             _ro(has_sc), _ro(np.array([s.n_meas for s in snaps], dtype=np.int64)))
 
     def snapshots(self) -> tuple[TrackSnapshot, ...]:
-        """Back to one record per track."""
+        """Back to one record per track (passthrough rows without motion fields)."""
         return tuple(TrackSnapshot(int(self.track_id[i]), int(self.obj_id[i]), float(self.t[i]), self.T_wo[i],
-                                   self.cov[i], self.twist[i] if self.has_twist[i] else None,
-                                   self.cov_twist[i] if self.has_twist[i] else None, int(self.n_meas[i]),
-                                   float(self.score[i]) if self.has_score[i] else None)
+                                   self.cov[i],
+                                   {} if self.has_score[i] else {k: v[i] for k, v in self.motion.items()},
+                                   int(self.n_meas[i]), float(self.score[i]) if self.has_score[i] else None)
                      for i in range(len(self)))
 
 
@@ -111,8 +122,7 @@ def predict_tracks(snaps: SnapshotBatch | Sequence[TrackSnapshot], t: float, con
         return []
     cfg = config
     dt = np.where(b.has_score, 0.0, np.maximum(t - b.t, 0.0))
-    T = extrapolate_poses(b.T_wo, b.twist, b.has_twist, dt)
-    cov = extrapolate_covs(cfg.motion, b.cov, b.cov_twist, b.has_twist, dt)
+    T, cov, twist = motion_model(cfg.motion).extrapolate_batch(b.T_wo, b.cov, b.motion, dt)
     vt = np.sqrt(np.maximum(np.linalg.det(cov[:, 3:, 3:]), 0.0))
     vr = np.sqrt(np.maximum(np.linalg.det(cov[:, :3, :3]), 0.0))
     tau_t, tau_r = cfg.output.tau_t, cfg.output.tau_r
@@ -122,8 +132,7 @@ def predict_tracks(snaps: SnapshotBatch | Sequence[TrackSnapshot], t: float, con
         valid = suppress(b.obj_id, T[:, :3, 3], score, conf, radius, cfg.output.suppress_radius_scale)
     else:
         valid = conf
-    zero = np.zeros(6)
     tl, vtl, vrl, cl, vl, sl = b.t.tolist(), vt.tolist(), vr.tolist(), conf.tolist(), valid.tolist(), score.tolist()
     ids, objs, nm = b.track_id.tolist(), b.obj_id.tolist(), b.n_meas.tolist()
     return [TrackState(ids[i], objs[i], t, T[i], cov[i], vtl[i], vrl[i], cl[i], vl[i], sl[i], tl[i], nm[i],
-                       b.twist[i] if b.has_twist[i] else zero) for i in range(n)]
+                       twist[i]) for i in range(n)]

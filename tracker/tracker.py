@@ -23,7 +23,7 @@ from tracker.config import TrackerConfig
 from tracker.covariance import camera_cov, measurement_cov, world_measurement_cov
 from tracker.graph import GraphError, SmootherGraph, WindowGraph, make_graph
 from tracker.inputs import update_args
-from tracker.motion import extrapolate_pose
+from tracker.motion_models import motion_model
 from tracker.snapshot import EMPTY_BATCH, SnapshotBatch, TrackSnapshot, predict_tracks
 from tracker.types import Detection, TrackState
 
@@ -106,6 +106,8 @@ class Tracker:
         self._snapshot: SnapshotBatch = EMPTY_BATCH
         self._update_lock = threading.Lock()
         self._cam_cov = camera_cov(config.camera.sigma_t, config.camera.sigma_r)
+        self._motion = motion_model(config.motion)
+        self._fields = self._motion.snapshot_fields()
 
     # ----------------------------------------------------------------- bookkeeping
     def _count(self, key: str, n: int = 1, msg: str = "") -> None:
@@ -236,10 +238,10 @@ class Tracker:
         snaps = []
         for d, T_co, n_px in dets:
             cov = world_measurement_cov(T_co, measurement_cov(T_co, n_px, self.config.covariance), self._cam_cov)
-            snaps.append(TrackSnapshot(self._next_id, d.obj_id, t, _readonly(T_wc @ T_co), _readonly(cov), None,
-                                       None, 1, d.score))
+            snaps.append(TrackSnapshot(self._next_id, d.obj_id, t, _readonly(T_wc @ T_co), _readonly(cov), {}, 1,
+                                       d.score))
             self._next_id += 1
-        self._snapshot = SnapshotBatch.of(snaps)
+        self._snapshot = SnapshotBatch.of(snaps, self._fields)
 
     def _associate_and_update(self, t: float, T_wc: np.ndarray, dets) -> None:
         cfg = self.config
@@ -257,8 +259,8 @@ class Tracker:
             tracks = tracks_by_label.get(obj_id, [])
             pairs: list[tuple[int, int]] = []
             if tracks:
-                T_pred = np.stack([extrapolate_pose(tr.graph.estimate.T_wo, tr.graph.estimate.twist, t - tr.t_last)
-                                   for tr in tracks])
+                T_pred = np.stack([self._motion.extrapolate_pose(tr.graph.estimate.T_wo, tr.graph.estimate.motion,
+                                                                 t - tr.t_last) for tr in tracks])
                 info = np.linalg.inv(np.stack(covs))
                 cost = gated_costs(T_pred, T_meas, info, cfg.association.gate_t, gate_r)
                 pairs = assign(cost, cfg.association.assignment)
@@ -311,8 +313,8 @@ class Tracker:
         for tr in self._tracks.values():
             e = tr.graph.estimate
             snaps.append(TrackSnapshot(tr.track_id, tr.obj_id, e.t, _readonly(e.T_wo), _readonly(e.cov),
-                                       _readonly(e.twist), _readonly(e.cov_twist), tr.n_meas))
-        self._snapshot = SnapshotBatch.of(snaps)  # atomic publication
+                                       {k: _readonly(v) for k, v in e.motion.items()}, tr.n_meas))
+        self._snapshot = SnapshotBatch.of(snaps, self._fields)  # atomic publication
 
     # ----------------------------------------------------------------- predict
     def predict(self, t: float) -> list[TrackState]:

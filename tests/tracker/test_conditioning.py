@@ -10,14 +10,9 @@ import pytest
 from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import MotionConfig, load_preset
 from tracker.covariance import measurement_cov, world_measurement_cov
-from tracker.motion import (
-    MAX_MOTION_STIFFNESS,
-    conditioned_pose_noise,
-    conditioned_wnoa_psd,
-    exp_se3,
-    pose_noise,
-    wnoa_psd,
-)
+from tracker.motion import MAX_MOTION_STIFFNESS, exp_se3
+from tracker.motion_models.const_pose import conditioned_pose_noise, pose_noise
+from tracker.motion_models.const_velocity import conditioned_wnoa_psd, wnoa_psd
 from tracker.tracker import Tracker
 
 TWIST = np.r_[0.0, 0.0, 0.3, 0.15, 0.0, 0.0]  # 0.3 rad/s about z, 0.15 m/s along x (body frame)

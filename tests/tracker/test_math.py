@@ -18,7 +18,9 @@ from tracker.covariance import (
     sigma_of_pixels,
     world_measurement_cov,
 )
-from tracker.motion import exp_se3, extrapolate_cov, integration_noise
+from tracker.motion import exp_se3
+from tracker.motion_models import MOTION_MODELS
+from tracker.motion_models.const_velocity import integration_noise
 from tracker.output import confidence_score, suppress
 
 
@@ -72,12 +74,15 @@ def test_exp_se3_matches_gtsam():
     assert np.allclose(exp_se3(np.r_[1e-10, 0, 0, 1, 2, 3]), gtsam.Pose3.Expmap(np.r_[1e-10, 0, 0, 1, 2, 3]).matrix())
 
 
-def test_covariance_grows_with_time_in_both_models():
+def test_covariance_grows_with_time_in_every_model():
     m = MotionConfig()
     c0 = np.eye(6) * 1e-6
-    cp = [ellipsoid_volumes(extrapolate_cov(m, c0, None, dt))[0] for dt in (0, 0.1, 1.0)]
-    cv = [ellipsoid_volumes(extrapolate_cov(m, c0, np.eye(6) * 1e-4, dt))[0] for dt in (0, 0.1, 1.0)]
-    assert cp[0] < cp[1] < cp[2] and cv[0] < cv[1] < cv[2]
+    state = {"twist": np.zeros(6), "cov_twist": np.eye(6) * 1e-4, "twist_rate": np.zeros(6),
+             "cov_twist_rate": np.eye(6) * 1e-3}
+    for cls in MOTION_MODELS.values():
+        model = cls(m)
+        vol = [ellipsoid_volumes(model.extrapolate_cov(c0, state, dt))[0] for dt in (0, 0.1, 1.0)]
+        assert vol[0] < vol[1] < vol[2], cls.name
     assert np.all(np.diag(integration_noise(m, 0.0)) > 0)  # min_dt: never a zero covariance
 
 

@@ -9,7 +9,8 @@ import numpy as np
 from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import load_preset
 from tracker.graph import SmootherGraph, V, X, make_graph
-from tracker.motion import exp_se3, integration_noise, velocity_noise
+from tracker.motion import exp_se3
+from tracker.motion_models.const_velocity import integration_noise, velocity_noise
 from tracker.tracker import Tracker
 
 FPS = 30.0

@@ -1,5 +1,6 @@
 """RealtimeTracker: the factor graphs in a worker process, predict from shared-memory snapshots."""
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -13,7 +14,8 @@ import pytest
 
 from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import load_preset
-from tracker.motion import exp_se3, exp_se3_batch, extrapolate_cov, extrapolate_covs, extrapolate_poses
+from tracker.motion import exp_se3, exp_se3_batch
+from tracker.motion_models import MOTION_MODELS
 from tracker.realtime import RealtimeTracker, WorkerDied
 from tracker.snapshot import SnapshotBatch
 from tracker.tracker import Tracker
@@ -47,9 +49,13 @@ def same(a, b):
         assert (x.vol_t, x.vol_r, x.score) == (y.vol_t, y.vol_r, y.score)
 
 
-@pytest.mark.parametrize("preset", ["const-velocity-recall", "const-pose-recall", "passthrough"])
+@pytest.mark.parametrize("preset", ["const-velocity-recall", "const-pose-recall", "passthrough",
+                                    "const-velocity-recall:constant_acceleration"])
 def test_same_predictions_as_tracker(preset):
+    preset, _, model = preset.partition(":")
     cfg = load_preset(preset)
+    if model:  # the model's own snapshot fields travel through shared memory
+        cfg = dataclasses.replace(cfg, motion=dataclasses.replace(cfg.motion, model=model))
     tr = Tracker(cfg, RADIUS)
     frames = stream()
     with RealtimeTracker(cfg, RADIUS, max_pending=1000) as rt:
@@ -221,16 +227,20 @@ def test_batched_motion_matches_the_per_track_functions():
     T = np.stack([exp_se3(rng.normal(size=6)) for _ in range(n)])
     A = rng.normal(size=(n, 6, 6)) * 0.01
     cov = A @ A.transpose(0, 2, 1) + np.eye(6) * 1e-6
-    cov_tw = cov * 3.0
-    has = np.array([True, True, False, True, False, True, True])
+    motion = {"twist": xi, "cov_twist": cov * 3.0, "twist_rate": xi[::-1] * 0.5, "cov_twist_rate": cov * 7.0}
     dt = np.array([0.1, 0.0, 0.3, 1.0, 0.0, 0.05, 0.2])
-    P = extrapolate_poses(T, xi, has, dt)
-    C = extrapolate_covs(cfg, cov, cov_tw, has, dt)
-    for i in range(n):
-        exp_T = T[i] @ exp_se3(xi[i] * dt[i]) if has[i] and dt[i] > 0 else T[i]
-        assert np.allclose(P[i], exp_T, atol=1e-12)
-        assert np.allclose(C[i], extrapolate_cov(cfg, cov[i], cov_tw[i] if has[i] else None, dt[i]), rtol=1e-12,
-                           atol=1e-18)
+    for cls in MOTION_MODELS.values():
+        model = cls(cfg)
+        P, C, tw = model.extrapolate_batch(T, cov, motion, dt)
+        for i in range(n):
+            row = {k: v[i] for k, v in motion.items()}
+            assert np.allclose(P[i], model.extrapolate_pose(T[i], row, dt[i]), atol=1e-12), cls.name
+            assert np.allclose(C[i], model.extrapolate_cov(cov[i], row, dt[i]), rtol=1e-12, atol=1e-18), cls.name
+            want_tw = model.extrapolate_derivatives(model.derivatives_of(row), dt[i])[:1]
+            assert np.allclose(tw[i], want_tw[0] if want_tw else np.zeros(6), atol=1e-14), cls.name
+        if cls.name == "constant_velocity":  # the closed form, by hand
+            for i in range(n):
+                assert np.allclose(P[i], T[i] @ exp_se3(xi[i] * dt[i]), atol=1e-12)
     assert len(SnapshotBatch.of(()).snapshots()) == 0
 
 
