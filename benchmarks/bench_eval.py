@@ -143,13 +143,14 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.perf_counter()
             res = evaluate(tmp, [csv], EvalSettings(metrics=metrics, scene_ids=(1,), workers=1))[0]
             dt = time.perf_counter() - t0
-            rows.append((f"1 scene, {'+'.join(metrics)}, 1 process", dt, res.summary()["AR"], res.summary()["AP"]))
+            rows.append((f"1 scene, {'+'.join(metrics)}, 1 process", dt, res.summary()["AR"],
+                         res.summary()["precision"]))
         if args.scenes > 1 and args.workers > 1:
             t0 = time.perf_counter()
             res = evaluate(tmp, [csv], EvalSettings(workers=args.workers))[0]
             dt = time.perf_counter() - t0
             rows.append((f"{args.scenes} scenes, all metrics, {args.workers} workers", dt, res.summary()["AR"],
-                         res.summary()["AP"]))
+                         res.summary()["precision"]))
             per_scene = dt / args.scenes
             if args.scenes != 10:
                 rows.append((f"projected 10 scenes ({args.workers} workers)", per_scene * 10, float("nan"),
@@ -157,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
         n_est = sum(1 for e in ests if e.scene_id == 1)
         print(f"\nDataset: {args.scenes} scene(s) x {args.frames} frames x {args.objects} objects, "
               f"{args.width}x{args.height}, {n_est} estimates per scene (generated in {t_gen:.1f} s)\n")
-        print("| case | seconds | AR | AP |")
+        print("| case | seconds | AR | precision |")
         print("|---|---|---|---|")
         for name, dt, ar, apv in rows:
             fmt = (lambda x: "-" if math.isnan(x) else f"{x:.3f}")  # noqa: E731

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from posebop.cli import check_number, check_output_path
 from posebop.errors import UserError
+from poseeval.metrics import METRICS
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -20,7 +21,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "eval", help="score BOP results files (VSD, MSSD, MSPD: average recall and precision)",
         description="Score BOP results CSVs against a BOP dataset with bop_toolkit's BOP19 errors and matching; "
-                    "reports average recall (AR) and precision (AP = mean over thresholds of matched / submitted). "
+                    "reports average recall (AR) and precision (the mean over thresholds of matched / submitted; not "
+                    "BOP/COCO's average precision). "
                     "Several results files give a comparison table.")
     p.add_argument("dataset", type=Path, help="BOP dataset folder (camera.json, models/, test/...)")
     p.add_argument("results", type=Path, nargs="+", help="results CSV(s): scene_id,im_id,obj_id,score,R,t,time")
@@ -28,7 +30,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--visib-min", type=float, default=0.05,
                    help="GT instances with visib_fract below this are not targets (default 0.05, the paper; "
                         "BOP uses 0.1); ignored with --targets bop19")
-    p.add_argument("--metrics", default="vsd,mssd,mspd", help="comma-separated subset of vsd,mssd,mspd")
+    p.add_argument("--metrics", default=",".join(METRICS), help=f"comma-separated subset of {','.join(METRICS)}")
     p.add_argument("--targets", choices=("all", "bop19"), default="all",
                    help="all: every visible GT instance in every frame (default); bop19: test_targets_bop19.json")
     p.add_argument("--scenes", default=None, help="comma-separated scene ids (default: every scene)")

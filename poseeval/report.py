@@ -8,9 +8,8 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
+from poseeval.metrics import metric
 from poseeval.scoring import EvalSettings, FileResult
-
-_METRIC_NAMES = {"vsd": "VSD", "mssd": "MSSD", "mspd": "MSPD"}
 
 
 def _fmt(x: float | None) -> str:
@@ -18,8 +17,8 @@ def _fmt(x: float | None) -> str:
 
 
 def _columns(metrics: Sequence[str]) -> list[tuple[str, str]]:
-    cols = [("AR", "AR")] + [(f"AR_{m}", f"AR {_METRIC_NAMES[m]}") for m in metrics]
-    cols += [("AP", "AP")] + [(f"AP_{m}", f"AP {_METRIC_NAMES[m]}") for m in metrics]
+    cols = [("AR", "AR")] + [(f"AR_{m}", f"AR {metric(m).label}") for m in metrics]
+    cols += [("precision", "precision")] + [(f"precision_{m}", f"precision {metric(m).label}") for m in metrics]
     return cols
 
 
@@ -31,8 +30,8 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
 
 
 def summary_table(results: Sequence[FileResult]) -> str:
-    """One row per results file: AR and AP (in %) overall and per metric, targets and submitted estimates.
-    AP here is the mean over thresholds of precision (matched / submitted), not an area under a PR curve."""
+    """One row per results file: AR and precision (in %) overall and per metric, targets and submitted
+    estimates. Precision is the mean over thresholds of matched / submitted, not an area under a PR curve."""
     metrics = results[0].metrics if results else ()
     cols = _columns(metrics)
     rows = []
@@ -43,7 +42,7 @@ def summary_table(results: Sequence[FileResult]) -> str:
 
 
 def breakdown_table(result: FileResult, by: str = "object") -> str:
-    """Per-object (``by='object'``) or per-scene (``'scene'``) AR / AP of one results file (in %)."""
+    """Per-object (``by='object'``) or per-scene (``'scene'``) AR / precision of one results file (in %)."""
     s = result.summary()
     part = s["per_object"] if by == "object" else s["per_scene"]
     cols = _columns(result.metrics)

@@ -6,20 +6,23 @@ Protocol (bop_toolkit ``eval_bop19_pose.py`` + ``eval_calc_errors.py`` + ``eval_
   (default 0.05) in every image; ``targets='bop19'``: ``test_targets_bop19.json`` (there ``visib_min`` is not used:
   the valid GTs are the ``inst_count`` most visible instances, bop_toolkit's ``visib_gt_min = -1``).
 - Per target (image, object): the estimates of that object in that image are sorted by score and the top
-  ``n_top = inst_count`` are evaluated against the valid GT instances of that object: VSD (delta 15 mm, tau 0.05..0.5
-  x diameter, thresholds 0.05..0.5: 100 combinations), MSSD (thresholds 0.05..0.5 x diameter), MSPD (thresholds
-  5..50 px x width / 640), with bop_toolkit's shortcuts (VSD error 1 when the projected bounding spheres do not
-  overlap, MSSD inf when the centres are a diameter or more apart). Greedy matching: :mod:`poseeval.matching`.
+  ``n_top = inst_count`` are evaluated against the valid GT instances of that object with each metric of
+  :mod:`poseeval.metrics`: VSD (delta 15 mm, tau 0.05..0.5 x diameter, thresholds 0.05..0.5: 100 combinations),
+  MSSD (thresholds 0.05..0.5 x diameter), MSPD (thresholds 5..50 px x width / 640), with bop_toolkit's shortcuts
+  (VSD error 1 when the projected bounding spheres do not overlap, MSSD inf when the centres are a diameter or more
+  apart). Greedy matching: :mod:`poseeval.matching`.
 - Recall per threshold = matched GT / #valid GT; AR_metric = mean over its thresholds; AR = mean over the metrics.
 
 Precision (the paper's addition) = matched estimates / submitted estimates, with the same errors, thresholds and
-matches; AP_metric = mean over its thresholds, AP = mean over the metrics. *Submitted* estimates are all rows of the
-results file for the evaluated images (every image of the evaluated scenes with ``targets='all'``; the images in
-the targets file with ``'bop19'``), whatever their object, except rows that can stand for an insufficiently visible
-instance: per (image, object), of the estimates beyond the evaluated top ``inst_count``, up to as many as there are
-GT instances of that object below the visibility threshold are *ignored* (neither true nor false positives, like
-bop_toolkit's detection mode ignores detections of GTs below visib_gt_min). Everything else that is not matched is
-a false positive: estimates of objects absent from the image, and estimates beyond inst_count (duplicates).
+matches; precision_metric = mean over its thresholds, precision = mean over the metrics (a mean precision over
+thresholds, not BOP/COCO's average precision, the area under a precision-recall curve). *Submitted* estimates are
+all rows of the results file for the evaluated images (every image of the evaluated scenes with ``targets='all'``;
+the images in the targets file with ``'bop19'``), whatever their object, except rows that can stand for an
+insufficiently visible instance: per (image, object), of the estimates beyond the evaluated top ``inst_count``, up
+to as many as there are GT instances of that object below the visibility threshold are *ignored* (neither true nor
+false positives, like bop_toolkit's detection mode ignores detections of GTs below visib_gt_min). Everything else
+that is not matched is a false positive: estimates of objects absent from the image, and estimates beyond
+inst_count (duplicates).
 Rows for images outside the evaluated set are counted as ``not_evaluated`` and do not enter precision.
 
 Units: poses in metres in the API; errors are computed in millimetres as bop_toolkit does.
@@ -42,22 +45,18 @@ from posebop.scene import Target, read_scene_gt
 from poseeval import errors as E
 from poseeval.dataset import EvalDataset, EvalModel
 from poseeval.matching import match_greedy, top_estimates, valid_gt_mask
+from poseeval.metrics import METRICS as METRIC_REGISTRY
+from poseeval.metrics import metric, mm
 
-METRICS = ("vsd", "mssd", "mspd")
+METRICS = tuple(METRIC_REGISTRY)  # every registered metric, the default
 
 log = logging.getLogger("poseeval")
 
 
-def metric_thresholds(metric: str) -> tuple[np.ndarray, np.ndarray | None]:
-    """``(thresholds (n_c,), tau index per combination or None)``; VSD has tau-major 10 x 10 combinations."""
-    if metric == "vsd":
-        n_t, n_th = len(E.VSD_TAUS), len(E.VSD_THRESHOLDS)
-        return np.tile(E.VSD_THRESHOLDS, n_t), np.repeat(np.arange(n_t), n_th)
-    if metric == "mssd":
-        return E.MSSD_THRESHOLDS.copy(), None
-    if metric == "mspd":
-        return E.MSPD_THRESHOLDS.copy(), None
-    raise ValueError(f"unknown metric '{metric}' (choose from {', '.join(METRICS)})")
+def metric_thresholds(name: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(thresholds (n_c,), error column per threshold or None)`` of a registered metric (ValueError
+    otherwise); VSD has tau-major 10 x 10 combinations."""
+    return metric(name).thresholds()
 
 
 @dataclass(frozen=True)
@@ -150,16 +149,16 @@ class FileResult:
             tp = t.tp[m].astype(np.float64)
             ar = float(np.mean(tp / t.targets)) if t.targets else undefined
             ap = float(np.mean(tp / t.submitted)) if t.submitted else undefined
-            out[f"AR_{m}"], out[f"AP_{m}"] = ar, ap
+            out[f"AR_{m}"], out[f"precision_{m}"] = ar, ap
             ars.append(ar)
             aps.append(ap)
         out["AR"] = float(np.mean(ars)) if all(a is not None for a in ars) else None
-        out["AP"] = float(np.mean(aps)) if all(a is not None for a in aps) else None
+        out["precision"] = float(np.mean(aps)) if all(a is not None for a in aps) else None
         out["targets"], out["submitted"] = int(t.targets), int(t.submitted)
         return out
 
     def summary(self) -> dict:
-        """Overall AR/AP (0 when undefined, as bop_toolkit's calc_recall), per metric, and per-object and
+        """Overall AR / precision (0 when undefined, as bop_toolkit's calc_recall), per metric, and per-object and
         per-scene breakdowns (None when undefined); recall/precision per threshold in ``curves``."""
         keys = list(self.tallies)
         total = self._total(keys)
@@ -240,33 +239,10 @@ def _read_depth_mm(path: Path, depth_scale: float) -> np.ndarray:
     return raw.astype(np.float64) * depth_scale
 
 
-def _mm(T: np.ndarray) -> np.ndarray:
-    T = np.array(T, dtype=np.float64)
-    T[:3, 3] *= 1000.0
-    return T
-
-
-def _paste(win, crop, union) -> np.ndarray:
-    u0, v0, w, h = union
-    out = np.zeros((h, w))
-    if crop is not None:
-        d, (a, b, cw, ch) = crop
-        out[b - v0:b - v0 + ch, a - u0:a - u0 + cw] = d
-    return out
-
-
-def _union(wins):
-    wins = [w for w in wins if w is not None]
-    u0 = min(w[0] for w in wins)
-    v0 = min(w[1] for w in wins)
-    u1 = max(w[0] + w[2] for w in wins)
-    v1 = max(w[1] + w[3] for w in wins)
-    return (u0, v0, u1 - u0, v1 - v0)
-
-
 @dataclass
-class _ImageEval:
-    """Per-image state of the error computation: the scene depth (read once) and GT renders (made once)."""
+class ImageEval:
+    """Per-image state of the error computation (what :mod:`poseeval.metrics` reads): the scene depth (read
+    once, :meth:`depth`) and GT renders (made once)."""
 
     ds: EvalDataset
     scene: object
@@ -280,45 +256,20 @@ class _ImageEval:
     depth_mm: np.ndarray | None = None
     gt_renders: dict = field(default_factory=dict)
 
+    def depth(self) -> np.ndarray:
+        """The scene depth of this image (mm), read on first use."""
+        if self.depth_mm is None:
+            self.depth_mm = _read_depth_mm(self.ds.layout.depth(self.scene_id, self.im_id),
+                                           self.scene.camera[self.im_id].depth_scale)
+        return self.depth_mm
+
     def error_row(self, m: str, obj_id: int, model: EvalModel, valid_ids: list[int], T_co: np.ndarray) -> np.ndarray:
-        """Errors of one estimate ``T_co`` (m) against every valid GT instance of this (image, object)."""
-        th, tau_idx = self.ths[m]
+        """Errors of one estimate ``T_co`` (m) against every valid GT instance of this (image, object), one
+        column per threshold of metric ``m``."""
+        _, col = self.ths[m]
         gts = self.scene.gt[self.im_id]
-        T_gs = [_mm(gts[g].T_co) for g in valid_ids]
-        diam = model.diameter_mm
-        K = self.K
-        Te = _mm(T_co)
-        if m == "vsd":
-            if self.depth_mm is None:
-                self.depth_mm = _read_depth_mm(self.ds.layout.depth(self.scene_id, self.im_id),
-                                               self.scene.camera[self.im_id].depth_scale)
-            row = np.ones((len(T_gs), len(E.VSD_TAUS)))
-            est_render = None
-            for b, (g, Tg) in enumerate(zip(valid_ids, T_gs, strict=True)):
-                if not E.overlapping_sphere_projections(0.5 * diam, Te[:3, 3], Tg[:3, 3]):
-                    continue
-                if g not in self.gt_renders:
-                    self.gt_renders[g] = self.ren.render_cropped(obj_id, gts[g].T_co, K)
-                if est_render is None:
-                    est_render = (self.ren.render_cropped(obj_id, T_co, K),)
-                re_, rg = est_render[0], self.gt_renders[g]
-                if re_ is None and rg is None:
-                    continue  # union empty: error 1
-                win = _union([r[1] for r in (re_, rg) if r is not None])
-                u0, v0, w, h = win
-                row[b] = E.vsd(_paste(win, re_, win) * 1000.0, _paste(win, rg, win) * 1000.0,
-                               self.depth_mm[v0:v0 + h, u0:u0 + w], K, self.settings.vsd_delta_mm, E.VSD_TAUS,
-                               diam, (u0, v0))
-            return row[:, tau_idx]
-        if m == "mssd":
-            row = np.full(len(T_gs), np.inf)
-            cap = float(th.max()) * diam * (1 + 1e-9)
-            for b, Tg in enumerate(T_gs):
-                if np.linalg.norm(Te[:3, 3] - Tg[:3, 3]) < diam:
-                    row[b] = E.mssd(Te, Tg, model.hull_mm, model.syms_mm, cap) / diam
-            return row
-        cap = float(th.max()) / self.mspd_scale * (1 + 1e-9)
-        return np.array([self.mspd_scale * E.mspd(Te, Tg, K, model.pts_mm, model.syms_mm, cap) for Tg in T_gs])
+        row = metric(m).errors(self, obj_id, model, [mm(gts[g].T_co) for g in valid_ids], valid_ids, T_co)
+        return row if col is None else row[:, col]
 
 
 def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[EstimateSet],
@@ -336,7 +287,7 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
     for t in targets:
         inst_by_im.setdefault(t.im_id, {})[t.obj_id] = t.inst_count
     images = sorted(scene.gt) if settings.targets == "all" else sorted(i for i in inst_by_im if i in scene.gt)
-    ren = _renderer(ds, models, width, height) if "vsd" in metrics else None
+    ren = _renderer(ds, models, width, height) if any(metric(m).needs_depth for m in metrics) else None
 
     # Estimates grouped per file -> image -> object -> indices.
     grouped = []
@@ -365,7 +316,7 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
         inst = inst_by_im.get(im_id, {})
         valid = valid_gt_mask(gt_objs, visib, inst)
         K = scene.camera[im_id].K
-        img = _ImageEval(ds, scene, scene_id, im_id, K, ren, settings, ths, mspd_scale)
+        img = ImageEval(ds, scene, scene_id, im_id, K, ren, settings, ths, mspd_scale)
         row_cache: dict[tuple, np.ndarray] = {}
         # files often share their evaluated estimates of an (image, object) (a threshold sweep of one tracker
         # run): the matches depend only on those poses in score order, so match each such list once
@@ -451,7 +402,8 @@ def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Es
     """
     ds = EvalDataset(Path(dataset_root), settings.split)
     scene_ids = ds.check(list(settings.scene_ids) if settings.scene_ids is not None else None,
-                         need_depth="vsd" in settings.metrics, need_targets=settings.targets == "bop19")
+                         need_depth=any(metric(m).needs_depth for m in settings.metrics),
+                         need_targets=settings.targets == "bop19")
     known_images = {s: set(read_scene_gt(ds.layout.scene_file(s, "scene_gt.json"))) for s in ds.layout.scene_ids()}
     known_objects = set(ds.models_info())
     loaded = []

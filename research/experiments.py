@@ -249,7 +249,7 @@ def recall_precision(dataset: Path, items: Sequence[Path | tuple[str, Sequence[E
     if not items:
         return []
     settings = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scene_ids), workers=workers)
-    return [(r.summary()["AR"], r.summary()["AP"]) for r in evaluate(Path(dataset), list(items), settings)]
+    return [(r.summary()["AR"], r.summary()["precision"]) for r in evaluate(Path(dataset), list(items), settings)]
 
 
 def _grid_estimates(outputs: TrackOutputs, radius: dict[int, float]) -> list[tuple[str, list[Estimate]]]:

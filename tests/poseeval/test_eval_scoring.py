@@ -39,7 +39,7 @@ def test_gt_scores_recall_and_precision_one(ds):
     root, data = ds
     s = _run(root, gt_estimates(data["gt"]))
     assert s["targets"] == N and s["submitted"] == N
-    for k in ("AR", "AP", "AR_vsd", "AR_mssd", "AR_mspd", "AP_vsd", "AP_mssd", "AP_mspd"):
+    for k in ("AR", "precision", "AR_vsd", "AR_mssd", "AR_mspd", "precision_vsd", "precision_mssd", "precision_mspd"):
         assert s[k] == pytest.approx(1.0), k
     assert len(s["curves"]["vsd"]["recall"]) == 100
     assert set(s["per_object"]) == {1, 2, 3} and set(s["per_scene"]) == {1, 2}
@@ -57,7 +57,7 @@ def test_extra_wrong_estimate_per_image_lowers_precision_only(ds):
         assert s["AR"] == pytest.approx(1.0)
         assert s["submitted"] == N + n_img
         for m in ("vsd", "mssd", "mspd"):
-            assert s[f"AP_{m}"] == pytest.approx(N / (N + n_img))
+            assert s[f"precision_{m}"] == pytest.approx(N / (N + n_img))
 
 
 def test_missing_estimate_lowers_recall(ds):
@@ -65,7 +65,7 @@ def test_missing_estimate_lowers_recall(ds):
     ests = gt_estimates(data["gt"])[1:]
     s = _run(root, ests)
     assert s["AR"] == pytest.approx((N - 1) / N)
-    assert s["AP"] == pytest.approx(1.0)
+    assert s["precision"] == pytest.approx(1.0)
     assert s["per_object"][1]["AR"] == pytest.approx((N / N_OBJ - 1) / (N / N_OBJ))
 
 
@@ -78,12 +78,12 @@ def test_score_order_beyond_inst_count(ds):
     ests = [Estimate(wrong.scene_id, wrong.im_id, wrong.obj_id, 0.9, wrong.T_co, 0.1)] + base
     s = _run(root, ests)
     assert s["AR"] == pytest.approx((N - 1) / N)
-    assert s["AP"] == pytest.approx((N - 1) / (N + 1))
+    assert s["precision"] == pytest.approx((N - 1) / (N + 1))
     # correct estimate scored higher: full recall
     ests = [Estimate(wrong.scene_id, wrong.im_id, wrong.obj_id, 0.1, wrong.T_co, 0.1)] + base
     s = _run(root, ests)
     assert s["AR"] == pytest.approx(1.0)
-    assert s["AP"] == pytest.approx(N / (N + 1))
+    assert s["precision"] == pytest.approx(N / (N + 1))
 
 
 def test_known_mssd_offset(ds):
@@ -93,7 +93,7 @@ def test_known_mssd_offset(ds):
     ests = [_shifted(e, 0.07 * infos[e.obj_id].diameter) for e in gt_estimates(data["gt"])]
     s = _run(root, ests, metrics=("mssd",))
     assert s["AR_mssd"] == pytest.approx(0.9)
-    assert s["AP_mssd"] == pytest.approx(0.9)
+    assert s["precision_mssd"] == pytest.approx(0.9)
 
 
 def test_low_visibility_instances_are_not_targets(tmp_path):
@@ -107,7 +107,7 @@ def test_low_visibility_instances_are_not_targets(tmp_path):
     ests = gt_estimates(data["gt"])
     s = _run(root, ests, metrics=("mssd",))
     assert s["targets"] == 5 and s["submitted"] == 5  # the estimate of the 1 % visible instance is ignored
-    assert s["AR"] == pytest.approx(1.0) and s["AP"] == pytest.approx(1.0)
+    assert s["AR"] == pytest.approx(1.0) and s["precision"] == pytest.approx(1.0)
     s0 = _run(root, ests, metrics=("mssd",), visib_min=0.0)
     assert s0["targets"] == 6 and s0["AR"] == pytest.approx(1.0)
     # an estimate of an absent object is still a false positive; a missing one for the hidden instance costs nothing
@@ -120,10 +120,10 @@ def test_bop19_targets_file_and_workers(ds):
     root, data = ds
     ests = gt_estimates(data["gt"])
     s = _run(root, ests, targets="bop19", metrics=("vsd", "mspd"))
-    assert s["AR"] == pytest.approx(1.0) and s["AP"] == pytest.approx(1.0)
+    assert s["AR"] == pytest.approx(1.0) and s["precision"] == pytest.approx(1.0)
     one = _run(root, ests[2:] + [_shifted(ests[0], 0.01)], metrics=("vsd", "mssd", "mspd"))
     two = _run(root, ests[2:] + [_shifted(ests[0], 0.01)], metrics=("vsd", "mssd", "mspd"), workers=2)
-    assert one["AR"] == pytest.approx(two["AR"]) and one["AP"] == pytest.approx(two["AP"])
+    assert one["AR"] == pytest.approx(two["AR"]) and one["precision"] == pytest.approx(two["precision"])
     assert one["curves"] == two["curves"]
 
 
@@ -155,7 +155,7 @@ def test_bad_rows_reported_with_line_numbers(ds, tmp_path):
     assert "unknown obj_id 99" in msgs[first + 3] and "unknown im_id 77" in msgs[first + 4]
     assert "unknown scene_id 9" in msgs[first + 5] and "NaN" in msgs[first + 1]
     assert res.counts["skipped"] == 7 and res.counts["rows"] == len(good) + 7
-    assert res.summary()["AR"] == pytest.approx(1.0) and res.summary()["AP"] == pytest.approx(1.0)
+    assert res.summary()["AR"] == pytest.approx(1.0) and res.summary()["precision"] == pytest.approx(1.0)
     with pytest.raises(BopFormatError, match=f"line {first}"):
         evaluate(root, [path], EvalSettings(metrics=("mssd",), strict=True))
 
@@ -192,18 +192,21 @@ def test_cli_comparison_table_and_json(ds, tmp_path, capsys):
     assert rc == 0
     text = capsys.readouterr().out
     assert "| gt " in text and "| noisy " in text and "AR VSD" in text
+    header = next(line for line in text.splitlines() if line.startswith("| method"))
+    assert "| precision |" in header and "| precision MSSD |" in header and "AP" not in header  # not avg. precision
     rep = json.loads(out.read_text())
+    assert "precision_vsd" in rep["results"][0]["summary"] and not any("AP" in k for k in rep["results"][0]["summary"])
     assert [r["name"] for r in rep["results"]] == ["gt", "noisy"]
     assert rep["results"][0]["summary"]["AR"] == 1.0
     assert 0 < rep["results"][1]["summary"]["AR"] < 1
     assert main(["eval", str(tmp_path / "nope"), str(a)]) == 2  # bad input, not "found problems"
     assert main(["eval", str(root), str(a), "--metrics", "vsd,foo"]) == 2
-    assert np.isfinite(rep["results"][1]["summary"]["AP"])
+    assert np.isfinite(rep["results"][1]["summary"]["precision"])
 
 
 def test_scenes_with_different_objects_share_one_renderer(tmp_path):
     root = tmp_path / "ds2"
     data = make_dataset(root, n_scenes=2, n_images=2, scene_objs={1: (1, 2), 2: (3, 4)})
     s = _run(root, gt_estimates(data["gt"]), metrics=("vsd",))
-    assert s["targets"] == 8 and s["AR"] == pytest.approx(1.0) and s["AP"] == pytest.approx(1.0)
+    assert s["targets"] == 8 and s["AR"] == pytest.approx(1.0) and s["precision"] == pytest.approx(1.0)
     assert set(s["per_object"]) == {1, 2, 3, 4}

@@ -225,7 +225,7 @@ def test_make_experiments_writes_tuned_configs_outside_the_package_and_a_row_rep
     (res,) = evaluate(root, [row_csv], EvalSettings(visib_min=0.05, scene_ids=(1, 2)))
     want = stored["per_seed"][0]["const-pose-recall"]
     assert want["recall"] > 0 and want["precision"] > 0
-    assert (res.summary()["AR"], res.summary()["AP"]) == (want["recall"], want["precision"])  # exact
+    assert (res.summary()["AR"], res.summary()["precision"]) == (want["recall"], want["precision"])  # exact
     assert main(["run", str(root), "--detections", str(csvs[0]), "--out", str(tmp_path / "x.csv")]) == 2
     assert "--preset" in capsys.readouterr().err
 
