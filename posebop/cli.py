@@ -1,26 +1,68 @@
-"""What both command lines (``synth``, ``tracker``) share: exit codes, how a user error is reported, ``-v``, and
-checks of numeric options and output paths made before any work starts.
+"""What every command line of the project (``synth``, ``tracker``, ``python -m poseeval``, ``python -m research``)
+shares, so that the same option means the same thing everywhere: the parser class, exit codes, how a user error
+is reported, ``-q/-v/--version``, the scene-list syntax, progress bars, and checks of numeric options and output
+paths made before any work starts.
 
-Exit codes: 0 done; 1 ran and found problems (``synth validate``); 2 bad input (a config key, a dataset or results
-file, an option): one line ``PROG: FILE[: line N]: problem`` on stderr, nothing written. A traceback means a bug
-(or ``-v``, which adds the traceback to a user error).
+Exit codes: 0 done; 1 another failure (a bug, shown with its traceback; ``synth validate``: problems found); 2 bad
+input (a config key, a dataset or results file, an option, a usage error): one line ``PROG: FILE[: line N]:
+problem`` on stderr, nothing written (``-v`` adds the traceback); 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
+import logging
 import math
 import os
 import sys
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from typing import TextIO
 
 from posebop.errors import UserError
 
 EXIT_OK = 0
 EXIT_PROBLEMS = 1
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+DISTRIBUTION = "temporal-pose"
+
+# The --help epilog of every command line (README "Exit codes" says the same).
+EXIT_CODES_HELP = ("exit status: 0 done; 1 another failure (a bug, shown with its traceback, or problems found "
+                   "by a check); 2 bad input (one line on stderr naming the file, key or option; nothing written); "
+                   "130 interrupted (Ctrl-C)")
+
+SCENES_SYNTAX = "comma-separated scene ids and ranges, e.g. 0,1,2 or 3-9 or 0,3-5"
+
+# What a library function calls to report progress: progress(done, total), done counting up to total.
+Progress = Callable[[int, int], None]
+
+
+def package_version() -> str:
+    """The installed distribution's version (its metadata), or the source tree's when it is not installed."""
+    try:
+        return importlib.metadata.version(DISTRIBUTION)
+    except importlib.metadata.PackageNotFoundError:
+        from posebop import __version__
+
+        return __version__
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser with the project's conventions: a usage error (unknown option, missing or malformed
+    value) is a UserError, so that it is reported like any other bad input: one line, exit status 2.
+    Subparsers made with ``add_subparsers`` are of this class too."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("epilog", EXIT_CODES_HELP)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UserError(f"{message} (see '{self.prog} --help')")
 
 
 def one_line(message: str) -> str:
@@ -39,9 +81,11 @@ def _user_message(exc: BaseException) -> str | None:
     return None
 
 
-def run_command(prog: str, command: Callable[[], int | None], verbose: bool = False) -> int:
+def run_command(prog: str, command: Callable[[], int | None], verbose: bool = False,
+                interrupted: str = "interrupted") -> int:
     """Run ``command``; a user error prints one line ``PROG: message`` to stderr (and the traceback with
-    ``verbose``) and returns 2; anything else propagates as the bug it is."""
+    ``verbose``) and returns 2; Ctrl-C prints ``PROG: interrupted`` (or ``interrupted``) and returns 130;
+    anything else propagates as the bug it is (Python exits with 1 and the traceback)."""
     try:
         return int(command() or EXIT_OK)
     except (UserError, OSError) as exc:
@@ -52,19 +96,144 @@ def run_command(prog: str, command: Callable[[], int | None], verbose: bool = Fa
             traceback.print_exception(exc)
         print(f"{prog}: {message}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"{prog}: {interrupted}", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
-def add_verbose(parser: argparse.ArgumentParser) -> None:
-    """``-v/--verbose`` on the parser and on each of its subcommands (``tracker -v run`` and ``tracker run -v``)."""
-    helptext = "log progress details; print the traceback of an input error too"
-    parser.add_argument("-v", "--verbose", action="store_true", help=helptext)
+def run_cli(prog: str, parser: argparse.ArgumentParser, argv: Sequence[str] | None,
+            command: Callable[[argparse.Namespace], int | None], interrupted: str = "interrupted") -> int:
+    """Parse ``argv`` with ``parser`` (a usage error is bad input: one line, 2), set up logging from ``-q/-v``
+    and run ``command(args)`` under :func:`run_command`."""
+    try:
+        args = parser.parse_args(argv)
+    except UserError as exc:
+        print(f"{prog}: {one_line(str(exc))}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    verbose = bool(getattr(args, "verbose", False))
+    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING, format="%(message)s")
+    return run_command(prog, lambda: command(args), verbose, interrupted)
+
+
+_QUIET_HELP = "no progress bars (they are also off when stderr is not a terminal)"
+_VERBOSE_HELP = "log progress details; print the traceback of an input error too"
+
+
+def _parsers(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentParser]:
+    """``parser`` and its subcommands' parsers, depth first."""
+    yield parser
     for action in parser._actions:  # argparse keeps subparsers only here
         if isinstance(action, argparse._SubParsersAction):
-            for sub in action.choices.values():
-                if "--verbose" not in sub._option_string_actions:
-                    # SUPPRESS: an absent -v after the subcommand must not reset one given before it
-                    sub.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
-                                     help=helptext)
+            for sub in dict.fromkeys(action.choices.values()):  # an alias maps to the same parser
+                yield from _parsers(sub)
+
+
+def add_common_options(parser: argparse.ArgumentParser) -> None:
+    """``--version`` on ``parser``; ``-q/--quiet`` and ``-v/--verbose`` on it and on each of its subcommands
+    (``tracker -v run`` and ``tracker run -v`` both work). Call after the subcommands are added."""
+    parser.add_argument("--version", action="version", version=f"{parser.prog} {package_version()}",
+                        help="print the version and exit")
+    for p in _parsers(parser):
+        top = p is parser
+        for flags, helptext in ((("-q", "--quiet"), _QUIET_HELP), (("-v", "--verbose"), _VERBOSE_HELP)):
+            if flags[1] not in p._option_string_actions:
+                # SUPPRESS on subcommands: an absent -v after the subcommand must not reset one given before it
+                p.add_argument(*flags, action="store_true", default=False if top else argparse.SUPPRESS,
+                               help=helptext)
+
+
+def walk_actions(parser: argparse.ArgumentParser) -> Iterator[tuple[str, argparse.Action]]:
+    """(parser prog, action) for every argument of ``parser`` and of its subcommands."""
+    for p in _parsers(parser):
+        for action in p._actions:
+            if not isinstance(action, argparse._SubParsersAction):
+                yield p.prog, action
+
+
+def parse_scene_list(text: str) -> list[int]:
+    """Scene ids from ``0,1,2``, ``3-9`` or ``0,3-5`` (ranges inclusive; order kept); ArgumentTypeError
+    naming the text for anything else (a negative id, an empty item, a range that runs backwards, a repeat)."""
+    ids: list[int] = []
+    for item in str(text).split(","):
+        item = item.strip()
+        lo, sep, hi = item.partition("-")
+        try:
+            first, last = int(lo), int(hi if sep else lo)
+        except ValueError:
+            what = "a negative id" if item.startswith("-") else f"'{item}' is not a scene id or range" if item \
+                else "an empty item"
+            raise argparse.ArgumentTypeError(f"'{text}': {what}; give {SCENES_SYNTAX} (ids >= 0)") from None
+        if last < first:
+            raise argparse.ArgumentTypeError(f"'{text}': range {item} runs backwards; write {last}-{first}")
+        ids.extend(range(first, last + 1))
+    repeated = sorted({i for i in ids if ids.count(i) > 1})
+    if repeated:
+        raise argparse.ArgumentTypeError(f"'{text}': scene {repeated[0]} is given twice")
+    return ids
+
+
+class _SceneListAction(argparse.Action):
+    """Joins the scene lists of the tokens (``0,1 2`` is ``0,1,2``: the older space-separated form still works)
+    and refuses a scene given twice."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        lists = values if self.nargs == "+" else [values]
+        joined = [sid for ids in lists for sid in ids]
+        if len(set(joined)) != len(joined):
+            twice = next(sid for sid in joined if joined.count(sid) > 1)
+            raise argparse.ArgumentError(self, f"scene {twice} is given twice")
+        setattr(namespace, self.dest, joined)
+
+
+def add_scenes_option(parser: argparse.ArgumentParser, flag: str = "--scenes", default_text: str = "every scene",
+                      what: str = "scenes to use", spaces: bool = True,
+                      default: list[int] | None = None) -> argparse.Action:
+    """The scene-list option (``--scenes 0,1,2`` / ``3-9`` / ``0,3-5``; a list of ints, ``default`` when absent)
+    with the same syntax and help on every command. ``spaces``: also take the older ``--scenes 0 1 2``; leave it
+    off where a positional argument may follow the option."""
+    return parser.add_argument(flag, type=parse_scene_list, nargs="+" if spaces else None, action=_SceneListAction,
+                               default=default, metavar="IDS",
+                               help=f"{what}: {SCENES_SYNTAX} (default: {default_text})")
+
+
+class _RenamedOption(argparse.Action):
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        raise argparse.ArgumentError(self, self.const)
+
+
+def add_renamed_option(parser: argparse.ArgumentParser, old: str, new: str, why: str) -> None:
+    """A hidden ``old`` option that refuses with the name to use instead (a usage error: one line, exit 2)."""
+    parser.add_argument(old, action=_RenamedOption, nargs="?", const=f"renamed to {new} ({why})",
+                        dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+
+
+def show_progress(args: argparse.Namespace, stream: TextIO | None = None) -> bool:
+    """Whether to draw progress bars: not with ``-q``, and only when ``stream`` (default stderr) is a terminal
+    (tqdm's own rule), so that logs and pipes get no bar."""
+    stream = sys.stderr if stream is None else stream
+    return not getattr(args, "quiet", False) and hasattr(stream, "isatty") and stream.isatty()
+
+
+@contextmanager
+def progress_bar(args: argparse.Namespace, desc: str, unit: str, stream: TextIO | None = None,
+                 mininterval: float = 0.1) -> Iterator[Progress]:
+    """A tqdm bar on stderr (when :func:`show_progress`) driven by a library's ``progress(done, total)``
+    callback; a call with another total, or with ``done`` going back, starts the bar afresh (a new batch)."""
+    from tqdm import tqdm
+
+    stream = sys.stderr if stream is None else stream
+    bar = tqdm(desc=desc, unit=unit, file=stream, disable=not show_progress(args, stream), leave=False,
+               mininterval=mininterval, dynamic_ncols=True)
+
+    def report(done: int, total: int) -> None:
+        if bar.total != total or done < bar.n:
+            bar.reset(total=total)
+        bar.update(done - bar.n)
+
+    try:
+        yield report
+    finally:
+        bar.close()
 
 
 def check_number(option: str, value: float | None, lo: float | None = None, hi: float | None = None,

@@ -1,7 +1,6 @@
-"""``tracker eval DATASET RESULTS.csv [RESULTS2.csv ...]``: BOP19 AR and precision of results files.
-
-Thin: parses arguments, calls :func:`poseeval.scoring.evaluate`, prints tables, writes JSON.
-"""
+"""``tracker eval DATASET RESULTS.csv [RESULTS2.csv ...]`` (and ``python -m poseeval eval``): BOP19 AR and
+precision of results files. Thin: parses arguments, calls :func:`poseeval.scoring.evaluate`, prints tables,
+writes JSON."""
 
 from __future__ import annotations
 
@@ -11,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from posebop.cli import check_number, check_output_path
+from posebop.cli import add_scenes_option, check_number, check_output_path, progress_bar
 from posebop.errors import UserError
 
 
@@ -20,7 +19,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "eval", help="score BOP results files (VSD, MSSD, MSPD: average recall and precision)",
         description="Score BOP results CSVs against a BOP dataset with bop_toolkit's BOP19 errors and matching; "
-                    "reports average recall (AR) and precision (AP = mean over thresholds of matched / submitted). "
+                    "reports average recall (AR) and precision (the mean over thresholds of matched / submitted). "
                     "Several results files give a comparison table.")
     p.add_argument("dataset", type=Path, help="BOP dataset folder (camera.json, models/, test/...)")
     p.add_argument("results", type=Path, nargs="+", help="results CSV(s): scene_id,im_id,obj_id,score,R,t,time")
@@ -31,7 +30,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--metrics", default="vsd,mssd,mspd", help="comma-separated subset of vsd,mssd,mspd")
     p.add_argument("--targets", choices=("all", "bop19"), default="all",
                    help="all: every visible GT instance in every frame (default); bop19: test_targets_bop19.json")
-    p.add_argument("--scenes", default=None, help="comma-separated scene ids (default: every scene)")
+    # one token only: the results files are positional and may follow the option
+    add_scenes_option(p, what="scenes to score", spaces=False)
     p.add_argument("--split", default="test", help="dataset split folder (default test)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                    help="worker processes, one scene at a time each (default: the number of CPUs)")
@@ -51,12 +51,7 @@ def run(args: argparse.Namespace) -> int:
     check_number("--visib-min", args.visib_min, 0.0, 1.0)
     check_number("--workers", args.workers, 1)
     metrics = tuple(m.strip().lower() for m in args.metrics.split(",") if m.strip())
-    try:
-        scenes = tuple(int(s) for s in args.scenes.split(",")) if args.scenes else None
-    except ValueError:
-        raise UserError(f"--scenes: expected comma-separated scene ids, got {args.scenes!r}") from None
-    for sid in scenes or ():
-        check_number("--scenes", sid, 0)
+    scenes = tuple(args.scenes) if args.scenes is not None else None
     if args.out:
         check_output_path(args.out, "--out")
     try:
@@ -67,17 +62,8 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:  # an unknown metric
         raise UserError(f"--metrics: {exc}") from None
     t0 = time.perf_counter()
-    shown = []
-
-    def progress(k: int, n: int) -> None:
-        shown.append(k)
-        print(f"\rscenes {k}/{n}", end="", file=sys.stderr, flush=True)
-
-    try:
+    with progress_bar(args, "scenes", "sc") as progress:
         results = evaluate(args.dataset, args.results, settings, progress=progress)
-    finally:
-        if shown:  # end the progress line, also before an error message
-            print(file=sys.stderr)
     for r in results:
         if r.problems:
             print(f"{r.path or r.name}: skipped {len(r.problems)} of {r.counts['rows']} rows:\n  "

@@ -4,11 +4,18 @@ mean +- std over seeds, ablation, overlays). The research harness: run from the 
 from __future__ import annotations
 
 import argparse
-import logging
 import sys
 from pathlib import Path
 
-from posebop.cli import add_verbose, check_options, check_output_path, run_command
+from posebop.cli import (
+    ArgumentParser,
+    add_common_options,
+    add_scenes_option,
+    check_options,
+    check_output_path,
+    progress_bar,
+    run_cli,
+)
 from posebop.errors import UserError
 from research.experiments import run_experiments
 
@@ -37,20 +44,23 @@ def _run(args: argparse.Namespace) -> int:
     def pair(ds, det):
         return None if ds is None else (Path(ds), [Path(d) for d in det or ()])
 
-    path = run_experiments(pair(args.static, args.static_detections), pair(args.dynamic, args.dynamic_detections),
-                           args.out, workers=args.workers, n_tune=args.tune_scenes, ablation=not args.no_ablation,
-                           video_dir=args.work, fit_covariance=args.fit_covariance, profiles=args.profiles,
-                           seeds=seeds, measurements=args.measurements, score_scenes=args.score_scenes,
-                           commands=[" ".join(["python -m research", *sys.argv[1:]])], out_dir_text=str(args.out))
+    with progress_bar(args, "tracker runs", "run") as progress:
+        path = run_experiments(pair(args.static, args.static_detections),
+                               pair(args.dynamic, args.dynamic_detections), args.out, workers=args.workers,
+                               n_tune=args.tune_scenes, ablation=not args.no_ablation, video_dir=args.work,
+                               fit_covariance=args.fit_covariance, profiles=args.profiles, seeds=seeds,
+                               measurements=args.measurements, score_scenes=args.score_scenes,
+                               commands=[" ".join(["python -m research", *sys.argv[1:]])],
+                               out_dir_text=str(args.out), progress=progress)
     print(path.read_text())
     return 0
 
 
-
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m research",
-                                     description="the paper's tables and figures: sweeps, tuned operating points "
-                                                 "(OUT/tuned/*.yaml), mean +- std over seeds, ablation, overlays")
+    parser = ArgumentParser(prog="python -m research",
+                            description="The paper's tables and figures: sweeps of the tracker's variants, tuned "
+                                        "operating points (OUT/tuned/*.yaml), mean +- std over measurement seeds, "
+                                        "the covariance ablation, overlays. Run from the repository root.")
     parser.add_argument("--static", type=Path, help="SynthHOPEStatic-like dataset")
     parser.add_argument("--static-detections", type=Path, nargs="+",
                    help="its per-frame estimates (BOP CSVs, one per seed, the first tunes); default: simulated "
@@ -71,20 +81,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--work", type=Path, default=None,
                         help="tracker runs, row CSVs, videos, cache (default OUT/work)")
     parser.add_argument("--workers", type=int, default=2, help="processes for tracker runs and evaluation")
-    parser.add_argument("--tune-scenes", type=int, default=3, help="the first N scenes tune, the others score")
-    parser.add_argument("--score-scenes", type=int, nargs="+", default=None,
-                   help="scene ids to score (default: all but the tuning scenes; a tuning scene is refused)")
-    parser.add_argument("--no-ablation", action="store_true")
+    parser.add_argument("--tune-scenes", type=int, default=3, metavar="N",
+                        help="number of tuning scenes: the first N scenes tune, the others score (default 3)")
+    add_scenes_option(parser, "--score-scenes", default_text="all but the tuning scenes; a tuning scene is refused",
+                      what="scenes to score")
+    parser.add_argument("--no-ablation", action="store_true", help="skip the covariance-model ablation")
     parser.add_argument("--fit-covariance", action="store_true",
                    help="also try the chosen variants with sigma(n_px) fitted to the estimates on the tuning scenes")
-    add_verbose(parser)
+    add_common_options(parser)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s")
-    return run_command("research", lambda: _run(args), args.verbose)
+    return run_cli("research", build_parser(), argv, _run)
 
 
 if __name__ == "__main__":

@@ -33,12 +33,13 @@ import hashlib
 import json
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from posebop.cli import Progress
 from posebop.errors import UserError
 from posebop.models import read_models_info
 from posebop.poses import invert
@@ -411,9 +412,11 @@ def _track(job: tuple) -> tuple[str, int, float, float]:
 
 
 def run_configs(dataset: Path, jobs: Sequence[tuple[str, Path, TrackerConfig]], out_dir: Path,
-                scene_ids: Sequence[int], workers: int, log: Callable[[str], None]) -> dict[str, Path]:
+                scene_ids: Sequence[int], workers: int, log: Callable[[str], None],
+                progress: Progress | None = None) -> dict[str, Path]:
     """Track ``scene_ids`` with each ``(tag, detections, config)``, ``workers`` runs at a time (processes);
-    returns tag -> HDF5 of the run (``run_dataset``'s trajectories and covariances)."""
+    returns tag -> HDF5 of the run (``run_dataset``'s trajectories and covariances). ``progress(runs done,
+    runs)`` after each run of this batch."""
     out_dir.mkdir(parents=True, exist_ok=True)
     args = [(Path(dataset), Path(det), cfg, out_dir / f"{tag}_{Path(dataset).name}-test.csv", tuple(scene_ids))
             for tag, det, cfg in jobs]
@@ -422,14 +425,24 @@ def run_configs(dataset: Path, jobs: Sequence[tuple[str, Path, TrackerConfig]], 
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(min(workers, len(args)), mp.get_context("spawn"), _thread_limits) as pool:
-            done = list(pool.map(_track, args))
+            done = _reported(pool.map(_track, args), len(args), progress)
     else:
-        done = [_track(a) for a in args]
+        done = _reported(map(_track, args), len(args), progress)
     out = {}
     for (tag, _, _), (h5, frames, secs, med) in zip(jobs, done, strict=True):
         log(f"  {tag}: {frames} frames of scenes {list(scene_ids)} tracked in {secs:.1f} s (update median "
             f"{med:.2f} ms)")
         out[tag] = Path(h5)
+    return out
+
+
+def _reported(results: Iterable, n: int, progress: Progress | None) -> list:
+    """The items of ``results`` in order, with ``progress(k, n)`` after the k-th."""
+    out = []
+    for item in results:
+        out.append(item)
+        if progress is not None:
+            progress(len(out), n)
     return out
 
 
@@ -443,7 +456,7 @@ def _run_key(cfg: TrackerConfig) -> str:
 
 # ------------------------------------------------------------------------------------------------ tuning
 def tune_dataset(setup: ExperimentSetup, out_dir: Path, workers: int = 2,
-                 log: Callable[[str], None] = print) -> dict:
+                 log: Callable[[str], None] = print, progress: Progress | None = None) -> dict:
     """Choose the operating points on the tuning scenes of the first detections: every motion model's variants
     tracked there, their sweeps pooled, the paper's rule; then the short horizon with the main model's
     recall-oriented variant, its own sweep and the recall-oriented rule. Returns the rows (the full config of
@@ -465,7 +478,7 @@ def tune_dataset(setup: ExperimentSetup, out_dir: Path, workers: int = 2,
 
     def try_variants(pairs: list[tuple[str, int]], first: bool) -> tuple[float, float] | None:
         jobs = [(f"{g}_v{vi}", det0, config_of(g, groups[g][vi])) for g, vi in pairs]
-        h5s = run_configs(setup.dataset, jobs, out_dir / "runs" / "tune", tune, workers, log)
+        h5s = run_configs(setup.dataset, jobs, out_dir / "runs" / "tune", tune, workers, log, progress)
         outputs = [TrackOutputs.from_h5(h5s[tag]) for tag, _, _ in jobs]
         extra = [("per-frame", per_frame)] if first else []
         points, extra_scores = sweeps(setup.dataset, outputs, radius, tune, workers, extra)
@@ -539,7 +552,7 @@ def _csv_name(tag: str, dataset: str) -> str:
 
 
 def score_seeds(setup: ExperimentSetup, tuning: dict, out_dir: Path, workers: int = 2,
-                log: Callable[[str], None] = print) -> dict:
+                log: Callable[[str], None] = print, progress: Progress | None = None) -> dict:
     """Every row of ``tuning`` at every measurement seed on the scoring scenes: each distinct chosen
     configuration tracked once per seed, re-thresholded per row, written as the BOP CSV ``tracker run`` would
     write (``rows/seed{i}/``) and scored from that file, with the seed's per-frame estimates."""
@@ -557,7 +570,7 @@ def score_seeds(setup: ExperimentSetup, tuning: dict, out_dir: Path, workers: in
             if all(j[0] != tag for j in jobs):
                 jobs.append((tag, det, row_config(r)))
     t0 = time.perf_counter()
-    h5s = run_configs(setup.dataset, jobs, out_dir / "runs" / "score", score, workers, log)
+    h5s = run_configs(setup.dataset, jobs, out_dir / "runs" / "score", score, workers, log, progress)
     items: list = []
     for si, det in enumerate(setup.detections):
         folder = out_dir / "rows" / f"seed{si}"
@@ -733,14 +746,14 @@ def markdown_table(results: Sequence[dict], key: str = "table") -> str:
 def _reproduce_lines(r: dict, out_dir_text: str) -> list[str]:
     setup = r["_setup"]
     score = r["test_scenes"]
-    scenes_run, scenes_eval = " ".join(map(str, score)), ",".join(map(str, score))
+    scenes = ",".join(map(str, score))  # the one --scenes syntax of every command
     det = setup.detections[0]
     lines = [f"### {setup.estimator} on {setup.name} (seed {setup.seeds[0]})", ""]
     if setup.measure_commands:
         lines += ["```", setup.measure_commands[0], "```", ""]
     seed0 = r["per_seed"][0]
     lines.append(f"- per-frame: recall {seed0['per-frame']['recall']:.4f}, precision "
-                 f"{seed0['per-frame']['precision']:.4f}: `tracker eval {setup.dataset} {det} --scenes {scenes_eval} "
+                 f"{seed0['per-frame']['precision']:.4f}: `tracker eval {setup.dataset} {det} --scenes {scenes} "
                  "--breakdown none`")
     for row in r["rows"]:
         tuned = Path(out_dir_text) / "tuned" / f"{setup.tag}_{row['tag']}.yaml"
@@ -750,7 +763,7 @@ def _reproduce_lines(r: dict, out_dir_text: str) -> list[str]:
         s = seed0[row["tag"]]
         lines.append(f"- {row['label']}{' ' + MARK if not row['met'] else ''}: recall {s['recall']:.4f}, precision "
                      f"{s['precision']:.4f}: `tracker run {setup.dataset} --detections {det} {how} --scenes "
-                     f"{scenes_run} --out {out}` then `tracker eval {setup.dataset} {out} --scenes {scenes_eval} "
+                     f"{scenes} --out {out}` then `tracker eval {setup.dataset} {out} --scenes {scenes} "
                      "--breakdown none`" + (f" ({tuned} is the same config)" if preset else ""))
     return lines + [""]
 
@@ -846,7 +859,7 @@ ABLATION = {
 
 
 def run_ablation(setup: ExperimentSetup, tuning: dict, scored: dict, out_dir: Path, workers: int = 2,
-                 log: Callable[[str], None] = print) -> dict:
+                 log: Callable[[str], None] = print, progress: Progress | None = None) -> dict:
     """The covariance-model ablation on the first seed: the main model's recall-oriented configuration with each
     covariance variant, tuned (both rules) on the tuning scenes and scored on the others. The paper model reuses
     the tuning run and the scoring run of that configuration."""
@@ -858,7 +871,7 @@ def run_ablation(setup: ExperimentSetup, tuning: dict, scored: dict, out_dir: Pa
     pf = (tuning["per_frame_tune"]["recall"], tuning["per_frame_tune"]["precision"])
     jobs = [(f"ablation{i}", det0, dataclasses.replace(base, covariance=dataclasses.replace(base.covariance, **ch)))
             for i, ch in enumerate(ABLATION.values()) if ch]
-    h5s = run_configs(setup.dataset, jobs, out_dir / "runs" / "ablation", [*tune, *score], workers, log)
+    h5s = run_configs(setup.dataset, jobs, out_dir / "runs" / "ablation", [*tune, *score], workers, log, progress)
     paper = [Path(tuning["runs_tune"][f"{main['group']}_v{main['variant']}"]), Path(scored["runs"][main["tag"]])]
     outputs = [TrackOutputs.from_h5(paper if not ch else h5s[f"ablation{i}"]) for i, ch in enumerate(ABLATION.values())]
     new_points, _ = sweeps(setup.dataset, outputs[1:], radius, tune, workers)
@@ -1013,14 +1026,14 @@ def chosen_variants_of(tuning: dict) -> dict[str, tuple[dict, ...]]:
     return {m: tuple(v) for m, v in out.items()}
 
 
-def experiment_result(setup: ExperimentSetup, work: Path, workers: int = 2, log: Callable[[str], None] = print
-                      ) -> dict:
+def experiment_result(setup: ExperimentSetup, work: Path, workers: int = 2, log: Callable[[str], None] = print,
+                      progress: Progress | None = None) -> dict:
     """Tuning (cached) and the seeds' scores (cached) of one setup, with the table (mean +- std over seeds)."""
     folder = Path(work) / setup.estimator / setup.name
     tuning = _cached(folder / "tuning.json", _tuning_key(setup),
-                     lambda: tune_dataset(setup, folder, workers, log), log)
+                     lambda: tune_dataset(setup, folder, workers, log, progress), log)
     scored = _cached(folder / "scores.json", _scoring_key(setup, tuning),
-                     lambda: score_seeds(setup, tuning, folder, workers, log), log)
+                     lambda: score_seeds(setup, tuning, folder, workers, log, progress), log)
     table = summarize(scored["per_seed"])
     order = ["per-frame"] + [r["tag"] for r in tuning["rows"]]
     labels = {"per-frame": "per-frame", **{r["tag"]: r["label"] for r in tuning["rows"]}}
@@ -1040,7 +1053,7 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
                     log: Callable[[str], None] = print, fit_covariance: bool = False,
                     profiles: Sequence[str] | None = None, seeds: Sequence[int] = (0,),
                     measurements: Path | None = None, score_scenes: Sequence[int] | None = None,
-                    out_dir_text: str | None = None) -> Path:
+                    out_dir_text: str | None = None, progress: Progress | None = None) -> Path:
     """Everything of the paper's evaluation for the given datasets; writes ``out_dir/experiments.md`` and
     ``.json``, ``out_dir/tuned/*.yaml``, ``out_dir/ablation.json`` and ``out_dir/figures/``; everything else
     (measurements, runs, row CSVs, videos, caches) under ``video_dir`` (default ``out_dir/work``).
@@ -1049,7 +1062,8 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
     are used as they are (one estimator, named by the first CSV's method); with ``detections`` empty the
     estimates are simulated: ``synth measure`` with each of ``profiles`` (default :func:`default_profiles`) and
     ``seeds`` into ``measurements`` (default ``work/measurements``). The first estimator also gets the pictures
-    and the ablation."""
+    and the ablation. ``progress(runs done, runs)``: after each tracker run of a batch (a set of variants).
+    """
     out_dir = Path(out_dir)
     work = Path(video_dir or out_dir / "work")
     t_start = time.perf_counter()
@@ -1085,7 +1099,7 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
         t0 = time.perf_counter()
         if setup.estimator != first and setup.name in chosen_variants:
             setup.variants = chosen_variants[setup.name]  # the variants the first estimator's rule chose
-        res = experiment_result(setup, work, workers, log)
+        res = experiment_result(setup, work, workers, log, progress)
         if setup.estimator == first:
             chosen_variants[setup.name] = chosen_variants_of(res)
         results.append(res)
@@ -1099,7 +1113,7 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
                 ablations.append(_cached(
                     folder / "ablation.json", _scoring_key(setup, res),
                     lambda setup=setup, res=res, folder=folder: run_ablation(setup, res, res["_scored"], folder,
-                                                                             workers, log), log))
+                                                                             workers, log, progress), log))
         log(f"{setup.tag}: done in {time.perf_counter() - t0:.1f} s")
     for name, src in stale_presets(written):
         log(f"note: the shipped preset {name} (a copy of an earlier {src.name}) differs from this run's {src}: "

@@ -5,7 +5,7 @@ scenes, runs each tracker variant (changes to a preset), sweeps the output thres
 rule, and prints one Markdown row per (profile, tracker) pair: per-frame recall / precision, the recall- and
 precision-oriented points and the Pareto front's precision at per-frame recall. Results go to ``--out`` as JSON.
 
-    .venv/bin/python research/sensitivity.py data/SynthHOPEDynamic --scenes 0 1 2 --out results/sensitivity.json
+    .venv/bin/python research/sensitivity.py data/SynthHOPEDynamic --scenes 0-2 --out results/sensitivity.json
 """
 
 from __future__ import annotations
@@ -38,6 +38,7 @@ TRACKERS: dict[str, tuple[str, dict]] = {
 
 
 def main() -> int:
+    from posebop.cli import add_scenes_option
     from posebop.layout import DatasetLayout
     from posebop.models import read_models_info
     from posebop.results import read_results
@@ -48,7 +49,7 @@ def main() -> int:
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("dataset", type=Path)
-    ap.add_argument("--scenes", type=int, nargs="+", default=[0, 1, 2])
+    add_scenes_option(ap, default=[0, 1, 2], default_text="0-2")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None)

@@ -5,7 +5,7 @@ of its label in that image (no symmetry handling: a rough, metric-free view). Pr
 per-frame estimates and of the tracker's states: measured in their own frame vs extrapolated, by the number of
 measurements the track had so far, and for the states with the smallest rotation-covariance volumes.
 
-    .venv/bin/python research/track_accuracy.py DATASET DETECTIONS.csv RUN.h5 --scenes 0 1 2
+    .venv/bin/python research/track_accuracy.py DATASET DETECTIONS.csv RUN.h5 --scenes 0-2
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 def main() -> int:
     import h5py
 
+    from posebop.cli import add_scenes_option
     from posebop.layout import DatasetLayout
     from posebop.results import read_results
     from posebop.scene import read_scene_camera, read_scene_gt
@@ -31,7 +32,7 @@ def main() -> int:
     ap.add_argument("dataset", type=Path)
     ap.add_argument("detections", type=Path)
     ap.add_argument("run", type=Path, help="HDF5 written by `tracker run` / run_dataset")
-    ap.add_argument("--scenes", type=int, nargs="+", default=[0, 1, 2])
+    add_scenes_option(ap, default=[0, 1, 2], default_text="0-2")
     ap.add_argument("--max-t", type=float, default=0.02)
     ap.add_argument("--max-deg", type=float, default=15.0)
     args = ap.parse_args()

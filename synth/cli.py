@@ -7,19 +7,31 @@ import argparse
 import sys
 from pathlib import Path
 
-from posebop.cli import EXIT_BAD_INPUT, add_verbose, check_options, run_command
+from posebop.cli import (
+    EXIT_BAD_INPUT,
+    ArgumentParser,
+    add_common_options,
+    add_renamed_option,
+    add_scenes_option,
+    check_options,
+    run_cli,
+    show_progress,
+)
 from synth.schema import ConfigError
 
 __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
 
 # Numeric options outside the config and their meaningful ranges: (lo, hi, lo excluded).
 _OPTION_RANGES = {"workers": (1, None, False), "every": (1, None, False), "seed": (0, None, False),
-                  "scenes": (0, None, False), "bootstrap": (0, None, False)}
+                  "num_scenes": (0, None, False), "bootstrap": (0, None, False)}
+
+DESCRIPTION = ("Generate, validate, inspect and measure synthetic BOP-format video datasets of the HOPE objects "
+               "(rendered with MuJoCo), and simulate a per-frame pose estimator on them.")
 
 
 def _overrides(args: argparse.Namespace) -> list[str]:
     sets = list(args.set or [])
-    for flag, key in (("seed", "seed"), ("scenes", "scenes"), ("frames", "scene.frames"),
+    for flag, key in (("seed", "seed"), ("num_scenes", "scenes"), ("frames", "scene.frames"),
                       ("models_dir", "models_dir")):
         value = getattr(args, flag, None)
         if value is not None:
@@ -46,7 +58,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         raise ConfigError(f"{args.config}: {exc}") from None
     report = generate_dataset(cfg, Path(args.out), workers=args.workers, overwrite=args.overwrite,
-                              progress=not args.quiet, models=models)
+                              progress=show_progress(args), models=models)
     print(report)
     return 0
 
@@ -55,7 +67,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from synth.validate import validate_dataset
 
     report = validate_dataset(Path(args.dataset), split=args.split, geometry=not args.format_only,
-                              every=args.every, workers=args.workers, progress=not args.quiet)
+                              every=args.every, workers=args.workers, progress=show_progress(args))
     print(report)
     return 0 if report.ok else 1
 
@@ -73,7 +85,7 @@ def cmd_measure(args: argparse.Namespace) -> int:
 
     profile = load_profile(args.profile, args.set or [])
     report = measure_dataset(Path(args.dataset), profile, Path(args.out), seed=args.seed, split=args.split,
-                             scene_ids=args.scenes, progress=not args.quiet, workers=args.workers)
+                             scene_ids=args.scenes, progress=show_progress(args), workers=args.workers)
     print(report)
     return 0
 
@@ -93,13 +105,6 @@ def cmd_measure_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def _scene_list(text: str) -> list[int]:
-    try:
-        return [int(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a comma-separated list of scene ids (e.g. 0,1,2)") from None
-
-
 def cmd_stats(args: argparse.Namespace) -> int:
     from synth.stats import format_stats, motion_stats, write_stats_json
 
@@ -115,30 +120,30 @@ def build_parser() -> argparse.ArgumentParser:
     from synth.measure.persistence import REFERENCE_CHOICES as REFERENCE_CHOICES_ERRORS
     from synth.stats import REFERENCE_CHOICES
 
-    p = argparse.ArgumentParser(prog="synth", description=__doc__)
+    p = ArgumentParser(prog="synth", description=DESCRIPTION)
     sub = p.add_subparsers(dest="command", required=True)
 
     g = sub.add_parser("generate", help="render a dataset described by a YAML config")
-    g.add_argument("config", help="YAML file (see docs/config.md and configs/)")
+    g.add_argument("config", help="dataset config YAML file (see docs/config.md and configs/)")
     g.add_argument("--out", required=True, help="dataset folder (created; finished scenes are kept)")
-    g.add_argument("--seed", type=int)
-    g.add_argument("--scenes", type=int)
-    g.add_argument("--frames", type=int)
+    g.add_argument("--seed", type=int, help="random seed of the dataset (the config key seed)")
+    g.add_argument("--num-scenes", dest="num_scenes", type=int, metavar="N",
+                   help="number of scenes, ids 0 to N-1 (the config key scenes)")
+    g.add_argument("--frames", type=int, help="frames per scene (the config key scene.frames)")
+    add_renamed_option(g, "--scenes", "--num-scenes N", "--scenes takes scene ids on every other command")
     g.add_argument("--models-dir", dest="models_dir", help="a BOP models/ folder to use instead of the bundled")
     g.add_argument("--workers", type=int, default=1, help="processes, one scene each (default 1)")
     g.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (repeatable)")
     g.add_argument("--overwrite", action="store_true", help="re-render scenes that are already finished")
     g.add_argument("--backend", choices=("egl", "osmesa"), help="force the GL backend")
-    g.add_argument("--quiet", action="store_true", help="no progress bars")
     g.set_defaults(func=cmd_generate)
 
     v = sub.add_parser("validate", help="check a BOP dataset's files and their consistency")
-    v.add_argument("dataset")
-    v.add_argument("--split", default="test")
+    v.add_argument("dataset", help="BOP dataset folder")
+    v.add_argument("--split", default="test", help="dataset split folder (default test)")
     v.add_argument("--format-only", action="store_true", help="skip the pose/mask/depth consistency checks")
-    v.add_argument("--every", type=int, default=1, help="check geometry on every n-th image")
-    v.add_argument("--workers", type=int, default=1, help="processes, one scene each")
-    v.add_argument("--quiet", action="store_true", help="no progress bar")
+    v.add_argument("--every", type=int, default=1, help="check geometry on every n-th image (default 1)")
+    v.add_argument("--workers", type=int, default=1, help="processes, one scene each (default 1)")
     v.set_defaults(func=cmd_validate)
 
     b = sub.add_parser("build-assets", help="rebuild the bundled HOPE stand-in models (deterministic)")
@@ -149,20 +154,19 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("dataset", help="BOP dataset with ground truth (scene_gt.json, scene_gt_info.json)")
     m.add_argument("--profile", default="cosypose", help="bundled profile name or a YAML file (default cosypose)")
     m.add_argument("--out", required=True, help="output folder for {method}_{dataset}-{split}.csv + sidecar")
-    m.add_argument("--seed", type=int, default=0)
-    m.add_argument("--split", default="test")
-    m.add_argument("--scenes", type=int, nargs="*", default=None, help="scene ids (default: all)")
+    m.add_argument("--seed", type=int, default=0, help="random seed of the simulated estimator (default 0)")
+    m.add_argument("--split", default="test", help="dataset split folder (default test)")
+    add_scenes_option(m, what="scenes to measure")
     m.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a profile key (repeatable)")
     m.add_argument("--workers", type=int, default=1, help="processes, one scene each (same bytes for any number)")
-    m.add_argument("--quiet", action="store_true", help="no progress bar")
     m.set_defaults(func=cmd_measure)
 
     r = sub.add_parser("measure-report", help="how a per-frame estimator's errors persist over frames and views "
                        "(any results CSV against the dataset's GT), beside real CosyPose's")
     r.add_argument("dataset", help="BOP dataset with ground truth (scene_gt.json, scene_camera.json)")
     r.add_argument("csv", help="BOP results CSV of a per-frame estimator on that dataset (e.g. from 'synth measure')")
-    r.add_argument("--split", default="test")
-    r.add_argument("--scenes", type=int, nargs="+", default=None, help="scene ids (default: all)")
+    r.add_argument("--split", default="test", help="dataset split folder (default test)")
+    add_scenes_option(r, what="scenes to analyse")
     r.add_argument("--reference", choices=REFERENCE_CHOICES_ERRORS, default="auto",
                    help="pose the errors are taken against: each track's robust median world pose (static "
                         "objects), the GT pose, or auto (median for tracks that do not move, GT for moving ones)")
@@ -173,24 +177,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     st = sub.add_parser("stats", help="motion statistics of a dataset (speeds, accelerations) next to the paper's")
     st.add_argument("dataset", help="dataset folder written by 'synth generate' (reads each scene_extra.h5)")
-    st.add_argument("--split", default="test")
-    st.add_argument("--scenes", type=_scene_list, help="comma-separated scene ids, e.g. 0,1,2 (default: all)")
+    st.add_argument("--split", default="test", help="dataset split folder (default test)")
+    add_scenes_option(st, what="scenes to pool")
     st.add_argument("--out", help="also write everything (pooled, per scene, reference, ratios) to this JSON file")
     st.add_argument("--reference", choices=REFERENCE_CHOICES, default="auto",
                     help="paper-generator numbers to compare with (default auto: dynamic when objects move)")
     st.set_defaults(func=cmd_stats)
 
-    add_verbose(p)
+    add_common_options(p)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return run_command("synth", lambda: check_options(args, _OPTION_RANGES) or args.func(args), args.verbose)
-    except KeyboardInterrupt:
-        print("interrupted: finished scenes are kept; rerun the same command to resume", file=sys.stderr)
-        return 130
+    return run_cli("synth", build_parser(), argv, lambda args: check_options(args, _OPTION_RANGES) or args.func(args),
+                   interrupted="interrupted: finished scenes are kept; rerun the same command to resume")
 
 
 if __name__ == "__main__":

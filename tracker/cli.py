@@ -1,16 +1,23 @@
 """``tracker`` command line: thin wrappers over the library (``run``, ``replay``, ``fit-covariance``,
-``presets``; ``eval`` when ``poseeval`` is installed)."""
+``presets``, ``viz``; ``eval`` when ``poseeval`` is installed). Parsing, printing and progress bars only."""
 
 from __future__ import annotations
 
 import argparse
-import logging
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from posebop.cli import add_verbose, check_options, check_output_path, run_command
+from posebop.cli import (
+    ArgumentParser,
+    add_common_options,
+    add_scenes_option,
+    check_options,
+    check_output_path,
+    progress_bar,
+    run_cli,
+)
 from posebop.errors import UserError
 from tracker.config import ConfigError, load_config, preset_description, preset_names
 
@@ -31,11 +38,13 @@ _OPTION_RANGES = {
     "seeds": (0, None, False),
 }
 
+DESCRIPTION = ("Track objects' 6D poses over time from a per-frame pose estimator's BOP results (a factor graph "
+               "over a fixed horizon): offline on a dataset, in a real-time replay, and the tools around it "
+               "(covariance fit, presets, overlays, evaluation).")
+
 
 def _check_options(args: argparse.Namespace) -> None:
     """UserError naming the first numeric option outside its meaningful range (``_OPTION_RANGES``)."""
-    if getattr(args, "scenes", None) == []:
-        raise UserError("--scenes: give at least one scene id (leave the option out for every scene)")
     check_options(args, _OPTION_RANGES)
 
 
@@ -46,9 +55,10 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                                                   "config's values go over the preset's")
     p.add_argument("--config", type=Path, default=None,
                    help="tracker config YAML (e.g. results/tuned/*.yaml), over the preset or the defaults")
-    p.add_argument("--fps", type=float, default=30.0, help="frame rate: t = im_id / fps")
-    p.add_argument("--split", default="test")
-    p.add_argument("--scenes", type=int, nargs="*", default=None, help="scene ids (default: all)")
+    p.add_argument("--fps", type=float, default=30.0,
+                   help="frame rate when the estimates have no sidecar: t = im_id / fps (default 30)")
+    p.add_argument("--split", default="test", help="dataset split folder (default test)")
+    add_scenes_option(p, what="scenes to track")
 
 
 def _cmd_presets(args: argparse.Namespace) -> int:
@@ -72,8 +82,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     check_output_path(args.out, "--out")
     cfg = _tracker_config(args)
-    s = run_dataset(args.dataset, args.detections, cfg, args.out, fps=args.fps, split=args.split,
-                    scene_ids=args.scenes)
+    with progress_bar(args, "frames", "fr") as progress:
+        s = run_dataset(args.dataset, args.detections, cfg, args.out, fps=args.fps, split=args.split,
+                        scene_ids=args.scenes, progress=progress)
     ut = np.asarray(s.update_times) * 1e3
     print(f"{s.frames} frames, {s.estimates_in} estimates in, {s.estimates_out} out -> {args.out} "
           f"(+ {Path(args.out).with_suffix('.h5')})")
@@ -106,7 +117,10 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     for sid, frames in by_scene.items():
         if args.max_frames:
             frames = frames[: args.max_frames]
-        r = replay(frames, cfg, infos, predict_hz=args.predict_hz, speed=args.speed, in_process=args.in_process)
+        # a slow refresh: the bar's writes share the GIL with the 1 kHz predict thread being measured
+        with progress_bar(args, f"scene {sid}", "fr", mininterval=1.0) as progress:
+            r = replay(frames, cfg, infos, predict_hz=args.predict_hz, speed=args.speed,
+                       in_process=args.in_process, progress=progress)
         mode = "in-process Tracker, predict in a thread" if r.in_process else "RealtimeTracker: worker process"
         print(f"scene {sid}: {r.frames} frames in {r.duration_s:.2f} s ({mode})")
         rows = [("update", r.update)]
@@ -147,16 +161,15 @@ def _cmd_viz(args: argparse.Namespace) -> int:
 
     per_frame = read_results(args.estimates, strict=False)[0] if args.estimates else []
     tracked = read_results(args.tracked, strict=False)[0] if args.tracked else []
-    files = write_scene_overlays(args.dataset, args.scene, per_frame, tracked, args.out, split=args.split,
-                                 every=args.every, video=not args.no_video, fps=args.fps)
+    with progress_bar(args, "frames", "fr") as progress:
+        files = write_scene_overlays(args.dataset, args.scene, per_frame, tracked, args.out, split=args.split,
+                                     every=args.every, video=not args.no_video, fps=args.fps, progress=progress)
     print(f"wrote {len(files)} files to {args.out}")
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="tracker", description=__doc__,
-                                     epilog="exit status: 0 done, 2 bad input (one line on stderr, nothing "
-                                            "written); a traceback is a bug (or -v)")
+    parser = ArgumentParser(prog="tracker", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("run", help="track a BOP dataset's per-frame estimates offline")
     _add_common(p)
@@ -164,9 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("replay", help="replay a scene in real time: update at fps, predict at 1 kHz")
     _add_common(p)
-    p.add_argument("--predict-hz", type=float, default=1000.0)
-    p.add_argument("--speed", type=float, default=1.0, help="replay speed factor")
-    p.add_argument("--max-frames", type=int, default=0)
+    p.add_argument("--predict-hz", type=float, default=1000.0, help="predict calls per second (default 1000)")
+    p.add_argument("--speed", type=float, default=1.0, help="replay speed factor (default 1: real time)")
+    p.add_argument("--max-frames", type=int, default=0, help="replay at most this many frames per scene (0: all)")
     p.add_argument("--in-process", action="store_true",
                    help="update and predict on one Tracker in this process (threads sharing the GIL) instead of "
                         "the RealtimeTracker's worker process and shared-memory snapshots")
@@ -178,26 +191,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="YAML of the covariance constants")
     p.add_argument("--plot", type=Path, default=None, help="PNG of the fit")
     p.add_argument("--format", choices=("covariance", "config"), default="covariance",
-                   help="covariance: flat keys (tracker.covariance.load_covariance_yaml); config: under "
-                        "'covariance:' for 'tracker run --config'")
+                   help="covariance: the constants as flat keys (default); config: under 'covariance:', a "
+                        "tracker config for 'tracker run --config'")
     p.add_argument("--gate", type=float, default=0.15, help="match gate on the translation distance (m)")
     p.add_argument("--trim", type=float, default=3.0, help="inliers: |error| < trim * sigma(n_px)")
-    p.add_argument("--fps", type=float, default=30.0)
-    p.add_argument("--split", default="test")
-    p.add_argument("--scenes", type=int, nargs="*", default=None)
+    p.add_argument("--fps", type=float, default=30.0,
+                   help="frame rate when the estimates have no sidecar: t = im_id / fps (default 30)")
+    p.add_argument("--split", default="test", help="dataset split folder (default test)")
+    add_scenes_option(p, what="scenes to fit on")
     p.set_defaults(func=_cmd_fit_covariance)
     p = sub.add_parser("presets", help="list the parameter presets")
     p.set_defaults(func=_cmd_presets)
     p = sub.add_parser("viz", help="overlay per-frame (red) and tracked (green) estimates on a scene's frames")
-    p.add_argument("dataset", type=Path)
-    p.add_argument("--scene", type=int, default=0)
-    p.add_argument("--estimates", type=Path, help="per-frame estimates (red)")
-    p.add_argument("--tracked", type=Path, help="tracker output (green)")
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--every", type=int, default=30, help="save every n-th overlay as PNG")
-    p.add_argument("--no-video", action="store_true")
-    p.add_argument("--fps", type=float, default=30.0)
-    p.add_argument("--split", default="test")
+    p.add_argument("dataset", type=Path, help="BOP dataset root")
+    p.add_argument("--scene", type=int, default=0, help="the scene id to draw (default 0)")
+    p.add_argument("--estimates", type=Path, help="per-frame estimates, BOP results CSV (drawn red)")
+    p.add_argument("--tracked", type=Path, help="tracker output, BOP results CSV (drawn green)")
+    p.add_argument("--out", type=Path, required=True, help="output folder for the PNGs and the MP4")
+    p.add_argument("--every", type=int, default=30, help="save every n-th overlay as PNG (default 30)")
+    p.add_argument("--no-video", action="store_true", help="no MP4 of all the frames")
+    p.add_argument("--fps", type=float, default=30.0, help="frame rate of the MP4 (default 30)")
+    p.add_argument("--split", default="test", help="dataset split folder (default test)")
     p.set_defaults(func=_cmd_viz)
     try:
         from poseeval import cli as eval_cli
@@ -205,19 +219,12 @@ def build_parser() -> argparse.ArgumentParser:
         eval_cli = None
     if eval_cli is not None and hasattr(eval_cli, "add_parser"):
         eval_cli.add_parser(sub)
-    add_verbose(parser)
+    add_common_options(parser)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(message)s")
-
-    def command() -> int:
-        _check_options(args)
-        return args.func(args)
-
-    return run_command("tracker", command, args.verbose)
+    return run_cli("tracker", build_parser(), argv, lambda args: _check_options(args) or args.func(args))
 
 
 if __name__ == "__main__":

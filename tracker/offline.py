@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -67,11 +68,14 @@ class RunSummary:
 
 
 def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out_csv: Path, fps: float = 30.0,
-                split: str = "test", scene_ids: list[int] | None = None, h5_path: Path | None = None) -> RunSummary:
+                split: str = "test", scene_ids: list[int] | None = None, h5_path: Path | None = None,
+                progress: Callable[[int, int], None] | None = None) -> RunSummary:
     """Track every scene of ``dataset`` and write BOP results (``out_csv``: score = tracker's score, time =
     update wall time per image) and an HDF5 file (default: ``out_csv`` with suffix ``.h5``) holding, per scene
     and track, the per-frame trajectory ``T_wo`` (N,4,4; m), covariance ``cov`` (N,6,6; [omega; v], object
-    frame), ``valid``, ``confident``, ``score``, ``measured``, ``t`` (s) and ``im_id``."""
+    frame), ``valid``, ``confident``, ``score``, ``measured``, ``t`` (s) and ``im_id``.
+
+    ``progress(frames done, frames in all)`` is called after each frame."""
     import h5py
 
     h5_path = Path(h5_path) if h5_path is not None else Path(out_csv).with_suffix(".h5")
@@ -85,6 +89,7 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
     summary = RunSummary(estimates_in=sum(len(fr.detections) for v in frames_by_scene.values() for fr in v),
                          measurements=mreport)
     out_rows: list[Estimate] = []
+    total_frames = sum(len(v) for v in frames_by_scene.values())
     Path(out_csv).parent.mkdir(parents=True, exist_ok=True)
     h5_path.parent.mkdir(parents=True, exist_ok=True)
     h5_tmp = h5_path.with_name(h5_path.name + ".tmp")  # renamed when complete: no half-written file on a crash
@@ -102,6 +107,8 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
                 dt = time.perf_counter() - t0
                 summary.update_times.append(dt)
                 summary.frames += 1
+                if progress is not None:
+                    progress(summary.frames, total_frames)
                 states = tracker.predict(fr.t)
                 T_cw = invert(fr.T_wc)
                 cam_T.append(fr.T_wc)

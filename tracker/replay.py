@@ -13,7 +13,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,23 +54,25 @@ class ReplayReport:
 
 
 def replay(frames: Sequence[Frame], config: TrackerConfig, models_info, predict_hz: float = 1000.0,
-           speed: float = 1.0, switch_interval_s: float | None = 1e-4, in_process: bool = False) -> ReplayReport:
+           speed: float = 1.0, switch_interval_s: float | None = 1e-4, in_process: bool = False,
+           progress: Callable[[int, int], None] | None = None) -> ReplayReport:
     """Replay ``frames`` (their ``t`` in seconds, divided by ``speed``) in real time on a fresh tracker: a
     :class:`~tracker.realtime.RealtimeTracker` (started before the clock starts), or with ``in_process`` a
     :class:`~tracker.tracker.Tracker`.
 
     ``switch_interval_s``: the interpreter's thread switch interval during the replay (Python's default 5 ms
     lets ``update`` hold the GIL for whole milliseconds); restored afterwards. None leaves it unchanged.
+    ``progress(frames done, frames)`` is called after each update (outside the timed call).
     """
     if in_process:
-        return _replay(Tracker(config, models_info), frames, predict_hz, speed, switch_interval_s)
+        return _replay(Tracker(config, models_info), frames, predict_hz, speed, switch_interval_s, progress)
     from tracker.realtime import RealtimeTracker
 
     with RealtimeTracker(config, models_info) as tracker:
-        return _replay(tracker, frames, predict_hz, speed, switch_interval_s)
+        return _replay(tracker, frames, predict_hz, speed, switch_interval_s, progress)
 
 
-def _replay(tracker, frames, predict_hz, speed, switch_interval_s) -> ReplayReport:
+def _replay(tracker, frames, predict_hz, speed, switch_interval_s, progress=None) -> ReplayReport:
     realtime = not isinstance(tracker, Tracker)
     stop = threading.Event()
     pred_lat: list[float] = []
@@ -103,7 +105,7 @@ def _replay(tracker, frames, predict_hz, speed, switch_interval_s) -> ReplayRepo
     th = threading.Thread(target=predictor, daemon=True)
     th.start()
     try:
-        for fr in frames:
+        for k, fr in enumerate(frames):
             due = t_start + (fr.t - t0_data) / speed
             while True:
                 now = time.perf_counter()
@@ -113,6 +115,8 @@ def _replay(tracker, frames, predict_hz, speed, switch_interval_s) -> ReplayRepo
             a = time.perf_counter()
             tracker.update(fr.t, fr.T_wc, fr.detections)
             upd_lat.append(time.perf_counter() - a)
+            if progress is not None:
+                progress(k + 1, len(frames))
         if realtime:
             tracker.sync()  # the last frames, with predict still running
     finally:

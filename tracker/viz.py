@@ -4,7 +4,7 @@ precision-recall curves. Software rasterisation with OpenCV (no MuJoCo), matplot
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -66,8 +66,10 @@ def _by_image(estimates: Iterable[Estimate], scene_id: int) -> dict[int, list[Es
 
 def write_scene_overlays(dataset: Path, scene_id: int, per_frame: Sequence[Estimate], tracked: Sequence[Estimate],
                          out_dir: Path, split: str = "test", every: int = 1, video: bool = True,
-                         fps: float = 30.0, legend: bool = True) -> list[Path]:
-    """Overlay PNGs of one scene (every ``every``-th frame) and an MP4 (mp4v) of all overlaid frames."""
+                         fps: float = 30.0, legend: bool = True,
+                         progress: Callable[[int, int], None] | None = None) -> list[Path]:
+    """Overlay PNGs of one scene (every ``every``-th frame) and an MP4 (mp4v) of all overlaid frames;
+    ``progress(frames done, frames)`` after each frame."""
     layout = DatasetLayout(Path(dataset), split)
     cams = read_scene_camera(layout.scene_file(scene_id, "scene_camera.json"))
     ids = {e.obj_id for e in (*per_frame, *tracked)}
@@ -94,6 +96,8 @@ def write_scene_overlays(dataset: Path, scene_id: int, per_frame: Sequence[Estim
                 writer = cv2.VideoWriter(str(vpath), cv2.VideoWriter_fourcc(*"mp4v"), fps, (bgr.shape[1], bgr.shape[0]))
                 written.append(vpath)
             writer.write(bgr)
+        if progress is not None:
+            progress(n + 1, len(cams))
     if writer is not None:
         writer.release()
     return written

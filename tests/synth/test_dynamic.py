@@ -125,7 +125,7 @@ def test_free_camera_measured_pose_has_the_configured_noise():
 
 def _cmd(out: Path, scenes: int) -> list[str]:
     args = [sys.executable, "-m", "synth", "generate", str(ROOT / "configs" / "demo_static.yaml"), "--out",
-            str(out), "--quiet", "--scenes", str(scenes)]
+            str(out), "--quiet", "--num-scenes", str(scenes)]
     for s in [*TINY, "scene.frames=12", "scene.blur={fraction: 0.5, subframes: 4}"]:
         args += ["--set", s]
     return args

@@ -124,7 +124,7 @@ def test_cli_generate_with_overrides(tmp_path, capsys):
     cfg = tmp_path / "c.yaml"
     cfg.write_text("name: Cli\nscene:\n  objects:\n    ids: [Milk, 3]\n    count: [2, 2]\n")
     out = tmp_path / "cli"
-    args = ["generate", str(cfg), "--out", str(out), "--frames", "2", "--scenes", "1", "--quiet",
+    args = ["generate", str(cfg), "--out", str(out), "--frames", "2", "--num-scenes", "1", "--quiet",
             "--set", "scene.camera.intrinsics={width: 96, height: 72, fx: 92.1, fy: 92.1, cx: 48.9, cy: 35.8}"]
     assert synth_main(args) == 0
     gt = read_scene_gt(out / "test/000000/scene_gt.json")
@@ -142,7 +142,7 @@ def test_object_depth_beyond_the_uint16_range_fails_the_scene_instead_of_writing
                    "  render: {depth_scale: 0.03}\n")
     args = ["generate", str(cfg), "--out", str(tmp_path / "out"), "--quiet", "--frames", "1", "--set",
             "scene.camera.intrinsics={width: 160, height: 120, fx: 153.55, fy: 153.55, cx: 81.44, cy: 59.59}",
-            "--set", "scene.objects.count=[3, 3]", "--scenes", "1"]
+            "--set", "scene.objects.count=[3, 3]", "--num-scenes", "1"]
     assert synth_main(args) == 2
     err = capsys.readouterr().err
     assert "scene 0 frame 0:" in err and "raise scene.render.depth_scale" in err and "\n" not in err.strip()
