@@ -16,13 +16,14 @@ import time
 
 import numpy as np
 
-from synth.motion.object_paths import DmpPathConfig, dmp_object_path, dmp_object_trajectory, waypoint_velocity_changes
+from synth.config import DmpConfig
+from synth.motion.object_paths import dmp_object_path, dmp_object_trajectory, waypoint_velocity_changes
 
 WORKSPACE = np.array([[-0.25, -0.25, 0.3], [0.25, 0.25, 0.8]])
 FPS = 30.0
 
 
-def measure(cfg: DmpPathConfig, seeds: int, segments: int) -> dict[str, float]:
+def measure(cfg: DmpConfig, seeds: int, segments: int) -> dict[str, float]:
     pooled: dict[str, list[np.ndarray]] = {}
     peak = {"linear": [], "angular": []}
     for seed in range(seeds):
@@ -44,7 +45,7 @@ def measure(cfg: DmpPathConfig, seeds: int, segments: int) -> dict[str, float]:
     return out
 
 
-def time_trajectory(cfg: DmpPathConfig, seeds: int) -> float:
+def time_trajectory(cfg: DmpConfig, seeds: int) -> float:
     times = []
     for seed in range(seeds):
         t0 = time.process_time()  # CPU time: these machines are shared
@@ -64,7 +65,7 @@ def main() -> None:
           "| mid medians (m/s, rad/s per frame) | dmp_object_trajectory 351 frames, CPU ms |")
     print("|---|---|---|---|---|")
     for segment_s in (1.0, 200.0 / 30.0):
-        cfg = DmpPathConfig(segment_s=segment_s, weight_scale=500.0, position_scale=0.25, rotation_scale=1.0,
+        cfg = DmpConfig(segment_s=segment_s, weight_scale=500.0, position_scale=0.25, rotation_scale=1.0,
                             max_waypoint_rotation_deg=180.0, max_speed=args.max_speed,
                             max_angular_speed=args.max_angular_speed)
         r = measure(cfg, args.seeds, args.segments)

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from posebop.cli import EXIT_BAD_INPUT, add_verbose, check_options, run_command
-from synth.schema import ConfigError
+from posebop.errors import ConfigError
 
 __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
 

@@ -1,38 +1,47 @@
-"""The scene/dataset configuration schema (YAML), its defaults and its validation.
+"""The scene/dataset configuration (YAML): its models, defaults, bounds and cross-field checks.
 
-Every key is documented in ``docs/config.md``; ``configs/`` holds examples. Loading goes through
-:func:`load_config`, which applies ``--set key=value`` overrides and names the file and key of any problem.
+Every key is documented in ``docs/config.md`` (generated from these models: ``python -m synth.config_docs``);
+``configs/`` holds examples. Loading goes through :func:`load_config`, which applies ``--set key=value``
+overrides and names the file and key of any problem. Units: metres, seconds, degrees where a key ends in
+``_deg``; world frame with the table top at z = 0.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
+from pydantic import Field, model_validator
 
-from synth.schema import ConfigError, apply_override, bounded, from_dict, load_yaml, to_dict
+from posebop.config import Bool, Float, FloatIn, Int, IntIn, Str, config_model, load_model, to_dict, validate
 
-ObjectRef = int | str
+ObjectRef = Int | Str
+Vec3 = tuple[Float, Float, Float]
+Unit = FloatIn(0.0, 1.0)
+RGBA = tuple[Unit, Unit, Unit, Unit]
 
 
-@dataclass(frozen=True)
+@config_model
 class IntrinsicsConfig:
-    """Pinhole camera; defaults are the RealSense D415 of HOPE-Video (design.md section 2)."""
+    """Pinhole camera (pixels); defaults are the RealSense D415 of HOPE-Video. The principal point must lie
+    inside the image."""
 
-    width: int = bounded(640, 16, 4096)
-    height: int = bounded(480, 16, 4096)
-    fx: float = bounded(614.193, 1.0, 1e5)
-    fy: float = bounded(614.193, 1.0, 1e5)
-    cx: float = 326.268
-    cy: float = 238.851
+    width: Int = Field(640, ge=16, le=4096)
+    height: Int = Field(480, ge=16, le=4096)
+    fx: Float = Field(614.193, ge=1.0, le=1e5)
+    fy: Float = Field(614.193, ge=1.0, le=1e5)
+    cx: Float = 326.268
+    cy: Float = 238.851
 
-    def check(self) -> None:
+    @model_validator(mode="after")
+    def _principal_point_in_image(self) -> IntrinsicsConfig:
         # a principal point off the image puts every object outside it: a dataset without targets
         for key, value, size in (("cx", self.cx, self.width), ("cy", self.cy, self.height)):
             if not 0 <= value < size:
-                raise ConfigError(f"{key}: {value!r} lies outside the image [0, {size})")
+                raise ValueError(f"{key}: {value!r} lies outside the image [0, {size})")
+        return self
 
     def scaled(self, width: int, height: int) -> IntrinsicsConfig:
         sx, sy = width / self.width, height / self.height
@@ -40,108 +49,125 @@ class IntrinsicsConfig:
                                 (self.cy + 0.5) * sy - 0.5)
 
 
-@dataclass(frozen=True)
+@config_model
 class RobotConfig:
-    """Eye-in-hand camera on a Franka Panda (see ``synth.motion.robot.RobotCameraConfig``): base pose on the
-    table plane, nominal camera view, joint excursion, and measurement noise of the recorded camera pose."""
+    """Eye-in-hand camera on a Franka Panda (``kind: robot``; ``synth.motion.robot``): smooth joint-space motion
+    around a nominal configuration solved by IK, forward kinematics with pinocchio; the measured pose is FK of
+    noisy joint readings with a slightly wrong hand-eye calibration. Positions in metres (world frame)."""
 
-    base_xyz: tuple[float, float, float] = (-0.6, 0.0, 0.0)
-    base_yaw_deg: float = 0.0
-    camera_position: tuple[float, float, float] = (-0.3, 0.0, 0.85)
-    look_at: tuple[float, float, float] = (0.0, 0.0, 0.4)
-    hand_eye_xyz: tuple[float, float, float] = (0.05, 0.0, 0.04)
-    amplitude: float = bounded(0.12, 0.0, 1.0, "rad, per-joint excursion")
-    n_sines: int = bounded(3, 1, 10)
-    min_frequency_hz: float = bounded(0.03, 0.0, 10.0)
-    max_frequency_hz: float = bounded(0.2, 0.0, 10.0)
-    joint_noise: float = bounded(1e-3, 0.0, 0.1, "rad, std of each joint reading")
-    hand_eye_sigma_t: float = bounded(0.002, 0.0, 0.1, "m, std of the hand-eye calibration error")
-    hand_eye_sigma_r_deg: float = bounded(0.2, 0.0, 10.0)
+    base_xyz: Vec3 = Field((-0.6, 0.0, 0.0), description="robot base (panda_link0) on the table plane")
+    base_yaw_deg: Float = Field(0.0, description="base yaw; 0: its x axis points at the table centre")
+    camera_position: Vec3 = Field((-0.3, 0.0, 0.85), description="nominal camera position")
+    look_at: Vec3 = Field((0.0, 0.0, 0.4), description="point the nominal camera looks at")
+    hand_eye_xyz: Vec3 = Field((0.05, 0.0, 0.04), description="camera offset in the flange frame")
+    amplitude: Float = Field(0.12, ge=0.0, le=1.0, description="per-joint excursion, rad")
+    n_sines: Int = Field(3, ge=1, le=10, description="sinusoids summed per joint")
+    min_frequency_hz: Float = Field(0.03, ge=0.0, le=10.0)
+    max_frequency_hz: Float = Field(0.2, ge=0.0, le=10.0)
+    joint_noise: Float = Field(1e-3, ge=0.0, le=0.1, description="std of each joint reading, rad")
+    hand_eye_sigma_t: Float = Field(0.002, ge=0.0, le=0.1, description="std of the hand-eye error per axis, m")
+    hand_eye_sigma_r_deg: Float = Field(0.2, ge=0.0, le=10.0, description="std of the hand-eye error per axis")
 
-    def check(self) -> None:
+    @model_validator(mode="after")
+    def _consistent(self) -> RobotConfig:
         if self.min_frequency_hz > self.max_frequency_hz:
-            raise ConfigError("min_frequency_hz exceeds max_frequency_hz")
+            raise ValueError("min_frequency_hz: exceeds max_frequency_hz")
         if self.camera_position == self.look_at:
-            raise ConfigError("look_at: equals camera_position (no viewing direction)")
+            raise ValueError("look_at: equals camera_position (no viewing direction)")
+        return self
 
 
-@dataclass(frozen=True)
+@config_model
 class PoseNoiseConfig:
     """Noise of the recorded (measured) camera pose of a free camera: a right perturbation by a Gaussian twist."""
 
-    sigma_t: float = bounded(0.0, 0.0, 1.0, "m")
-    sigma_r_deg: float = bounded(0.0, 0.0, 90.0, "deg")
+    sigma_t: Float = Field(0.0, ge=0.0, le=1.0, description="m")
+    sigma_r_deg: Float = Field(0.0, ge=0.0, le=90.0)
 
 
-@dataclass(frozen=True)
+@config_model
 class CameraPathConfig:
-    """``hemisphere``: a random walk on a sphere around ``target`` (metres, world frame; the table top is
-    z = 0), looking at it: continuous (``angular_speed_deg``, ``smoothness_s``) or, with ``key_interval_s > 0``,
-    through random keys every ``key_interval_s`` s (the authors' Blender camera: a key every 10 frames), each a step
-    of exponentially distributed angle (mean ``key_step_deg``) in a uniformly random direction, joined by a C2
-    cubic spline. ``robot``: a camera on a Panda's flange (``robot``). ``file``: poses ``T_wc``
-    (frames, 4, 4) from an .npz/.h5 file (key ``T_wc``)."""
+    """``hemisphere``: a random walk on a sphere around ``target`` (world frame), looking at it: continuous
+    (``angular_speed_deg``, ``smoothness_s``) or, with ``key_interval_s > 0``, through random keys every
+    ``key_interval_s`` s (the authors' Blender camera: a key every 10 frames), each a step of exponentially
+    distributed angle (mean ``key_step_deg``) in a uniformly random direction, joined by a C2 cubic spline.
+    ``robot``: a camera on a Panda's flange (``robot``). ``file``: OpenCV camera poses ``T_wc`` (frames, 4, 4,
+    metres) from an .npz/.h5 file (key ``T_wc``)."""
 
     kind: Literal["hemisphere", "robot", "file"] = "hemisphere"
-    radius: float = bounded(0.5, 0.05, 10.0)
-    target: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    elevation_deg: tuple[float, float] = bounded((25.0, 75.0), 5.0, 85.0)
-    angular_speed_deg: float = bounded(12.0, 0.0, 180.0, "typical speed along the sphere, deg/s")
-    smoothness_s: float = bounded(0.6, 0.05, 10.0, "time scale of speed changes, s")
-    key_interval_s: float = bounded(0.0, 0.0, 100.0, "s between random keys; 0 = the continuous smooth walk")
-    key_step_deg: float = bounded(32.0, 0.0, 90.0, "mean angle between consecutive keys, deg")
-    robot: RobotConfig = field(default_factory=RobotConfig)
-    file: Path | None = None
-    measured_noise: PoseNoiseConfig = field(default_factory=PoseNoiseConfig)
+    radius: Float = Field(0.5, ge=0.05, le=10.0)
+    target: Vec3 = Field((0.0, 0.0, 0.0), description="world point looked at (the table top is z = 0)")
+    elevation_deg: tuple[FloatIn(5.0, 85.0), FloatIn(5.0, 85.0)] = Field((25.0, 75.0), description="[min, max]")
+    angular_speed_deg: Float = Field(12.0, ge=0.0, le=180.0, description="typical speed along the sphere, deg/s")
+    smoothness_s: Float = Field(0.6, ge=0.05, le=10.0, description="time scale of speed changes (bounds the "
+                                "acceleration), s")
+    key_interval_s: Float = Field(0.0, ge=0.0, le=100.0, description="s between random keys; 0 = the "
+                                  "continuous smooth walk")
+    key_step_deg: Float = Field(32.0, ge=0.0, le=90.0, description="mean angle between consecutive keys")
+    robot: RobotConfig = Field(default_factory=RobotConfig)
+    file: Path | None = Field(None, description="kind file: .npz or .h5 with T_wc")
+    measured_noise: PoseNoiseConfig = Field(default_factory=PoseNoiseConfig)
 
-    def check(self) -> None:
+    @model_validator(mode="after")
+    def _consistent(self) -> CameraPathConfig:
         lo, hi = self.elevation_deg
         if lo > hi:
-            raise ConfigError(f"elevation_deg: lower bound {lo} exceeds upper bound {hi}")
+            raise ValueError(f"elevation_deg: lower bound {lo} exceeds upper bound {hi}")
         if self.kind == "file" and self.file is None:
-            raise ConfigError("kind: file needs 'file'")
+            raise ValueError("kind: file needs 'file'")
+        return self
 
 
-@dataclass(frozen=True)
+@config_model
 class CameraConfig:
-    intrinsics: IntrinsicsConfig = field(default_factory=IntrinsicsConfig)
-    trajectory: CameraPathConfig = field(default_factory=CameraPathConfig)
+    """The camera: its intrinsics and its path."""
+
+    intrinsics: IntrinsicsConfig = Field(default_factory=IntrinsicsConfig)
+    trajectory: CameraPathConfig = Field(default_factory=CameraPathConfig)
 
 
-@dataclass(frozen=True)
+@config_model
 class UserMeshConfig:
     """A user's own mesh (OBJ, PLY, STL, ... as trimesh reads it) added to the object pool. ``scale`` converts
     file units to metres (0.001 for millimetres). The mesh is re-centred on its bounding-box centre and written
     into the dataset's ``models/`` as ``obj_{obj_id:06d}.ply`` (mm), like any BOP model."""
 
     path: Path
-    obj_id: int = bounded(100, 1, 999999)
-    name: str = ""
-    scale: float = bounded(1.0, 1e-6, 1e3)
-    rgba: tuple[float, float, float, float] = bounded((0.7, 0.7, 0.7, 1.0), 0.0, 1.0)
+    obj_id: Int = Field(100, ge=1, le=999999)
+    name: Str = ""
+    scale: Float = Field(1.0, ge=1e-6, le=1e3)
+    rgba: RGBA = (0.7, 0.7, 0.7, 1.0)
 
 
-@dataclass(frozen=True)
+@config_model
 class DmpConfig:
-    """Object motion on Cartesian DMPs between random SE(3) waypoints (``synth.motion.object_paths``)."""
+    """Object motion on Cartesian DMPs between random SE(3) waypoints (``synth.motion.object_paths``). Gains and
+    bases as in the paper (10 bases per dimension, alpha 25, beta 6.25, weights uniform in +-``weight_scale``);
+    waypoint velocity magnitudes are uniform up to ``max_speed`` and ``max_angular_speed``; a segment leaving the
+    workspace box by more than ``margin`` is redrawn."""
 
-    n_basis: int = bounded(10, 1, 100)
-    alpha: float = bounded(25.0, 0.1, 1000.0)
-    beta: float = bounded(6.25, 0.01, 1000.0)
-    segment_s: float = bounded(20.0 / 3.0, 0.05, 100.0, "s per waypoint-to-waypoint segment (authors: 200 frames)")
-    weight_scale: float = bounded(500.0, 0.0, 1e5)
-    position_scale: float = bounded(0.25, 0.0, 10.0, "m per DMP weight unit / weight_scale (authors: 0.25)")
-    rotation_scale: float = bounded(1.0, 0.0, 10.0, "rad per DMP weight unit / weight_scale (authors: 1, unscaled)")
-    max_speed: float = bounded(0.05, 0.0, 10.0, "m/s, waypoint velocities")
-    max_angular_speed: float = bounded(0.2, 0.0, 50.0, "rad/s")
-    margin: float = bounded(0.15, 0.0, 1.0, "m a segment may leave the workspace before it is redrawn")
-    max_waypoint_rotation_deg: float = bounded(180.0, 0.0, 180.0, "orientation change between waypoints; "
-                                               "180 = independent uniformly random orientations")
-    blend: float = bounded(0.2, 0.0, 1.0, "fraction of a segment over which its start acceleration is blended "
-                           "from the previous segment's end (C2 waypoints); 0 = plain DMP segments (C1)")
+    n_basis: Int = Field(10, ge=1, le=100)
+    alpha: Float = Field(25.0, ge=0.1, le=1000.0)
+    beta: Float = Field(6.25, ge=0.01, le=1000.0)
+    segment_s: Float = Field(20.0 / 3.0, ge=0.05, le=100.0, description="s per waypoint-to-waypoint segment "
+                             "(authors: 200 frames)")
+    weight_scale: Float = Field(500.0, ge=0.0, le=1e5)
+    position_scale: Float = Field(0.25, ge=0.0, le=10.0, description="m per DMP weight unit / weight_scale "
+                                  "(authors: 0.25)")
+    rotation_scale: Float = Field(1.0, ge=0.0, le=10.0, description="rad per DMP weight unit / weight_scale "
+                                  "(authors: 1, unscaled)")
+    max_speed: Float = Field(0.05, ge=0.0, le=10.0, description="waypoint velocities, m/s")
+    max_angular_speed: Float = Field(0.2, ge=0.0, le=50.0, description="rad/s")
+    margin: Float = Field(0.15, ge=0.0, le=1.0, description="m a segment may leave the workspace before it is "
+                          "redrawn")
+    max_waypoint_rotation_deg: Float = Field(180.0, ge=0.0, le=180.0, description="orientation change between "
+                                             "waypoints; 180 = independent uniformly random orientations")
+    blend: Float = Field(0.2, ge=0.0, le=1.0, description="fraction of a segment over which its start "
+                         "acceleration is blended from the previous segment's end (C2 waypoints); 0 = plain DMP "
+                         "segments (C1: an acceleration kick)")
 
 
-@dataclass(frozen=True)
+@config_model
 class ObjectsConfig:
     """Which objects a scene has and how they move.
 
@@ -152,153 +178,168 @@ class ObjectsConfig:
     ignored, as in the paper. ``motion: file``: ``trajectory_file`` (.npz/.h5) gives ``T_wo`` (frames, n, 4, 4)
     and ``obj_ids`` (n,)."""
 
-    ids: Literal["all"] | tuple[ObjectRef, ...] = "all"
-    count: tuple[int, int] = bounded((5, 10), 1, 50)
-    spacing: float = bounded(0.04, 0.005, 1.0)
-    gap: float = bounded(0.005, 0.0, 0.5, "minimum gap between footprints, m")
+    ids: Literal["all"] | tuple[ObjectRef, ...] = Field("all", description="'all' or a list of HOPE ids / names, "
+                                                       "e.g. [1, Milk, 25]; [] = meshes only")
+    count: tuple[IntIn(1, 50), IntIn(1, 50)] = Field((5, 10), description="[min, max] objects per scene")
+    spacing: Float = Field(0.04, ge=0.005, le=1.0, description="static: side of the square per object, m")
+    gap: Float = Field(0.005, ge=0.0, le=0.5, description="static: minimum gap between footprints, m")
     meshes: tuple[UserMeshConfig, ...] = ()
     motion: Literal["static", "dmp", "file"] = "static"
-    workspace: tuple[tuple[float, float, float], tuple[float, float, float]] = ((-0.25, -0.25, 0.3), (0.25, 0.25, 0.8))
-    dmp: DmpConfig = field(default_factory=DmpConfig)
-    trajectory_file: Path | None = None
+    workspace: tuple[Vec3, Vec3] = Field(((-0.25, -0.25, 0.3), (0.25, 0.25, 0.8)), description="dmp: [min, max] "
+                                         "corners of the world box, m")
+    dmp: DmpConfig = Field(default_factory=DmpConfig)
+    trajectory_file: Path | None = Field(None, description="motion file: .npz or .h5 with T_wo and obj_ids")
 
-    def check(self) -> None:
+    @model_validator(mode="after")
+    def _consistent(self) -> ObjectsConfig:
         if self.count[0] > self.count[1]:
-            raise ConfigError(f"count: min {self.count[0]} exceeds max {self.count[1]}")
+            raise ValueError(f"count: min {self.count[0]} exceeds max {self.count[1]}")
         if isinstance(self.ids, tuple) and not self.ids and not self.meshes:
-            raise ConfigError("ids: empty list")
+            raise ValueError("ids: empty list")
         if any(lo >= hi for lo, hi in zip(*self.workspace, strict=True)):
-            raise ConfigError("workspace: each min must be below its max")
+            raise ValueError("workspace: each min must be below its max")
         if self.motion == "file" and self.trajectory_file is None:
-            raise ConfigError("motion: file needs 'trajectory_file'")
+            raise ValueError("motion: file needs 'trajectory_file'")
+        return self
 
 
-@dataclass(frozen=True)
+@config_model
 class BlurConfig:
     """Motion blur on a random ``fraction`` of frames: the mean of ``subframes`` renders spread over
-    ``exposure_s`` centred on the frame time (ground truth is at mid-exposure, the frame time)."""
+    ``exposure_s`` centred on the frame time (ground truth is at mid-exposure, the frame time; scene_extra.h5
+    records ``blurred`` and ``exposure_s`` per frame)."""
 
-    fraction: float = bounded(0.0, 0.0, 1.0)
-    exposure_s: float = bounded(0.02, 0.0, 1.0)
-    subframes: int = bounded(8, 2, 64)
+    fraction: Float = Field(0.0, ge=0.0, le=1.0)
+    exposure_s: Float = Field(0.02, ge=0.0, le=1.0)
+    subframes: Int = Field(8, ge=2, le=64)
 
 
-@dataclass(frozen=True)
+@config_model
 class OccluderConfig:
-    """Uniform-colour boxes (scenery, not GT targets). ``frame: camera``: held ``distance`` m in front of the
-    camera, centred at ``offset`` (m, camera x/y) plus a random shift up to ``jitter`` m, so that they cover the
-    same part of the image (the paper's black rectangle over the frame centre). ``frame: world``: at a random
-    point of ``scene.objects.workspace``. Each occluder is present over one interval per entry of ``intervals``
-    (s), or, when that is empty, over one random interval of ``duration_s``."""
+    """Uniform-colour boxes (scenery, never GT targets: they lower the ``visib_fract`` of what they hide).
+    ``frame: camera``: held ``distance`` m in front of the camera, centred at ``offset`` (m, camera x/y) plus a
+    random shift up to ``jitter`` m, so that they cover the same part of the image (the paper's black rectangle
+    over the frame centre). ``frame: world``: at a random point of ``scene.objects.workspace``. Each occluder is
+    present over one interval per entry of ``intervals`` (s), or, when that is empty, over one random interval of
+    ``duration_s``."""
 
-    count: int = bounded(0, 0, 20)
+    count: Int = Field(0, ge=0, le=20)
     frame: Literal["camera", "world"] = "camera"
-    half_size: tuple[float, float, float] = bounded((0.04, 0.03, 0.005), 0.001, 5.0)
-    distance: float = bounded(0.3, 0.02, 10.0)
-    offset: tuple[float, float] = (0.0, 0.0)
-    jitter: float = bounded(0.03, 0.0, 1.0)
-    rgba: tuple[float, float, float, float] = bounded((0.05, 0.05, 0.05, 1.0), 0.0, 1.0)
-    intervals: tuple[tuple[float, float], ...] = ()
-    duration_s: tuple[float, float] = bounded((1.0, 3.0), 0.0, 1e5)
+    half_size: tuple[FloatIn(0.001, 5.0), FloatIn(0.001, 5.0), FloatIn(0.001, 5.0)] = (0.04, 0.03, 0.005)
+    distance: Float = Field(0.3, ge=0.02, le=10.0)
+    offset: tuple[Float, Float] = (0.0, 0.0)
+    jitter: Float = Field(0.03, ge=0.0, le=1.0)
+    rgba: RGBA = (0.05, 0.05, 0.05, 1.0)
+    intervals: tuple[tuple[Float, Float], ...] = Field((), description="[[start_s, end_s], ...]; empty = one "
+                                                       "random interval of duration_s")
+    duration_s: tuple[FloatIn(0.0, 1e5), FloatIn(0.0, 1e5)] = Field((1.0, 3.0), description="[min, max]")
 
-    def check(self) -> None:
+    @model_validator(mode="after")
+    def _consistent(self) -> OccluderConfig:
         for i, (start, end) in enumerate(self.intervals):
             if end < start:
-                raise ConfigError(f"intervals[{i}]: ends ({end}) before it starts ({start})")
+                raise ValueError(f"intervals[{i}]: ends ({end}) before it starts ({start})")
         if self.duration_s[0] > self.duration_s[1]:
-            raise ConfigError(f"duration_s: min {self.duration_s[0]} exceeds max {self.duration_s[1]}")
+            raise ValueError(f"duration_s: min {self.duration_s[0]} exceeds max {self.duration_s[1]}")
+        return self
 
 
-@dataclass(frozen=True)
+@config_model
 class LightingConfig:
     """Off by default (the paper's fixed lights); ``randomize`` draws, per scene, ``count`` directional lights
-    with random directions from above, intensities in ``intensity`` and colours ``color_jitter`` away from white."""
+    with random directions from above, intensities in ``intensity`` and colours ``color_jitter`` away from white.
+    Each randomised feature draws from its own random stream, so switching one on does not change the others."""
 
-    randomize: bool = False
-    count: int = bounded(2, 1, 8)
-    intensity: tuple[float, float] = bounded((0.3, 0.8), 0.0, 2.0)
-    color_jitter: float = bounded(0.2, 0.0, 1.0)
+    randomize: Bool = False
+    count: Int = Field(2, ge=1, le=8)
+    intensity: tuple[FloatIn(0.0, 2.0), FloatIn(0.0, 2.0)] = Field((0.3, 0.8), description="[min, max]")
+    color_jitter: Float = Field(0.2, ge=0.0, le=1.0)
 
-    def check(self) -> None:
+    @model_validator(mode="after")
+    def _consistent(self) -> LightingConfig:
         if self.intensity[0] > self.intensity[1]:
-            raise ConfigError(f"intensity: min {self.intensity[0]} exceeds max {self.intensity[1]}")
+            raise ValueError(f"intensity: min {self.intensity[0]} exceeds max {self.intensity[1]}")
+        return self
 
 
-@dataclass(frozen=True)
+@config_model
 class TexturesConfig:
     """Off by default; ``randomize_table`` draws a table colour and pattern per scene, ``randomize_background``
     a background colour gradient (otherwise black)."""
 
-    randomize_table: bool = False
-    randomize_background: bool = False
+    randomize_table: Bool = False
+    randomize_background: Bool = False
 
 
-@dataclass(frozen=True)
+@config_model
 class RenderConfig:
+    """Rendering. ``depth_scale``'s uint16 range (65535 x depth_scale mm) must reach the farthest object the
+    camera path can see (checked before anything is written)."""
+
     backend: Literal["auto", "egl", "osmesa"] = "auto"
-    shadows: bool = False
-    depth_scale: float = bounded(0.1, 1e-3, 10.0, "depth_mm = png value x depth_scale")
-    ambient: float = bounded(0.35, 0.0, 1.0)
+    shadows: Bool = Field(False, description="shadow maps cost 2-4x in speed on CPU")
+    depth_scale: Float = Field(0.1, ge=1e-3, le=10.0, description="depth_mm = png value x depth_scale")
+    ambient: Float = Field(0.35, ge=0.0, le=1.0)
 
 
-@dataclass(frozen=True)
+@config_model
 class SceneConfig:
-    frames: int = bounded(351, 1, 100000)
-    fps: float = bounded(30.0, 0.1, 1000.0)
-    objects: ObjectsConfig = field(default_factory=ObjectsConfig)
-    camera: CameraConfig = field(default_factory=CameraConfig)
-    render: RenderConfig = field(default_factory=RenderConfig)
-    blur: BlurConfig = field(default_factory=BlurConfig)
-    occluders: OccluderConfig = field(default_factory=OccluderConfig)
-    lighting: LightingConfig = field(default_factory=LightingConfig)
-    textures: TexturesConfig = field(default_factory=TexturesConfig)
+    """One scene: its length, objects, camera and appearance."""
 
-    def check(self) -> None:
+    frames: Int = Field(351, ge=1, le=100000)
+    fps: Float = Field(30.0, ge=0.1, le=1000.0)
+    objects: ObjectsConfig = Field(default_factory=ObjectsConfig)
+    camera: CameraConfig = Field(default_factory=CameraConfig)
+    render: RenderConfig = Field(default_factory=RenderConfig)
+    blur: BlurConfig = Field(default_factory=BlurConfig)
+    occluders: OccluderConfig = Field(default_factory=OccluderConfig)
+    lighting: LightingConfig = Field(default_factory=LightingConfig)
+    textures: TexturesConfig = Field(default_factory=TexturesConfig)
+
+    @model_validator(mode="after")
+    def _occluders_appear(self) -> SceneConfig:
         times = np.arange(self.frames) / self.fps  # the frame times of synth.plan
         for i, (start, end) in enumerate(self.occluders.intervals):
             if not np.any((times >= start) & (times <= end)):  # the occluder would never appear
-                raise ConfigError(f"occluders.intervals[{i}]: [{start}, {end}] s holds no frame time (frames at "
-                                  f"0 to {times[-1]:.4g} s)")
+                raise ValueError(f"occluders.intervals[{i}]: [{start}, {end}] s holds no frame time (frames at "
+                                 f"0 to {times[-1]:.4g} s)")
+        return self
 
 
-@dataclass(frozen=True)
+@config_model
 class DatasetConfig:
-    """A whole dataset: ``scenes`` scenes, all drawn from ``seed``."""
+    """A whole dataset: ``scenes`` scenes (ids 0..scenes-1), all drawn from ``seed`` (scene k:
+    ``SeedSequence(seed, spawn_key=(k,))``)."""
 
-    name: str = "SynthHOPE"
-    split: str = "test"
-    scenes: int = bounded(10, 1, 100000)
-    seed: int = bounded(0, 0, 2**63 - 1)
-    models_dir: Path | None = None
-    symmetries: Literal["none", "geometric"] = "none"
-    targets_visib_min: float = bounded(0.1, 0.0, 1.0, "visib_fract threshold of test_targets_bop19.json")
-    scene: SceneConfig = field(default_factory=SceneConfig)
+    name: Str = Field("SynthHOPE", description="dataset name (no '_': BOP results file names use it)")
+    split: Str = Field("test", description="a folder name (test, val, ...)")
+    scenes: Int = Field(10, ge=1, le=100000)
+    seed: Int = Field(0, ge=0, le=2**63 - 1)
+    models_dir: Path | None = Field(None, description="a BOP models/ folder (e.g. the official HOPE models); "
+                                    "null = bundled stand-ins")
+    symmetries: Literal["none", "geometric"] = Field("none", description="which models_info goes into "
+                                                     "DATASET/models/")
+    targets_visib_min: Float = Field(0.1, ge=0.0, le=1.0, description="visib_fract threshold of "
+                                     "test_targets_bop19.json")
+    scene: SceneConfig = Field(default_factory=SceneConfig)
 
-    def check(self) -> None:
+    @model_validator(mode="after")
+    def _file_names(self) -> DatasetConfig:
         if "_" in self.name or not self.name:
-            raise ConfigError(f"name: '{self.name}' must be non-empty without '_' (BOP results file names)")
+            raise ValueError(f"name: '{self.name}' must be non-empty without '_' (BOP results file names)")
         if not self.split or self.split in (".", "..") or any(c in self.split for c in "/\\"):
-            raise ConfigError(f"split: '{self.split}' must be a folder name (test, val, ...)")
+            raise ValueError(f"split: '{self.split}' must be a folder name (test, val, ...)")
+        return self
 
 
 def config_from_dict(data: dict, source: str = "<config>") -> DatasetConfig:
     """Validate a plain dict; errors read ``SOURCE: key.path: problem``."""
-    try:
-        return from_dict(DatasetConfig, data)
-    except ConfigError as exc:
-        raise ConfigError(f"{source}: {exc}") from None
+    return validate(DatasetConfig, data, source)
 
 
 def load_config(path: Path | None, overrides: list[str] | tuple[str, ...] = ()) -> DatasetConfig:
     """Load a YAML config (``None`` = all defaults) with ``key=value`` overrides applied on top."""
-    data = load_yaml(path) if path is not None else {}
-    source = str(path) if path is not None else "<defaults>"
-    for assignment in overrides:
-        try:
-            apply_override(data, assignment)
-        except ConfigError as exc:
-            raise ConfigError(f"{source}: {exc}") from None
-    cfg = config_from_dict(data, source)
+    cfg = load_model(DatasetConfig, path, overrides)
     if path is not None:
         cfg = resolve_paths(cfg, Path(path).parent)
     return cfg
@@ -319,4 +360,5 @@ def resolve_paths(cfg: DatasetConfig, base: Path) -> DatasetConfig:
 
 
 def config_to_dict(cfg: DatasetConfig) -> dict:
+    """Plain data of a dataset config (as dataset_config.yaml and the fingerprint store it)."""
     return to_dict(cfg)

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from posebop.errors import ConfigError
 from posebop.images import depth_to_png, write_png
 from posebop.layout import DatasetLayout
 from posebop.poses import invert
@@ -39,7 +40,6 @@ from posebop.scene import (
 )
 from synth.config import DatasetConfig, config_from_dict, config_to_dict
 from synth.plan import ScenePlan, plan_scene, resolve_object_ids, scene_seed
-from synth.schema import ConfigError
 
 TMP_PREFIX = ".tmp-"
 FINGERPRINT_FILE = "dataset_fingerprint.json"
@@ -374,7 +374,7 @@ def _stored_fingerprint(out: Path) -> tuple[dict | None, str]:
             raise ConfigError(f"{fp_file}: unreadable ({exc}); use --overwrite to replace the dataset") from None
         return data, str(fp_file)
     if cfg_file.is_file():
-        from synth.schema import load_yaml
+        from posebop.config import load_yaml
 
         try:
             return {"format": 0, "config": load_yaml(cfg_file), "content": {}}, str(cfg_file)

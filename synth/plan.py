@@ -14,9 +14,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from synth.config import DatasetConfig, RobotConfig
+from synth.config import DatasetConfig
 from synth.scene import BoxSpec, LightSpec
-from synth.schema import to_dict
 
 STREAMS = ("objects", "camera", "blur", "occluders", "appearance", "measurement")
 
@@ -128,26 +127,19 @@ def _object_poses(cfg: DatasetConfig, models: dict, rng: np.random.Generator, po
         poses = np.stack(place_on_table([models[i] for i in ids], rng, oc.spacing, oc.gap))
         return (ids, np.broadcast_to(poses[None], (len(times), n, 4, 4)).copy(),
                 np.broadcast_to(poses[None], (len(sub_times), n, 4, 4)).copy())
-    from synth.motion.object_paths import DmpPathConfig, dmp_object_path
+    from synth.motion.object_paths import dmp_object_path
 
-    dcfg = DmpPathConfig(**to_dict(oc.dmp))
     t0 = min(times[0], sub_times.min(initial=times[0]))
     t1 = max(times[-1], sub_times.max(initial=times[-1]))
     frames, subs = [], []
     for _ in range(n):
-        path = dmp_object_path(rng, t1 + 1e-6, oc.workspace, dcfg, t_start=t0)
+        path = dmp_object_path(rng, t1 + 1e-6, oc.workspace, oc.dmp, t_start=t0)
         frames.append(path.at(times)[0])
         subs.append(path.at(sub_times)[0] if len(sub_times) else np.zeros((0, 4, 4)))
     return ids, np.stack(frames, axis=1), np.stack(subs, axis=1)
 
 
 # --- camera ----------------------------------------------------------------------------------------------------
-
-def _robot_config(rc: RobotConfig):
-    from synth.motion.robot import RobotCameraConfig
-
-    return RobotCameraConfig(**to_dict(rc))
-
 
 def _camera_poses(cfg: DatasetConfig, rng: np.random.Generator, rng_meas: np.random.Generator,
                   times: np.ndarray, sub_times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -157,7 +149,7 @@ def _camera_poses(cfg: DatasetConfig, rng: np.random.Generator, rng_meas: np.ran
     if tc.kind == "robot":
         from synth.motion.robot import random_robot_camera
 
-        robot = random_robot_camera(rng, _robot_config(tc.robot))
+        robot = random_robot_camera(rng, tc.robot)
         T = robot.true_poses(times)
         measured = robot.measured_poses(times, rng_meas)
         extra["robot_joints"] = robot.joints.at(times)

@@ -21,9 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.errors import BopFormatError
+from posebop.errors import BopFormatError, ConfigError
 from posebop.layout import DatasetLayout
-from synth.schema import ConfigError
 
 # name -> (unit, label, short label of the per-scene table); the order is the order of the printed tables
 STATISTICS: dict[str, tuple[str, str, str]] = {

@@ -1,28 +1,29 @@
-"""Tracker configuration: frozen dataclasses, loaded and validated in one place (presets + user YAML).
+"""Tracker configuration: frozen config models (``posebop.config``), loaded and validated in one place (presets +
+user YAML), with their bounds and choices.
 
-Units: metres, radians, seconds. Noise densities are variances per unit time as named in each field.
+Units: metres, radians, seconds. Noise densities are variances per unit time as named in each field. Every
+number is finite and >= 0 unless its bounds say more.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Literal
 
-import yaml
+from pydantic import Field
 
-from posebop.errors import UserError
+from posebop.config import Bool, Float, Int, Str, config_model, load_model
+from posebop.config import merge as _merge
+from posebop.errors import ConfigError
 
 PRESETS_DIR = Path(__file__).parent / "presets"
 
+# The motion models the tracker knows; a new one is one more name here (and its model in the tracker).
+MotionModelName = Literal["constant_pose", "constant_velocity"]
 
-class ConfigError(UserError):
-    """A configuration file or value is wrong; the message names the file and the key."""
 
-
-@dataclass(frozen=True)
+@config_model
 class CovarianceConfig:
     """Measurement covariance model of the paper: sigma(n_px) = a * exp(-b * n_px).
 
@@ -36,29 +37,29 @@ class CovarianceConfig:
     along the optical axis).
     """
 
-    xy_a: float = 2.6e-3
-    xy_b: float = 2.0e-5
-    z_a: float = 2.2e-2
-    z_b: float = 1.5e-5
-    rot_a: float = 0.14
-    rot_b: float = 3.7e-5
-    min_sigma_t: float = 1.0e-4
-    min_sigma_r: float = 1.0e-4
-    translation: str = "decoupled"
-    pixel_dependent: bool = True
-    constant_n_px: float = 10000.0
-    frame: str = "cprime"
+    xy_a: Float = Field(2.6e-3, ge=0.0)
+    xy_b: Float = Field(2.0e-5, ge=0.0)
+    z_a: Float = Field(2.2e-2, ge=0.0)
+    z_b: Float = Field(1.5e-5, ge=0.0)
+    rot_a: Float = Field(0.14, ge=0.0)
+    rot_b: Float = Field(3.7e-5, ge=0.0)
+    min_sigma_t: Float = Field(1.0e-4, ge=0.0)
+    min_sigma_r: Float = Field(1.0e-4, ge=0.0)
+    translation: Literal["decoupled", "isotropic"] = "decoupled"
+    pixel_dependent: Bool = True
+    constant_n_px: Float = Field(10000.0, ge=0.0)
+    frame: Literal["cprime", "camera"] = "cprime"
 
 
-@dataclass(frozen=True)
+@config_model
 class CameraConfig:
     """Sigmas of the measured camera pose (robot kinematics), right perturbation in the camera frame."""
 
-    sigma_t: float = 5.0e-4
-    sigma_r: float = 5.0e-4
+    sigma_t: Float = Field(5.0e-4, ge=0.0)
+    sigma_r: Float = Field(5.0e-4, ge=0.0)
 
 
-@dataclass(frozen=True)
+@config_model
 class MotionConfig:
     """Motion model. ``model``: ``constant_pose`` or ``constant_velocity``.
 
@@ -71,17 +72,17 @@ class MotionConfig:
     (rad/s, m/s). ``min_dt``: floor on dt (s) so repeated stamps cannot make a zero covariance.
     """
 
-    model: str = "constant_pose"
-    pose_noise_t: float = 1.0e-8
-    pose_noise_r: float = 1.0e-7
-    accel_noise_t: float = 0.1
-    accel_noise_r: float = 1.0
-    init_velocity_sigma_t: float = 0.5
-    init_velocity_sigma_r: float = 2.0
-    min_dt: float = 1.0e-3
+    model: MotionModelName = "constant_pose"
+    pose_noise_t: Float = Field(1.0e-8, ge=0.0)
+    pose_noise_r: Float = Field(1.0e-7, ge=0.0)
+    accel_noise_t: Float = Field(0.1, ge=0.0)
+    accel_noise_r: Float = Field(1.0, ge=0.0)
+    init_velocity_sigma_t: Float = Field(0.5, ge=0.0)
+    init_velocity_sigma_r: Float = Field(2.0, ge=0.0)
+    min_dt: Float = Field(1.0e-3, ge=0.0)
 
 
-@dataclass(frozen=True)
+@config_model
 class GraphConfig:
     """Fixed-lag smoother. ``horizon``: states kept per track (one state per associated measurement; 30 = 1 s
     at 30 fps without dropouts). ``marginalize``: true = proper marginalisation of states leaving the window
@@ -92,159 +93,69 @@ class GraphConfig:
     this check runs, over the newest ``relinearize_skip`` states (each track with its own phase, so that tracks
     do not relinearise together)."""
 
-    horizon: int = 30
-    marginalize: bool = True
-    reseed_every: int = 2000
-    relinearize_threshold: float = 0.01
-    relinearize_skip: int = 10
+    horizon: Int = Field(30, ge=1)
+    marginalize: Bool = True
+    reseed_every: Int = Field(2000, ge=0)
+    relinearize_threshold: Float = Field(0.01, ge=0.0)
+    relinearize_skip: Int = Field(10, ge=1)
 
 
-@dataclass(frozen=True)
+@config_model
 class AssociationConfig:
     """Per-label gating. ``gate_t`` (m) and ``gate_r_deg`` (degrees): hard gates between the predicted track
     pose and the measurement; among gated tracks the Mahalanobis distance with the measurement covariance
     decides. ``assignment``: ``hungarian`` (globally optimal one-to-one) or ``greedy`` (nearest first)."""
 
-    gate_t: float = 0.1
-    gate_r_deg: float = 10.0
-    assignment: str = "hungarian"
+    gate_t: Float = Field(0.1, ge=0.0)
+    gate_r_deg: Float = Field(10.0, ge=0.0)
+    assignment: Literal["hungarian", "greedy"] = "hungarian"
 
 
-@dataclass(frozen=True)
+@config_model
 class TracksConfig:
     """Track life cycle and input limits. ``max_range`` (m): detections farther from the camera are rejected
     (counted): beyond any pose estimator's range, and the camera's rotation noise times the range would swamp
     the measurement."""
 
-    max_unseen_s: float = 1.0
-    max_tracks: int = 500
-    max_detections_per_frame: int = 200
-    max_range: float = 20.0
+    max_unseen_s: Float = Field(1.0, ge=0.0)
+    max_tracks: Int = Field(500, ge=0)
+    max_detections_per_frame: Int = Field(200, ge=0)
+    max_range: Float = Field(20.0, gt=0.0, description="m")
 
 
-@dataclass(frozen=True)
+@config_model
 class OutputConfig:
     """Confidence filter: ``tau_t`` (m^3) and ``tau_r`` (rad^3) bound sqrt(det) of the translation and rotation
     covariance blocks. ``suppress``: among confident same-label tracks closer than the bounding-sphere radius
     times ``suppress_radius_scale``, keep only the most confident."""
 
-    tau_t: float = 2.5e-5
-    tau_r: float = 1.2e-4
-    suppress: bool = True
-    suppress_radius_scale: float = 1.0
+    tau_t: Float = Field(2.5e-5, ge=0.0)
+    tau_r: Float = Field(1.2e-4, ge=0.0)
+    suppress: Bool = True
+    suppress_radius_scale: Float = Field(1.0, ge=0.0)
 
 
-@dataclass(frozen=True)
+@config_model
 class TrackerConfig:
     """Everything the tracker needs. ``method``: ``factor_graph`` or ``passthrough`` (per-frame estimates)."""
 
-    name: str = "default"
-    method: str = "factor_graph"
-    covariance: CovarianceConfig = field(default_factory=CovarianceConfig)
-    camera: CameraConfig = field(default_factory=CameraConfig)
-    motion: MotionConfig = field(default_factory=MotionConfig)
-    graph: GraphConfig = field(default_factory=GraphConfig)
-    association: AssociationConfig = field(default_factory=AssociationConfig)
-    tracks: TracksConfig = field(default_factory=TracksConfig)
-    output: OutputConfig = field(default_factory=OutputConfig)
-
-    def __post_init__(self) -> None:
-        validate(self)
+    name: Str = "default"
+    method: Literal["factor_graph", "passthrough"] = "factor_graph"
+    covariance: CovarianceConfig = Field(default_factory=CovarianceConfig)
+    camera: CameraConfig = Field(default_factory=CameraConfig)
+    motion: MotionConfig = Field(default_factory=MotionConfig)
+    graph: GraphConfig = Field(default_factory=GraphConfig)
+    association: AssociationConfig = Field(default_factory=AssociationConfig)
+    tracks: TracksConfig = Field(default_factory=TracksConfig)
+    output: OutputConfig = Field(default_factory=OutputConfig)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
 
-_CHOICES = {
-    ("method",): ("factor_graph", "passthrough"),
-    ("motion", "model"): ("constant_pose", "constant_velocity"),
-    ("association", "assignment"): ("hungarian", "greedy"),
-    ("covariance", "translation"): ("decoupled", "isotropic"),
-    ("covariance", "frame"): ("cprime", "camera"),
-}
-
-
-def validate(cfg: TrackerConfig, source: str = "<config>") -> None:
-    """Check choices and positivity; raises ConfigError naming the key."""
-    for path, choices in _CHOICES.items():
-        obj: Any = cfg
-        for p in path:
-            obj = getattr(obj, p)
-        if obj not in choices:
-            raise ConfigError(f"{source}: '{'.'.join(path)}' must be one of {choices}, got {obj!r}")
-    for section in ("covariance", "camera", "motion", "graph", "association", "tracks", "output"):
-        sub = getattr(cfg, section)
-        for f in dataclasses.fields(sub):
-            v = getattr(sub, f.name)
-            if isinstance(v, bool) or isinstance(v, str):
-                continue
-            if not math.isfinite(v) or v < 0:
-                raise ConfigError(f"{source}: '{section}.{f.name}' must be a finite number >= 0, got {v!r}")
-    if cfg.graph.horizon < 1:
-        raise ConfigError(f"{source}: 'graph.horizon' must be >= 1")
-    if cfg.graph.relinearize_skip < 1:
-        raise ConfigError(f"{source}: 'graph.relinearize_skip' must be >= 1")
-    if cfg.tracks.max_range <= 0:
-        raise ConfigError(f"{source}: 'tracks.max_range' must be > 0 (m)")
-
-
-def _coerce(value: Any, default: Any, key: str, source: str) -> Any:
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"{source}: '{key}' must be true or false, got {value!r}")
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{source}: '{key}' must be an integer, got {value!r}")
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{source}: '{key}' must be a number, got {value!r}")
-        return float(value)
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ConfigError(f"{source}: '{key}' must be a string, got {value!r}")
-        return value
-    raise ConfigError(f"{source}: '{key}': unsupported type")
-
-
 def merge(cfg: TrackerConfig, data: dict, source: str) -> TrackerConfig:
     """A new config with the values of ``data`` (nested dict as in the YAML) over ``cfg``."""
-    if data is None:
-        return cfg
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: top level must be a mapping")
-    top: dict[str, Any] = {}
-    for key, value in data.items():
-        if key not in {f.name for f in dataclasses.fields(cfg)}:
-            raise ConfigError(f"{source}: unknown key '{key}'")
-        current = getattr(cfg, key)
-        if dataclasses.is_dataclass(current):
-            if not isinstance(value, dict):
-                raise ConfigError(f"{source}: '{key}' must be a mapping")
-            names = {f.name for f in dataclasses.fields(current)}
-            sub = {}
-            for k, v in value.items():
-                if k not in names:
-                    raise ConfigError(f"{source}: unknown key '{key}.{k}'")
-                sub[k] = _coerce(v, getattr(current, k), f"{key}.{k}", source)
-            top[key] = dataclasses.replace(current, **sub)
-        else:
-            top[key] = _coerce(value, current, key, source)
-    try:
-        return dataclasses.replace(cfg, **top)
-    except ConfigError as exc:
-        raise ConfigError(f"{source}: {exc}") from exc
-
-
-def _read_yaml(path: Path) -> dict:
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: file is missing")
-    try:
-        return yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from exc
+    return _merge(cfg, data, source)
 
 
 def preset_names() -> list[str]:
@@ -268,12 +179,14 @@ def load_preset(name: str) -> TrackerConfig:
     path = PRESETS_DIR / f"{name}.yaml"
     if not path.is_file():
         raise ConfigError(f"unknown preset '{name}'; available: {', '.join(preset_names())}")
-    return merge(TrackerConfig(name=name), _read_yaml(path), str(path))
+    return load_model(TrackerConfig, path, base=TrackerConfig(name=name))
 
 
-def load_config(path: Path | None = None, preset: str | None = None) -> TrackerConfig:
-    """Defaults, then the preset (if any), then the YAML file ``path`` (if any)."""
-    cfg = load_preset(preset) if preset else TrackerConfig()
-    if path is not None:
-        cfg = merge(cfg, _read_yaml(Path(path)), str(path))
-    return cfg
+def load_config(path: Path | None = None, preset: str | None = None,
+                overrides: list[str] | tuple[str, ...] = ()) -> TrackerConfig:
+    """Defaults, then the preset (if any), then the YAML file ``path`` (if any), then ``key.path=value``
+    overrides."""
+    base = load_preset(preset) if preset else TrackerConfig()
+    if path is None and not overrides:
+        return base
+    return load_model(TrackerConfig, Path(path) if path is not None else None, overrides, base=base)

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from posebop.config import load_yaml, validate
 from tracker.config import ConfigError, CovarianceConfig
 
 
@@ -122,16 +123,9 @@ def save_covariance_yaml(path: Path, cfg: CovarianceConfig) -> None:
 
 def load_covariance_yaml(path: Path) -> CovarianceConfig:
     """Read constants written by ``save_covariance_yaml`` (or ``tracker fit-covariance``); unknown keys fail."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: file is missing")
-    data = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping")
-    allowed = set(_YAML_KEYS) | {"min_sigma_t", "min_sigma_r"}
-    for k, v in data.items():
+    data = load_yaml(path)
+    allowed = [*_YAML_KEYS, "min_sigma_t", "min_sigma_r"]
+    for k in data:
         if k not in allowed:
-            raise ConfigError(f"{path}: unknown key '{k}'")
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise ConfigError(f"{path}: '{k}' must be a finite number >= 0")
-    return CovarianceConfig(**{k: float(v) for k, v in data.items()})
+            raise ConfigError(f"{path}: {k}: unknown key (allowed: {', '.join(allowed)})")
+    return validate(CovarianceConfig, data, str(path))

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from posebop.errors import ConfigError
 from posebop.layout import DatasetLayout
 from posebop.models import read_models_info
 from posebop.poses import invert
@@ -18,7 +19,6 @@ from posebop.results import Estimate, write_results
 from posebop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info
 from synth.measure.profile import Profile
 from synth.measure.simulator import ERROR_NAMES, FrameInput, SceneSimulator, SimDetection
-from synth.schema import ConfigError
 
 SIDECAR_FORMAT = "pose-measurements-sidecar"
 SIDECAR_VERSION = 1

@@ -1,5 +1,5 @@
-"""Estimator profiles: the parameters of the simulated per-frame pose estimator, as frozen dataclasses loaded
-from YAML with :mod:`synth.schema` (unknown keys, wrong types and out-of-range values name the file and key).
+"""Estimator profiles: the parameters of the simulated per-frame pose estimator, as frozen config models loaded
+from YAML with :mod:`posebop.config` (unknown keys, wrong types and out-of-range values name the file and key).
 
 Units: metres, radians, seconds, pixels, degrees where a key ends in ``_deg``. ``sigma(n_px) = a * exp(-b *
 n_px)`` (a in m or rad, b per pixel), or a power law (``form: power``).
@@ -7,31 +7,33 @@ n_px)`` (a in m or rad, b per pixel), or a power law (``form: power``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from synth.schema import ConfigError, apply_override, bounded, from_dict, load_yaml, to_dict
+from pydantic import Field, model_validator
+
+from posebop.config import Float, FloatIn, Int, Str, config_model, load_model, to_dict
+from posebop.errors import ConfigError
 
 PROFILES_DIR = Path(__file__).resolve().parent.parent / "profiles"
 
 
-@dataclass(frozen=True)
+@config_model
 class SigmaModel:
     """``sigma(n_px) = scale * a * exp(-b * n_px)`` (``form: exp``, the tracker's model) or ``scale * a * (1 +
     n_px / px_ref) ** -power`` (``form: power``, a heavier tail towards large objects that the tracker's model
     does not describe), floored at ``min``. ``b`` is unused with ``power``, ``px_ref`` / ``power`` with ``exp``."""
 
-    a: float = bounded(1e-2, 0.0, None, "sigma at zero pixels (m or rad)")
-    b: float = bounded(2e-5, 0.0, None, "decay per visible pixel")
-    scale: float = bounded(1.0, 0.0, None, "multiplier on a (calibration knob)")
-    min: float = bounded(0.0, 0.0, None, "floor on sigma")
+    a: Float = Field(1e-2, ge=0.0, description="sigma at zero pixels (m or rad)")
+    b: Float = Field(2e-5, ge=0.0, description="decay per visible pixel")
+    scale: Float = Field(1.0, ge=0.0, description="multiplier on a (calibration knob)")
+    min: Float = Field(0.0, ge=0.0, description="floor on sigma")
     form: Literal["exp", "power"] = "exp"
-    px_ref: float = bounded(1000.0, 1.0, None, "power form: pixel count at which sigma has halved ** power")
-    power: float = bounded(0.5, 0.0, 10.0, "power form: exponent")
+    px_ref: Float = Field(1000.0, ge=1.0, description="power form: pixel count at which sigma has halved ** power")
+    power: Float = Field(0.5, ge=0.0, le=10.0, description="power form: exponent")
 
 
-@dataclass(frozen=True)
+@config_model
 class DetectionModel:
     """Probability that a GT instance is detected in a frame (multiplicative factors, each in [0, 1]).
 
@@ -44,18 +46,18 @@ class DetectionModel:
     detection, so misses come in stretches while the per-frame rate stays the product above.
     """
 
-    p_max: float = bounded(0.8, 0.0, 1.0)
-    visib_mid: float = bounded(0.3, 0.0, 1.0)
-    visib_width: float = bounded(0.08, 1e-6, None)
-    px_mid: float = bounded(500.0, 1.0, None)
-    px_width: float = bounded(0.45, 1e-6, None)
-    truncation_penalty: float = bounded(0.5, 0.0, 1.0)
-    blur_factor: float = bounded(0.6, 0.0, 1.0)
-    speed_px_scale: float = bounded(200.0, 1e-6, None)
-    correlation: float = bounded(0.8, 0.0, 0.999)
+    p_max: Float = Field(0.8, ge=0.0, le=1.0)
+    visib_mid: Float = Field(0.3, ge=0.0, le=1.0)
+    visib_width: Float = Field(0.08, ge=1e-6)
+    px_mid: Float = Field(500.0, ge=1.0)
+    px_width: Float = Field(0.45, ge=1e-6)
+    truncation_penalty: Float = Field(0.5, ge=0.0, le=1.0)
+    blur_factor: Float = Field(0.6, ge=0.0, le=1.0)
+    speed_px_scale: Float = Field(200.0, ge=1e-6)
+    correlation: Float = Field(0.8, ge=0.0, le=0.999)
 
 
-@dataclass(frozen=True)
+@config_model
 class NoiseModel:
     """Pose error of a correct detection. Translation in frame C' (``frame: cprime``: camera origin, z along the
     ray to the object) or in the camera frame (``frame: camera``: xy sigma along camera x and y, z sigma along the
@@ -68,32 +70,34 @@ class NoiseModel:
     degrees of freedom, rescaled to unit variance (same correlation structure, heavy tails). ``a``, ``b`` default
     to the paper's fit on HOPE-Video (results/calibration.md has the bundled profile's scale)."""
 
-    xy: SigmaModel = field(default_factory=lambda: SigmaModel(2.6e-3, 2.0e-5))
-    z: SigmaModel = field(default_factory=lambda: SigmaModel(2.2e-2, 1.5e-5))
-    rot: SigmaModel = field(default_factory=lambda: SigmaModel(0.14, 3.7e-5))
-    correlation: float = bounded(0.9, 0.0, 0.999)
-    blur_scale: float = bounded(1.5, 0.0, None)
-    occlusion_scale: float = bounded(0.0, 0.0, None, "sigma x (1 + this * (1 - visib_fract))")
-    truncation_scale: float = bounded(0.0, 0.0, None, "sigma x (1 + this * fraction outside the image)")
+    xy: SigmaModel = Field(default_factory=lambda: SigmaModel(2.6e-3, 2.0e-5))
+    z: SigmaModel = Field(default_factory=lambda: SigmaModel(2.2e-2, 1.5e-5))
+    rot: SigmaModel = Field(default_factory=lambda: SigmaModel(0.14, 3.7e-5))
+    correlation: Float = Field(0.9, ge=0.0, le=0.999)
+    blur_scale: Float = Field(1.5, ge=0.0)
+    occlusion_scale: Float = Field(0.0, ge=0.0, description="sigma x (1 + this * (1 - visib_fract))")
+    truncation_scale: Float = Field(0.0, ge=0.0, description="sigma x (1 + this * fraction outside the image)")
     frame: Literal["cprime", "camera"] = "cprime"
-    tail_dof: float = bounded(0.0, 0.0, None, "0 = Gaussian; > 2: Student-t degrees of freedom (unit variance)")
+    tail_dof: Float = Field(0.0, ge=0.0, description="0 = Gaussian; > 2: Student-t degrees of freedom (unit variance)")
 
-    def check(self) -> None:
+    @model_validator(mode="after")
+    def _finite_variance(self) -> NoiseModel:
         if 0.0 < self.tail_dof <= 2.0:
-            raise ConfigError(f"tail_dof: {self.tail_dof} must be 0 (Gaussian) or above 2 (finite variance)")
+            raise ValueError(f"tail_dof: {self.tail_dof} must be 0 (Gaussian) or above 2 (finite variance)")
+        return self
 
 
-@dataclass(frozen=True)
+@config_model
 class GrossMode:
     """One heavy-tailed error mode, a Markov switching state: ``fraction`` of detections in it (stationary) and
     ``mean_frames`` its mean duration (frames). Rates are scaled up on blurred frames / low visibility by the
     owner's ``blur_boost`` / ``occlusion_boost``."""
 
-    fraction: float = bounded(0.05, 0.0, 0.9)
-    mean_frames: float = bounded(10.0, 1.0, None)
+    fraction: Float = Field(0.05, ge=0.0, le=0.9)
+    mean_frames: Float = Field(10.0, ge=1.0)
 
 
-@dataclass(frozen=True)
+@config_model
 class GrossModel:
     """Gross errors. ``flip``: near-symmetric pose (180 deg about a box axis; a rotation about the axis of
     cans and bottles, angle uniform in [flip_min_deg, 360 - flip_min_deg]). ``depth``: translation scaled along
@@ -103,30 +107,30 @@ class GrossModel:
     exists). ``occlusion_boost``: entry rates (``process: view``: the gross tail) are multiplied by ``1 +
     occlusion_boost * (1 - visib_fract)``, ``blur_boost`` likewise on blurred frames."""
 
-    flip: GrossMode = field(default_factory=lambda: GrossMode(0.05, 15.0))
-    depth: GrossMode = field(default_factory=lambda: GrossMode(0.03, 10.0))
-    confusion: GrossMode = field(default_factory=lambda: GrossMode(0.05, 10.0))
-    depth_sigma: float = bounded(0.15, 0.0, 1.0)
-    depth_min: float = bounded(0.0, 0.0, 0.8, "smallest relative depth error of a depth error")
-    flip_min_deg: float = bounded(60.0, 0.0, 180.0)
-    occlusion_boost: float = bounded(1.0, 0.0, None)
-    blur_boost: float = bounded(1.0, 0.0, None)
+    flip: GrossMode = Field(default_factory=lambda: GrossMode(0.05, 15.0))
+    depth: GrossMode = Field(default_factory=lambda: GrossMode(0.03, 10.0))
+    confusion: GrossMode = Field(default_factory=lambda: GrossMode(0.05, 10.0))
+    depth_sigma: Float = Field(0.15, ge=0.0, le=1.0)
+    depth_min: Float = Field(0.0, ge=0.0, le=0.8, description="smallest relative depth error of a depth error")
+    flip_min_deg: Float = Field(60.0, ge=0.0, le=180.0)
+    occlusion_boost: Float = Field(1.0, ge=0.0)
+    blur_boost: Float = Field(1.0, ge=0.0)
 
 
-@dataclass(frozen=True)
+@config_model
 class FalsePositiveModel:
     """False positives. ``wrong_label``: per GT instance that is visible, a Markov state (``fraction`` of frames,
     ``mean_frames``) emitting a detection with another label at or near it (offset ``near_sigma`` m in the
     camera frame). ``spurious_rate``: Poisson mean per frame of detections of a random dataset label at a random
     place in the view frustum (depth uniform in ``spurious_depth`` m)."""
 
-    wrong_label: GrossMode = field(default_factory=lambda: GrossMode(0.025, 8.0))
-    near_sigma: float = bounded(0.02, 0.0, None)
-    spurious_rate: float = bounded(0.1, 0.0, None)
-    spurious_depth: tuple[float, float] = bounded((0.3, 1.2), 0.01, None)
+    wrong_label: GrossMode = Field(default_factory=lambda: GrossMode(0.025, 8.0))
+    near_sigma: Float = Field(0.02, ge=0.0)
+    spurious_rate: Float = Field(0.1, ge=0.0)
+    spurious_depth: tuple[FloatIn(0.01), FloatIn(0.01)] = Field((0.3, 1.2), description="[min, max], m")
 
 
-@dataclass(frozen=True)
+@config_model
 class ViewField:
     """A smooth random function of the object's orientation relative to the line of sight (frame C'), one per
     object instance (``synth.measure.viewfield``): its correlation between two views is ``k(sqrt((dtheta /
@@ -137,34 +141,36 @@ class ViewField:
     (what a real estimator's image noise does). ``roll_deg`` must exceed ``view_deg / sqrt(2)`` (a tilt of the
     view also turns the in-plane axes)."""
 
-    view_deg: float = bounded(10.0, 0.1, None, "viewing-direction change for 1/e correlation (deg)")
-    roll_deg: float = bounded(30.0, 0.1, None, "in-plane rotation for 1/e correlation (deg)")
-    iid: float = bounded(0.05, 0.0, 1.0, "fraction of the variance independent per frame")
-    nu: float = bounded(1.5, 0.25, 10.0, "Matern smoothness of the kernel (0.5: exponential)")
+    view_deg: Float = Field(10.0, ge=0.1, description="viewing-direction change for 1/e correlation (deg)")
+    roll_deg: Float = Field(30.0, ge=0.1, description="in-plane rotation for 1/e correlation (deg)")
+    iid: Float = Field(0.05, ge=0.0, le=1.0, description="fraction of the variance independent per frame")
+    nu: Float = Field(1.5, ge=0.25, le=10.0, description="Matern smoothness of the kernel (0.5: exponential)")
 
-    def check(self) -> None:
+    @model_validator(mode="after")
+    def _roll_exceeds_tilt(self) -> ViewField:
         if self.roll_deg <= self.view_deg / 2**0.5:
-            raise ConfigError(f"roll_deg: {self.roll_deg} must exceed view_deg / sqrt(2) = "
-                              f"{self.view_deg / 2**0.5:.3g}")
+            raise ValueError(f"roll_deg: {self.roll_deg} must exceed view_deg / sqrt(2) = "
+                             f"{self.view_deg / 2**0.5:.3g}")
+        return self
 
 
-@dataclass(frozen=True)
+@config_model
 class ViewProcess:
     """Fields of ``temporal.process: view``: one per error axis of the non-gross error (``x``, ``y`` and ``z`` of
     the translation frame, ``rot`` for the three rotation components), ``gross`` for the gross-error state (which
     mode, and its flip / depth parameters) and ``wrong_label`` for wrong-label detections. ``features``: random
     Fourier features per field component (more: closer to the exact correlation, slower)."""
 
-    x: ViewField = field(default_factory=lambda: ViewField(16.0, 30.0, 0.05))
-    y: ViewField = field(default_factory=lambda: ViewField(7.0, 14.0, 0.05))
-    z: ViewField = field(default_factory=lambda: ViewField(7.0, 14.0, 0.05))
-    rot: ViewField = field(default_factory=lambda: ViewField(12.0, 24.0, 0.05))
-    gross: ViewField = field(default_factory=lambda: ViewField(20.0, 40.0, 0.05))
-    wrong_label: ViewField = field(default_factory=lambda: ViewField(20.0, 40.0, 0.05))
-    features: int = bounded(128, 4, 4096, "random Fourier features per field component")
+    x: ViewField = Field(default_factory=lambda: ViewField(16.0, 30.0, 0.05))
+    y: ViewField = Field(default_factory=lambda: ViewField(7.0, 14.0, 0.05))
+    z: ViewField = Field(default_factory=lambda: ViewField(7.0, 14.0, 0.05))
+    rot: ViewField = Field(default_factory=lambda: ViewField(12.0, 24.0, 0.05))
+    gross: ViewField = Field(default_factory=lambda: ViewField(20.0, 40.0, 0.05))
+    wrong_label: ViewField = Field(default_factory=lambda: ViewField(20.0, 40.0, 0.05))
+    features: Int = Field(128, ge=4, le=4096, description="random Fourier features per field component")
 
 
-@dataclass(frozen=True)
+@config_model
 class TemporalModel:
     """How errors persist. ``process: frame`` (the default, what profiles without the key get): the standardised
     pose error is an AR(1) process over frames (``noise.correlation``) and gross-error / wrong-label states are
@@ -182,48 +188,50 @@ class TemporalModel:
     ``process: view`` it applies to detection alone."""
 
     process: Literal["frame", "view"] = "frame"
-    view_deg: float = bounded(0.0, 0.0, 180.0, "deg of view change for 1/e decorrelation; 0 = off")
-    view: ViewProcess = field(default_factory=ViewProcess)
+    view_deg: Float = Field(0.0, ge=0.0, le=180.0, description="deg of view change for 1/e decorrelation; 0 = off")
+    view: ViewProcess = Field(default_factory=ViewProcess)
 
 
-@dataclass(frozen=True)
+@config_model
 class ScoreModel:
     """Score per detection: ``sigmoid(bias + visib_gain * (visib_fract - 0.5) - error_gain * e - gross_penalty *
     [gross] - fp_penalty * [false positive] + N(0, noise))`` with ``e`` the standardised pose-error norm."""
 
-    bias: float = 2.0
-    visib_gain: float = 2.0
-    error_gain: float = 0.3
-    gross_penalty: float = 1.0
-    fp_penalty: float = 1.5
-    noise: float = bounded(1.0, 0.0, None)
+    bias: Float = 2.0
+    visib_gain: Float = 2.0
+    error_gain: Float = 0.3
+    gross_penalty: Float = 1.0
+    fp_penalty: Float = 1.5
+    noise: Float = Field(1.0, ge=0.0)
 
 
-@dataclass(frozen=True)
+@config_model
 class TimingModel:
     """Simulated run time per image (s): ``base_s + per_detection_s * n`` (the CSV's ``time`` column)."""
 
-    base_s: float = bounded(0.05, 0.0, None)
-    per_detection_s: float = bounded(0.004, 0.0, None)
+    base_s: Float = Field(0.05, ge=0.0)
+    per_detection_s: Float = Field(0.004, ge=0.0)
 
 
-@dataclass(frozen=True)
+@config_model
 class Profile:
     """A whole estimator profile. ``method``: the results file's method name (no ``_``)."""
 
-    method: str = "cosypose"
-    description: str = ""
-    detection: DetectionModel = field(default_factory=DetectionModel)
-    noise: NoiseModel = field(default_factory=NoiseModel)
-    gross: GrossModel = field(default_factory=GrossModel)
-    false_positives: FalsePositiveModel = field(default_factory=FalsePositiveModel)
-    temporal: TemporalModel = field(default_factory=TemporalModel)
-    score: ScoreModel = field(default_factory=ScoreModel)
-    timing: TimingModel = field(default_factory=TimingModel)
+    method: Str = "cosypose"
+    description: Str = ""
+    detection: DetectionModel = Field(default_factory=DetectionModel)
+    noise: NoiseModel = Field(default_factory=NoiseModel)
+    gross: GrossModel = Field(default_factory=GrossModel)
+    false_positives: FalsePositiveModel = Field(default_factory=FalsePositiveModel)
+    temporal: TemporalModel = Field(default_factory=TemporalModel)
+    score: ScoreModel = Field(default_factory=ScoreModel)
+    timing: TimingModel = Field(default_factory=TimingModel)
 
-    def check(self) -> None:
+    @model_validator(mode="after")
+    def _file_name(self) -> Profile:
         if not self.method or "_" in self.method or "-" in self.method:
-            raise ConfigError(f"method: {self.method!r} must be non-empty without '_' or '-' (BOP file names)")
+            raise ValueError(f"method: {self.method!r} must be non-empty without '_' or '-' (BOP file names)")
+        return self
 
     def to_dict(self) -> dict:
         return to_dict(self)
@@ -243,10 +251,4 @@ def load_profile(name_or_path: str | Path = "cosypose", overrides: list[str] | N
             raise ConfigError(f"unknown profile {str(name_or_path)!r} (bundled: {', '.join(profile_names())}; "
                               "or give a YAML path)")
         p = PROFILES_DIR / f"{name_or_path}.yaml"
-    data = load_yaml(p)
-    for o in overrides or []:
-        apply_override(data, o)
-    try:
-        return from_dict(Profile, data)
-    except ConfigError as exc:
-        raise ConfigError(f"{p}: {exc}") from None
+    return load_model(Profile, p, overrides or ())

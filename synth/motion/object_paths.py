@@ -26,7 +26,7 @@ Construction (all draws from the ``rng`` passed in, in a fixed order, so a seed 
    0.27 / 0.79 / 1.44 rad/s (median / RMS / p90, 20 paths of 351 frames) with ``blend`` 0, 0.053 / 0.115 / 0.201
    and 0.27 / 0.73 / 1.30 with ``blend`` 0.2; their generator: 0.063 / 0.149 / 0.250 and 0.27 / 0.79 / 1.42.
 4. A segment whose positions leave the box by more than ``margin`` is redrawn (new weights; after half of
-   ``max_tries`` the weights are also shrunk by 0.7 per try; the last try has zero weights), so objects stay in the
+   ``MAX_TRIES`` the weights are also shrunk by 0.7 per try; the last try has zero weights), so objects stay in the
    box up to ``margin`` (the straight moving-target motion with zero weights stays within a few cm of the box).
    Large waypoint speeds on long segments (``tau v``) push most draws out of the box: keep them small there.
 
@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from synth.config import DmpConfig
 from synth.motion.dmp import CartesianDMP, DmpRollout
 from synth.motion.se3 import (
     make_continuous,
@@ -55,31 +56,9 @@ from synth.motion.se3 import (
     random_quaternion,
 )
 
-
-@dataclass(frozen=True)
-class DmpPathConfig:
-    """DMP object motion. Gains and bases as in the paper (10 bases per dimension, alpha 25, beta 6.25, weights
-    uniform in +-500); ``segment_s`` s per waypoint-to-waypoint segment; ``position_scale`` m and ``rotation_scale``
-    rad per DMP unit scale the weights (the authors: 0.25 and 1); waypoint velocity magnitudes are uniform up to
-    ``max_speed`` m/s and ``max_angular_speed`` rad/s; segments leaving the workspace box by more than ``margin`` m
-    are redrawn up to ``max_tries`` times; ``dt`` s is the DMP integration step; ``blend`` (fraction of a segment,
-    0 to 1) blends each segment's start acceleration from the previous one's end (C2 waypoints; 0: plain DMP
-    segments, C1)."""
-
-    n_basis: int = 10
-    alpha: float = 25.0
-    beta: float = 6.25
-    segment_s: float = 20.0 / 3.0
-    weight_scale: float = 500.0
-    position_scale: float = 0.25
-    rotation_scale: float = 1.0
-    max_speed: float = 0.05
-    max_angular_speed: float = 0.2
-    margin: float = 0.15
-    max_tries: int = 20
-    dt: float = 1e-3
-    max_waypoint_rotation_deg: float = 180.0
-    blend: float = 0.2
+MAX_TRIES = 20  # draws of a segment's weights before it gives up (the last one with zero weights)
+DMP_DT = 1e-3  # s, the DMP integration step
+DEFAULT_DMP = DmpConfig()  # a frozen config: safe as a shared default argument
 
 
 @dataclass(frozen=True)
@@ -150,14 +129,14 @@ def _workspace(workspace) -> tuple[np.ndarray, np.ndarray]:
     return ws[0], ws[1]
 
 
-def dmp_object_path(rng: np.random.Generator, t_end: float, workspace, cfg: DmpPathConfig = DmpPathConfig(),
+def dmp_object_path(rng: np.random.Generator, t_end: float, workspace, cfg: DmpConfig = DEFAULT_DMP,
                     t_start: float = 0.0) -> ObjectPath:
     """A random DMP path covering ``[t_start, t_end]`` (s) in the world-frame box ``workspace`` =
     ``[[xmin, ymin, zmin], [xmax, ymax, zmax]]`` (m). See the module docstring."""
     lo, hi = _workspace(workspace)
     T = float(cfg.segment_s)
     n_seg = max(1, math.ceil((t_end - t_start) / T - 1e-9))
-    dmp = CartesianDMP(cfg.n_basis, cfg.alpha, cfg.beta, dt=cfg.dt)
+    dmp = CartesianDMP(cfg.n_basis, cfg.alpha, cfg.beta, dt=DMP_DT)
     wp_p = rng.uniform(lo, hi, (n_seg + 1, 3))
     wp_q = _waypoint_orientations(rng, n_seg + 1, cfg.max_waypoint_rotation_deg)
     wp_v = np.stack([_random_vector(rng, cfg.max_speed) for _ in range(n_seg + 1)])
@@ -166,10 +145,10 @@ def dmp_object_path(rng: np.random.Generator, t_end: float, workspace, cfg: DmpP
     q_start = wp_q[0]
     a_start = omega_dot_start = None  # the first segment is a plain DMP
     for k in range(n_seg):
-        for attempt in range(cfg.max_tries):
+        for attempt in range(MAX_TRIES):
             W = dmp.sample_weights(rng, cfg.weight_scale * cfg.position_scale, cfg.weight_scale * cfg.rotation_scale)
-            half = cfg.max_tries // 2
-            shrink = 0.0 if attempt == cfg.max_tries - 1 else (1.0 if attempt < half else 0.7 ** (attempt - half + 1))
+            half = MAX_TRIES // 2
+            shrink = 0.0 if attempt == MAX_TRIES - 1 else (1.0 if attempt < half else 0.7 ** (attempt - half + 1))
             if shrink != 1.0:
                 W = type(W)(W.position * shrink, W.orientation * shrink)
             seg = dmp.rollout(wp_p[k], q_start, wp_p[k + 1], wp_q[k + 1], T, W, v0=wp_v[k], omega0=wp_w[k],
@@ -187,7 +166,7 @@ def dmp_object_path(rng: np.random.Generator, t_end: float, workspace, cfg: DmpP
 
 
 def dmp_object_trajectory(rng: np.random.Generator, n_frames: int, fps: float, workspace,
-                          cfg: DmpPathConfig = DmpPathConfig()) -> tuple[np.ndarray, np.ndarray]:
+                          cfg: DmpConfig = DEFAULT_DMP) -> tuple[np.ndarray, np.ndarray]:
     """``(T_wo (n_frames, 4, 4), twist_b (n_frames, 6))`` at frame times ``k / fps``: a :func:`dmp_object_path`
     over ``[0, (n_frames - 1) / fps]`` sampled at the frames (body twists ``[omega_b; v_b]``, rad/s and m/s)."""
     times = np.arange(n_frames) / float(fps)

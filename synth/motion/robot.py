@@ -1,7 +1,7 @@
 """Eye-in-hand camera on a Franka Panda: smooth random joint motion, forward kinematics (pinocchio) and measured
 camera poses with joint-reading and hand-eye calibration errors; plus :func:`noisy_pose` for a free camera.
 
-World placement (defaults of :class:`RobotCameraConfig`): the table top is the plane ``z = 0`` with the scene centred
+World placement (defaults of :class:`RobotConfig`): the table top is the plane ``z = 0`` with the scene centred
 at the world origin; the robot base frame ``panda_link0`` stands on the table plane at ``base_xyz = (-0.6, 0, 0)``
 (yaw ``base_yaw_deg = 0``: its x axis points at the table centre). The nominal configuration is solved by inverse
 kinematics so that the camera sits at ``camera_position`` and looks at ``look_at`` (image x horizontal), and the
@@ -26,32 +26,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from synth.config import RobotConfig
 from synth.motion.se3 import se3_exp
 
 N_ARM = 7
 FLANGE_FRAME = "panda_hand"
 R_FLANGE_CAM = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-
-
-@dataclass(frozen=True)
-class RobotCameraConfig:
-    """Robot-mounted camera. Positions in metres (world frame, table top z = 0), angles as named; joint motion:
-    per-joint excursion up to ``amplitude`` rad (sum of ``n_sines`` sinusoids with frequencies uniform in
-    ``[min_frequency_hz, max_frequency_hz]``); measurement noise: ``joint_noise`` rad (std per joint reading),
-    hand-eye error ``hand_eye_sigma_t`` m and ``hand_eye_sigma_r_deg`` deg (std per axis)."""
-
-    base_xyz: tuple[float, float, float] = (-0.6, 0.0, 0.0)
-    base_yaw_deg: float = 0.0
-    camera_position: tuple[float, float, float] = (-0.3, 0.0, 0.85)
-    look_at: tuple[float, float, float] = (0.0, 0.0, 0.4)
-    hand_eye_xyz: tuple[float, float, float] = (0.05, 0.0, 0.04)
-    amplitude: float = 0.12
-    n_sines: int = 3
-    min_frequency_hz: float = 0.03
-    max_frequency_hz: float = 0.2
-    joint_noise: float = 1e-3
-    hand_eye_sigma_t: float = 0.002
-    hand_eye_sigma_r_deg: float = 0.2
+DEFAULT_ROBOT = RobotConfig()  # a frozen config: safe as a shared default argument
 
 
 @functools.lru_cache(maxsize=1)
@@ -64,7 +45,7 @@ def load_panda():
     return robot.model, robot.model.getFrameId(FLANGE_FRAME)
 
 
-def base_pose(cfg: RobotCameraConfig) -> np.ndarray:
+def base_pose(cfg: RobotConfig) -> np.ndarray:
     """``T_wb``: the robot base ``panda_link0`` in the world."""
     c, s = math.cos(math.radians(cfg.base_yaw_deg)), math.sin(math.radians(cfg.base_yaw_deg))
     T = np.eye(4)
@@ -73,7 +54,7 @@ def base_pose(cfg: RobotCameraConfig) -> np.ndarray:
     return T
 
 
-def hand_eye_transform(xyz: tuple[float, float, float] = RobotCameraConfig.hand_eye_xyz) -> np.ndarray:
+def hand_eye_transform(xyz: tuple[float, float, float] = RobotConfig.hand_eye_xyz) -> np.ndarray:
     """``T_fc``: OpenCV camera in the flange (``panda_hand``) frame, looking along the hand's z (approach) axis."""
     T = np.eye(4)
     T[:3, :3] = R_FLANGE_CAM
@@ -102,7 +83,7 @@ def camera_poses(q: np.ndarray, T_wb: np.ndarray, T_fc: np.ndarray) -> np.ndarra
     return T_wb @ flange_poses(q) @ T_fc
 
 
-def nominal_configuration(cfg: RobotCameraConfig = RobotCameraConfig(), T_fc: np.ndarray | None = None,
+def nominal_configuration(cfg: RobotConfig = DEFAULT_ROBOT, T_fc: np.ndarray | None = None,
                           tol: float = 1e-6, iters: int = 500) -> np.ndarray:
     """Arm joints (7,) placing the camera at ``cfg.camera_position`` looking at ``cfg.look_at`` (image x horizontal):
     damped least-squares IK from the model's default configuration, kept inside the joint limits (5 deg margin).
@@ -164,7 +145,7 @@ class RobotCamera:
     """A scene's robot camera: base ``T_wb``, true hand-eye ``T_fc``, the slightly wrong calibrated one
     ``T_fc_measured`` and the joint path."""
 
-    cfg: RobotCameraConfig
+    cfg: RobotConfig
     T_wb: np.ndarray
     T_fc: np.ndarray
     T_fc_measured: np.ndarray
@@ -183,7 +164,7 @@ class RobotCamera:
         return camera_poses(q, self.T_wb, self.T_fc_measured)
 
 
-def random_robot_camera(rng: np.random.Generator, cfg: RobotCameraConfig = RobotCameraConfig()) -> RobotCamera:
+def random_robot_camera(rng: np.random.Generator, cfg: RobotConfig = DEFAULT_ROBOT) -> RobotCamera:
     """Draw a joint path (amplitudes split randomly among the sines and capped by the distance of the nominal
     configuration to the joint limits, frequencies, phases) and a hand-eye calibration error, from ``rng``."""
     model, _ = load_panda()
@@ -201,7 +182,7 @@ def random_robot_camera(rng: np.random.Generator, cfg: RobotCameraConfig = Robot
 
 
 def robot_camera_trajectory(rng: np.random.Generator, n_frames: int, fps: float,
-                            cfg: RobotCameraConfig = RobotCameraConfig()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                            cfg: RobotConfig = DEFAULT_ROBOT) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(T_wc_true, T_wc_measured, q)`` at frame times ``k / fps``: (n, 4, 4), (n, 4, 4) and joints (n, 7)."""
     cam = random_robot_camera(rng, cfg)
     t = np.arange(n_frames) / float(fps)

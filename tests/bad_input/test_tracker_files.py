@@ -253,11 +253,13 @@ def test_synth_cli_reports_user_errors_the_same_way(tiny_bop, tmp_path, capsys):
 
 
 def test_every_user_error_type_is_one_type():
+    from posebop.errors import ConfigError
     from poseeval.dataset import DatasetError
-    from synth.schema import ConfigError as SynthConfigError
+    from synth.measure.profile import ConfigError as ProfileConfigError
     from tracker.config import ConfigError as TrackerConfigError
 
-    for cls in (BopFormatError, DatasetError, SynthConfigError, TrackerConfigError):
+    assert TrackerConfigError is ConfigError and ProfileConfigError is ConfigError  # one class, re-exported
+    for cls in (BopFormatError, DatasetError, ConfigError):
         assert issubclass(cls, UserError) and issubclass(cls, ValueError)
 
 

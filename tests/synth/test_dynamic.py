@@ -103,10 +103,9 @@ def test_robot_camera_pose_is_forward_kinematics_with_hand_eye_and_measured_pose
     with h5py.File(tmp_path / "robot/test/000000/scene_extra.h5") as f:
         q, T_wc, T_meas, T_fc = f["robot_joints"][:], f["T_wc"][:], f["T_wc_measured"][:], f["T_flange_cam"][:]
     from synth.config import RobotConfig
-    from synth.motion.robot import RobotCameraConfig, base_pose
-    from synth.schema import to_dict
+    from synth.motion.robot import base_pose
 
-    expected = camera_poses(q, base_pose(RobotCameraConfig(**to_dict(RobotConfig()))), T_fc)
+    expected = camera_poses(q, base_pose(RobotConfig()), T_fc)
     assert np.allclose(T_wc, expected, atol=1e-9)
     err = np.linalg.norm(T_meas[:, :3, 3] - T_wc[:, :3, 3], axis=1)
     assert np.all(err > 1e-5) and np.all(err < 0.03)

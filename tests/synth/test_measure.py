@@ -6,12 +6,12 @@ import shutil
 import numpy as np
 import pytest
 
+from posebop.errors import ConfigError
 from posebop.poses import ray_frame
 from synth.cli import main as synth_main
 from synth.measure import load_profile, measure_dataset
 from synth.measure.profile import Profile
 from synth.measure.simulator import OK, FrameInput, SceneSimulator, object_shape
-from synth.schema import ConfigError
 from tests.synth.conftest import tiny_config
 from tracker.measurements import read_measurements
 

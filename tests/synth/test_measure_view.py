@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from posebop.errors import ConfigError
 from posebop.models import ModelInfo
 from posebop.poses import ray_frame
 from synth.measure import load_profile, measure_dataset
 from synth.measure.profile import ViewField
 from synth.measure.simulator import OK, FrameInput, SceneSimulator, sigma, student_t_scores
 from synth.measure.viewfield import RandomViewField, view_kernel
-from synth.schema import ConfigError
 from tests.synth.conftest import tiny_config
 
 K = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from synth.config import DmpConfig
 from synth.motion.object_paths import (
-    DmpPathConfig,
     dmp_object_path,
     dmp_object_trajectory,
     waypoint_velocity_changes,
@@ -26,7 +26,7 @@ def test_deterministic_and_shapes():
 
 
 def test_c1_at_waypoints_and_in_workspace():
-    cfg = DmpPathConfig(segment_s=1.0, max_speed=0.3, max_angular_speed=1.0)  # 4 short segments, fast waypoints
+    cfg = DmpConfig(segment_s=1.0, max_speed=0.3, max_angular_speed=1.0)  # 4 short segments, fast waypoints
     path = dmp_object_path(np.random.default_rng(1), 4.0, WS, cfg)
     assert len(path.segments) == 4
     for k in range(1, len(path.segments)):
@@ -55,7 +55,7 @@ def test_c1_at_waypoints_and_in_workspace():
 
 
 def test_twists_match_finite_differences():
-    T, tw = dmp_object_trajectory(np.random.default_rng(2), 61, 30.0, WS, DmpPathConfig(position_scale=0.05,
+    T, tw = dmp_object_trajectory(np.random.default_rng(2), 61, 30.0, WS, DmpConfig(position_scale=0.05,
                                                                                        rotation_scale=0.05))
     # body-frame linear velocity: R^T dp/dt; compare centrally at 30 fps (smooth, slow settings)
     dp = (T[2:, :3, 3] - T[:-2, :3, 3]) * 15.0
@@ -64,15 +64,15 @@ def test_twists_match_finite_differences():
 
 
 def test_bounded_waypoint_rotation_limits_the_turn_between_waypoints():
-    from synth.motion.object_paths import DmpPathConfig, dmp_object_path
+    from synth.motion.object_paths import dmp_object_path
 
     ws = [[-0.2, -0.2, 0.3], [0.2, 0.2, 0.7]]
     path = dmp_object_path(np.random.default_rng(3), 6.0, ws,
-                           DmpPathConfig(segment_s=1.0, max_waypoint_rotation_deg=30.0))
+                           DmpConfig(segment_s=1.0, max_waypoint_rotation_deg=30.0))
     R = path.waypoints[:, :3, :3]
     angles = [np.degrees(np.arccos(np.clip((np.trace(R[k].T @ R[k + 1]) - 1) / 2, -1, 1))) for k in range(len(R) - 1)]
     assert max(angles) <= 30.0 + 1e-6
-    free = dmp_object_path(np.random.default_rng(3), 6.0, ws, DmpPathConfig(segment_s=1.0))
+    free = dmp_object_path(np.random.default_rng(3), 6.0, ws, DmpConfig(segment_s=1.0))
     Rf = free.waypoints[:, :3, :3]
     assert max(np.degrees(np.arccos(np.clip((np.trace(Rf[k].T @ Rf[k + 1]) - 1) / 2, -1, 1)))
                for k in range(len(Rf) - 1)) > 30.0
@@ -85,8 +85,8 @@ PAPER_BOX = np.array([[-0.25, -0.25, 0.3], [0.25, 0.25, 0.8]])
 
 def test_c2_at_waypoints():
     """Each segment starts with the acceleration the previous one ended with (1 ms finite differences)."""
-    path = dmp_object_path(np.random.default_rng(1), 4.0, WS, DmpPathConfig(**PAPER_WEIGHTS))
-    plain = dmp_object_path(np.random.default_rng(1), 4.0, WS, DmpPathConfig(**PAPER_WEIGHTS, blend=0.0))
+    path = dmp_object_path(np.random.default_rng(1), 4.0, WS, DmpConfig(**PAPER_WEIGHTS))
+    plain = dmp_object_path(np.random.default_rng(1), 4.0, WS, DmpConfig(**PAPER_WEIGHTS, blend=0.0))
     for k in range(1, len(path.segments)):
         for p in (path, plain):
             prev, nxt = p.segments[k - 1], p.segments[k]
@@ -111,8 +111,8 @@ def test_no_velocity_kick_at_waypoint_frames(segment_s):
     """At 30 fps, the frame-to-frame velocity change at the waypoint frames is at most 2x its mid-segment median
     (the plain DMP segments: 8-25x), pooled over a few paths with the paper's weights."""
     ratios = {}
-    for blend in (DmpPathConfig.blend, 0.0):
-        cfg = DmpPathConfig(segment_s=segment_s, blend=blend, **PAPER_WEIGHTS)
+    for blend in (DmpConfig.blend, 0.0):
+        cfg = DmpConfig(segment_s=segment_s, blend=blend, **PAPER_WEIGHTS)
         pooled = {}
         for seed in range(3):
             ch = waypoint_velocity_changes(dmp_object_path(np.random.default_rng(seed), 3 * segment_s, PAPER_BOX,
@@ -124,5 +124,5 @@ def test_no_velocity_kick_at_waypoint_frames(segment_s):
             assert len(wp) == 6
             ratios[blend, kind] = (np.median(wp) / mid, wp.max() / mid)
     for kind in ("linear", "angular"):
-        assert ratios[DmpPathConfig.blend, kind][0] <= 2.0 and ratios[DmpPathConfig.blend, kind][1] <= 3.0
+        assert ratios[DmpConfig.blend, kind][0] <= 2.0 and ratios[DmpConfig.blend, kind][1] <= 3.0
         assert ratios[0.0, kind][0] > 5.0  # the measure sees the kick

@@ -54,14 +54,14 @@ def test_smooth_within_limits_and_looking_at_target(cam):
 
 
 def test_nominal_configuration_reaches_requested_view():
-    cfg = robot.RobotCameraConfig()
+    cfg = robot.RobotConfig()
     q = robot.nominal_configuration(cfg)
     T = robot.camera_poses(q[None], robot.base_pose(cfg), robot.hand_eye_transform(cfg.hand_eye_xyz))[0]
     assert np.allclose(T[:3, 3], cfg.camera_position, atol=1e-5)
     f = np.asarray(cfg.look_at) - T[:3, 3]
     assert np.allclose(T[:3, 2], f / np.linalg.norm(f), atol=1e-5)
     with pytest.raises(ValueError, match="reach"):
-        robot.nominal_configuration(robot.RobotCameraConfig(camera_position=(1.5, 0.0, 0.5)))
+        robot.nominal_configuration(robot.RobotConfig(camera_position=(1.5, 0.0, 0.5)))
 
 
 def test_measured_pose_noise_levels(cam):
@@ -71,7 +71,7 @@ def test_measured_pose_noise_levels(cam):
     dt, dr = _errors(true, meas)
     assert 3e-4 < dt.mean() < 2e-2 and np.radians(0.02) < dr.mean() < np.radians(1.5)
     # zero noise: measured == true
-    quiet = robot.random_robot_camera(np.random.default_rng(0), robot.RobotCameraConfig(
+    quiet = robot.random_robot_camera(np.random.default_rng(0), robot.RobotConfig(
         joint_noise=0.0, hand_eye_sigma_t=0.0, hand_eye_sigma_r_deg=0.0))
     assert np.allclose(quiet.measured_poses(t, np.random.default_rng(1)), quiet.true_poses(t), atol=1e-12)
     Tt, Tm, q = robot.robot_camera_trajectory(np.random.default_rng(0), 10, 30.0)

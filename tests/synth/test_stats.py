@@ -9,10 +9,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from posebop.errors import BopFormatError
+from posebop.errors import BopFormatError, ConfigError
 from synth.cli import main as synth_main
 from synth.generate import generate_dataset
-from synth.schema import ConfigError
 from synth.stats import PAPER_REFERENCE, STATISTICS, motion_stats
 from tests.synth.conftest import tiny_config
 
