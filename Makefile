@@ -4,7 +4,7 @@ SEED ?=
 WORKERS ?= 2
 DATA ?= data
 
-.PHONY: install test test-perf test-all demo datasets static dynamic measurements experiments bench lint assets clean
+.PHONY: install test test-perf test-all demo datasets static dynamic measurements experiments bench lint assets clean docs
 
 install:
 	@bash scripts/setup.sh
@@ -62,3 +62,6 @@ assets: install
 
 clean:
 	rm -rf $(DATA)/demo .pytest_cache .ruff_cache build *.egg-info
+
+docs: install  # docs/config.md from the config models (tests/synth/test_config_docs.py checks it is current)
+	$(PY) -m synth.config_docs

@@ -31,6 +31,7 @@ import annotated_types
 import yaml
 from pydantic import ConfigDict, Field, Strict, TypeAdapter, ValidationError
 from pydantic.dataclasses import dataclass as _pydantic_dataclass
+from typing_extensions import dataclass_transform  # typing has it from Python 3.11 only
 
 from posebop.errors import ConfigError
 
@@ -45,7 +46,7 @@ Bool = Annotated[bool, Strict()]
 Str = Annotated[str, Strict()]
 
 
-@typing.dataclass_transform(frozen_default=True)
+@dataclass_transform(frozen_default=True, field_specifiers=(Field,))
 def config_model(cls: type[T]) -> type[T]:
     """``cls`` as a frozen pydantic dataclass with :data:`MODEL_CONFIG`."""
     return _pydantic_dataclass(frozen=True, config=MODEL_CONFIG)(cls)
