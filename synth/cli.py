@@ -17,7 +17,7 @@ from posebop.cli import (
     run_cli,
     show_progress,
 )
-from synth.schema import ConfigError
+from posebop.errors import ConfigError
 
 __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
 

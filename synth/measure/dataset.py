@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from posebop.errors import ConfigError
 from posebop.formats.scene_extra import read_scene_extra
 from posebop.formats.sidecar import Sidecar, SidecarFrames, sidecar_path, write_sidecar
 from posebop.geometry import invert
@@ -18,7 +19,6 @@ from posebop.results import Estimate, write_results
 from posebop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info
 from synth.measure.profile import Profile
 from synth.measure.simulator import ERROR_NAMES, FrameInput, SceneSimulator, SimDetection
-from synth.schema import ConfigError
 
 __all__ = ["MeasureReport", "SceneData", "load_scene", "measure_dataset", "results_name", "sidecar_path"]
 

@@ -133,3 +133,12 @@ def test_the_registry_names_every_model_and_the_config_accepts_only_those():
         assert set(g.estimate.motion) == {f for f, _ in cls.snapshot_fields()}
     with pytest.raises(ConfigError, match="constant_acceleration"):
         _config("constant_jerk")
+
+
+def test_config_choice_names_exactly_the_registered_models():
+    import typing
+
+    from tracker.config import MotionModelName
+    from tracker.motion_models import MOTION_MODELS
+
+    assert set(typing.get_args(MotionModelName)) == set(MOTION_MODELS)
