@@ -43,8 +43,8 @@ from posebop.errors import UserError
 from posebop.models import read_models_info
 from posebop.poses import invert
 from posebop.results import Estimate, read_results, write_results
-from tracker.config import TrackerConfig, load_preset, preset_names
-from tracker.output import confidence_scores, suppress
+from tracker.config import OutputConfig, TrackerConfig, load_preset, preset_names
+from tracker.output import confidence_scores, ellipsoid_volumes, output_flags
 
 # Covariance-volume thresholds swept (sqrt(det) of the 3x3 blocks): a static object tracked for 1 s reaches
 # ~1e-10 m^3 and ~1e-7 rad^3, a fresh track ~1e-6 m^3 and ~1e-3 rad^3. Rounded to 3 significant digits so that a
@@ -211,9 +211,7 @@ class TrackOutputs:
                     for im, rows in per_im.items():
                         T_wo = np.stack([r[1] for r in rows])
                         cov = np.stack([r[2] for r in rows])
-                        # as tracker.snapshot.predict_tracks and tracker.offline.run_dataset compute them
-                        vt = np.sqrt(np.maximum(np.linalg.det(cov[:, 3:, 3:]), 0.0))
-                        vr = np.sqrt(np.maximum(np.linalg.det(cov[:, :3, :3]), 0.0))
+                        vt, vr = ellipsoid_volumes(cov)  # the tracker's own output volumes
                         T_co = np.stack([T_cw[im] @ T for T in T_wo])
                         frames[(sid, im)] = (T_co, np.array([r[0] for r in rows]), T_wo[:, :3, 3], vt, vr)
         return cls(dict(sorted(frames.items())))
@@ -223,19 +221,25 @@ class TrackOutputs:
         """The tracker's output at thresholds (tau_t, tau_r): confident tracks, same-label duplicates
         suppressed, scored as the tracker scores them (``time`` -1)."""
         out = []
+        rule = OutputConfig(tau_t=tau_t, tau_r=tau_r, suppress=suppress_duplicates,
+                            suppress_radius_scale=suppress_scale)
         for (sid, im), (T_co, obj, pos, vt, vr) in self.frames.items():
-            conf = (vt < tau_t) & (vr < tau_r)
-            if not conf.any():
+            if not ((vt < tau_t) & (vr < tau_r)).any():
                 continue
             scores = confidence_scores(vt, vr, tau_t, tau_r)
-            keep = suppress(obj, pos, scores, conf, radius, suppress_scale) if suppress_duplicates else conf
+            _, keep = output_flags(obj, pos, vt, vr, scores, rule, radius)  # the tracker's output rule
             for i in np.nonzero(keep)[0]:
                 out.append(Estimate(sid, im, int(obj[i]), float(scores[i]), T_co[i], -1.0))
         return out
 
     def estimates_of(self, cfg: TrackerConfig, radius: dict[int, float]) -> list[Estimate]:
-        """The output of ``cfg`` (its thresholds and suppression) from these states."""
+        """The output of ``cfg`` (its thresholds and suppression) from these states. The stored states hold no
+        per-track history, so the options that need one (``output.hold_s``, ``output.suppress_prefer``) are
+        refused: run such a config with ``tracker run``."""
         o = cfg.output
+        if o.hold_s > 0.0 or o.suppress_prefer != OutputConfig.suppress_prefer:
+            raise UserError(f"{cfg.name}: re-thresholding stored runs applies the paper's output rule only "
+                            "(output.hold_s 0, output.suppress_prefer confidence); track with this config instead")
         return self.estimates(o.tau_t, o.tau_r, radius, o.suppress, o.suppress_radius_scale)
 
 

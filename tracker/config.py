@@ -126,12 +126,19 @@ class TracksConfig:
 class OutputConfig:
     """Confidence filter: ``tau_t`` (m^3) and ``tau_r`` (rad^3) bound sqrt(det) of the translation and rotation
     covariance blocks. ``suppress``: among confident same-label tracks closer than the bounding-sphere radius
-    times ``suppress_radius_scale``, keep only the most confident."""
+    times ``suppress_radius_scale``, keep only one: the most confident (``suppress_prefer: confidence``, the
+    paper's) or the one with the most measurements (``measurements``: the established track keeps the output
+    when a young duplicate is briefly more confident, so the output's track id does not switch back and forth).
+    ``hold_s`` (s): a track confident at its last measured state stays confident for up to ``hold_s`` after it
+    while its detections are missed (pose extrapolated by the motion model), instead of turning off and on
+    again; 0 (the paper's) lets the extrapolated covariance alone decide. See ``tracker.output.output_flags``."""
 
     tau_t: float = 2.5e-5
     tau_r: float = 1.2e-4
     suppress: bool = True
     suppress_radius_scale: float = 1.0
+    suppress_prefer: str = "confidence"
+    hold_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -161,6 +168,7 @@ _CHOICES = {
     ("association", "assignment"): ("hungarian", "greedy"),
     ("covariance", "translation"): ("decoupled", "isotropic"),
     ("covariance", "frame"): ("cprime", "camera"),
+    ("output", "suppress_prefer"): ("confidence", "measurements"),
 }
 
 

@@ -2,9 +2,19 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 
 from tracker.config import OutputConfig
+
+
+def ellipsoid_volumes(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """sqrt(det) of the translation and rotation 3x3 blocks of ``[omega; v]`` covariances (n, 6, 6): (vol_t
+    (n,) in m^3, vol_r (n,) in rad^3), the volumes the output thresholds bound."""
+    vt = np.sqrt(np.maximum(np.linalg.det(cov[:, 3:, 3:]), 0.0))
+    vr = np.sqrt(np.maximum(np.linalg.det(cov[:, :3, :3]), 0.0))
+    return vt, vr
 
 
 def confidence_score(vol_t: float, vol_r: float, tau_t: float, tau_r: float) -> float:
@@ -29,11 +39,16 @@ def is_confident(vol_t: float, vol_r: float, cfg: OutputConfig) -> bool:
 
 
 def suppress(obj_ids: np.ndarray, positions: np.ndarray, scores: np.ndarray, confident: np.ndarray,
-             radius: dict[int, float], scale: float = 1.0) -> np.ndarray:
-    """Which tracks to output: confident ones, minus those with a more confident same-label track closer
-    than the object's bounding-sphere radius (m) times ``scale``. Arrays over tracks; positions (n, 3) in m."""
+             radius: dict[int, float], scale: float = 1.0, n_meas: np.ndarray | None = None) -> np.ndarray:
+    """Which tracks to output: confident ones, minus those with a preferred same-label track closer than the
+    object's bounding-sphere radius (m) times ``scale``. Preferred: the more confident (higher score); with
+    ``n_meas`` (measurements per track) the one with more measurements first, the score breaking ties. Arrays
+    over tracks; positions (n, 3) in m."""
     keep = np.array(confident, dtype=bool)
-    order = np.argsort(-np.asarray(scores), kind="stable")
+    if n_meas is None:
+        order = np.argsort(-np.asarray(scores), kind="stable")
+    else:
+        order = np.lexsort((-np.asarray(scores), -np.asarray(n_meas)))
     kept: list[int] = []
     for i in order:
         if not keep[i]:
@@ -46,3 +61,25 @@ def suppress(obj_ids: np.ndarray, positions: np.ndarray, scores: np.ndarray, con
         if keep[i]:
             kept.append(int(i))
     return keep
+
+
+def output_flags(obj_ids: np.ndarray, positions: np.ndarray, vol_t: np.ndarray, vol_r: np.ndarray,
+                 scores: np.ndarray, cfg: OutputConfig, radius: Mapping[int, float] | None,
+                 vol_t_last: np.ndarray | None = None, vol_r_last: np.ndarray | None = None,
+                 age_s: np.ndarray | None = None, n_meas: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(confident, valid) per track: the tracker's output rule, one owner for ``Tracker.predict`` and for
+    re-thresholding stored runs. Arrays over tracks: volumes (m^3, rad^3) at the output time; positions (n, 3)
+    in m. ``confident``: both volumes under ``tau_t`` / ``tau_r``, or, with ``cfg.hold_s > 0``, the volumes at
+    the track's last measured state (``vol_*_last``) under them and that state at most ``hold_s`` old
+    (``age_s``, s): a track holds its output through short runs of missed detections instead of flickering
+    off and on. ``valid``: confident minus same-label suppression (when ``cfg.suppress`` and ``radius``; the
+    preference ``cfg.suppress_prefer``: ``confidence`` or ``measurements``, which needs ``n_meas``)."""
+    conf = (vol_t < cfg.tau_t) & (vol_r < cfg.tau_r)
+    if cfg.hold_s > 0.0 and vol_t_last is not None and vol_r_last is not None and age_s is not None:
+        # the tolerance: stamps like k / 30 s do not difference exactly, and hold_s = 0.1 means 3 frames
+        held = (vol_t_last < cfg.tau_t) & (vol_r_last < cfg.tau_r) & (age_s <= cfg.hold_s + 1e-9)
+        conf = conf | held
+    if not cfg.suppress or radius is None:
+        return conf, conf
+    prefer = n_meas if cfg.suppress_prefer == "measurements" else None
+    return conf, suppress(obj_ids, positions, scores, conf, radius, cfg.suppress_radius_scale, prefer)

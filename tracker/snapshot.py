@@ -16,7 +16,7 @@ import numpy as np
 from tracker.config import TrackerConfig
 from tracker.inputs import predict_time
 from tracker.motion import extrapolate_covs, extrapolate_poses
-from tracker.output import confidence_scores, suppress
+from tracker.output import confidence_scores, ellipsoid_volumes, output_flags
 from tracker.types import TrackState
 
 
@@ -113,15 +113,15 @@ def predict_tracks(snaps: SnapshotBatch | Sequence[TrackSnapshot], t: float, con
     dt = np.where(b.has_score, 0.0, np.maximum(t - b.t, 0.0))
     T = extrapolate_poses(b.T_wo, b.twist, b.has_twist, dt)
     cov = extrapolate_covs(cfg.motion, b.cov, b.cov_twist, b.has_twist, dt)
-    vt = np.sqrt(np.maximum(np.linalg.det(cov[:, 3:, 3:]), 0.0))
-    vr = np.sqrt(np.maximum(np.linalg.det(cov[:, :3, :3]), 0.0))
+    vt, vr = ellipsoid_volumes(cov)
     tau_t, tau_r = cfg.output.tau_t, cfg.output.tau_r
     score = np.where(b.has_score, b.score, confidence_scores(vt, vr, tau_t, tau_r))
-    conf = b.has_score | ((vt < tau_t) & (vr < tau_r))  # output.is_confident, for arrays
-    if cfg.output.suppress and radius is not None and cfg.method != "passthrough":
-        valid = suppress(b.obj_id, T[:, :3, 3], score, conf, radius, cfg.output.suppress_radius_scale)
+    if cfg.method == "passthrough":  # the estimates are reported as they are
+        conf = valid = b.has_score | ((vt < tau_t) & (vr < tau_r))
     else:
-        valid = conf
+        # volumes at the last state, for the hold through missed detections
+        vt0, vr0 = ellipsoid_volumes(b.cov) if cfg.output.hold_s > 0.0 else (None, None)
+        conf, valid = output_flags(b.obj_id, T[:, :3, 3], vt, vr, score, cfg.output, radius, vt0, vr0, dt, b.n_meas)
     zero = np.zeros(6)
     tl, vtl, vrl, cl, vl, sl = b.t.tolist(), vt.tolist(), vr.tolist(), conf.tolist(), valid.tolist(), score.tolist()
     ids, objs, nm = b.track_id.tolist(), b.obj_id.tolist(), b.n_meas.tolist()

@@ -1,0 +1,83 @@
+"""The output options against flicker and id switches: ``output.hold_s`` keeps a confident track valid through
+a missed detection that turns it off and on again without it, ``output.suppress_prefer: measurements`` keeps the
+established track's output when a young duplicate is briefly more confident; both off by default, where the
+output is the paper's rule exactly."""
+
+import dataclasses
+
+import numpy as np
+
+from tests.tracker.helpers import RADIUS, det, noisy, pose
+from tracker.config import OutputConfig, load_preset
+from tracker.output import confidence_scores, output_flags, suppress
+from tracker.tracker import Tracker
+
+FPS = 30.0
+
+
+def with_output(cfg, **values):
+    return dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, **values))
+
+
+def moving_run(cfg, missed=(), n=40, seed=1):
+    """A constant-velocity track of an object moving at 0.1 m/s, detections missed in the frames ``missed``;
+    returns the valid flag of its single track per frame (None: no track)."""
+    rng = np.random.default_rng(seed)
+    tr = Tracker(cfg, RADIUS)
+    out = []
+    for k in range(n):
+        truth = pose((0.1 * k / FPS, 0.0, 0.6))
+        tr.update(k / FPS, np.eye(4), [] if k in missed else [det(1, noisy(truth, 40000.0, rng))])
+        states = tr.predict(k / FPS)
+        assert len(states) <= 1
+        out.append(states[0] if states else None)
+    return out
+
+
+def test_hold_keeps_output_through_a_missed_detection_that_flickers_it_by_default():
+    cfg = load_preset("const-velocity-recall")
+    probe = moving_run(with_output(cfg, tau_t=1.0, tau_r=1.0), missed=(30,))
+    # thresholds between the established track's measured volume and its volume one missed frame later
+    vt_meas, vt_miss = probe[29].vol_t, probe[30].vol_t
+    assert vt_miss > vt_meas
+    tight = with_output(cfg, tau_t=float(np.sqrt(vt_meas * vt_miss)), tau_r=1.0)
+    default = [s.valid for s in moving_run(tight, missed=(30,))]
+    assert default[29] and not default[30] and default[31]  # off and on again: a flicker
+    held = [s.valid for s in moving_run(with_output(tight, hold_s=0.1), missed=(30,))]
+    assert held[29] and held[30] and held[31]
+    assert held[:30] == default[:30] and held[31:] == default[31:]  # only the missed frame changes
+    # the hold is bounded: a second of missed detections is not held
+    long_gap = [s.valid if s else False for s in moving_run(with_output(tight, hold_s=0.1), missed=range(30, 40))]
+    assert long_gap[30] and long_gap[32] and not long_gap[34]
+
+
+def test_prefer_measurements_keeps_the_established_duplicate():
+    ids = np.array([1, 1])
+    pos = np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0]])
+    vt, vr = np.array([2e-6, 1e-6]), np.array([1e-4, 1e-4])  # the second (young) track is more confident
+    n_meas = np.array([50, 3])
+    scores = confidence_scores(vt, vr, 1e-5, 1e-3)
+    _, by_conf = output_flags(ids, pos, vt, vr, scores, OutputConfig(tau_t=1e-5, tau_r=1e-3), RADIUS, n_meas=n_meas)
+    _, by_meas = output_flags(ids, pos, vt, vr, scores, OutputConfig(tau_t=1e-5, tau_r=1e-3,
+                                                                     suppress_prefer="measurements"),
+                              RADIUS, n_meas=n_meas)
+    assert by_conf.tolist() == [False, True] and by_meas.tolist() == [True, False]
+
+
+def test_default_output_is_the_papers_rule():
+    rng = np.random.default_rng(0)
+    n = 40
+    ids = rng.integers(1, 3, n)
+    pos = rng.uniform(-0.1, 0.1, (n, 3))
+    vt, vr = 10 ** rng.uniform(-7, -4, n), 10 ** rng.uniform(-5, -2, n)
+    cfg = OutputConfig(tau_t=1e-5, tau_r=1e-3)
+    assert cfg.hold_s == 0.0 and cfg.suppress_prefer == "confidence"
+    scores = confidence_scores(vt, vr, cfg.tau_t, cfg.tau_r)
+    conf, valid = output_flags(ids, pos, vt, vr, scores, cfg, RADIUS, vt / 10, vr / 10, np.zeros(n),
+                               rng.integers(1, 50, n))
+    expected_conf = (vt < cfg.tau_t) & (vr < cfg.tau_r)
+    assert conf.tolist() == expected_conf.tolist()
+    assert valid.tolist() == suppress(ids, pos, scores, expected_conf, RADIUS).tolist()
+    for name in ("const-velocity-recall", "const-velocity-precision", "const-pose-recall", "const-pose-precision"):
+        o = load_preset(name).output  # the shipped presets leave both options off
+        assert o.hold_s == 0.0 and o.suppress_prefer == "confidence"
