@@ -310,6 +310,12 @@ def markdown(reports: dict[str, dict], per_object: bool = True) -> str:
     return "\n".join(lines)
 
 
+def _run_name(path: Path, all_paths: Sequence[Path]) -> str:
+    """The file's stem, with its folder where another input has the same stem."""
+    same = [p for p in all_paths if Path(p).stem == path.stem]
+    return f"{path.parent.name}/{path.stem}" if len(same) > 1 else path.stem
+
+
 def main(argv: list[str] | None = None) -> int:
     from posebop.cli import run_command
 
@@ -336,17 +342,17 @@ def main(argv: list[str] | None = None) -> int:
         for p in args.estimates:
             if not p.is_file():
                 raise UserError(f"--estimates {p}: file is missing")
-            reports[p.stem] = stability_report(args.dataset, read_csv_outputs(p, layout, args.scenes), args.scenes,
-                                               settings)
+            outputs = read_csv_outputs(p, layout, args.scenes)
+            reports[_run_name(p, args.estimates)] = stability_report(args.dataset, outputs, args.scenes, settings)
         for p in args.tracks:
             h5 = p.with_suffix(".h5")
             if not h5.is_file():
                 raise UserError(f"--tracks {p}: {h5} is missing (tracker run writes it next to its CSV)")
-            reports[h5.stem] = stability_report(args.dataset, read_track_outputs(h5, args.scenes), args.scenes,
-                                                settings)
-        print(markdown(reports, per_object=not args.no_objects))
+            outputs = read_track_outputs(h5, args.scenes)
+            reports[_run_name(h5, args.tracks)] = stability_report(args.dataset, outputs, args.scenes, settings)
         if args.out:
             args.out.write_text(json.dumps(reports, indent=1))
+        print(markdown(reports, per_object=not args.no_objects))
         return 0
 
     return run_command("research.stability", run, False)

@@ -131,7 +131,8 @@ class OutputConfig:
     when a young duplicate is briefly more confident, so the output's track id does not switch back and forth).
     ``hold_s`` (s): a track confident at its last measured state stays confident for up to ``hold_s`` after it
     while its detections are missed (pose extrapolated by the motion model), instead of turning off and on
-    again; 0 (the paper's) lets the extrapolated covariance alone decide. See ``tracker.output.output_flags``."""
+    again, when it has at least ``hold_min_meas`` measurements; 0 (the paper's) lets the extrapolated covariance
+    alone decide. See ``tracker.output.output_flags``."""
 
     tau_t: float = 2.5e-5
     tau_r: float = 1.2e-4
@@ -139,6 +140,7 @@ class OutputConfig:
     suppress_radius_scale: float = 1.0
     suppress_prefer: str = "confidence"
     hold_s: float = 0.0
+    hold_min_meas: int = 5
 
 
 @dataclass(frozen=True)

@@ -70,14 +70,17 @@ def output_flags(obj_ids: np.ndarray, positions: np.ndarray, vol_t: np.ndarray, 
     """(confident, valid) per track: the tracker's output rule, one owner for ``Tracker.predict`` and for
     re-thresholding stored runs. Arrays over tracks: volumes (m^3, rad^3) at the output time; positions (n, 3)
     in m. ``confident``: both volumes under ``tau_t`` / ``tau_r``, or, with ``cfg.hold_s > 0``, the volumes at
-    the track's last measured state (``vol_*_last``) under them and that state at most ``hold_s`` old
-    (``age_s``, s): a track holds its output through short runs of missed detections instead of flickering
-    off and on. ``valid``: confident minus same-label suppression (when ``cfg.suppress`` and ``radius``; the
+    the track's last measured state (``vol_*_last``) under them, that state at most ``hold_s`` old (``age_s``,
+    s) and the track established (``n_meas >= cfg.hold_min_meas``): a track holds its output through short runs
+    of missed detections instead of flickering off and on (young tracks are not held: most of them start from
+    gross errors that end). ``valid``: confident minus same-label suppression (when ``cfg.suppress`` and ``radius``; the
     preference ``cfg.suppress_prefer``: ``confidence`` or ``measurements``, which needs ``n_meas``)."""
     conf = (vol_t < cfg.tau_t) & (vol_r < cfg.tau_r)
     if cfg.hold_s > 0.0 and vol_t_last is not None and vol_r_last is not None and age_s is not None:
         # the tolerance: stamps like k / 30 s do not difference exactly, and hold_s = 0.1 means 3 frames
         held = (vol_t_last < cfg.tau_t) & (vol_r_last < cfg.tau_r) & (age_s <= cfg.hold_s + 1e-9)
+        if n_meas is not None:
+            held &= np.asarray(n_meas) >= cfg.hold_min_meas
         conf = conf | held
     if not cfg.suppress or radius is None:
         return conf, conf

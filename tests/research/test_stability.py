@@ -54,3 +54,27 @@ def test_scene_matching_hidden_frames_and_false_outputs():
     assert (b.frames, b.covered, b.onsets, b.reonsets, b.id_changes) == (3, 3, 1, 0, 0)
     assert res["false"] == 2
     assert a.close == 3  # 1 cm off, no rotation error: within 2 cm / 15 deg
+
+
+def test_rethresholding_refuses_output_options_it_cannot_apply():
+    import dataclasses
+
+    import pytest
+
+    from posebop.errors import UserError
+    from research.experiments import TrackOutputs
+    from tracker.config import load_preset
+
+    cfg = load_preset("const-velocity-recall")
+    assert TrackOutputs({}).estimates_of(cfg, {}) == []
+    held = dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, hold_s=0.1))
+    with pytest.raises(UserError, match="hold_s"):
+        TrackOutputs({}).estimates_of(held, {})
+
+
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
+    from research.stability import main
+
+    assert main([str(tmp_path), "--tracks", str(tmp_path / "missing.h5"), "--scenes", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing.h5" in err[0]
