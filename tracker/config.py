@@ -137,12 +137,24 @@ class TracksConfig:
 class OutputConfig:
     """Confidence filter: ``tau_t`` (m^3) and ``tau_r`` (rad^3) bound sqrt(det) of the translation and rotation
     covariance blocks. ``suppress``: among confident same-label tracks closer than the bounding-sphere radius
-    times ``suppress_radius_scale``, keep only the most confident."""
+    times ``suppress_radius_scale``, keep only one: the most confident (``suppress_prefer: confidence``, the
+    paper's) or the one with the most measurements (``measurements``: the established track keeps the output
+    when a young duplicate is briefly more confident, so the output's track id does not switch back and forth).
+    ``hold_s`` (s): a track confident at its last measured state stays confident for up to ``hold_s`` after it
+    while its detections are missed (pose extrapolated by the motion model), instead of turning off and on
+    again, when it has at least ``hold_min_meas`` measurements; 0 (the paper's) lets the extrapolated covariance
+    alone decide. See ``tracker.output.output_flags``."""
 
     tau_t: Float = Field(2.5e-5, ge=0.0)
     tau_r: Float = Field(1.2e-4, ge=0.0)
     suppress: Bool = True
     suppress_radius_scale: Float = Field(1.0, ge=0.0)
+    # of two same-label duplicates, the one that keeps the output: the more confident (the paper's rule) or the
+    # one with more measurements (an established track over a young one; results/stability.md)
+    suppress_prefer: Literal["confidence", "measurements"] = "confidence"
+    # a track confident at its last measurement stays valid this long (s) through missed detections (0: off)
+    hold_s: Float = Field(0.0, ge=0.0)
+    hold_min_meas: Int = Field(5, ge=0)  # only tracks with at least this many measurements are held
 
 
 @config_model
