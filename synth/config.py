@@ -1,7 +1,7 @@
 """The scene/dataset configuration schema (YAML), its defaults and its validation.
 
-Every key is documented in ``docs/config.md``; ``configs/`` holds examples. Loading goes through
-:func:`load_config`, which applies ``--set key=value`` overrides and names the file and key of any problem.
+Every key is documented in ``docs/config.md``; ``synth/configs/`` holds examples (``synth configs``). Loading goes
+through :func:`load_config`, which applies ``--set key=value`` overrides and names the file and key of any problem.
 """
 
 from __future__ import annotations

@@ -14,8 +14,9 @@ from typing import Any
 import yaml
 
 from posebop.errors import UserError
+from posebop.resources import first_comment_line, package_path
 
-PRESETS_DIR = Path(__file__).parent / "presets"
+PRESETS_DIR = package_path("tracker", "presets")
 
 
 class ConfigError(UserError):
@@ -257,10 +258,7 @@ def preset_description(name: str) -> str:
     path = PRESETS_DIR / f"{name}.yaml"
     if not path.is_file():
         raise ConfigError(f"unknown preset '{name}'; available: {', '.join(preset_names())}")
-    for line in path.read_text().splitlines():
-        if line.startswith("#"):
-            return line.lstrip("#").strip()
-    return ""
+    return first_comment_line(path)
 
 
 def load_preset(name: str) -> TrackerConfig:

@@ -11,9 +11,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+from posebop.resources import package_path
 from synth.schema import ConfigError, apply_override, bounded, from_dict, load_yaml, to_dict
 
-PROFILES_DIR = Path(__file__).resolve().parent.parent / "profiles"
+PROFILES_DIR = package_path("synth", "profiles")
 
 
 @dataclass(frozen=True)

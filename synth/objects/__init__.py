@@ -1,7 +1,7 @@
 """HOPE object stand-ins (catalog, meshes, label textures, asset builder) and BOP model loading.
 
 ``catalog``: the 28 objects (BOP ids, names, kinds, sizes in m, resting orientations); ``shapes``: their
-meshes; ``textures``: their label textures; ``build``: writes ``assets/hope``; ``library``: loads a BOP
+meshes; ``textures``: their label textures; ``build``: writes ``synth/assets/hope``; ``library``: loads a BOP
 models folder (bundled or real) into ``ObjectModel`` records in metres.
 """
 

@@ -1,7 +1,7 @@
 """Write the HOPE stand-in assets: a BOP ``models/`` folder (PLY in mm + textures + models_info.json) and
 MuJoCo-loadable OBJ copies (metres). Deterministic: a rebuild gives the same bytes.
 
-Layout under ``out_dir`` (default ``assets/hope`` next to the package root)::
+Layout under ``out_dir`` (default ``synth/assets/hope`` inside the package, what the wheel ships)::
 
     models/obj_{id:06d}.ply            binary PLY, mm: x y z nx ny nz texture_u texture_v, with a
                                        ``comment TextureFile obj_{id:06d}.png`` header line (as official BOP)
@@ -25,15 +25,11 @@ from PIL import Image
 
 from posebop.models import ply_bytes
 from synth.objects.catalog import HOPE_OBJECTS, HopeObject, by_id
+from synth.objects.library import default_assets_dir
 from synth.objects.shapes import build_mesh, vertex_normals
 from synth.objects.textures import make_texture
 
 GEOMETRIC_INFO_NAME = "models_info_geometric.json"
-
-
-def default_assets_dir() -> Path:
-    """``assets/hope`` at the repository root (the folder that holds the ``synth`` package)."""
-    return Path(__file__).resolve().parents[2] / "assets" / "hope"
 
 
 def obj_text(
@@ -174,7 +170,7 @@ def build_assets(
 def main(argv: Sequence[str] | None = None) -> int:
     """``synth build-assets``: (re)generate the bundled HOPE stand-in models."""
     parser = argparse.ArgumentParser(prog="synth build-assets", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=None, help="output folder (default: assets/hope)")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default: the bundled synth/assets/hope)")
     parser.add_argument(
         "--with-symmetries", action="store_true", help="list the geometric symmetries in models_info.json too"
     )

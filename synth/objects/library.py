@@ -1,6 +1,6 @@
 """Object models for rendering: load a BOP ``models/`` folder (PLY in mm) into metres.
 
-Works with the bundled HOPE stand-ins (``assets/hope/models``, see ``build.py``) and with any real BOP
+Works with the bundled HOPE stand-ins (``synth/assets/hope/models``, see ``build.py``) and with any real BOP
 models folder, e.g. the official HOPE models: ascii or binary PLY with per-vertex texture coordinates and a
 ``comment TextureFile`` header line, per-face ``texcoord`` lists, per-vertex colours, or no colour at all.
 Vertices keep their file order (PLY parsed by trimesh without processing; nothing is merged).
@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.models import read_ply
+from posebop.resources import package_path
 from synth.objects.catalog import HOPE_OBJECTS
 
 DEFAULT_RGBA: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
@@ -46,9 +47,15 @@ class ObjectModel:
     source: Path | None = field(default=None)
 
 
+def default_assets_dir() -> Path:
+    """The bundled HOPE stand-ins, ``synth/assets/hope`` inside the installed package (``synth build-assets``
+    writes them)."""
+    return package_path("synth", "assets", "hope")
+
+
 def default_models_dir() -> Path:
-    """``assets/hope/models`` at the repository root (next to the ``synth`` package)."""
-    return Path(__file__).resolve().parents[2] / "assets" / "hope" / "models"
+    """The BOP models folder of the bundled HOPE stand-ins (``synth/assets/hope/models``)."""
+    return default_assets_dir() / "models"
 
 
 def _models_dir(models_dir: Path | str | None) -> Path:

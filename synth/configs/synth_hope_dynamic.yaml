@@ -1,4 +1,5 @@
-# SynthHOPEDynamic (the paper's dynamic dataset): 10 scenes x 351 frames at 30 fps, 640x480, D415 intrinsics;
+# SynthHOPEDynamic, the paper's dynamic dataset: HOPE objects on DMP paths, a moving camera, blur, an occluder.
+# 10 scenes x 351 frames at 30 fps, 640x480, D415 intrinsics;
 # 5-10 HOPE objects per scene on Cartesian DMP paths as the authors' generator made them: waypoints uniform in
 # [-0.25, 0.25]^2 x [0.3, 0.8] m (their [-1, 1]^3 x 0.25 lifted 0.55 m) with uniformly random orientations,
 # 10 bases, alpha 25, beta 6.25, weights uniform in +-500 (x 0.25 m for position, unscaled for rotation), one

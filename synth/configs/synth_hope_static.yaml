@@ -1,4 +1,5 @@
-# SynthHOPEStatic (the paper's static dataset): 10 scenes x 351 frames at 30 fps, 640x480, D415 intrinsics;
+# SynthHOPEStatic, the paper's static dataset: HOPE objects resting on a table, a moving camera.
+# 10 scenes x 351 frames at 30 fps, 640x480, D415 intrinsics;
 # 5-10 HOPE objects per scene drawn with replacement, resting on the table; camera on a 0.5 m hemisphere walk
 # through random keys every 10 frames (as the authors' Blender camera), steps of mean 32 deg (capped at 96): camera centre speed
 # median ~0.58 m/s, p90 ~1.57 m/s, viewing direction ~2.2 deg per frame (the paper's 0.58, 1.56, 2.2; synth stats).

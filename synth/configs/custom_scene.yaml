@@ -1,5 +1,6 @@
-# A custom scene: three HOPE objects and a user mesh (a mug, PLY in millimetres) moving on DMP paths, seen by a
-# camera on a Franka Panda's flange, with randomised lights, table and background (for detector training).
+# A custom scene: HOPE objects and a user mesh (a mug) on DMP paths, seen by a camera on a Franka Panda's flange.
+# Three HOPE objects and the mug (a PLY in millimetres); randomised lights, table and background (for detector
+# training).
 name: CustomMug
 scenes: 2
 seed: 11
