@@ -27,12 +27,12 @@ demo: install
 datasets: install static dynamic
 
 static: install
-	LP_NUM_THREADS=1 $(PY) -m synth generate configs/synth_hope_static.yaml --out $(DATA)/SynthHOPEStatic \
+	LP_NUM_THREADS=1 $(PY) -m synth generate synth_hope_static --out $(DATA)/SynthHOPEStatic \
 		$(if $(SEED),--seed $(SEED)) --workers $(WORKERS)
 	$(PY) -m synth validate $(DATA)/SynthHOPEStatic --workers $(WORKERS)
 
 dynamic: install
-	LP_NUM_THREADS=1 $(PY) -m synth generate configs/synth_hope_dynamic.yaml --out $(DATA)/SynthHOPEDynamic \
+	LP_NUM_THREADS=1 $(PY) -m synth generate synth_hope_dynamic --out $(DATA)/SynthHOPEDynamic \
 		$(if $(SEED),--seed $(SEED)) --workers $(WORKERS)
 	$(PY) -m synth validate $(DATA)/SynthHOPEDynamic --workers $(WORKERS)
 

@@ -21,12 +21,11 @@ from poserender.backend import select_backend  # noqa: E402
 BACKEND = select_backend()
 
 from poserender.renderer import OffscreenRenderer  # noqa: E402
+from synth.bundled import bundled_config  # noqa: E402
 from synth.config import load_config  # noqa: E402
 from synth.generate import generate_dataset, intrinsics_matrix, load_scene_models, render_scene  # noqa: E402
 from synth.plan import plan_scene  # noqa: E402
 from synth.scene import BuiltScene, SceneSpec  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _pipeline_fps(cfg, models, frames: int) -> float:
@@ -49,8 +48,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     common = ["scene.objects.count=[10, 10]", f"scene.frames={args.frames}", "scenes=2"]
-    static = load_config(ROOT / "configs/synth_hope_static.yaml", common)
-    dynamic = load_config(ROOT / "configs/synth_hope_dynamic.yaml", common)
+    static = load_config(bundled_config("synth_hope_static"), common)
+    dynamic = load_config(bundled_config("synth_hope_dynamic"), common)
     models = load_scene_models(static)
     plan = plan_scene(static, 0, models)
     W, H = static.scene.camera.intrinsics.width, static.scene.camera.intrinsics.height

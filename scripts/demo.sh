@@ -12,7 +12,7 @@ step() { printf '\n== %s\n' "$*"; }
 for kind in static dynamic; do
   name=$([ $kind = static ] && echo DemoStatic || echo DemoDynamic)
   step "generate $name"
-  $BIN/synth generate configs/demo_$kind.yaml --out "$OUT/$name" --workers 2
+  $BIN/synth generate demo_$kind --out "$OUT/$name" --workers 2
   $BIN/synth validate "$OUT/$name" --workers 2 --quiet
   step "measure $name (simulated CosyPose-like per-frame estimates)"
   $BIN/synth measure "$OUT/$name" --profile cosypose --out "$OUT/measurements" --quiet

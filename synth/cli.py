@@ -28,9 +28,11 @@ def _overrides(args: argparse.Namespace) -> list[str]:
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
+    from synth.bundled import resolve_config
     from synth.config import load_config
 
-    cfg = load_config(Path(args.config), _overrides(args))
+    config_path = resolve_config(args.config)
+    cfg = load_config(config_path, _overrides(args))
     if args.backend:
         from poserender.backend import select_backend
 
@@ -44,7 +46,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
     try:  # fail on bad models, meshes, depth range or trajectory files before anything is written
         models = check_scene_inputs(cfg)
     except ConfigError as exc:
-        raise ConfigError(f"{args.config}: {exc}") from None
+        raise ConfigError(f"{config_path}: {exc}") from None
     report = generate_dataset(cfg, Path(args.out), workers=args.workers, overwrite=args.overwrite,
                               progress=not args.quiet, models=models)
     print(report)
@@ -60,11 +62,23 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 0 if report.ok else 1
 
 
+def cmd_configs(args: argparse.Namespace) -> int:
+    from synth.bundled import CONFIGS_DIR, config_description, config_names
+
+    names = config_names()
+    width = max(map(len, names), default=0) + 2
+    for name in names:
+        print(f"{name:{width}s}{config_description(name)}")
+    if args.verbose:
+        print(f"(in {CONFIGS_DIR})")
+    return 0
+
+
 def cmd_build_assets(args: argparse.Namespace) -> int:
-    from synth.objects.build import build_assets
+    from synth.objects.build import build_assets, default_assets_dir
 
     written = build_assets(Path(args.out) if args.out else None)
-    print(f"wrote {len(written)} files of the HOPE stand-in assets to {args.out or 'assets/hope'}")
+    print(f"wrote {len(written)} files of the HOPE stand-in assets to {args.out or default_assets_dir()}")
     return 0
 
 
@@ -119,7 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     g = sub.add_parser("generate", help="render a dataset described by a YAML config")
-    g.add_argument("config", help="YAML file (see docs/config.md and configs/)")
+    g.add_argument("config", help="YAML file (see docs/config.md), or the name of a bundled config "
+                                  "(see 'synth configs'), e.g. synth_hope_static")
     g.add_argument("--out", required=True, help="dataset folder (created; finished scenes are kept)")
     g.add_argument("--seed", type=int)
     g.add_argument("--scenes", type=int)
@@ -141,8 +156,11 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--quiet", action="store_true", help="no progress bar")
     v.set_defaults(func=cmd_validate)
 
+    c = sub.add_parser("configs", help="list the bundled dataset configs (usable by name in 'synth generate')")
+    c.set_defaults(func=cmd_configs)
+
     b = sub.add_parser("build-assets", help="rebuild the bundled HOPE stand-in models (deterministic)")
-    b.add_argument("--out", help="output folder (default assets/hope)")
+    b.add_argument("--out", help="output folder (default: the bundled synth/assets/hope)")
     b.set_defaults(func=cmd_build_assets)
 
     m = sub.add_parser("measure", help="simulate a per-frame pose estimator (BOP results CSV + sidecar)")

@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def _generate_with(backend: str, out: Path) -> None:
     code = ("import sys; from synth.cli import main; sys.exit(main(sys.argv[1:]))")
-    args = [sys.executable, "-c", code, "generate", str(ROOT / "configs" / "demo_static.yaml"), "--out", str(out),
+    args = [sys.executable, "-c", code, "generate", "demo_static", "--out", str(out),
             "--backend", backend, "--quiet"]
     for s in [*TINY, "scene.frames=1"]:
         args += ["--set", s]

@@ -124,7 +124,7 @@ def test_free_camera_measured_pose_has_the_configured_noise():
 
 
 def _cmd(out: Path, scenes: int) -> list[str]:
-    args = [sys.executable, "-m", "synth", "generate", str(ROOT / "configs" / "demo_static.yaml"), "--out",
+    args = [sys.executable, "-m", "synth", "generate", "demo_static", "--out",
             str(out), "--quiet", "--scenes", str(scenes)]
     for s in [*TINY, "scene.frames=12", "scene.blur={fraction: 0.5, subframes: 4}"]:
         args += ["--set", s]
@@ -161,9 +161,10 @@ def test_typo_in_a_nested_key_is_named(tmp_path, capsys):
 
 
 def test_user_mesh_scene_from_the_example_config_renders_and_validates(tmp_path):
+    from synth.bundled import bundled_config
     from synth.config import load_config
 
-    cfg = load_config(ROOT / "configs" / "custom_scene.yaml",
+    cfg = load_config(bundled_config("custom_scene"),
                       [*TINY[1:], "scene.objects.ids=[]", "scene.objects.count=[2, 2]", "scene.frames=2",
                        "scene.camera.trajectory.kind=hemisphere"])
     generate_dataset(cfg, tmp_path / "mug", progress=False)
