@@ -1,9 +1,9 @@
 """The scene/dataset configuration (YAML): its models, defaults, bounds and cross-field checks.
 
 Every key is documented in ``docs/config.md`` (generated from these models: ``python -m synth.config_docs``);
-``configs/`` holds examples. Loading goes through :func:`load_config`, which applies ``--set key=value``
-overrides and names the file and key of any problem. Units: metres, seconds, degrees where a key ends in
-``_deg``; world frame with the table top at z = 0.
+``synth/configs/`` holds examples (``synth configs`` lists them). Loading goes through :func:`load_config`, which
+applies ``--set key=value`` overrides and names the file and key of any problem. Units: metres, seconds, degrees
+where a key ends in ``_deg``; world frame with the table top at z = 0.
 """
 
 from __future__ import annotations

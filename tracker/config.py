@@ -16,8 +16,9 @@ from pydantic import Field
 from posebop.config import Bool, Float, Int, Str, config_model, load_model
 from posebop.config import merge as _merge
 from posebop.errors import ConfigError
+from posebop.resources import first_comment_line, package_path
 
-PRESETS_DIR = Path(__file__).parent / "presets"
+PRESETS_DIR = package_path("tracker", "presets")
 
 # The motion models the tracker knows; a new one is one more name here (and its model in the tracker).
 MotionModelName = Literal["constant_pose", "constant_velocity", "constant_acceleration"]
@@ -190,10 +191,7 @@ def preset_description(name: str) -> str:
     path = PRESETS_DIR / f"{name}.yaml"
     if not path.is_file():
         raise ConfigError(f"unknown preset '{name}'; available: {', '.join(preset_names())}")
-    for line in path.read_text().splitlines():
-        if line.startswith("#"):
-            return line.lstrip("#").strip()
-    return ""
+    return first_comment_line(path)
 
 
 def load_preset(name: str) -> TrackerConfig:

@@ -14,8 +14,9 @@ from pydantic import Field, model_validator
 
 from posebop.config import Float, FloatIn, Int, Str, config_model, load_model, to_dict
 from posebop.errors import ConfigError
+from posebop.resources import package_path
 
-PROFILES_DIR = Path(__file__).resolve().parent.parent / "profiles"
+PROFILES_DIR = package_path("synth", "profiles")
 
 
 @config_model
