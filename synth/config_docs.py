@@ -31,9 +31,9 @@ synth/measure/profile.py, tracker/config.py); edit those, not this file. -->
 Three kinds of YAML file configure the project, each validated by one model:
 
 - **Dataset / scene config** (`synth generate CONFIG`): everything a dataset and its scenes have. Every key is
-  optional; the defaults reproduce the paper's static setting (`synth/configs/synth_hope_static.yaml`, `synth generate synth_hope_static`);
-  `synth/configs/synth_hope_dynamic.yaml` is the dynamic one and `synth/configs/custom_scene.yaml` a custom scene with a user
-  mesh, a robot camera and randomised appearance.
+  optional; the defaults reproduce the paper's static setting (bundled config `synth_hope_static`, in
+  `synth/configs/`; `synth configs` lists them); `synth_hope_dynamic` is the dynamic one and `custom_scene` a
+  custom scene with a user mesh, a robot camera and randomised appearance.
 - **Estimator profile** (`synth measure --profile NAME_OR_FILE`): the simulated per-frame pose estimator
   (bundled: `synth/profiles/`).
 - **Tracker config** (`tracker run --preset NAME --config FILE`): the file's keys go over the preset's (shipped:
