@@ -34,7 +34,7 @@ import numpy as np
 
 from posebop.errors import UserError
 from posebop.layout import DatasetLayout
-from posebop.poses import invert
+from posebop.geometry import invert
 from posebop.results import read_results
 from posebop.scene import read_scene_camera, read_scene_gt, read_scene_gt_info
 
