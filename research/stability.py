@@ -33,8 +33,9 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import UserError
+from posebop.formats.tracks import iter_scenes
+from posebop.geometry import invert, relative_rotation_angle
 from posebop.layout import DatasetLayout
-from posebop.geometry import invert
 from posebop.results import read_results
 from posebop.scene import read_scene_camera, read_scene_gt, read_scene_gt_info
 
@@ -139,22 +140,16 @@ def read_scene(layout: DatasetLayout, scene_id: int) -> SceneGt:
 
 def read_track_outputs(path: Path, scene_ids: Sequence[int]) -> dict[int, dict[int, list[Output]]]:
     """scene -> image -> valid outputs of a ``tracker run`` HDF5 (its ``valid`` flags, as written to the CSV)."""
-    import h5py
-
+    scenes = {scene.scene_id: scene for scene in iter_scenes(path, scene_ids)}
     out: dict[int, dict[int, list[Output]]] = {}
-    with h5py.File(path, "r") as h5:
-        for sid in scene_ids:
-            name = f"scene_{sid:06d}"
-            if name not in h5:
-                raise UserError(f"{path}: no {name} (tracked scenes: {sorted(h5)})")
-            per_im = out.setdefault(sid, {})
-            for tname, tg in h5[name].items():
-                if not tname.startswith("track_"):
-                    continue
-                tid, obj = int(tg.attrs["track_id"]), int(tg.attrs["obj_id"])
-                for im, T, ok in zip(tg["im_id"][:], tg["T_wo"][:], tg["valid"][:], strict=True):
-                    if ok:
-                        per_im.setdefault(int(im), []).append(Output(obj, T, tid))
+    for sid in scene_ids:
+        if sid not in scenes:
+            raise UserError(f"{path}: no scene {sid} (tracked scenes: {sorted(scenes)})")
+        per_im = out.setdefault(sid, {})
+        for tr in scenes[sid].tracks.values():
+            for im, T, ok in zip(tr.im_id, tr.T_wo, tr.valid, strict=True):
+                if ok:
+                    per_im.setdefault(int(im), []).append(Output(tr.obj_id, T, tr.track_id))
     return out
 
 
@@ -181,8 +176,7 @@ class StabilitySettings:
 
 
 def _rotation_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
-    return math.degrees(math.acos(min(1.0, max(-1.0, c))))
+    return math.degrees(relative_rotation_angle(Ra, Rb))
 
 
 def _speed_bin(v: float, edges: Sequence[float]) -> int:
