@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("posebop", "poseeval", "poserender", "synth", "tracker")
 # What a clean checkout would not hand to the build (caches, local data, earlier builds).
 _NOT_SOURCE = {".git", ".venv", "data", "build", "dist", "__pycache__", ".pytest_cache", ".ruff_cache"}
-TINY = ["--scenes", "1", "--frames", "10", "--set", "name=Tiny", "--set", "scene.objects.count=[4, 4]",
+TINY = ["--num-scenes", "1", "--frames", "10", "--set", "name=Tiny", "--set", "scene.objects.count=[4, 4]",
         "--set", "scene.camera.intrinsics={width: 160, height: 120, fx: 153.55, fy: 153.55, cx: 81.44, cy: 59.59}"]
 
 

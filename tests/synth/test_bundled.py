@@ -47,7 +47,7 @@ def test_a_file_wins_over_a_bundled_name_and_a_missing_yaml_path_is_reported_as_
     Path("mine.yaml").write_text("name: MineToo\n")
     assert load_config(resolve_config("mine.yaml")).name == "MineToo"
     assert main(["generate", "demo_static.yaml", "--out", "out"]) == EXIT_BAD_INPUT  # a path, not a name
-    assert "demo_static.yaml: file not found" in capsys.readouterr().err
+    assert "demo_static.yaml: file is missing" in capsys.readouterr().err
     assert not Path("out").exists()
 
 

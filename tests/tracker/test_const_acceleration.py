@@ -7,10 +7,11 @@ import dataclasses
 import gtsam
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 from posebop.geometry import se3_exp
 from tests.tracker.helpers import RADIUS, det, noisy, pose
-from tracker.config import ConfigError, load_preset
+from tracker.config import load_preset
 from tracker.graph import SmootherGraph, make_graph
 from tracker.motion_models import MOTION_MODELS, motion_model
 from tracker.motion_models.const_acceleration import wnoj_covariance, wnoj_psd
@@ -131,7 +132,7 @@ def test_the_registry_names_every_model_and_the_config_accepts_only_those():
         assert type(motion_model(cfg.motion)) is cls and cls.name == name
         g = make_graph(cfg, 0.0, np.eye(4), np.eye(6) * 1e-4)
         assert set(g.estimate.motion) == {f for f, _ in cls.snapshot_fields()}
-    with pytest.raises(ConfigError, match="constant_acceleration"):
+    with pytest.raises(ValidationError, match="constant_acceleration"):  # replace() re-checks the choice
         _config("constant_jerk")
 
 
