@@ -6,7 +6,7 @@ same API and moves the :class:`~tracker.tracker.Tracker` into a worker process (
 context). After each frame the worker publishes a snapshot of every track into shared memory; ``predict`` reads
 the newest consistent snapshot and extrapolates it in the caller's process with
 :func:`tracker.snapshot.predict_tracks`, the function ``Tracker.predict`` uses, so both give the same results
-from the same state. ``predict`` never waits for the worker, never takes a lock and makes no system call.
+from the same state. ``predict`` never waits for the worker and makes no system call (see Consistency).
 
 ``update`` sends the frame and returns at once (tens of microseconds: pickling the detections); ``update(...,
 wait=True)`` or :meth:`RealtimeTracker.sync` wait until the worker has processed everything sent so far. When
@@ -25,18 +25,26 @@ Shared-memory layout (one block, native byte order, all fields 8 bytes)::
 A record (``RECORD_DTYPE``, 800 bytes): track_id, obj_id, n_meas, flags (1 = has twist, 2 = passthrough
 score), t, score, T_wo (4x4), cov (6x6), twist (6), cov_twist (6x6).
 
-Consistency (a seqlock on a double buffer): generation g goes to buffer ``g % 2``; the worker makes that
-buffer's ``seq`` odd, writes ``n`` and the records, makes ``seq`` even again, then sets ``gen = g``. A reader
-reads ``gen``, then the buffer's ``seq`` (retry if odd), copies the records, and accepts the copy only when
-``seq`` is unchanged; otherwise it retries on the newest generation. The writer never waits for readers (it
-only reuses a buffer one full generation later), and a reader only retries when the worker published twice
-during one copy. Readers cache the parsed snapshot per generation, so most ``predict`` calls read one integer.
-This relies on the hardware keeping stores (and loads) in program order, as x86-64 does (TSO); numpy has no
-memory barriers, so weakly ordered CPUs (ARM) are not guaranteed torn-free.
+Consistency (a seqlock on a double buffer, its sequence words behind a process-shared lock): generation g goes
+to buffer ``g % 2``; the worker makes that buffer's ``seq`` odd (under the lock), writes ``n`` and the records
+(no lock), then makes ``seq`` even again and sets ``gen = g`` (under the lock). A reader reads ``gen`` and that
+buffer's ``seq`` under the lock (retry if odd), copies the records without it, and accepts the copy only when
+``seq``, read again under the lock, is unchanged; otherwise it retries on the newest generation. numpy has no
+memory barriers, and weakly ordered CPUs (ARM: Jetson and most robot computers) may make stores visible out of
+program order; the lock (a POSIX semaphore: acquire and release are memory barriers) orders the record copy
+against the sequence words on every CPU, so the scheme does not rely on x86's store order. The lock guards a
+few integer loads and stores only, never the copy or the records' writing: the reader takes it with a
+non-blocking try (``sem_trywait``: atomic instructions, never a system call) and, on the rare
+collision with the worker's own few stores, serves its previous snapshot and looks again at the next call. The
+writer never waits for a copy (it reuses a buffer only one full generation later), and a reader only retries
+when the worker published twice during one copy. Readers cache the parsed snapshot per generation, so most
+``predict`` calls read one integer (an aligned 8-byte load, never torn; a stale value only delays the new
+snapshot by a call). The latency ring and ``processed`` are written and read under the same lock.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import multiprocessing as mp
@@ -49,7 +57,7 @@ import time
 import traceback
 import weakref
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from multiprocessing import shared_memory
 
 import numpy as np
@@ -74,6 +82,11 @@ _CTRL = 8  # int64 control words
 _BUF_HDR = 4  # int64 words before each buffer's records
 RING = 4096
 _C_MAGIC, _C_GEN, _C_PROCESSED, _C_ERRORS, _C_CAPACITY, _C_RING, _C_PID = range(7)
+_WRITER_LOCK_TIMEOUT_S = 1.0  # readers hold the lock for a few loads: longer means one died inside it
+
+
+class _LockAbandoned(RuntimeError):
+    """The hand-off lock stayed taken (its holder, a reader in the caller's process, died inside it)."""
 
 
 class WorkerDied(RuntimeError):
@@ -81,10 +94,12 @@ class WorkerDied(RuntimeError):
 
 
 class _Layout:
-    """Numpy views of the shared block (see the module docstring)."""
+    """Numpy views of the shared block and the hand-off protocol (see the module docstring). ``lock``: a
+    multiprocessing lock shared by the worker and the caller (its acquire and release are the barriers)."""
 
-    def __init__(self, buf, capacity: int, ring: int = RING):
+    def __init__(self, buf, capacity: int, lock, ring: int = RING):
         self.capacity, self.ring_size = capacity, ring
+        self.lock = lock
         off = 0
         self.ctrl = np.ndarray((_CTRL,), np.int64, buf, off)
         off += _CTRL * 8
@@ -102,14 +117,24 @@ class _Layout:
         return (_CTRL + ring * 3 + 2 * _BUF_HDR) * 8 + 2 * capacity * RECORD_DTYPE.itemsize
 
     # ----------------------------------------------------------------- writer (the worker)
+    @contextlib.contextmanager
+    def _writer_lock(self) -> Iterator[None]:
+        if not self.lock.acquire(timeout=_WRITER_LOCK_TIMEOUT_S):
+            raise _LockAbandoned("shared-memory hand-off lock abandoned")
+        try:
+            yield
+        finally:
+            self.lock.release()
+
     def publish(self, batch: SnapshotBatch) -> int:
         """Write ``batch`` as the next generation; returns how many tracks did not fit (0 unless over
-        capacity)."""
-        g = int(self.ctrl[_C_GEN]) + 1
+        capacity). Raises ``_LockAbandoned`` when a reader died holding the lock."""
+        g = int(self.ctrl[_C_GEN]) + 1  # only this process writes gen
         b = g % 2
         hdr, recs = self.hdr[b], self.recs[b]
         n = min(len(batch), self.capacity)
-        hdr[0] += 1  # odd: being written
+        with self._writer_lock():
+            hdr[0] += 1  # odd: being written; the release orders it before the records' stores
         r = recs[:n]
         r["track_id"], r["obj_id"], r["n_meas"] = batch.track_id[:n], batch.obj_id[:n], batch.n_meas[:n]
         r["flags"] = batch.has_twist[:n] * _HAS_TWIST + batch.has_score[:n] * _HAS_SCORE
@@ -118,27 +143,55 @@ class _Layout:
         r["twist"], r["cov_twist"] = batch.twist[:n], batch.cov_twist[:n]
         hdr[1] = n
         hdr[2] = g
-        hdr[0] += 1  # even: complete
-        self.ctrl[_C_GEN] = g
+        with self._writer_lock():  # the acquire orders the records' stores before these
+            hdr[0] += 1  # even: complete
+            self.ctrl[_C_GEN] = g
         return len(batch) - n
+
+    def record_frame(self, processed: int, worker_s: float, visible_s: float, t: float) -> None:
+        """Log one processed frame in the latency ring and count it (under the lock: ``update_latencies``
+        must not see the count before the slot)."""
+        with self._writer_lock():
+            slot = self.ring[processed % self.ring_size]
+            slot[0], slot[1], slot[2] = worker_s, visible_s, t
+            self.ctrl[_C_PROCESSED] = processed + 1
 
     # ----------------------------------------------------------------- reader
     def read(self, tries: int = 100) -> tuple[int, np.ndarray] | None:
-        """(generation, copy of its records) of the newest consistent snapshot, or None when every try was
-        overwritten mid-copy (the caller then keeps its previous snapshot)."""
+        """(generation, copy of its records) of the newest consistent snapshot, or None when the worker held
+        the lock or every try was overwritten mid-copy (the caller then keeps its previous snapshot). Never
+        blocks."""
+        lock = self.lock
         for _ in range(tries):
-            g = int(self.ctrl[_C_GEN])
-            b = g % 2
-            hdr = self.hdr[b]
-            s1 = int(hdr[0])
-            if s1 & 1:
+            if not lock.acquire(False):
+                return None
+            try:
+                g = int(self.ctrl[_C_GEN])
+                b = g % 2
+                hdr = self.hdr[b]
+                s1, n, g_buf = int(hdr[0]), int(hdr[1]), int(hdr[2])
+            finally:
+                lock.release()
+            if s1 & 1 or g_buf != g:  # being rewritten for generation g + 2: look again
                 continue
-            n = int(hdr[1])
-            g_buf = int(hdr[2])
             recs = self.recs[b][: max(0, min(n, self.capacity))].copy()
-            if int(hdr[0]) == s1 and g_buf == g:
+            if not lock.acquire(False):
+                return None
+            try:
+                s2 = int(hdr[0])
+            finally:
+                lock.release()
+            if s2 == s1:
                 return g, recs
         return None
+
+    def read_frames(self, since: int) -> tuple[int, np.ndarray]:
+        """(frames processed, copy of the ring rows of frames ``since`` .. processed - 1, at most the ring's
+        size): for ``update_latencies``, blocking (briefly) for the lock."""
+        with self.lock:
+            done = int(self.ctrl[_C_PROCESSED])
+            start = max(since, done - self.ring_size)
+            return done, self.ring[np.arange(start, done) % self.ring_size].copy()
 
 
 def _to_batch(recs: np.ndarray) -> SnapshotBatch:
@@ -150,20 +203,20 @@ def _to_batch(recs: np.ndarray) -> SnapshotBatch:
 
 
 # --------------------------------------------------------------------- the worker process
-def _worker_main(shm_name: str, capacity: int, config: TrackerConfig, radius, cmd_q, reply, log_level: int):
+def _worker_main(shm_name: str, capacity: int, lock, config: TrackerConfig, radius, cmd_q, reply,
+                 log_level: int):
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it closes us
     logging.basicConfig(level=log_level, format="%(message)s")
     from tracker.tracker import Tracker  # gtsam is imported here only
 
     shm = shared_memory.SharedMemory(name=shm_name)
-    lay = _Layout(shm.buf, capacity)
+    lay = _Layout(shm.buf, capacity, lock)
     lay.ctrl[_C_PID] = os.getpid()
     parent = mp.parent_process()
     tracker = Tracker(config, radius)
     reply.send(("ready", os.getpid()))
     last = tracker.snapshot()
     processed = 0
-    slot = None
     next_check = time.monotonic() + 0.25
     try:
         while True:
@@ -186,23 +239,24 @@ def _worker_main(shm_name: str, capacity: int, config: TrackerConfig, radius, cm
                     lay.ctrl[_C_ERRORS] += 1
                     log.error("tracker worker: update failed:\n%s", traceback.format_exc())
                 snap = tracker.snapshot()
-                if snap is not last:
-                    lost = lay.publish(snap)
-                    if lost:
-                        tracker.stats["dropped_tracks_over_shm_capacity"] += lost
-                    last = snap
-                b = time.perf_counter()
-                slot = lay.ring[processed % lay.ring_size]
-                slot[0], slot[1] = b - a, b - msg[2]
-                slot[2] = msg[3]
+                try:
+                    if snap is not last:
+                        lost = lay.publish(snap)
+                        if lost:
+                            tracker.stats["dropped_tracks_over_shm_capacity"] += lost
+                        last = snap
+                    b = time.perf_counter()
+                    lay.record_frame(processed, b - a, b - msg[2], msg[3])
+                except _LockAbandoned:  # only a reader in the parent takes it: the parent died inside it
+                    log.error("tracker worker: the shared-memory lock was abandoned; exiting")
+                    break
                 processed += 1
-                lay.ctrl[_C_PROCESSED] = processed
             elif kind == "sync":
                 reply.send(("sync", msg[1], dict(tracker.stats), tracker.last_update_time))
             elif kind == "stop":
                 break
     finally:
-        lay = slot = None  # drop the views before unmapping
+        lay = None  # drop the views before unmapping
         try:
             shm.close()
         except BufferError:
@@ -279,7 +333,8 @@ class RealtimeTracker:
 
         ctx = mp.get_context("spawn")
         self._shm = shared_memory.SharedMemory(create=True, size=_Layout.size(self.capacity))
-        self._lay: _Layout | None = _Layout(self._shm.buf, self.capacity)
+        lock = ctx.Lock()  # the hand-off's memory barriers (see the module docstring)
+        self._lay: _Layout | None = _Layout(self._shm.buf, self.capacity, lock)
         self._lay.ctrl[:] = 0
         self._lay.ctrl[_C_MAGIC], self._lay.ctrl[_C_CAPACITY], self._lay.ctrl[_C_RING] = _MAGIC, self.capacity, RING
         for h in self._lay.hdr:
@@ -287,7 +342,7 @@ class RealtimeTracker:
         self._cmd = ctx.Queue()
         self._reply, reply_w = ctx.Pipe(duplex=False)
         self._proc = ctx.Process(target=_worker_main, name="tracker-worker", daemon=True,
-                                 args=(self._shm.name, self.capacity, config, self._radius, self._cmd, reply_w,
+                                 args=(self._shm.name, self.capacity, lock, config, self._radius, self._cmd, reply_w,
                                        logging.getLogger().getEffectiveLevel()))
         self._finalizer = weakref.finalize(self, _cleanup, self._proc, self._shm, self._cmd, self._reply)
         try:
@@ -411,11 +466,8 @@ class RealtimeTracker:
         lay = self._lay
         if lay is None:
             return np.zeros((0, 3))
-        done = int(lay.ctrl[_C_PROCESSED])
-        start = max(self._lat_read, done - lay.ring_size)
-        self._lat_read = done
-        idx = np.arange(start, done) % lay.ring_size
-        return lay.ring[idx].copy()
+        self._lat_read, rows = lay.read_frames(self._lat_read)
+        return rows
 
     # ----------------------------------------------------------------- predict
     def snapshot(self) -> SnapshotBatch:
@@ -435,9 +487,10 @@ class RealtimeTracker:
         return new
 
     def predict(self, t: float) -> list[TrackState]:
-        """As ``Tracker.predict``, from the newest snapshot the worker published. Lock-free and wait-free with
-        respect to the worker: it neither waits for an update in progress nor holds the GIL of the process
-        running GTSAM. After the worker has died or ``close``, it extrapolates the last snapshot it saw."""
+        """As ``Tracker.predict``, from the newest snapshot the worker published. Wait-free with respect to the
+        worker: it neither waits for an update in progress (the hand-off lock is only ever tried, see the
+        module docstring) nor holds the GIL of the process running GTSAM. After the worker has died or
+        ``close``, it extrapolates the last snapshot it saw."""
         return predict_tracks(self.snapshot(), t, self.config, self._radius)
 
     # ----------------------------------------------------------------- shutdown

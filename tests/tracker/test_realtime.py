@@ -1,11 +1,13 @@
 """RealtimeTracker: the factor graphs in a worker process, predict from shared-memory snapshots."""
 
+import multiprocessing as mp
 import os
 import subprocess
 import sys
 import textwrap
 import threading
 import time
+from multiprocessing import shared_memory
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +16,7 @@ import pytest
 from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import load_preset
 from tracker.motion import exp_se3, exp_se3_batch, extrapolate_cov, extrapolate_covs, extrapolate_poses
-from tracker.realtime import RealtimeTracker, WorkerDied
+from tracker.realtime import RealtimeTracker, WorkerDied, _Layout
 from tracker.snapshot import SnapshotBatch
 from tracker.tracker import Tracker
 
@@ -245,3 +247,84 @@ def test_replay_cli_both_modes(tmp_path, capsys):
         out = capsys.readouterr().out
         assert "predict" in out and "update" in out
         assert ("publish" in out) == (not extra) and ("in-process" in out) == bool(extra)
+
+
+TORN_CAPACITY = 400  # records of 800 bytes: a copy long enough for the writer to lap it now and then
+
+
+def _torn_n(g: int) -> int:
+    """Records in generation g: odd ones (buffer 1) tiny, so that the writer is soon back on buffer 0 with the
+    next even one while a reader may still be copying the previous even one (large): laps are frequent."""
+    return 1 if g % 2 else TORN_CAPACITY - g % 7
+
+
+def _generation(g: int) -> SnapshotBatch:
+    """Generation g: ``_torn_n(g)`` records, every field of every record derived from g only."""
+    n = _torn_n(g)
+    full = np.full
+    return SnapshotBatch(full(n, g, np.int64), full(n, g + 1, np.int64), full(n, float(g)), full((n, 4, 4), g + 0.5),
+                         full((n, 6, 6), g + 0.25), full((n, 6), -float(g)), full((n, 6, 6), g + 0.75),
+                         full(n, g % 2 == 0), full(n, g + 0.125), full(n, g % 3 == 0), full(n, 2 * g, np.int64))
+
+
+def _publish_generations(shm_name: str, lock, n_gen: int) -> None:  # the writer process (spawn: importable)
+    shm = shared_memory.SharedMemory(name=shm_name)
+    lay = _Layout(shm.buf, TORN_CAPACITY, lock)
+    for g in range(1, n_gen + 1):
+        lay.publish(_generation(g))
+    del lay
+    shm.close()
+
+
+def _check_untorn(g: int, recs: np.ndarray) -> None:
+    assert len(recs) == _torn_n(g), (g, len(recs))
+    flags = (g % 2 == 0) * 1 + (g % 3 == 0) * 2
+    for name, want in (("track_id", g), ("obj_id", g + 1), ("n_meas", 2 * g), ("flags", flags), ("t", g),
+                       ("score", g + 0.125), ("T_wo", g + 0.5), ("cov", g + 0.25), ("twist", -g),
+                       ("cov_twist", g + 0.75)):
+        assert (recs[name] == want).all(), (g, name)
+
+
+def test_concurrent_readers_never_see_a_torn_snapshot():
+    """A writer process publishes generations as fast as it can while reader threads copy them: every accepted
+    copy is one whole generation (each field of each record and the record count
+    derived from the same g), and each reader's generations never go back."""
+    ctx = mp.get_context("spawn")
+    lock = ctx.Lock()
+    n_gen = 6000
+    shm = shared_memory.SharedMemory(create=True, size=_Layout.size(TORN_CAPACITY))
+    try:
+        lay = _Layout(shm.buf, TORN_CAPACITY, lock)
+        lay.ctrl[:] = 0
+        for h in lay.hdr:
+            h[:] = 0
+        writer = ctx.Process(target=_publish_generations, args=(shm.name, lock, n_gen))
+        seen: list[list[int]] = [[] for _ in range(3)]
+        errors: list[BaseException] = []
+
+        def reader(lay: _Layout, out: list[int]) -> None:
+            try:
+                while writer.is_alive() or not out or out[-1] < n_gen:
+                    got = lay.read()
+                    if got is not None and got[0] > (out[-1] if out else 0):  # 0: nothing published yet
+                        _check_untorn(*got)
+                        out.append(got[0])
+            except BaseException as exc:  # noqa: BLE001 - re-raised in the test's thread
+                errors.append(exc)
+
+        threads = [threading.Thread(target=reader, args=(lay, out)) for out in seen]
+        writer.start()
+        for th in threads:
+            th.start()
+        writer.join(120)
+        for th in threads:
+            th.join(30)
+        assert writer.exitcode == 0 and not any(th.is_alive() for th in threads)
+        if errors:
+            raise errors[0]
+        for out in seen:
+            assert out == sorted(out) and out[-1] == n_gen and len(out) >= 10, (len(out), out[-3:])
+        lay = threads = None  # drop the views before unmapping
+    finally:
+        shm.close()
+        shm.unlink()
