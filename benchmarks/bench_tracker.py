@@ -42,7 +42,8 @@ def run(preset: str, n_obj: int, n_frames: int, seed: int = 0) -> dict:
     pred_us = (time.perf_counter() - a) / n_pred / max(tr.n_tracks, 1) * 1e6
     blocks = [float(np.median(b)) * 1e3 for b in np.array_split(upd, 5)]
     return dict(preset=preset, tracks=tr.n_tracks, median=float(np.median(upd)) * 1e3,
-                p99=float(np.percentile(upd, 99)) * 1e3, predict_us=pred_us, blocks=blocks,
+                p90=float(np.percentile(upd, 90)) * 1e3, p99=float(np.percentile(upd, 99)) * 1e3,
+                predict_us=pred_us, blocks=blocks,
                 created=tr.stats["tracks_created"])
 
 
