@@ -6,7 +6,7 @@ same API and moves the :class:`~tracker.tracker.Tracker` into a worker process (
 context). After each frame the worker publishes a snapshot of every track into shared memory; ``predict`` reads
 the newest consistent snapshot and extrapolates it in the caller's process with
 :func:`tracker.snapshot.predict_tracks`, the function ``Tracker.predict`` uses, so both give the same results
-from the same state. ``predict`` never waits for the worker and makes no system call (see Consistency).
+from the same state. ``predict`` never waits for the worker (see Consistency).
 
 ``update`` sends the frame and returns at once (tens of microseconds: pickling the detections); ``update(...,
 wait=True)`` or :meth:`RealtimeTracker.sync` wait until the worker has processed everything sent so far. When
@@ -34,7 +34,7 @@ memory barriers, and weakly ordered CPUs (ARM: Jetson and most robot computers) 
 program order; the lock (a POSIX semaphore: acquire and release are memory barriers) orders the record copy
 against the sequence words on every CPU, so the scheme does not rely on x86's store order. The lock guards a
 few integer loads and stores only, never the copy or the records' writing: the reader takes it with a
-non-blocking try (``sem_trywait``: atomic instructions, never a system call) and, on the rare
+non-blocking try (``sem_trywait``: atomic instructions, no system call) and, on the rare
 collision with the worker's own few stores, serves its previous snapshot and looks again at the next call. The
 writer never waits for a copy (it reuses a buffer only one full generation later), and a reader only retries
 when the worker published twice during one copy. Readers cache the parsed snapshot per generation, so most
@@ -187,11 +187,16 @@ class _Layout:
 
     def read_frames(self, since: int) -> tuple[int, np.ndarray]:
         """(frames processed, copy of the ring rows of frames ``since`` .. processed - 1, at most the ring's
-        size): for ``update_latencies``, blocking (briefly) for the lock."""
-        with self.lock:
+        size): for ``update_latencies``, waiting briefly for the lock (no rows when a worker killed inside it
+        never gives it back)."""
+        if not self.lock.acquire(timeout=_WRITER_LOCK_TIMEOUT_S):
+            return since, np.zeros((0, 3))
+        try:
             done = int(self.ctrl[_C_PROCESSED])
             start = max(since, done - self.ring_size)
             return done, self.ring[np.arange(start, done) % self.ring_size].copy()
+        finally:
+            self.lock.release()
 
 
 def _to_batch(recs: np.ndarray) -> SnapshotBatch:
