@@ -48,7 +48,8 @@ def run(preset: str, n_obj: int, n_frames: int, seed: int = 0, output: dict | No
     blocks = [float(np.median(b)) * 1e3 for b in np.array_split(upd, 5)]
     label = preset + (" (" + ", ".join(f"{k}={v}" for k, v in output.items()) + ")" if output else "")
     return dict(preset=label, tracks=tr.n_tracks, median=float(np.median(upd)) * 1e3,
-                p99=float(np.percentile(upd, 99)) * 1e3, predict_us=pred_us, blocks=blocks,
+                p90=float(np.percentile(upd, 90)) * 1e3, p99=float(np.percentile(upd, 99)) * 1e3,
+                predict_us=pred_us, blocks=blocks,
                 created=tr.stats["tracks_created"])
 
 
