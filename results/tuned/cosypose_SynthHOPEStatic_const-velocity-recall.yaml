@@ -1,5 +1,5 @@
-# const-velocity (recall), tuned on SynthHOPEStatic with cosypose estimates (tracker experiments).
-# Source: `tracker experiments` (make experiments) on SynthHOPEStatic (dataset seed 0) with cosypose estimates
+# const-velocity (recall), tuned on SynthHOPEStatic with cosypose estimates (python -m research).
+# Source: `python -m research` (make experiments) on SynthHOPEStatic (dataset seed 0) with cosypose estimates
 # (measurement seed 0, cosypose_SynthHOPEStatic-test.csv), tuning scenes [0, 1, 2] (per-frame recall 0.5774,
 # precision 0.7315 there); rule recall-oriented (the highest recall with precision >= the per-frame precision): met.
 # Values: preset authors-const-velocity-recall with motion variant [accel_noise_t=0.001, accel_noise_r=0.01,
@@ -32,6 +32,10 @@ motion:
   accel_noise_r: 0.01
   init_velocity_sigma_t: 0.5
   init_velocity_sigma_r: 2.0
+  jerk_noise_t: 0.3
+  jerk_noise_r: 3.0
+  init_twist_rate_sigma_t: 1.0
+  init_twist_rate_sigma_r: 3.0
   min_dt: 0.001
 graph:
   horizon: 30
@@ -53,3 +57,6 @@ output:
   tau_r: 0.00178
   suppress: true
   suppress_radius_scale: 1.0
+  suppress_prefer: confidence
+  hold_s: 0.0
+  hold_min_meas: 5

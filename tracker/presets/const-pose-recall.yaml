@@ -1,5 +1,5 @@
-# const-pose (recall), tuned on SynthHOPEStatic with cosypose estimates (tracker experiments).
-# Source: `tracker experiments` (make experiments) on SynthHOPEStatic (dataset seed 0) with cosypose estimates
+# const-pose (recall), tuned on SynthHOPEStatic with cosypose estimates (python -m research).
+# Source: `python -m research` (make experiments) on SynthHOPEStatic (dataset seed 0) with cosypose estimates
 # (measurement seed 0, cosypose_SynthHOPEStatic-test.csv), tuning scenes [0, 1, 2] (per-frame recall 0.5774,
 # precision 0.7315 there); rule recall-oriented (the highest recall with precision >= the per-frame precision): met.
 # Values: preset authors-const-pose-recall with motion variant [gate_r_deg=20] and the sweep's thresholds tau_t
@@ -33,6 +33,10 @@ motion:
   accel_noise_r: 1.0
   init_velocity_sigma_t: 0.5
   init_velocity_sigma_r: 2.0
+  jerk_noise_t: 0.3
+  jerk_noise_r: 3.0
+  init_twist_rate_sigma_t: 1.0
+  init_twist_rate_sigma_r: 3.0
   min_dt: 0.001
 graph:
   horizon: 30
@@ -54,3 +58,6 @@ output:
   tau_r: 0.000237
   suppress: true
   suppress_radius_scale: 1.0
+  suppress_prefer: confidence
+  hold_s: 0.0
+  hold_min_meas: 5
