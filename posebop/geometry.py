@@ -45,6 +45,9 @@ ROTATION_TOL = 1e-3  # default for is_rotation: max |R^T R - I| entry and |det R
 def skew(w: np.ndarray) -> np.ndarray:
     """Cross-product matrices (..., 3, 3) of vectors ``w`` (..., 3): ``skew(w) @ x == cross(w, x)``."""
     w = np.asarray(w, dtype=np.float64)
+    if w.ndim == 1:  # the per-measurement case, in the tracker's update path: 10x cheaper than the stacking
+        x, y, z = w.tolist()
+        return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
     x, y, z = np.moveaxis(w, -1, 0)
     zero = np.zeros_like(x)
     return np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], -2)
@@ -74,10 +77,16 @@ def invert(T: np.ndarray) -> np.ndarray:
 # Orthonormality
 
 
+_EYE3 = np.eye(3)
+
+
 def rotation_error(R: np.ndarray) -> float:
     """How far the 3x3 ``R`` is from a rotation: the larger of max |R^T R - I| entry and |det R - 1|."""
     R = np.asarray(R, dtype=np.float64)
-    return float(max(np.abs(R.T @ R - np.eye(3)).max(), abs(np.linalg.det(R) - 1.0)))
+    # the 3x3 determinant written out: np.linalg.det costs more than the rest (the tracker checks every measurement)
+    det = (R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1]) - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
+           + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0]))
+    return float(max(np.abs(R.T @ R - _EYE3).max(), abs(det - 1.0)))
 
 
 def is_rotation(R: np.ndarray, tol: float = ROTATION_TOL) -> bool:

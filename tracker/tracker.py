@@ -18,7 +18,7 @@ from typing import Any
 import gtsam
 import numpy as np
 
-from posebop.geometry import is_rotation
+from posebop.geometry import rotation_error
 from tracker.association import assign, gated_costs
 from tracker.config import TrackerConfig
 from tracker.covariance import camera_cov, measurement_cov, world_measurement_cov
@@ -53,7 +53,7 @@ def clean_pose(T: object, tol: float = 1e-3) -> np.ndarray | None:
     if np.abs(T[3] - _LAST_ROW).max() > tol:
         return None
     R = T[:3, :3]
-    if not is_rotation(R, tol):
+    if rotation_error(R) > tol:  # (T is finite and 4x4: is_rotation's other checks are done)
         return None
     out = np.eye(4)
     out[:3, :3] = gtsam.Rot3.ClosestTo(R).matrix()  # nearest rotation (SVD, in C++)

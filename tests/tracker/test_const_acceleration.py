@@ -143,3 +143,12 @@ def test_config_choice_names_exactly_the_registered_models():
     from tracker.motion_models import MOTION_MODELS
 
     assert set(typing.get_args(MotionModelName)) == set(MOTION_MODELS)
+
+
+def test_model_keys_are_gtsam_symbols():
+    import gtsam
+
+    for name, cls in MOTION_MODELS.items():
+        model = cls(_config(name).motion)
+        for k in (0, 1, 12345):
+            assert model.keys(k) == (gtsam.symbol("x", k),) + tuple(gtsam.symbol(c, k) for c in cls.symbols)

@@ -45,6 +45,8 @@ class MotionModel(ABC):
 
     def __init__(self, cfg: MotionConfig):
         self.cfg = cfg
+        # gtsam.Symbol(c, k) is the key (ord(c) << 56) | k: computed here, the update path asks for keys often
+        self._key_bases = tuple(ord(c) << 56 for c in POSE_SYMBOL + self.symbols)
 
     # ----------------------------------------------------------------- state layout
     @classmethod
@@ -54,7 +56,7 @@ class MotionModel(ABC):
 
     def keys(self, k: int) -> tuple[int, ...]:
         """GTSAM keys of state ``k``: the pose first, then the derivatives."""
-        return (gtsam.symbol(POSE_SYMBOL, k),) + tuple(gtsam.symbol(c, k) for c in self.symbols)
+        return tuple(base | k for base in self._key_bases)
 
     def init_sigmas(self) -> tuple[np.ndarray, ...]:
         """(6,) prior sigmas ``[omega; v]`` of each derivative of a new track (its mean is zero)."""
