@@ -18,6 +18,7 @@ from posebop.layout import DatasetLayout
 from posebop.models import PlyMesh, model_path, read_ply
 from posebop.results import Estimate
 from posebop.scene import read_scene_camera, read_scene_gt
+from posebop.video import Mp4Writer
 
 RED = (230, 40, 40)
 GREEN = (40, 220, 60)
@@ -70,8 +71,8 @@ def write_scene_overlays(dataset: Path, scene_id: int, per_frame: Sequence[Estim
                          out_dir: Path, split: str = "test", every: int = 1, video: bool = True,
                          fps: float = 30.0, legend: bool = True,
                          progress: Callable[[int, int], None] | None = None) -> list[Path]:
-    """Overlay PNGs of one scene (every ``every``-th frame) and an MP4 (mp4v) of all overlaid frames;
-    ``progress(frames done, frames)`` after each frame."""
+    """Overlay PNGs of one scene (every ``every``-th frame) and an H.264 MP4 of all overlaid frames (written
+    atomically: no partial video after an error); ``progress(frames done, frames)`` after each frame."""
     layout = DatasetLayout(Path(dataset), split)
     cams = read_scene_camera(layout.scene_file(scene_id, "scene_camera.json"))
     ids = {e.obj_id for e in (*per_frame, *tracked)}
@@ -80,28 +81,28 @@ def write_scene_overlays(dataset: Path, scene_id: int, per_frame: Sequence[Estim
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    writer = None
-    for n, im_id in enumerate(sorted(cams)):
-        img = overlay(read_rgb(layout.rgb(scene_id, im_id)), cams[im_id].K, meshes,
-                      [(pf.get(im_id, []), RED), (tr.get(im_id, []), GREEN)])
-        if legend:
-            cv2.putText(img, "per-frame", (8, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, RED, 1, cv2.LINE_AA)
-            cv2.putText(img, "tracker", (8, 36), cv2.FONT_HERSHEY_SIMPLEX, 0.5, GREEN, 1, cv2.LINE_AA)
-        bgr = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
-        if n % every == 0:
-            path = out_dir / f"{scene_id:06d}_{im_id:06d}.png"
-            cv2.imwrite(str(path), bgr)
-            written.append(path)
-        if video:
-            if writer is None:
-                vpath = out_dir / f"{scene_id:06d}.mp4"
-                writer = cv2.VideoWriter(str(vpath), cv2.VideoWriter_fourcc(*"mp4v"), fps, (bgr.shape[1], bgr.shape[0]))
-                written.append(vpath)
-            writer.write(bgr)
-        if progress is not None:
-            progress(n + 1, len(cams))
-    if writer is not None:
-        writer.release()
+    writer = Mp4Writer(out_dir / f"{scene_id:06d}.mp4", fps) if video else None
+    try:
+        for n, im_id in enumerate(sorted(cams)):
+            img = overlay(read_rgb(layout.rgb(scene_id, im_id)), cams[im_id].K, meshes,
+                          [(pf.get(im_id, []), RED), (tr.get(im_id, []), GREEN)])
+            if legend:
+                cv2.putText(img, "per-frame", (8, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, RED, 1, cv2.LINE_AA)
+                cv2.putText(img, "tracker", (8, 36), cv2.FONT_HERSHEY_SIMPLEX, 0.5, GREEN, 1, cv2.LINE_AA)
+            if n % every == 0:
+                path = out_dir / f"{scene_id:06d}_{im_id:06d}.png"
+                cv2.imwrite(str(path), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+                written.append(path)
+            if writer is not None:
+                writer.write(img)
+            if progress is not None:
+                progress(n + 1, len(cams))
+        if writer is not None and writer.frames:
+            written.append(writer.close())
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
     return written
 
 

@@ -1,7 +1,8 @@
-"""Pictures: software silhouettes agree with the rendered masks; overlays, videos and plots are written."""
+"""Pictures: software silhouettes agree with the rendered masks; overlays, H.264 videos and plots are written."""
 
 from pathlib import Path
 
+import av
 import cv2
 import numpy as np
 
@@ -40,7 +41,13 @@ def test_silhouette_matches_the_rendered_mask_and_overlays_are_written(tmp_path)
         shifted.append(Estimate(e.scene_id, e.im_id, e.obj_id, 1.0, T))
     files = write_scene_overlays(root, 0, shifted, est, tmp_path / "ov", every=1)
     pngs = [f for f in files if f.suffix == ".png"]
-    assert len(pngs) == 3 and any(f.suffix == ".mp4" and f.stat().st_size > 1000 for f in files)
+    assert len(pngs) == 3
+    videos = [f for f in files if f.suffix == ".mp4"]
+    with av.open(str(videos[0])) as container:  # browser-playable: H.264, every overlaid frame, the camera size
+        stream = container.streams.video[0]
+        assert stream.codec_context.name == "h264"
+        decoded = [f.to_ndarray(format="rgb24") for f in container.decode(stream)]
+    assert len(videos) == 1 and len(decoded) == 3 and decoded[0].shape == (cam.height, cam.width, 3)
     img = cv2.cvtColor(cv2.imread(str(pngs[0])), cv2.COLOR_BGR2RGB).astype(int)
     red = (img[..., 0] > 200) & (img[..., 1] < 80) & (img[..., 2] < 80)
     green = (img[..., 1] > 180) & (img[..., 0] < 100) & (img[..., 2] < 120)
