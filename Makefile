@@ -53,6 +53,7 @@ experiments: install
 	@test -f $(DATA)/SynthHOPEDynamic/test_targets_bop19.json || $(MAKE) dynamic
 	$(PY) -m research --static $(DATA)/SynthHOPEStatic --dynamic $(DATA)/SynthHOPEDynamic \
 		--measurements $(MEAS) --seeds $(SEEDS) --out results --work $(DATA)/experiments --workers $(WORKERS)
+	$(PY) -m research.report results --out results/report  # committed page; --videos $(DATA)/experiments adds the MP4s
 
 bench: install
 	$(PY) benchmarks/bench_render.py

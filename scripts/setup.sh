@@ -4,7 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-APT_PACKAGES="libegl1 libopengl0 libgl1-mesa-dri libosmesa6"
+# chromium: headless, for the HTML report's browser test (tests/research/test_report.py)
+APT_PACKAGES="libegl1 libopengl0 libgl1-mesa-dri libosmesa6 chromium"
 missing=""
 for p in $APT_PACKAGES; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
