@@ -23,7 +23,8 @@ __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
 
 # Numeric options outside the config and their meaningful ranges: (lo, hi, lo excluded).
 _OPTION_RANGES = {"workers": (1, None, False), "every": (1, None, False), "seed": (0, None, False),
-                  "num_scenes": (0, None, False), "bootstrap": (0, None, False)}
+                  "num_scenes": (0, None, False), "bootstrap": (0, None, False),
+                  "scene": (0, None, False), "downscale": (1, None, False)}
 
 DESCRIPTION = ("Generate, validate, inspect and measure synthetic BOP-format video datasets of the HOPE objects "
                "(rendered with MuJoCo), and simulate a per-frame pose estimator on them.")
@@ -130,6 +131,17 @@ def cmd_stats(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_view(args: argparse.Namespace) -> int:
+    from posebop.cli import progress_bar
+    from posebop.view import write_scene_view
+
+    with progress_bar(args, "frames", "fr") as progress:
+        frames = write_scene_view(Path(args.dataset), args.scene, Path(args.out) if args.out else None,
+                                  split=args.split, downscale=args.downscale, spawn=args.spawn, progress=progress)
+    print(f"logged {frames} frames of scene {args.scene}" + (f" to {args.out}" if args.out else ""))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from synth.measure.persistence import REFERENCE_CHOICES as REFERENCE_CHOICES_ERRORS
     from synth.stats import REFERENCE_CHOICES
@@ -201,6 +213,13 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--reference", choices=REFERENCE_CHOICES, default="auto",
                     help="paper-generator numbers to compare with (default auto: dynamic when objects move)")
     st.set_defaults(func=cmd_stats)
+
+    vw = sub.add_parser("view", help="log a scene to a rerun recording (.rrd): camera, images, masks, GT meshes")
+    from posebop.view import add_view_options
+
+    vw.add_argument("dataset", help="BOP dataset folder")
+    add_view_options(vw)
+    vw.set_defaults(func=cmd_view)
 
     add_common_options(p)
     return p

@@ -36,6 +36,7 @@ _OPTION_RANGES = {
     "scenes": (0, None, False),
     "score_scenes": (0, None, False),
     "seeds": (0, None, False),
+    "downscale": (1, None, False),
 }
 
 DESCRIPTION = ("Track objects' 6D poses over time from a per-frame pose estimator's BOP results (a factor graph "
@@ -168,6 +169,17 @@ def _cmd_viz(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_view(args: argparse.Namespace) -> int:
+    from tracker.view import write_tracker_view
+
+    with progress_bar(args, "frames", "fr") as progress:
+        frames = write_tracker_view(args.dataset, args.scene, Path(args.out) if args.out else None,
+                                    estimates=args.estimates, tracked=args.tracked, h5=args.h5, split=args.split,
+                                    downscale=args.downscale, spawn=args.spawn, progress=progress)
+    print(f"logged {frames} frames of scene {args.scene}" + (f" to {args.out}" if args.out else ""))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(prog="tracker", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -213,6 +225,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, default=30.0, help="frame rate of the MP4 (default 30)")
     p.add_argument("--split", default="test", help="dataset split folder (default test)")
     p.set_defaults(func=_cmd_viz)
+    from posebop.view import add_view_options
+
+    p = sub.add_parser("view", help="log a scene with estimates, tracker output and states to a rerun recording")
+    p.add_argument("dataset", type=Path, help="BOP dataset root")
+    add_view_options(p)
+    p.add_argument("--estimates", type=Path, help="per-frame estimates, BOP results CSV (red)")
+    p.add_argument("--tracked", type=Path, help="tracker output, BOP results CSV (green)")
+    p.add_argument("--h5", type=Path, help="tracker states HDF5 (default: the one next to --tracked, if any)")
+    p.set_defaults(func=_cmd_view)
     try:
         from poseeval import cli as eval_cli
     except ImportError:
