@@ -149,8 +149,7 @@ def check_scene(layout: DatasetLayout, scene_id: int) -> None:
 
 def check_estimates(path: Path, estimates: Sequence[Estimate], report: ReadReport, view: SceneView) -> list[Estimate]:
     """The estimates of the viewed scene; BopFormatError naming ``path`` and the line of the first estimate that
-    is not of this dataset (another scene id, image or object: a results file of another dataset), or when the
-    file has no estimate of the scene."""
+    is not of this dataset (another scene id, image or object: a results file of another dataset)."""
     images = {sid: () for sid in view.layout.scene_ids()}
     images[view.scene_id] = tuple(view.cams)
     for e, line in zip(estimates, report.kept_lines or [None] * len(estimates), strict=True):
@@ -161,10 +160,7 @@ def check_estimates(path: Path, estimates: Sequence[Estimate], report: ReadRepor
             where = f"line {line}: " if line is not None else ""
             raise BopFormatError(f"{path}: {where}{why} of {view.layout.split_dir}: a results file of another "
                                  "dataset?")
-    mine = [e for e in estimates if e.scene_id == view.scene_id]
-    if not mine:
-        raise BopFormatError(f"{path}: no estimate of scene {view.scene_id} ({len(estimates)} rows)")
-    return mine
+    return [e for e in estimates if e.scene_id == view.scene_id]  # none is fine: a tracker may output nothing
 
 
 def _downscaled(image: np.ndarray, k: int, nearest: bool) -> np.ndarray:

@@ -94,7 +94,7 @@ def _log_tracks(view: SceneView, states: dict[int, list], im_id: int) -> None:
         labels.append(f"track {tid} ({obj_id}){'' if valid else ' not valid'}")
     view.rec.log(TRACKS, rr.Ellipsoids3D(centers=np.reshape(centers, (-1, 3)), half_sizes=np.reshape(halves, (-1, 3)),
                                          quaternions=[rr.Quaternion(xyzw=q) for q in quats], colors=colors,
-                                         labels=labels, fill_mode="wireframe"))
+                                         labels=labels, fill_mode="majorwireframe"))
 
 
 def write_tracker_view(dataset: Path, scene_id: int, out: Path | None, estimates: Path | None = None,
