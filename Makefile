@@ -53,7 +53,8 @@ experiments: install
 	@test -f $(DATA)/SynthHOPEDynamic/test_targets_bop19.json || $(MAKE) dynamic
 	$(PY) -m research --static $(DATA)/SynthHOPEStatic --dynamic $(DATA)/SynthHOPEDynamic \
 		--measurements $(MEAS) --seeds $(SEEDS) --out results --work $(DATA)/experiments --workers $(WORKERS)
-	$(PY) -m research.report results --out results/report  # committed page; --videos $(DATA)/experiments adds the MP4s
+	$(PY) -m research.report results --out results/report  # the committed page (no videos: they are not in git)
+	$(PY) -m research.report results --out $(DATA)/experiments/report --videos $(DATA)/experiments  # with the videos
 
 bench: install
 	$(PY) benchmarks/bench_render.py
