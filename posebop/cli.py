@@ -280,3 +280,29 @@ def check_output_path(path: Path, option: str = "--out", folder: bool = False) -
             if not os.access(parent, os.W_OK | os.X_OK):
                 raise UserError(f"{option} {path}: {parent} is not writable")
             return
+
+
+ENGINE_HELP = ("where the per-scene work runs: local (this machine: --workers processes; the default) or ray (one "
+               "Ray task per scene on a Ray cluster, see --address; the same output bytes)")
+ADDRESS_HELP = ("with --engine ray: the Ray cluster to use (auto: the one 'ray start' runs on this machine, or "
+                "HOST:PORT, ray://HOST:PORT); default: start a local Ray instance of --workers CPUs. Every node "
+                "must mount the dataset and output folders at the same path (a shared filesystem)")
+
+
+def add_engine_options(parser: argparse.ArgumentParser) -> None:
+    """``--engine local|ray`` and ``--address ADDR``, the same on every command that fans out per-scene work
+    (posebop.engine)."""
+    from posebop.engine import ENGINES
+
+    parser.add_argument("--engine", choices=ENGINES, default="local", help=ENGINE_HELP)
+    parser.add_argument("--address", default=None, metavar="ADDR", help=ADDRESS_HELP)
+
+
+def engine_from_args(args: argparse.Namespace, workers: int | None = None):
+    """The :class:`posebop.engine.Engine` of ``--engine/--address`` with ``workers`` (default ``args.workers``,
+    else 1); use it as a context manager so that a Ray instance it started is stopped."""
+    from posebop.engine import make_engine
+
+    if workers is None:
+        workers = getattr(args, "workers", None) or 1
+    return make_engine(getattr(args, "engine", "local"), workers, getattr(args, "address", None))

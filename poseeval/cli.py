@@ -10,7 +10,14 @@ import sys
 import time
 from pathlib import Path
 
-from posebop.cli import add_scenes_option, check_number, check_output_path, progress_bar
+from posebop.cli import (
+    add_engine_options,
+    add_scenes_option,
+    check_number,
+    check_output_path,
+    engine_from_args,
+    progress_bar,
+)
 from posebop.errors import UserError
 from poseeval.metrics import METRICS
 
@@ -37,6 +44,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--split", default="test", help="dataset split folder (default test)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                    help="worker processes, one scene at a time each (default: the number of CPUs)")
+    add_engine_options(p)
     p.add_argument("--strict", action="store_true", help="reject a results file with any bad row "
                                                          "(default: skip bad rows and report them)")
     p.add_argument("--breakdown", choices=("none", "object", "scene", "both"), default="object",
@@ -64,8 +72,8 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:  # an unknown metric
         raise UserError(f"--metrics: {exc}") from None
     t0 = time.perf_counter()
-    with progress_bar(args, "scenes", "sc") as progress:
-        results = evaluate(args.dataset, args.results, settings, progress=progress)
+    with engine_from_args(args) as engine, progress_bar(args, "scenes", "sc") as progress:
+        results = evaluate(args.dataset, args.results, settings, progress=progress, engine=engine)
     for r in results:
         if r.problems:
             print(f"{r.path or r.name}: skipped {len(r.problems)} of {r.counts['rows']} rows:\n  "

@@ -31,7 +31,6 @@ Units: poses in metres in the API; errors are computed in millimetres as bop_too
 from __future__ import annotations
 
 import logging
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.cli import check_number
+from posebop.engine import Engine, LocalEngine, thread_env
 from posebop.errors import BopFormatError
 from posebop.results import Estimate, read_results, unknown_id_problem
 from posebop.scene import Target, read_scene_gt
@@ -366,11 +366,6 @@ def _scene_job(args):
     return evaluate_scene(*args)
 
 
-def _worker_init() -> None:
-    for k in ("LP_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[k] = "1"
-
-
 # ----------------------------------------------------------------------------------------------------------
 # Whole-dataset evaluation
 
@@ -394,8 +389,9 @@ def _targets_with_models(targets: dict[int, list[Target]], known_objects: set[in
 
 
 def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Estimate]]],
-             settings: EvalSettings = EvalSettings(), progress=None) -> list[FileResult]:
-    """Score results against a BOP dataset. ``results``: CSV paths, or ``(name, estimates)`` pairs.
+             settings: EvalSettings = EvalSettings(), progress=None, engine: Engine | None = None) -> list[FileResult]:
+    """Score results against a BOP dataset. ``results``: CSV paths, or ``(name, estimates)`` pairs. Scenes are
+    scored by ``engine`` (default: ``settings.workers`` local processes; the scores do not depend on it).
 
     Raises DatasetError when the dataset lacks files, BopFormatError for a bad results file (or, with
     ``settings.strict``, a bad row). ``progress(done, total)`` is called after each scene.
@@ -429,21 +425,18 @@ def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Es
     for sid in scene_ids:
         sets = [EstimateSet.from_estimates([e for e in ests if e.scene_id == sid]) for _, _, ests, _, _ in loaded]
         jobs.append((str(ds.root), sid, targets[sid], sets, settings))
-    if settings.workers > 1 and len(jobs) > 1:
-        import multiprocessing as mp
+    engine = engine if engine is not None else LocalEngine(settings.workers)
+    engine.check_shared(ds.root, read_only=True)
+    finished = 0
 
-        with mp.get_context("spawn").Pool(min(settings.workers, len(jobs)), initializer=_worker_init) as pool:
-            scene_out = []
-            for k, res in enumerate(pool.imap(_scene_job, jobs)):
-                scene_out.append(res)
-                if progress:
-                    progress(k + 1, len(jobs))
-    else:
-        scene_out = []
-        for k, job in enumerate(jobs):
-            scene_out.append(_scene_job(job))
-            if progress:
-                progress(k + 1, len(jobs))
+    def done(*_) -> None:
+        nonlocal finished
+        finished += 1
+        if progress:
+            progress(finished, len(jobs))
+
+    # one scene per task; a worker keeps its models and depth renderer for its next scenes (_dataset_models)
+    scene_out = engine.map(_scene_job, jobs, env=thread_env(1), label=lambda job: f"scene {job[1]}", on_done=done)
     results_out = []
     for fi, (name, path, ests, problems, n_rows) in enumerate(loaded):
         tallies: dict[tuple[int, int], Tally] = {}

@@ -10,9 +10,11 @@ from pathlib import Path
 from posebop.cli import (
     ArgumentParser,
     add_common_options,
+    add_engine_options,
     add_scenes_option,
     check_options,
     check_output_path,
+    engine_from_args,
     progress_bar,
     run_cli,
 )
@@ -44,9 +46,9 @@ def _run(args: argparse.Namespace) -> int:
     def pair(ds, det):
         return None if ds is None else (Path(ds), [Path(d) for d in det or ()])
 
-    with progress_bar(args, "tracker runs", "run") as progress:
+    with engine_from_args(args) as engine, progress_bar(args, "tracker runs", "run") as progress:
         path = run_experiments(pair(args.static, args.static_detections),
-                               pair(args.dynamic, args.dynamic_detections), args.out, workers=args.workers,
+                               pair(args.dynamic, args.dynamic_detections), args.out, workers=engine,
                                n_tune=args.tune_scenes, ablation=not args.no_ablation, video_dir=args.work,
                                fit_covariance=args.fit_covariance, profiles=args.profiles, seeds=seeds,
                                measurements=args.measurements, score_scenes=args.score_scenes,
@@ -81,6 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--work", type=Path, default=None,
                         help="tracker runs, row CSVs, videos, cache (default OUT/work)")
     parser.add_argument("--workers", type=int, default=2, help="processes for tracker runs and evaluation")
+    add_engine_options(parser)
     parser.add_argument("--tune-scenes", type=int, default=3, metavar="N",
                         help="number of tuning scenes: the first N scenes tune, the others score (default 3)")
     add_scenes_option(parser, "--score-scenes", default_text="all but the tuning scenes; a tuning scene is refused",

@@ -33,13 +33,14 @@ import hashlib
 import json
 import math
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from posebop.cli import Progress
+from posebop.engine import Engine, as_engine, thread_env
 from posebop.errors import UserError
 from posebop.formats.sidecar import read_sidecar, sidecar_path
 from posebop.formats.tracks import iter_scenes
@@ -239,15 +240,17 @@ class TrackOutputs:
 
 # ------------------------------------------------------------------------------------------- evaluation
 def recall_precision(dataset: Path, items: Sequence[Path | tuple[str, Sequence[Estimate]]],
-                     scene_ids: Sequence[int], workers: int) -> list[tuple[float, float]]:
+                     scene_ids: Sequence[int], workers: int | Engine) -> list[tuple[float, float]]:
     """(recall, precision) of each item (a results CSV or named estimates), in order, one evaluation pass
-    (shared renders and error cache)."""
+    (shared renders and error cache); ``workers``: local processes or an engine, one scene per task."""
     from poseeval.scoring import EvalSettings, evaluate
 
     if not items:
         return []
-    settings = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scene_ids), workers=workers)
-    return [(r.summary()["AR"], r.summary()["precision"]) for r in evaluate(Path(dataset), list(items), settings)]
+    engine = as_engine(workers)
+    settings = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scene_ids), workers=engine.workers)
+    return [(r.summary()["AR"], r.summary()["precision"])
+            for r in evaluate(Path(dataset), list(items), settings, engine=engine)]
 
 
 def _grid_estimates(outputs: TrackOutputs, radius: dict[int, float]) -> list[tuple[str, list[Estimate]]]:
@@ -390,13 +393,6 @@ def fitted_covariance(setup: ExperimentSetup, scene_ids: Sequence[int]) -> dict:
 
 
 # ----------------------------------------------------------------------------------------- tracker runs
-def _thread_limits() -> None:
-    import os
-
-    for k in ("LP_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[k] = "1"
-
-
 def _track(job: tuple) -> tuple[str, int, float, float]:
     """One ``run_dataset`` call (a worker process's job): (h5 path, frames, seconds, update median ms)."""
     from tracker.offline import run_dataset
@@ -409,37 +405,32 @@ def _track(job: tuple) -> tuple[str, int, float, float]:
 
 
 def run_configs(dataset: Path, jobs: Sequence[tuple[str, Path, TrackerConfig]], out_dir: Path,
-                scene_ids: Sequence[int], workers: int, log: Callable[[str], None],
+                scene_ids: Sequence[int], workers: int | Engine, log: Callable[[str], None],
                 progress: Progress | None = None) -> dict[str, Path]:
-    """Track ``scene_ids`` with each ``(tag, detections, config)``, ``workers`` runs at a time (processes);
+    """Track ``scene_ids`` with each ``(tag, detections, config)``, one run per engine task (``workers``: local
+    processes, or an engine, whose workers write the runs into ``out_dir``, so they must see it);
     returns tag -> HDF5 of the run (``run_dataset``'s trajectories and covariances). ``progress(runs done,
     runs)`` after each run of this batch."""
     out_dir.mkdir(parents=True, exist_ok=True)
     args = [(Path(dataset), Path(det), cfg, out_dir / f"{tag}_{Path(dataset).name}-test.csv", tuple(scene_ids))
             for tag, det, cfg in jobs]
-    if workers > 1 and len(args) > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
+    engine = as_engine(workers)
+    engine.check_shared(out_dir)
+    finished = 0
 
-        with ProcessPoolExecutor(min(workers, len(args)), mp.get_context("spawn"), _thread_limits) as pool:
-            done = _reported(pool.map(_track, args), len(args), progress)
-    else:
-        done = _reported(map(_track, args), len(args), progress)
+    def one_done(*_) -> None:
+        nonlocal finished
+        finished += 1
+        if progress is not None:
+            progress(finished, len(args))
+
+    done = engine.map(_track, args, env=thread_env(1), label=lambda a: f"tracker run {Path(a[3]).stem}",
+                      on_done=one_done)
     out = {}
     for (tag, _, _), (h5, frames, secs, med) in zip(jobs, done, strict=True):
         log(f"  {tag}: {frames} frames of scenes {list(scene_ids)} tracked in {secs:.1f} s (update median "
             f"{med:.2f} ms)")
         out[tag] = Path(h5)
-    return out
-
-
-def _reported(results: Iterable, n: int, progress: Progress | None) -> list:
-    """The items of ``results`` in order, with ``progress(k, n)`` after the k-th."""
-    out = []
-    for item in results:
-        out.append(item)
-        if progress is not None:
-            progress(len(out), n)
     return out
 
 
@@ -1045,7 +1036,7 @@ def _detections_of(pair: tuple) -> list[Path]:
 
 
 def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[Path, Sequence[Path]] | None,
-                    out_dir: Path, workers: int = 2, n_tune: int = 3, ablation: bool = True,
+                    out_dir: Path, workers: int | Engine = 2, n_tune: int = 3, ablation: bool = True,
                     video_dir: Path | None = None, commands: Sequence[str] = (),
                     log: Callable[[str], None] = print, fit_covariance: bool = False,
                     profiles: Sequence[str] | None = None, seeds: Sequence[int] = (0,),

@@ -11,9 +11,11 @@ from posebop.cli import (
     EXIT_BAD_INPUT,
     ArgumentParser,
     add_common_options,
+    add_engine_options,
     add_renamed_option,
     add_scenes_option,
     check_options,
+    engine_from_args,
     run_cli,
     show_progress,
 )
@@ -60,8 +62,9 @@ def cmd_generate(args: argparse.Namespace) -> int:
         models = check_scene_inputs(cfg)
     except ConfigError as exc:
         raise ConfigError(f"{config_path}: {exc}") from None
-    report = generate_dataset(cfg, Path(args.out), workers=args.workers, overwrite=args.overwrite,
-                              progress=show_progress(args), models=models)
+    with engine_from_args(args) as engine:
+        report = generate_dataset(cfg, Path(args.out), workers=args.workers, overwrite=args.overwrite,
+                                  progress=show_progress(args), models=models, engine=engine)
     print(report)
     return 0
 
@@ -99,8 +102,10 @@ def cmd_measure(args: argparse.Namespace) -> int:
     from synth.measure import load_profile, measure_dataset
 
     profile = load_profile(args.profile, args.set or [])
-    report = measure_dataset(Path(args.dataset), profile, Path(args.out), seed=args.seed, split=args.split,
-                             scene_ids=args.scenes, progress=show_progress(args), workers=args.workers)
+    with engine_from_args(args) as engine:
+        report = measure_dataset(Path(args.dataset), profile, Path(args.out), seed=args.seed, split=args.split,
+                                 scene_ids=args.scenes, progress=show_progress(args), workers=args.workers,
+                                 engine=engine)
     print(report)
     return 0
 
@@ -163,6 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (repeatable)")
     g.add_argument("--overwrite", action="store_true", help="re-render scenes that are already finished")
     g.add_argument("--backend", choices=("egl", "osmesa"), help="force the GL backend")
+    add_engine_options(g)
     g.set_defaults(func=cmd_generate)
 
     v = sub.add_parser("validate", help="check a BOP dataset's files and their consistency")
@@ -189,6 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_scenes_option(m, what="scenes to measure")
     m.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a profile key (repeatable)")
     m.add_argument("--workers", type=int, default=1, help="processes, one scene each (same bytes for any number)")
+    add_engine_options(m)
     m.set_defaults(func=cmd_measure)
 
     r = sub.add_parser("measure-report", help="how a per-frame estimator's errors persist over frames and views "

@@ -8,18 +8,19 @@ import copy
 import hashlib
 import io
 import json
-import multiprocessing as mp
 import os
 import shutil
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import yaml
 
+from posebop import engine as engines
 from posebop.errors import ConfigError
 from posebop.formats.scene_extra import SceneExtra, write_scene_extra
 from posebop.geometry import invert, so3_log
@@ -187,7 +188,8 @@ def _blurred_rgb(built, renderer, plan: ScenePlan, k: int) -> np.ndarray:
 
 # --- dataset level --------------------------------------------------------------------------------------------
 
-_WORKER: dict = {}
+# The models of a configuration, loaded once per (worker) process: key -> models (see _scene_models).
+_MODELS: dict = {}
 
 
 def load_scene_models(cfg: DatasetConfig) -> dict:
@@ -407,23 +409,24 @@ def check_resume(cfg: DatasetConfig, out: Path, overwrite: bool) -> dict:
     return new
 
 
-def _worker_init(cfg: DatasetConfig, queue) -> None:
-    os.environ.setdefault("LP_NUM_THREADS", "1")
-    _WORKER["cfg"] = cfg
-    _WORKER["models"] = load_scene_models(cfg)
-    _WORKER["queue"] = queue
+def _models_key(cfg: DatasetConfig) -> str:
+    return yaml.safe_dump(config_to_dict(cfg), sort_keys=True)
 
 
-def _generate_one(scene_id: int, split_dir: Path, cfg: DatasetConfig | None = None, models: dict | None = None,
-                  on_frame: Callable[[int], None] | None = None) -> int:
-    cfg = cfg or _WORKER["cfg"]
-    models = models if models is not None else _WORKER["models"]
-    if on_frame is None and "queue" in _WORKER:
-        queue = _WORKER["queue"]
+def _scene_models(cfg: DatasetConfig) -> dict:
+    """The models of ``cfg``: loaded on a worker's first scene and kept for its next ones (a cached loader)."""
+    key = _models_key(cfg)
+    if key not in _MODELS:
+        _MODELS.clear()  # one configuration at a time
+        _MODELS[key] = load_scene_models(cfg)
+    return _MODELS[key]
 
-        def on_frame(n: int) -> None:
-            queue.put(n)
 
+def _generate_one(scene_id: int, split_dir: Path, cfg: DatasetConfig) -> int:
+    """Render scene ``scene_id`` into a temporary folder and rename it into place (one engine task). Idempotent:
+    a retry after a worker died renders the same bytes again, and finds the scene in place when the dead worker
+    had already renamed it."""
+    models = _scene_models(cfg)
     final = split_dir / scene_dir_name(scene_id)
     tmp = split_dir / f"{TMP_PREFIX}{scene_dir_name(scene_id)}-{os.getpid()}"
     if tmp.exists():
@@ -431,8 +434,11 @@ def _generate_one(scene_id: int, split_dir: Path, cfg: DatasetConfig | None = No
     tmp.mkdir(parents=True)
     try:
         plan = plan_scene(cfg, scene_id, models)
-        render_scene(cfg, plan, models, tmp, on_frame)
-        os.replace(tmp, final)
+        render_scene(cfg, plan, models, tmp, engines.report)
+        if final.exists():  # an earlier attempt of this task finished it before its worker died
+            shutil.rmtree(tmp)
+        else:
+            os.replace(tmp, final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -503,13 +509,17 @@ def _write_fingerprint(out: Path, fingerprint: dict) -> None:
 
 
 def generate_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, overwrite: bool = False,
-                     progress: bool = True, models: dict | None = None) -> GenerateReport:
+                     progress: bool = True, models: dict | None = None,
+                     engine: engines.Engine | None = None) -> GenerateReport:
     """Generate (or complete) the dataset ``cfg`` under ``out``; finished scenes are kept unless ``overwrite``.
 
     Everything that can be refused is checked before a file is written (ConfigError): the inputs
     (:func:`check_scene_inputs`; pass its ``models`` to skip the second load), the output folder, and that a
     folder being resumed was made with the same configuration (:func:`check_resume`; with ``overwrite`` a
-    folder made with another one is replaced, its scenes beyond ``cfg.scenes`` removed too)."""
+    folder made with another one is replaced, its scenes beyond ``cfg.scenes`` removed too).
+
+    ``engine`` runs one task per scene (default: ``workers`` local processes); a Ray engine's workers must see
+    ``out`` (checked first: :meth:`posebop.engine.Engine.check_shared`). The bytes do not depend on it."""
     from tqdm import tqdm
 
     from synth.objects.library import default_models_dir
@@ -519,6 +529,8 @@ def generate_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, overwrite:
     check_output_folder(out)
     models = check_scene_inputs(cfg) if models is None else models
     fingerprint = check_resume(cfg, out, overwrite)
+    engine = engine if engine is not None else engines.LocalEngine(workers)
+    engine.check_shared(next(p for p in (out, *out.absolute().parents) if p.is_dir()))
     layout = DatasetLayout(out, cfg.split)
     models_src = Path(cfg.models_dir) if cfg.models_dir is not None else default_models_dir()
     replaced = overwrite and out.is_dir() and _differs_from_stored(out, fingerprint)
@@ -546,29 +558,23 @@ def generate_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, overwrite:
                       file=_tty())
     bar_scenes = tqdm(total=len(todo), desc="scenes", unit="sc", disable=not progress, position=0, file=_tty())
     generated = []
+    # the models this process loaded serve the in-process path; pool and Ray workers load their own once
+    _MODELS.clear()
+    _MODELS[_models_key(cfg)] = models
+
+    def done(_: int, sid: int) -> None:
+        generated.append(sid)
+        bar_scenes.update(1)
+
     try:
-        if workers <= 1 or len(todo) <= 1:
-            for sid in todo:
-                generated.append(_generate_one(sid, layout.split_dir, cfg, models, bar_frames.update))
-                bar_scenes.update(1)
-        else:
-            ctx = mp.get_context("spawn")
-            queue = ctx.Queue()
-            with ctx.Pool(min(workers, len(todo)), initializer=_worker_init, initargs=(cfg, queue)) as pool:
-                results = [pool.apply_async(_generate_one, (sid, layout.split_dir)) for sid in todo]
-                while results:
-                    while not queue.empty():
-                        bar_frames.update(queue.get())
-                    for r in [r for r in results if r.ready()]:
-                        generated.append(r.get())  # re-raises a worker's exception
-                        bar_scenes.update(1)
-                        results.remove(r)
-                    time.sleep(0.05)
-                while not queue.empty():
-                    bar_frames.update(queue.get())
+        engine.map(partial(_generate_one, split_dir=layout.split_dir, cfg=cfg), todo, cpus=1,
+                   env={"LP_NUM_THREADS": os.environ.get("LP_NUM_THREADS", "1")},
+                   label=lambda sid: f"scene {sid}", on_done=done, on_report=bar_frames.update)
     finally:
         bar_frames.close()
         bar_scenes.close()
+    for stale in layout.split_dir.glob(f"{TMP_PREFIX}*"):
+        shutil.rmtree(stale, ignore_errors=True)  # left by a worker that died (its task was run again)
     write_targets_file(cfg, layout)
     return GenerateReport(out, sorted(generated), skipped, time.perf_counter() - t0, total)
 

@@ -12,9 +12,11 @@ import numpy as np
 from posebop.cli import (
     ArgumentParser,
     add_common_options,
+    add_engine_options,
     add_scenes_option,
     check_options,
     check_output_path,
+    engine_from_args,
     progress_bar,
     run_cli,
 )
@@ -83,9 +85,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     check_output_path(args.out, "--out")
     cfg = _tracker_config(args)
-    with progress_bar(args, "frames", "fr") as progress:
+    with engine_from_args(args) as engine, progress_bar(args, "frames", "fr") as progress:
         s = run_dataset(args.dataset, args.detections, cfg, args.out, fps=args.fps, split=args.split,
-                        scene_ids=args.scenes, progress=progress)
+                        scene_ids=args.scenes, progress=progress, engine=engine)
     ut = np.asarray(s.update_times) * 1e3
     print(f"{s.frames} frames, {s.estimates_in} estimates in, {s.estimates_out} out -> {args.out} "
           f"(+ {Path(args.out).with_suffix('.h5')})")
@@ -186,6 +188,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="track a BOP dataset's per-frame estimates offline")
     _add_common(p)
     p.add_argument("--out", type=Path, required=True, help="BOP results CSV to write (HDF5 goes next to it)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes, one scene each (default 1: this process; the same output but for 'time')")
+    add_engine_options(p)
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("replay", help="replay a scene in real time: update at fps, predict at 1 kHz")
     _add_common(p)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from posebop import engine as engines
 from posebop.cli import check_output_path
 from posebop.formats.tracks import SceneTracks, TrackRecord, TracksWriter
 from posebop.geometry import invert
@@ -73,15 +74,56 @@ class RunSummary:
     measurements: object = None
 
 
+@dataclass
+class _SceneRun:
+    """One scene's tracking (an engine task's result): the trajectories, the output rows, update times (s)."""
+
+    tracks: SceneTracks
+    rows: list[Estimate]
+    update_times: list[float]
+    stats: dict
+
+
+def _track_scene(job: tuple) -> _SceneRun:
+    """Track one scene's frames with a fresh tracker (one engine task; the scenes are independent)."""
+    sid, frames, config, infos = job
+    tracker = Tracker(config, infos)
+    logs: dict[int, _TrackLog] = {}
+    cam_T: list[np.ndarray] = []
+    cam_im: list[int] = []
+    rows: list[Estimate] = []
+    times: list[float] = []
+    for fr in frames:
+        t0 = time.perf_counter()
+        tracker.update(fr.t, fr.T_wc, fr.detections)
+        dt = time.perf_counter() - t0
+        times.append(dt)
+        engines.report(1)
+        states = tracker.predict(fr.t)
+        T_cw = invert(fr.T_wc)
+        cam_T.append(fr.T_wc)
+        cam_im.append(fr.im_id)
+        for s in states:
+            logs.setdefault(s.track_id, _TrackLog(s.obj_id)).add(fr.im_id, s)
+            if s.valid:
+                rows.append(Estimate(sid, fr.im_id, s.obj_id, s.score, T_cw @ s.T_wo, dt))
+    tracks = SceneTracks(sid, np.array(cam_im, dtype=np.int64), np.array(cam_T).reshape(-1, 4, 4),
+                         {tid: lg.record(tid) for tid, lg in logs.items()}, dict(tracker.stats))
+    return _SceneRun(tracks, rows, times, dict(tracker.stats))
+
+
 def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out_csv: Path, fps: float = 30.0,
                 split: str = "test", scene_ids: list[int] | None = None, h5_path: Path | None = None,
-                progress: Callable[[int, int], None] | None = None) -> RunSummary:
+                progress: Callable[[int, int], None] | None = None,
+                engine: engines.Engine | None = None) -> RunSummary:
     """Track every scene of ``dataset`` and write BOP results (``out_csv``: score = tracker's score, time =
     update wall time per image) and an HDF5 file (default: ``out_csv`` with suffix ``.h5``) holding, per scene
     and track, the per-frame trajectory ``T_wo`` (N,4,4; m), covariance ``cov`` (N,6,6; [omega; v], object
     frame), ``valid``, ``confident``, ``score``, ``measured``, ``t`` (s) and ``im_id`` (posebop.formats.tracks).
 
-    ``progress(frames done, frames in all)`` is called after each frame."""
+    ``engine`` tracks one scene per task (default: in this process); this process reads the inputs and writes
+    the outputs, so only the tracker's work moves. ``progress(frames done, frames in all)`` is called as frames
+    are tracked."""
 
     h5_path = Path(h5_path) if h5_path is not None else Path(out_csv).with_suffix(".h5")
     for p in (Path(out_csv), h5_path):
@@ -93,34 +135,25 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
     infos = read_models_info(layout.models_dir / "models_info.json")
     summary = RunSummary(estimates_in=sum(len(fr.detections) for v in frames_by_scene.values() for fr in v),
                          measurements=mreport)
-    out_rows: list[Estimate] = []
     total_frames = sum(len(v) for v in frames_by_scene.values())
+
+    def frames_done(n: int) -> None:
+        summary.frames += n
+        if progress is not None and n:
+            progress(summary.frames, total_frames)
+
+    engine = engine if engine is not None else engines.LocalEngine(1)
+    runs = engine.map(_track_scene, [(sid, frames_by_scene[sid], config, infos) for sid in scenes],
+                      env=engines.thread_env(1), label=lambda job: f"scene {job[0]}", on_report=frames_done)
+    summary.frames = total_frames
+    out_rows: list[Estimate] = []
     Path(out_csv).parent.mkdir(parents=True, exist_ok=True)
     h5_path.parent.mkdir(parents=True, exist_ok=True)
     with TracksWriter(h5_path, config.to_dict()) as h5:  # renamed into place when complete
-        for sid in scenes:
-            tracker = Tracker(config, infos)
-            logs: dict[int, _TrackLog] = {}
-            cam_T: list[np.ndarray] = []
-            cam_im: list[int] = []
-            for fr in frames_by_scene[sid]:
-                t0 = time.perf_counter()
-                tracker.update(fr.t, fr.T_wc, fr.detections)
-                dt = time.perf_counter() - t0
-                summary.update_times.append(dt)
-                summary.frames += 1
-                if progress is not None:
-                    progress(summary.frames, total_frames)
-                states = tracker.predict(fr.t)
-                T_cw = invert(fr.T_wc)
-                cam_T.append(fr.T_wc)
-                cam_im.append(fr.im_id)
-                for s in states:
-                    logs.setdefault(s.track_id, _TrackLog(s.obj_id)).add(fr.im_id, s)
-                    if s.valid:
-                        out_rows.append(Estimate(sid, fr.im_id, s.obj_id, s.score, T_cw @ s.T_wo, dt))
-            h5.write_scene(SceneTracks(sid, np.array(cam_im, dtype=np.int64), np.array(cam_T).reshape(-1, 4, 4),
-                                       {tid: lg.record(tid) for tid, lg in logs.items()}, dict(tracker.stats)))
-            summary.stats[sid] = dict(tracker.stats)
+        for sid, run in zip(scenes, runs, strict=True):
+            h5.write_scene(run.tracks)
+            summary.update_times += run.update_times
+            summary.stats[sid] = run.stats
+            out_rows += run.rows
     summary.estimates_out = write_results(Path(out_csv), out_rows)
     return summary

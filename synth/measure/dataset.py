@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from posebop.engine import Engine, LocalEngine
 from posebop.errors import ConfigError
 from posebop.formats.scene_extra import read_scene_extra
 from posebop.formats.sidecar import Sidecar, SidecarFrames, sidecar_path, write_sidecar
@@ -142,11 +143,12 @@ def _measure_scene_job(job: tuple) -> _SceneMeasurements:
 
 def measure_dataset(dataset: Path, profile: Profile, out_dir: Path, seed: int = 0, split: str = "test",
                     scene_ids: Sequence[int] | None = None, dataset_name: str | None = None,
-                    progress: bool = True, workers: int = 1) -> MeasureReport:
+                    progress: bool = True, workers: int = 1, engine: Engine | None = None) -> MeasureReport:
     """Simulate ``profile``'s estimator on every (or the given) scene of ``dataset`` and write
     ``out_dir/{method}_{dataset}-{split}.csv`` (BOP results, t in mm, ``time`` = simulated seconds per image)
     and its sidecar ``*.sidecar.json``. Deterministic: the same seed gives the same bytes, whatever ``workers``
-    (processes, one scene each).
+    (processes, one scene each) or ``engine`` (default: ``workers`` local processes; a Ray engine's workers read
+    the dataset, so they must see it: :meth:`posebop.engine.Engine.check_shared`).
 
     ConfigError (the CLI's exit 2) for a folder that is not a BOP dataset with ground truth."""
     from tqdm import tqdm
@@ -180,15 +182,12 @@ def measure_dataset(dataset: Path, profile: Profile, out_dir: Path, seed: int = 
     cols: dict[str, list] = {"n_px": [], "bbox": [], "t": [], "gt_id": [], "error": []}
     frames_out: dict[int, SidecarFrames] = {}
     jobs = [(layout, sid, cam.width, cam.height, profile, infos, seed) for sid in ids]
-    if workers > 1 and len(jobs) > 1:
-        import multiprocessing as mp
-
-        # scenes draw from their own seeded generators, so the pool's scheduling cannot change a byte
-        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
-            parts = list(tqdm(pool.imap(_measure_scene_job, jobs), total=len(jobs), desc="scenes", unit="sc",
-                              disable=not progress))
-    else:
-        parts = [_measure_scene_job(j) for j in tqdm(jobs, desc="scenes", unit="sc", disable=not progress)]
+    engine = engine if engine is not None else LocalEngine(workers)
+    engine.check_shared(dataset, read_only=True)
+    # scenes draw from their own seeded generators, so how they are scheduled cannot change a byte
+    with tqdm(total=len(jobs), desc="scenes", unit="sc", disable=not progress) as bar:
+        parts = engine.map(_measure_scene_job, jobs, label=lambda job: f"scene {job[1]}",
+                           on_done=lambda *_: bar.update(1))
     for part in parts:
         rows += part.rows
         for key, values in part.cols.items():

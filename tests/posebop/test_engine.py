@@ -1,0 +1,59 @@
+"""The local engine (no Ray needed) and the engine options of every command that fans out per-scene work."""
+
+import pytest
+
+from posebop import engine as engines
+from posebop.errors import UserError
+
+
+def _square_and_report(x: int) -> int:
+    engines.report(x)
+    return x * x
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_local_engine_keeps_item_order_and_collects_reports(workers):
+    done, reported = [], []
+    out = engines.LocalEngine(workers).map(_square_and_report, [3, 1, 2], on_done=lambda i, r: done.append(i),
+                                           on_report=reported.append)
+    assert out == [9, 1, 4]
+    assert sorted(done) == [0, 1, 2]
+    assert sum(reported) == 6
+
+
+def test_engine_names_and_address_are_checked():
+    assert isinstance(engines.make_engine("local", 2), engines.LocalEngine)
+    with pytest.raises(UserError, match="--engine: unknown engine 'spark'"):
+        engines.make_engine("spark")
+    with pytest.raises(UserError, match="--address: only with --engine ray"):
+        engines.make_engine("local", 1, "auto")
+    assert engines.as_engine(3).workers == 3
+
+
+@pytest.mark.parametrize("argv", [
+    ["synth", "generate", "synth_hope_static", "--out", "X"],
+    ["synth", "measure", "D", "--out", "X"],
+    ["tracker", "run", "D", "--detections", "C", "--preset", "P", "--out", "X.csv"],
+    ["tracker", "eval", "D", "R.csv"],
+    ["research", "--static", "D"],
+])
+def test_every_fanning_out_command_takes_engine_and_address(argv):
+    if argv[0] == "synth":
+        from synth.cli import build_parser
+    elif argv[0] == "tracker":
+        from tracker.cli import build_parser
+    else:
+        from research.__main__ import build_parser
+    args = build_parser().parse_args([*argv[1:], "--engine", "ray", "--address", "auto"])
+    assert (args.engine, args.address) == ("ray", "auto")
+    assert build_parser().parse_args(argv[1:]).engine == "local"
+
+
+def test_address_without_ray_engine_is_bad_input(tmp_path, capsys):
+    from synth.cli import main
+
+    rc = main(["generate", "synth_hope_static", "--out", str(tmp_path / "x"), "--num-scenes", "1", "--frames", "1",
+               "--address", "auto"])
+    assert rc == 2
+    assert "--address: only with --engine ray" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

@@ -1,0 +1,214 @@
+"""--engine ray against the local engine, with real Ray: one local Ray instance of 2 CPUs started by this module
+(shared by its tests: Ray takes seconds to start), tiny scenes (160x120, a few frames).
+
+- a dataset, its simulated measurements, the tracker's output and the evaluation JSON are the same bytes;
+- a worker killed in the middle of a scene: Ray runs the task again and the dataset is still the same bytes;
+- a Ray run interrupted (Ctrl-C) is finished by a local run, to the same bytes;
+- a bad asset fails the run naming the scene and giving the worker's message;
+- workers that do not see the output folder (a per-worker folder stands for a node's own disk) are refused
+  before anything is written.
+"""
+
+import filecmp
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'temporal-pose[ray]'); make install "
+                                        "installs it")
+
+from posebop.engine import PROBE_PREFIX, RayEngine, TaskFailed  # noqa: E402
+from synth.config import load_config  # noqa: E402
+from synth.generate import TMP_PREFIX, generate_dataset  # noqa: E402
+
+pytestmark = pytest.mark.ray
+
+ROOT = Path(__file__).resolve().parents[1]
+SETS = ["name=Tiny", "scenes=3", "seed=5", "scene.frames=8", "scene.objects.count=[3, 3]",
+        "scene.camera.intrinsics={width: 160, height: 120, fx: 153.55, fy: 153.55, cx: 81.44, cy: 59.59}"]
+
+
+def _config(*extra: str):
+    return load_config(None, [*SETS, *extra])
+
+
+@pytest.fixture(scope="module")
+def config_file(tmp_path_factory) -> Path:
+    import yaml
+
+    from synth.config import config_to_dict
+
+    path = tmp_path_factory.mktemp("config") / "tiny.yaml"
+    path.write_text(yaml.safe_dump(config_to_dict(_config()), sort_keys=False))
+    assert load_config(path) == _config()
+    return path
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A local Ray instance of 2 CPUs for the module; yields its address (for drivers in subprocesses)."""
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        yield ray.get_runtime_context().gcs_address
+    finally:
+        ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def local_dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("local") / "Tiny"
+    generate_dataset(_config(), out, workers=1, progress=False)
+    return out
+
+
+def _same_tree(a: Path, b: Path) -> None:
+    files_a = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    files_b = sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+    assert files_a == files_b
+    _, mismatch, errors = filecmp.cmpfiles(a, b, [str(f) for f in files_a], shallow=False)
+    assert not mismatch and not errors
+
+
+def _env() -> dict:
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+            "RAY_USAGE_STATS_ENABLED": "0"}
+
+
+def test_ray_gives_the_same_bytes_at_every_stage(cluster, local_dataset, tmp_path):
+    from poseeval.scoring import EvalSettings, evaluate
+    from synth.measure import load_profile, measure_dataset
+    from tracker.config import load_config as tracker_config
+    from tracker.offline import run_dataset
+
+    engine = RayEngine(2)
+    out = tmp_path / "Tiny"
+    report = generate_dataset(_config(), out, progress=False, engine=engine)
+    assert report.generated == [0, 1, 2]
+    _same_tree(local_dataset, out)
+
+    profile = load_profile("cosypose")
+    m_local = measure_dataset(local_dataset, profile, tmp_path / "m-local", progress=False)
+    m_ray = measure_dataset(local_dataset, profile, tmp_path / "m-ray", progress=False, engine=engine)
+    _same_tree(tmp_path / "m-local", tmp_path / "m-ray")
+    assert m_ray.rows == m_local.rows > 0
+
+    cfg = tracker_config(preset="const-pose-recall")
+    runs = {}
+    for name, eng in (("local", None), ("ray", engine)):
+        runs[name] = run_dataset(local_dataset, m_local.csv, cfg, tmp_path / name / "t.csv", engine=eng)
+    assert runs["ray"].frames == runs["local"].frames == 24
+    assert (tmp_path / "local" / "t.h5").read_bytes() == (tmp_path / "ray" / "t.h5").read_bytes()
+
+    def without_time(csv: Path) -> list[str]:  # `time` is the measured wall time of each update
+        return [line.rsplit(",", 1)[0] for line in csv.read_text().splitlines()]
+
+    assert without_time(tmp_path / "local" / "t.csv") == without_time(tmp_path / "ray" / "t.csv")
+
+    settings = EvalSettings(workers=2)
+    scores = [evaluate(local_dataset, [m_local.csv, tmp_path / "local" / "t.csv"], settings, engine=eng)
+              for eng in (None, engine)]
+    from poseeval import report as eval_report
+
+    texts = [json.dumps(eval_report.to_json(s, settings, str(local_dataset))) for s in scores]
+    assert texts[0] == texts[1]
+
+
+def test_a_worker_killed_mid_scene_is_retried_to_the_same_bytes(cluster, local_dataset, tmp_path):
+    out = tmp_path / "Tiny"
+    killed: list[int] = []
+    stop = threading.Event()
+
+    def kill_first_worker() -> None:  # the scene folder being written is .tmp-SCENE-PID: kill that PID
+        split = out / "test"
+        while not stop.is_set() and not killed:
+            for tmp in split.glob(f"{TMP_PREFIX}000000-*") if split.is_dir() else ():
+                pid = int(tmp.name.rsplit("-", 1)[1])
+                if pid != os.getpid():
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
+                    break
+            time.sleep(0.002)
+
+    watcher = threading.Thread(target=kill_first_worker)
+    watcher.start()
+    try:
+        report = generate_dataset(_config(), out, progress=False, engine=RayEngine(2))
+    finally:
+        stop.set()
+        watcher.join()
+    assert killed, "no worker was caught rendering scene 0"
+    assert report.generated == [0, 1, 2]
+    _same_tree(local_dataset, out)  # complete, and no temporary folder of the killed worker left
+
+
+def test_a_ray_run_interrupted_is_finished_locally(cluster, config_file, local_dataset, tmp_path):
+    out = tmp_path / "Tiny"
+    argv = [sys.executable, "-m", "synth", "generate", str(config_file), "--out", str(out), "--engine", "ray",
+            "--address", cluster, "-q"]
+    proc = subprocess.Popen(argv, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 60
+    while not (out / "test" / "000000").is_dir() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted: finished scenes are kept" in err
+    finished = sorted(p.name for p in (out / "test").iterdir() if not p.name.startswith("."))
+    assert 1 <= len(finished) < 3, finished
+    report = generate_dataset(_config(), out, workers=1, progress=False)
+    assert len(report.skipped) == len(finished)
+    _same_tree(local_dataset, out)
+
+
+def test_a_bad_asset_fails_the_run_with_the_scene_and_the_workers_message(cluster, tmp_path):
+    """Flat (zero-volume) meshes pass the driver's checks but MuJoCo refuses them when a worker builds the
+    scene: a deterministic error, reported, not retried."""
+    import shutil
+
+    import numpy as np
+    import trimesh
+
+    from synth.objects.library import default_models_dir
+
+    models = tmp_path / "models"
+    shutil.copytree(default_models_dir(), models)
+    for ply in sorted(models.glob("obj_*.ply")):
+        mesh = trimesh.load(ply, process=False)
+        v = np.array(mesh.vertices)
+        v[:, 2] = 0.0
+        trimesh.Trimesh(v, mesh.faces, process=False).export(ply)
+        ply.with_suffix(".png").unlink(missing_ok=True)
+    t0 = time.perf_counter()
+    with pytest.raises(TaskFailed, match=r"scene [01] failed on a Ray worker: ValueError: .*mesh volume is too small"):
+        generate_dataset(_config(f"models_dir={models}"), tmp_path / "Bad", progress=False, engine=RayEngine(2))
+    assert time.perf_counter() - t0 < 60
+
+
+def test_workers_that_do_not_see_the_output_folder_are_refused(cluster, config_file, tmp_path):
+    """A driver whose workers each have a folder of their own (the probe's re-rooting, set for this job's
+    workers only) as nodes without a shared filesystem would: exit 2 and one line, nothing written."""
+    out = tmp_path / "data" / "Tiny"
+    out.parent.mkdir()
+    driver = (
+        "import sys, ray\n"
+        f"ray.init(address={cluster!r}, log_to_driver=False, runtime_env={{'env_vars': "
+        f"{{'POSEBOP_ENGINE_PROBE_REROOT': {str(tmp_path / 'node-disks')!r}}}}})\n"
+        "from synth.cli import main\n"
+        f"sys.exit(main(['generate', {str(config_file)!r}, '--out', {str(out)!r}, '--engine', 'ray']))\n")
+    run = subprocess.run([sys.executable, "-c", driver], cwd=tmp_path, env=_env(), capture_output=True, text=True,
+                         timeout=90)
+    assert run.returncode == 2, run.stderr
+    lines = [line for line in run.stderr.splitlines() if line.startswith("synth:")]
+    assert len(lines) == 1 and f"workers do not see {out.parent}" in lines[0]
+    assert "needs a filesystem that every node mounts" in lines[0]
+    assert list(out.parent.iterdir()) == []  # no dataset, no probe file left
+    assert any(p.name.startswith(PROBE_PREFIX) for p in (tmp_path / "node-disks").rglob("*"))
