@@ -105,6 +105,7 @@ def test_ray_gives_the_same_bytes_at_every_stage(cluster, local_dataset, tmp_pat
     for name, eng in (("local", None), ("ray", engine)):
         runs[name] = run_dataset(local_dataset, m_local.csv, cfg, tmp_path / name / "t.csv", engine=eng)
     assert runs["ray"].frames == runs["local"].frames == 24
+    assert runs["ray"].estimates_out == runs["local"].estimates_out > 0
     assert (tmp_path / "local" / "t.h5").read_bytes() == (tmp_path / "ray" / "t.h5").read_bytes()
 
     def without_time(csv: Path) -> list[str]:  # `time` is the measured wall time of each update
@@ -212,3 +213,18 @@ def test_workers_that_do_not_see_the_output_folder_are_refused(cluster, config_f
     assert "needs a filesystem that every node mounts" in lines[0]
     assert list(out.parent.iterdir()) == []  # no dataset, no probe file left
     assert any(p.name.startswith(PROBE_PREFIX) for p in (tmp_path / "node-disks").rglob("*"))
+
+
+def test_the_research_harness_runs_its_variants_as_ray_tasks_to_the_same_bytes(cluster, local_dataset, tmp_path):
+    from research.experiments import recall_precision, run_configs
+    from synth.measure import load_profile, measure_dataset
+    from tracker.config import load_config as tracker_config
+
+    det = measure_dataset(local_dataset, load_profile("cosypose"), tmp_path / "m", progress=False).csv
+    jobs = [(name, det, tracker_config(preset=name)) for name in ("const-pose-recall", "const-velocity-recall")]
+    h5s = {name: run_configs(local_dataset, jobs, tmp_path / name, [0, 1, 2], workers, log=lambda _: None)
+           for name, workers in (("local", 1), ("ray", RayEngine(2)))}
+    for tag, _, _ in jobs:
+        assert h5s["local"][tag].read_bytes() == h5s["ray"][tag].read_bytes()
+    scores = [recall_precision(local_dataset, [det], [0, 1, 2], w) for w in (1, RayEngine(2))]
+    assert scores[0] == scores[1]
