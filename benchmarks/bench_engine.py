@@ -139,6 +139,8 @@ def main() -> None:
     print(f"backend {BACKEND}, {os.cpu_count()} cores, --workers {args.workers}, {args.scenes} scenes x "
           f"{args.frames} frames of synth_hope_static (640x480), median of {args.repeats}; "
           f"datasets identical: {identical}")
+    print("per repeat (s): local " + " ".join(f"{x:.1f}" for x in rows["local_s"]) + "; ray "
+          + " ".join(f"{x:.1f}" for x in rows["ray_s"]) + "; ray.init " + " ".join(f"{x:.1f}" for x in rows["ray_init_s"]))
     print()
     print("| what | value |")
     print("|---|---|")

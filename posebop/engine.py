@@ -219,6 +219,20 @@ def _ray_module():
     return ray
 
 
+def _check_reachable(address: str) -> None:
+    """UserError when nothing answers at a ``HOST:PORT`` address (Ray itself would retry for minutes)."""
+    import socket
+
+    if address == "auto" or "://" in address or ":" not in address:
+        return
+    host, _, port = address.rpartition(":")
+    try:
+        with socket.create_connection((host, int(port)), timeout=5):
+            return
+    except (OSError, ValueError) as exc:
+        raise UserError(f"--address {address}: no Ray cluster answers there ({exc})") from None
+
+
 class RayEngine(Engine):
     """One Ray task per item. ``address``: a cluster (``auto``: the one ``ray start`` made on this machine,
     ``ray://host:port``, ``host:port``); None starts a local instance of ``workers`` CPUs (stopped by
@@ -237,6 +251,8 @@ class RayEngine(Engine):
                                           log_to_driver=True, configure_logging=True)
             if address is None:
                 kwargs["num_cpus"] = self.workers
+            else:
+                _check_reachable(address)
             try:
                 ray.init(address=address, **kwargs)
             except (ConnectionError, ValueError, RuntimeError) as exc:
@@ -283,8 +299,14 @@ class RayEngine(Engine):
             return ray.get(ref)
         except ray.exceptions.RayTaskError as exc:
             cause = exc.cause
-            if isinstance(cause, UserError):
-                raise type(cause)(f"{what}: {cause}") from None
+            if isinstance(cause, UserError):  # bad input, as the local engine reports it (exit 2)
+                try:
+                    err = type(cause)(f"{what}: {cause}")
+                except Exception:
+                    err = UserError(f"{what}: {cause}")
+                raise err from None
+            if isinstance(cause, OSError) and cause.filename is not None:  # the user's path, as locally
+                raise OSError(cause.errno, f"{what}: {cause.strerror}", cause.filename) from None
             first = str(cause).strip().splitlines()[0] if str(cause).strip() else ""
             raise TaskFailed(f"{what} failed on a Ray worker: {type(cause).__name__}: {first}\n"
                              f"the worker's traceback:\n{exc}") from None

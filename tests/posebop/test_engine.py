@@ -57,3 +57,15 @@ def test_address_without_ray_engine_is_bad_input(tmp_path, capsys):
     assert rc == 2
     assert "--address: only with --engine ray" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_an_address_where_no_cluster_answers_is_bad_input(tmp_path, capsys):
+    """One line, exit 2, in seconds (Ray itself retries for minutes); without Ray: the line says to install it."""
+    from synth.cli import main
+
+    rc = main(["generate", "synth_hope_static", "--out", str(tmp_path / "x"), "--num-scenes", "1", "--frames", "1",
+               "--engine", "ray", "--address", "127.0.0.1:1"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "--address 127.0.0.1:1: no Ray cluster answers there" in err or "Ray is not installed" in err
+    assert not (tmp_path / "x").exists()
