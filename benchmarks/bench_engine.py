@@ -66,8 +66,10 @@ def _same(a: Path, b: Path) -> bool:
     return not mismatch and not errors
 
 
-def _dataset_bytes(root: Path) -> int:
-    return sum(p.stat().st_size for p in (root / "test").rglob("*") if p.is_file())
+def _dataset_bytes(root: Path) -> tuple[int, int]:
+    """(bytes, files) of the scenes' files."""
+    files = [p for p in (root / "test").rglob("*") if p.is_file()]
+    return sum(p.stat().st_size for p in files), len(files)
 
 
 def main() -> None:
@@ -92,7 +94,7 @@ def main() -> None:
     rows: dict[str, list[float]] = {k: [] for k in ("local_s", "ray_s", "ray_init_s", "first_task_s", "noop_ms",
                                                     "noop_per_s")}
     identical = True
-    bytes_per_frame = 0.0
+    bytes_per_frame = files_per_frame = 0.0
     for _ in range(args.repeats):
         with tempfile.TemporaryDirectory(dir=os.environ.get("BENCH_TMP")) as tmp:
             t = time.perf_counter()
@@ -121,7 +123,8 @@ def main() -> None:
                 engine.close()
             identical &= _same(Path(tmp) / "local", Path(tmp) / "ray")
             rows["first_task_s"].append(_process_start())
-            bytes_per_frame = _dataset_bytes(Path(tmp) / "local") / frames
+            size, count = _dataset_bytes(Path(tmp) / "local")
+            bytes_per_frame, files_per_frame = size / frames, count / frames
 
     models = load_scene_models(cfg)
     model_load_s = statistics.median(_model_load(cfg) for _ in range(3))
@@ -139,8 +142,8 @@ def main() -> None:
     print(f"backend {BACKEND}, {os.cpu_count()} cores, --workers {args.workers}, {args.scenes} scenes x "
           f"{args.frames} frames of synth_hope_static (640x480), median of {args.repeats}; "
           f"datasets identical: {identical}")
-    print("per repeat (s): local " + " ".join(f"{x:.1f}" for x in rows["local_s"]) + "; ray "
-          + " ".join(f"{x:.1f}" for x in rows["ray_s"]) + "; ray.init " + " ".join(f"{x:.1f}" for x in rows["ray_init_s"]))
+    print("per repeat (s): " + "; ".join(f"{k} " + " ".join(f"{x:.1f}" for x in rows[k])
+                                         for k in ("local_s", "ray_s", "ray_init_s")))
     print()
     print("| what | value |")
     print("|---|---|")
@@ -155,7 +158,7 @@ def main() -> None:
     print(f"| empty tasks in flight, scheduling rate | {med['noop_per_s']:.0f} tasks/s |")
     print(f"| one frame, one process (render + ground truth + PNGs) | {frame_s * 1e3:.0f} ms = "
           f"{1 / frame_s:.1f} frames/s per core |")
-    print(f"| bytes written per frame | {bytes_per_frame / 1e6:.3f} MB |")
+    print(f"| written per frame | {bytes_per_frame / 1e6:.3f} MB in {files_per_frame:.1f} files |")
 
     # Projection: each core renders scenes back to back; a scene costs F frames plus one task round trip, each
     # worker pays its start and model load once, and the last wave of scenes may leave cores idle.
@@ -183,7 +186,8 @@ def main() -> None:
     for bw in (0.1e9, 1e9, 10e9):
         fps_max = bw / bytes_per_frame
         print(f"a shared filesystem taking {bw / 1e9:g} GB/s of writes caps generation at {fps_max:,.0f} frames/s "
-              f"= {fps_max * frame_s:,.0f} cores ({fps_max * frame_s / K:,.1f} nodes of {K})")
+              f"= {fps_max * frame_s:,.0f} cores ({fps_max * frame_s / K:,.1f} nodes of {K}), "
+              f"{fps_max * files_per_frame:,.0f} file creations/s")
 
 
 if __name__ == "__main__":
