@@ -100,13 +100,10 @@ class Engine:
 
 
 # ---------------------------------------------------------------------------------------------------- local
-_LOCAL_QUEUE = None
-
-
 def _local_init(env: Mapping[str, str], queue) -> None:
-    global _LOCAL_QUEUE, _REPORTER
+    """A pool process's start: its thread counts, and report() into the driver's queue."""
+    global _REPORTER
     os.environ.update(env)
-    _LOCAL_QUEUE = queue
     if queue is not None:
         _REPORTER = queue.put
 
