@@ -250,8 +250,8 @@ class RayEngine(Engine):
                 kwargs["num_cpus"] = self.workers
             else:
                 _check_reachable(address)
-            try:
-                ray.init(address=address, **kwargs)
+            try:  # "local": a new instance, even where RAY_ADDRESS or a running cluster would be joined otherwise
+                ray.init(address="local" if address is None else address, **kwargs)
             except (ConnectionError, ValueError, RuntimeError) as exc:
                 raise UserError(f"--address {address}: cannot connect to a Ray cluster: {exc}") from None
             self._started = True

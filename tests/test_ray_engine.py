@@ -55,7 +55,7 @@ def config_file(tmp_path_factory) -> Path:
 def cluster():
     """A local Ray instance of 2 CPUs for the module; yields its address (for drivers in subprocesses)."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         yield ray.get_runtime_context().gcs_address
     finally:
