@@ -1,7 +1,8 @@
 """--engine ray against the local engine, with real Ray: one local Ray instance of 2 CPUs started by this module
 (shared by its tests: Ray takes seconds to start), tiny scenes (160x120, a few frames).
 
-- a dataset, its simulated measurements, the tracker's output and the evaluation JSON are the same bytes;
+- a dataset, its simulated measurements, the tracker's output and the evaluation JSON are the same bytes (the
+  research harness's runs and scores too);
 - a worker killed in the middle of a scene: Ray runs the task again and the dataset is still the same bytes;
 - a Ray run interrupted (Ctrl-C) is finished by a local run, to the same bytes;
 - a bad asset fails the run naming the scene and giving the worker's message;
@@ -10,7 +11,6 @@
 """
 
 import filecmp
-import json
 import os
 import signal
 import subprocess
@@ -82,44 +82,11 @@ def _env() -> dict:
             "RAY_USAGE_STATS_ENABLED": "0"}
 
 
-def test_ray_gives_the_same_bytes_at_every_stage(cluster, local_dataset, tmp_path):
-    from poseeval.scoring import EvalSettings, evaluate
-    from synth.measure import load_profile, measure_dataset
-    from tracker.config import load_config as tracker_config
-    from tracker.offline import run_dataset
-
-    engine = RayEngine(2)
+def test_a_dataset_generated_with_ray_is_the_same_bytes(cluster, local_dataset, tmp_path):
     out = tmp_path / "Tiny"
-    report = generate_dataset(_config(), out, progress=False, engine=engine)
+    report = generate_dataset(_config(), out, progress=False, engine=RayEngine(2))
     assert report.generated == [0, 1, 2]
-    _same_tree(local_dataset, out)
-
-    profile = load_profile("cosypose")
-    m_local = measure_dataset(local_dataset, profile, tmp_path / "m-local", progress=False)
-    m_ray = measure_dataset(local_dataset, profile, tmp_path / "m-ray", progress=False, engine=engine)
-    _same_tree(tmp_path / "m-local", tmp_path / "m-ray")
-    assert m_ray.rows == m_local.rows > 0
-
-    cfg = tracker_config(preset="const-pose-recall")
-    runs = {}
-    for name, eng in (("local", None), ("ray", engine)):
-        runs[name] = run_dataset(local_dataset, m_local.csv, cfg, tmp_path / name / "t.csv", engine=eng)
-    assert runs["ray"].frames == runs["local"].frames == 24
-    assert runs["ray"].estimates_out == runs["local"].estimates_out > 0
-    assert (tmp_path / "local" / "t.h5").read_bytes() == (tmp_path / "ray" / "t.h5").read_bytes()
-
-    def without_time(csv: Path) -> list[str]:  # `time` is the measured wall time of each update
-        return [line.rsplit(",", 1)[0] for line in csv.read_text().splitlines()]
-
-    assert without_time(tmp_path / "local" / "t.csv") == without_time(tmp_path / "ray" / "t.csv")
-
-    settings = EvalSettings(workers=2)
-    scores = [evaluate(local_dataset, [m_local.csv, tmp_path / "local" / "t.csv"], settings, engine=eng)
-              for eng in (None, engine)]
-    from poseeval import report as eval_report
-
-    texts = [json.dumps(eval_report.to_json(s, settings, str(local_dataset))) for s in scores]
-    assert texts[0] == texts[1]
+    _same_tree(local_dataset, out)  # every file, scene_extra.h5 and the fingerprint included
 
 
 def test_a_worker_killed_mid_scene_is_retried_to_the_same_bytes(cluster, local_dataset, tmp_path):
@@ -228,3 +195,32 @@ def test_the_research_harness_runs_its_variants_as_ray_tasks_to_the_same_bytes(c
         assert h5s["local"][tag].read_bytes() == h5s["ray"][tag].read_bytes()
     scores = [recall_precision(local_dataset, [det], [0, 1, 2], w) for w in (1, RayEngine(2))]
     assert scores[0] == scores[1]
+
+
+def test_the_command_lines_take_engine_ray(cluster, local_dataset, tmp_path, capsys):
+    """synth measure, tracker run and tracker eval with --engine ray (this process's Ray instance) write what
+    they write with the local engine, and print the same summary lines."""
+    from synth.cli import main as synth
+    from tracker.cli import main as tracker
+
+    printed = {}
+    for engine in ("local", "ray"):
+        out = tmp_path / engine
+        assert synth(["measure", str(local_dataset), "--out", str(out), "--workers", "2", "--engine", engine]) == 0
+        csv = next(out.glob("*.csv"))
+        assert tracker(["run", str(local_dataset), "--detections", str(csv), "--preset", "const-pose-recall",
+                        "--out", str(out / "t" / "t.csv"), "--workers", "2", "--engine", engine]) == 0
+        local_csv = tmp_path / "local" / csv.name  # the JSON names the files it scored
+        assert tracker(["eval", str(local_dataset), str(local_csv), "--workers", "2", "--out", str(out / "e.json"),
+                        "--engine", engine]) == 0
+        printed[engine] = [line.replace(str(out), "OUT") for line in capsys.readouterr().out.splitlines()
+                           if not line.startswith(("update:", "evaluated in"))]  # timings
+    for name in ("cosypose_Tiny-test.csv", "cosypose_Tiny-test.sidecar.json", "t/t.h5", "e.json"):
+        assert (tmp_path / "local" / name).read_bytes() == (tmp_path / "ray" / name).read_bytes(), name
+
+    def without_time(csv: Path) -> list[str]:  # `time` is the measured wall time of each update
+        return [line.rsplit(",", 1)[0] for line in csv.read_text().splitlines()]
+
+    tracked = [without_time(tmp_path / engine / "t" / "t.csv") for engine in ("local", "ray")]
+    assert tracked[0] == tracked[1] and len(tracked[0]) > 1  # a header and estimates
+    assert printed["local"] == printed["ray"]
