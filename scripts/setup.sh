@@ -27,6 +27,12 @@ stamp=.venv/.installed-$(cat requirements.lock pyproject.toml | sha1sum | cut -c
 if [ ! -f "$stamp" ]; then
   echo "setup: installing Python packages (pinned in requirements.lock)"
   .venv/bin/python -m pip install -q --upgrade pip
+  # opencv-contrib-python-headless replaced opencv-python-headless (same cv2 module, plus SIFT): both installed fight
+  # over cv2, so remove the old one from a venv made before the swap (and the new one: they share cv2/'s files, so
+  # uninstalling one breaks the other; the lock below reinstalls it)
+  if .venv/bin/python -m pip show -q opencv-python-headless >/dev/null 2>&1; then
+    .venv/bin/python -m pip uninstall -q -y opencv-python-headless opencv-contrib-python-headless
+  fi
   .venv/bin/python -m pip install -q -r requirements.lock
   .venv/bin/python -m pip install -q --no-deps --no-build-isolation -e .
   rm -f .venv/.installed-*
