@@ -1,0 +1,5 @@
+import sys
+
+from poseestimate.cli import main
+
+sys.exit(main())
