@@ -28,12 +28,14 @@ class RgbSettings:
     """Parameters of the RGB method (defaults: what results/estimator.md was measured with)."""
 
     features: int = 2500  # SIFT features per frame at most
+    upscale: float = 1.0  # the frame is resized by this factor before SIFT (small, far objects: more features)
     contrast: float = 0.02  # SIFT contrast threshold (OpenCV's default 0.04 finds few features on these textures)
-    ratio: float = 0.8  # Lowe's ratio, against the best match to another object
+    ratio: float = 0.9  # Lowe's ratio, against the best match to another object
     knn: int = 6  # neighbours looked at per feature (the best of another object must be among them)
     flann_checks: int = 48
     ransac_px: float = 6.0  # PnP-RANSAC inlier threshold
     ransac_iters: int = 300
+    pnp: str = "epnp"  # RANSAC's minimal solver: epnp or sqpnp
     min_matches: int = 8  # an object with fewer matches is not tried
     min_inliers: int = 6  # a template hypothesis with fewer inliers is not refined
     min_verified: int = 12  # an estimate needs this many inliers after the refinement (render-and-compare)
@@ -43,8 +45,8 @@ class RgbSettings:
     refine_radius_px: float = 12.0  # a render feature matches image features this close to it only
     refine_ratio: float = 0.85
     refine_px: float = 2.0  # inlier threshold of the refinement
-    refine_max_move: float = 0.15  # x diameter: the refinement may move the template pose this far at most
-    refine_max_deg: float = 10.0  # and turn it this much
+    refine_max_move: float = 0.5  # x diameter: the refinement may move the template pose this far at most
+    refine_max_deg: float = 30.0  # and turn it this much (a planar face: the template pose may be its mirror)
     score_scale: float = 25.0  # score = 1 - exp(-inliers / score_scale)
     duplicate_frac: float = 0.3  # two estimates closer than this x the smaller diameter: keep the better one
 
@@ -109,6 +111,7 @@ class RgbEstimator:
             v = np.asarray(m.vertices, float)
             step = max(1, len(v) // 400)
             self.hull[oid] = v[::step]
+        self._flag = {"epnp": cv2.SOLVEPNP_EPNP, "sqpnp": cv2.SOLVEPNP_SQPNP}[settings.pnp]
         self.scene = None
         if settings.refine_iters > 0:
             from poseestimate.render import ModelScene
@@ -156,7 +159,7 @@ class RgbEstimator:
             kw = {"rvec": r, "tvec": t, "useExtrinsicGuess": True}
         ok, rvec, tvec, inl = cv2.solvePnPRansac(
             obj_pts.astype(np.float64), img_pts.astype(np.float64), self.K, None, iterationsCount=self.s.ransac_iters,
-            reprojectionError=px, confidence=0.999, flags=cv2.SOLVEPNP_EPNP if guess is None else
+            reprojectionError=px, confidence=0.999, flags=self._flag if guess is None else
             cv2.SOLVEPNP_ITERATIVE, **kw)
         if not ok or inl is None or len(inl) < 4:
             return None
@@ -249,10 +252,14 @@ class RgbEstimator:
         import cv2
 
         gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        f = self.s.upscale
+        if f != 1.0:
+            gray = cv2.resize(gray, None, fx=f, fy=f, interpolation=cv2.INTER_CUBIC)
         kps, desc = self.sift.detectAndCompute(gray, None)
         if desc is None or len(kps) < self.s.min_matches:
             return []
-        uv = np.array([k.pt for k in kps], dtype=np.float64)
+        # pixel centres: (u + 0.5) / f - 0.5 maps the resized image's coordinates back to the frame's
+        uv = (np.array([k.pt for k in kps], dtype=np.float64) + 0.5) / f - 0.5
         out: list[FrameEstimate] = []
         for obj_id, (qi, ti) in sorted(self._matches(desc).items()):
             qi, ti = qi.copy(), ti.copy()
