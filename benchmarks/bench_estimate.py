@@ -53,19 +53,21 @@ def main() -> None:
         est = RgbEstimator(tpl, models, cam.K, cam.width, cam.height, settings)
         setup = time.perf_counter() - t1 + (t1 - t0 if name.startswith("no") else 0.0)
         prof = cProfile.Profile()
-        times, dets = [], 0
+        times, cpu, dets = [], [], 0
         for im in images:
             prof.enable()
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             n = len(est.estimate(im))
             times.append(time.perf_counter() - t)
+            cpu.append(time.process_time() - c)
             prof.disable()
             dets += n
         est.close()
         total = sum(times)
         print(f"{name}: median {np.median(times):.3f} s/image (mean {np.mean(times):.3f}, max {np.max(times):.3f}), "
               f"{total / max(dets, 1):.3f} s per detection, {dets / len(images):.2f} detections/image, "
-              f"set-up {setup:.1f} s")
+              f"set-up {setup:.1f} s; CPU time median {np.median(cpu):.3f} s/image (what a shared machine's "
+              "load does not inflate)")
     stats = pstats.Stats(prof)
     by_stage: dict[str, float] = {}
     for (_, _, fn), (_, _, tottime, _, _) in stats.stats.items():

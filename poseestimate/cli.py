@@ -26,7 +26,7 @@ def cmd_build_templates(args: argparse.Namespace) -> int:
     from poseestimate.dataset import resolve_templates
     from poseestimate.templates import TemplateSettings, load_templates
 
-    settings = TemplateSettings(views=args.views)
+    settings = TemplateSettings(views=args.views, span_px=args.span_px, distance_m=(0.25, args.max_distance))
     if args.templates:
         check_output_path(Path(args.templates))
     with progress_bar(args, "models", "obj") as progress:
@@ -58,6 +58,10 @@ def build_parser() -> ArgumentParser:
     b.add_argument("models_dir", help="BOP models folder with textured PLYs (e.g. DATASET/models)")
     b.add_argument("--templates", help=_TEMPLATES_HELP)
     b.add_argument("--views", type=int, default=160, help="template views per model (default 160)")
+    b.add_argument("--span-px", type=float, default=180.0,
+                   help="template views at the distance where the model's diameter spans this many pixels "
+                        "(default 180: objects ~0.5 m from the camera; ~80 for ~1 m)")
+    b.add_argument("--max-distance", type=float, default=0.8, help="but at most this far, m (default 0.8)")
     b.add_argument("--rebuild", action="store_true", help="rebuild even when a matching template set exists")
     b.set_defaults(func=cmd_build_templates)
     r = sub.add_parser("run", help="estimate poses in every image of a dataset -> BOP results CSV + sidecar")
@@ -80,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     def command(args: argparse.Namespace) -> int:
         from posebop.cli import check_options
 
-        check_options(args, {"views": (4, 100000, False), "workers": (1, 1024, False)})
+        check_options(args, {"views": (4, 100000, False), "workers": (1, 1024, False), "span_px": (0, 10000, True),
+                             "max_distance": (0.25, 100, False)})
         return args.func(args)
 
     return run_cli("estimate", build_parser(), argv, command)
