@@ -152,3 +152,27 @@ def test_bad_input(tiny, templates, tmp_path, capsys):
     assert "not a readable template set" in capsys.readouterr().err
     for name in ("o1", "o2", "o3", "o4"):
         assert not (tmp_path / name).exists() or not any((tmp_path / name).iterdir())
+
+
+def test_interrupted_run_resumes_to_the_same_estimates(tiny, templates, tmp_path):
+    from poseestimate.dataset import _Job, _run_scene, estimate_dataset
+    from poseestimate.rgb import RgbSettings
+
+    fresh = estimate_dataset(tiny, tmp_path / "a", templates=templates)
+    assert fresh.resumed == 0 and fresh.rows == 3
+    # an interrupted run: scene 0 finished (its part file written), the merge never happened
+    parts = tmp_path / "b" / f".{fresh.csv.stem}.parts"
+    parts.mkdir(parents=True)
+    from posebop.layout import DatasetLayout
+
+    _run_scene(_Job(DatasetLayout(tiny), 0, templates, RgbSettings(), parts / "000000.json"))
+    resumed = estimate_dataset(tiny, tmp_path / "b", templates=templates)
+    assert resumed.resumed == 1 and not parts.exists()
+    a, _ = read_results(fresh.csv)
+    b, _ = read_results(resumed.csv)
+    # everything but the measured time repeats exactly: the estimator is deterministic
+    key = lambda r: (r.scene_id, r.im_id, r.obj_id, r.score)  # noqa: E731
+    assert [key(r) for r in a] == [key(r) for r in b]
+    assert all(np.array_equal(x.T_co, y.T_co) for x, y in zip(a, b, strict=True))
+    sa, sb = (json.loads(p.read_text())["columns"] for p in (fresh.sidecar, resumed.sidecar))
+    assert sa == sb
