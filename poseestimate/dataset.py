@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
@@ -63,6 +64,10 @@ def resolve_templates(models_dir: Path, templates: Path | None = None, rebuild: 
         built_with = TemplateSettings.from_dict(read_template_meta(path)["settings"])
         load_templates(path, fingerprint(models_dir, built_with))  # checks format and fingerprint
         return path
+    if progress is None:
+        # a run that needs its template set built first says so: it takes minutes, once per model set
+        print(f"estimate: building the template set of {models_dir} into {path} (once per model set)",
+              file=sys.stderr)
     save_templates(path, build_templates(models_dir, settings, progress))
     return path
 
