@@ -12,8 +12,10 @@ from pathlib import Path
 from posebop.cli import (
     ArgumentParser,
     add_common_options,
+    add_engine_options,
     add_scenes_option,
     check_output_path,
+    engine_from_args,
     progress_bar,
     run_cli,
 )
@@ -42,11 +44,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     from poseestimate.dataset import estimate_dataset
 
     check_output_path(Path(args.out), folder=True)
-    with progress_bar(args, "scenes", "sc") as progress:
+    with engine_from_args(args) as engine, progress_bar(args, "scenes", "sc") as progress:
         report = estimate_dataset(Path(args.dataset), Path(args.out), method=args.method,
                                   templates=Path(args.templates) if args.templates else None,
                                   rebuild_templates=args.rebuild_templates, split=args.split, scene_ids=args.scenes,
-                                  dataset_name=args.name, workers=args.workers, progress=progress)
+                                  dataset_name=args.name, workers=args.workers, progress=progress,
+                                  engine=engine)
     print(report)
     return 0
 
@@ -74,6 +77,7 @@ def build_parser() -> ArgumentParser:
     r.add_argument("--split", default="test", help="dataset split folder (default test)")
     r.add_argument("--name", help="dataset name in the CSV file name (default: the folder name)")
     r.add_argument("--workers", type=int, default=1, help="processes, one scene each (default 1)")
+    add_engine_options(r)
     add_scenes_option(r, what="scenes to estimate")
     r.set_defaults(func=cmd_run)
     add_common_options(p)

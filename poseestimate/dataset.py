@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from posebop.engine import Engine, LocalEngine, thread_env
 from posebop.errors import BopFormatError, UserError
 from posebop.formats.scene_extra import read_scene_extra
 from posebop.formats.sidecar import Sidecar, SidecarFrames, sidecar_path, write_sidecar
@@ -182,9 +183,11 @@ def estimate_dataset(dataset: Path, out_dir: Path, method: str = "sift", templat
                      rebuild_templates: bool = False, split: str = "test", scene_ids: Sequence[int] | None = None,
                      dataset_name: str | None = None, workers: int = 1, settings: RgbSettings | None = None,
                      template_settings: TemplateSettings | None = None,
-                     progress: Callable[[int, int], None] | None = None) -> EstimateReport:
+                     progress: Callable[[int, int], None] | None = None,
+                     engine: Engine | None = None) -> EstimateReport:
     """Estimate every (or the given) scene of ``dataset`` with ``method`` and write
-    ``out_dir/{method}_{dataset}-{split}.csv`` and its sidecar. UserError (exit 2) for a folder that is not a BOP
+    ``out_dir/{method}_{dataset}-{split}.csv`` and its sidecar, one scene per task of ``engine`` (default:
+    ``workers`` local processes; see :mod:`posebop.engine`). UserError (exit 2) for a folder that is not a BOP
     dataset, missing RGB images, untextured models or a template set of other models."""
     settings = settings or RgbSettings()
     if method not in METHODS:
@@ -213,19 +216,19 @@ def estimate_dataset(dataset: Path, out_dir: Path, method: str = "sift", templat
             todo.append(j)
     if progress is not None:
         progress(resumed, len(jobs))
-    if workers > 1 and len(todo) > 1:
-        import multiprocessing as mp
+    engine = engine if engine is not None else LocalEngine(workers)
+    # workers read the dataset and write their part files into out_dir: on Ray both must be shared folders
+    engine.check_shared(dataset, read_only=True)
+    engine.check_shared(out_dir)
+    done = [resumed]
 
-        # one scene per process; each builds its own matcher and renderer (GL contexts do not cross processes)
-        with mp.get_context("spawn").Pool(min(workers, len(todo))) as pool:
-            for k, _ in enumerate(pool.imap_unordered(_run_scene, todo)):
-                if progress is not None:
-                    progress(resumed + k + 1, len(jobs))
-    else:
-        for k, j in enumerate(todo):
-            _run_scene(j)
-            if progress is not None:
-                progress(resumed + k + 1, len(jobs))
+    def finished(*_) -> None:
+        done[0] += 1
+        if progress is not None:
+            progress(done[0], len(jobs))
+
+    # one scene per task; each builds its own matcher and renderer (GL contexts do not cross processes)
+    engine.map(_run_scene, todo, env=thread_env(), label=lambda j: f"scene {j.scene_id}", on_done=finished)
     rows: list[Estimate] = []
     n_px, bbox, tcol, times = [], [], [], []
     frames: dict[int, SidecarFrames] = {}

@@ -176,3 +176,25 @@ def test_interrupted_run_resumes_to_the_same_estimates(tiny, templates, tmp_path
     assert all(np.array_equal(x.T_co, y.T_co) for x, y in zip(a, b, strict=True))
     sa, sb = (json.loads(p.read_text())["columns"] for p in (fresh.sidecar, resumed.sidecar))
     assert sa == sb
+
+
+@pytest.mark.ray
+def test_engine_ray_gives_the_local_estimates(tiny, templates, tmp_path):
+    """``estimate run --engine ray`` (a local Ray instance started by the command) writes the local run's
+    estimates and sidecar: one Ray task per scene, each writing its part file into the shared output folder."""
+    pytest.importorskip("ray", reason="Ray is not installed (pip install 'temporal-pose[ray]'); make install "
+                                      "installs it")
+    outs = {}
+    for engine in ("local", "ray"):
+        out = tmp_path / engine
+        assert estimate_main(["run", str(tiny), "--out", str(out), "--templates", str(templates), "-q",
+                              "--engine", engine, "--workers", "2"]) == 0
+        outs[engine] = out / "sift_TinyEst-test.csv"
+    a, _ = read_results(outs["local"])
+    b, _ = read_results(outs["ray"])
+    key = lambda r: (r.scene_id, r.im_id, r.obj_id, r.score)  # noqa: E731
+    assert len(a) == 3 and [key(r) for r in a] == [key(r) for r in b]
+    assert all(np.array_equal(x.T_co, y.T_co) for x, y in zip(a, b, strict=True))
+    sa, sb = (json.loads(p.with_name(p.stem + ".sidecar.json").read_text())["columns"] for p in outs.values())
+    assert sa == sb
+    assert not any(p.name.startswith(".") for p in outs["ray"].parent.iterdir())  # no probe or part files left
