@@ -4,7 +4,8 @@ SEED ?=
 WORKERS ?= 2
 DATA ?= data
 
-.PHONY: install test test-perf test-all demo datasets static dynamic measurements experiments bench lint assets clean docs
+PHONY_ROBOT := robot-demo
+.PHONY: $(PHONY_ROBOT) install test test-perf test-all demo datasets static dynamic measurements experiments bench lint assets clean docs
 
 install:
 	@bash scripts/setup.sh
@@ -67,3 +68,6 @@ clean:
 
 docs: install  # docs/config.md from the config models (tests/synth/test_config_docs.py checks it is current)
 	$(PY) -m synth.config_docs
+
+robot-demo: install  # the closed-loop Panda tracking experiment (per-frame / tracker / ground truth), ~1-2 min
+	LP_NUM_THREADS=1 $(PY) -m robot run panda_tracking --out $(DATA)/robot-demo --overwrite

@@ -4,7 +4,7 @@ frame) with an exact pinhole K."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -54,6 +54,8 @@ class SceneSpec:
     boxes: Sequence[BoxSpec] = field(default_factory=tuple)
     shadows: bool = False
     background: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    # adds bodies of the caller's own (e.g. a robot for an external view) to the spec before it is compiled
+    decorate: Callable[[mujoco.MjSpec], None] | None = None
 
 
 def wood_texture(size: int = 256, rgb: tuple[float, float, float] = (0.55, 0.42, 0.3)) -> np.ndarray:
@@ -154,6 +156,8 @@ class BuiltScene:
         for name in ("main", "crop"):
             cam = cam_body.add_camera(name=name, quat=rotation_to_quat_wxyz(R_CV_MJ).tolist())
             configure_camera(cam, spec.K, spec.width, spec.height)
+        if spec.decorate is not None:
+            spec.decorate(s)
         self.model = s.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model

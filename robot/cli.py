@@ -1,0 +1,59 @@
+"""``robot``: the closed-loop Panda simulation (``robot run CONFIG --out DIR``, ``robot configs``)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from posebop.cli import ArgumentParser, add_common_options, progress_bar, run_cli
+
+DESCRIPTION = ("Closed-loop simulation of the paper's Panda tracking experiment: a hand camera, the simulated "
+               "per-frame estimator, the tracker and a Cartesian impedance controller keeping a constant relative "
+               "pose to a moving box; references from the per-frame estimates, the tracker and the ground truth.")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from robot.config import load_run_config
+    from robot.outputs import summary_table
+    from robot.run import run_scenario
+
+    cfg = load_run_config(args.config, args.set or [])
+    with progress_bar(args, "simulating", "tick") as bar:
+        summary = run_scenario(cfg, Path(args.out), str(args.config), lambda name, d, n: bar(d, n),
+                               overwrite=args.overwrite)
+    print(summary_table(summary), end="")
+    print(f"-> {args.out} (run.h5, summary.json, errors.png, control.png, video_*.mp4)")
+    return 0
+
+
+def cmd_configs(args: argparse.Namespace) -> int:
+    from posebop.resources import first_comment_line
+    from robot.config import CONFIGS_DIR, config_names
+
+    for name in config_names():
+        print(f"{name}: {first_comment_line(CONFIGS_DIR / f'{name}.yaml')}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = ArgumentParser(prog="robot", description=DESCRIPTION)
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run a closed-loop scenario (the three references) into a folder")
+    r.add_argument("config", help="YAML file or a bundled scenario name (see 'robot configs'), e.g. panda_tracking")
+    r.add_argument("--out", required=True, help="output folder (written in a temporary folder, then renamed)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (repeatable)")
+    r.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    r.set_defaults(func=cmd_run)
+    c = sub.add_parser("configs", help="list the bundled scenarios")
+    c.set_defaults(func=cmd_configs)
+    add_common_options(p)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_cli("robot", build_parser(), argv, lambda args: args.func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

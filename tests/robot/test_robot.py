@@ -1,0 +1,130 @@
+"""The closed loop with real MuJoCo physics and rendering, real pinocchio and the real tracker, at tiny sizes."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import h5py
+import numpy as np
+import pytest
+
+from posebop.errors import ConfigError
+from robot.cli import main
+from robot.config import ControllerConfig, OccluderConfig, OcclusionPhase, RobotRunConfig, load_run_config
+from robot.loop import build_scenario, run_variant
+from robot.perception import PoseBuffer
+
+
+def tiny_config(duration: float = 0.5, **kw) -> RobotRunConfig:
+    base = load_run_config("panda_tracking")
+    cam = replace(base.camera, width=64, height=48, fps=10.0, external_fps=5.0)
+    occ = OccluderConfig(phases=(OcclusionPhase(start=0.8, end=1.2, cover=1.0, slide_s=0.1),))
+    return replace(base, duration=duration, camera=cam, occluder=occ, video=False, distractors=("Ketchup",), **kw)
+
+
+def test_pose_buffer_picks_the_pose_of_the_image_time_not_the_arrival_time():
+    buf = PoseBuffer(1000)
+    for k in range(500):  # 1 kHz encoder poses: x = t
+        T = np.eye(4)
+        T[0, 3] = k * 1e-3
+        buf.push(k * 1e-3, T)
+    t_image, latency = 0.2004, 0.15
+    stamp, T = buf.at(t_image)
+    assert stamp == pytest.approx(0.200)
+    assert T[0, 3] == pytest.approx(0.200)
+    assert buf.at(t_image + latency)[1][0, 3] != pytest.approx(T[0, 3])
+    with pytest.raises(ValueError):
+        buf.push(0.1, np.eye(4))
+
+
+def test_estimates_carry_the_camera_pose_of_their_image_in_the_loop():
+    cfg = tiny_config(0.6)
+    sc = build_scenario(cfg)
+    rec = run_variant(sc, "ground_truth")
+    assert rec.estimates
+    for e in rec.estimates:
+        assert e["t_arrival"] == pytest.approx(e["t_image"] + cfg.estimator.latency)
+        assert e["t_pose"] == pytest.approx(e["t_image"], abs=1e-9)
+        k = int(round(e["t_image"] * cfg.controller.rate_hz))
+        # measured (noisy encoders, calibrated hand-eye) vs true camera at the image time: mm, not the
+        # distance the camera moved during the latency
+        assert np.linalg.norm(e["T_wc_measured"][:3, 3] - rec.ticks["T_wc"][k, :3, 3]) < 0.01
+
+
+def test_impedance_controller_converges_to_a_fixed_target_with_the_ground_truth_reference():
+    cfg = tiny_config(1.5)
+    # a still object: the DMP with zero weights and zero waypoint speeds between equal waypoints
+    dmp = replace(cfg.target.dmp, weight_scale=0.0, max_speed=0.0, max_angular_speed=0.0,
+                  max_waypoint_rotation_deg=0.0)
+    ws = ((0.05, 0.0, 0.25), (0.05, 0.0, 0.25))
+    cfg = replace(cfg, target=replace(cfg.target, dmp=dmp, workspace=ws))
+    sc = build_scenario(cfg)
+    # start 3 cm and ~3 deg off the desired pose: perturb the start joints
+    sc.q0 = sc.q0 + np.array([0.05, 0.03, 0.0, -0.04, 0.0, 0.03, 0.05])
+    rec = run_variant(sc, "ground_truth")
+    assert rec.stopped is None
+    err_t, err_r = rec.ticks["err_t"], rec.ticks["err_r"]
+    assert err_t[0] > 0.02
+    assert err_t[-1] < 0.003 and np.degrees(err_r[-1]) < 0.5  # the hand-eye calibration error remains
+    assert np.linalg.norm(rec.ticks["qd"][-1]) < 0.01
+
+
+def test_tracker_in_the_loop_run_writes_all_outputs(tmp_path):
+    out = tmp_path / "run"
+    cfg_file = tmp_path / "tiny.yaml"
+    cfg_file.write_text(
+        "duration: 2.0\nvariants: [tracker, per_frame]\ndistractors: [Ketchup]\nvideo: true\n"
+        "camera: {width: 64, height: 48, fps: 10.0, external_fps: 5.0}\n"
+        "occluder: {phases: [{start: 1.0, end: 1.4, cover: 1.0, slide_s: 0.1}]}\n")
+    assert main(["run", str(cfg_file), "--out", str(out), "-q"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"run.h5", "summary.json", "summary.md", "errors.png", "control.png", "config.yaml",
+            "video_tracker.mp4", "video_per_frame.mp4"} <= names
+    s = json.loads((out / "summary.json").read_text())
+    assert s["stopped"] is None
+    m = s["variants"]["tracker"]
+    assert m["simulated_s"] == pytest.approx(2.0)
+    assert m["within_joint_limits"] and m["phases"]["occluded"]["duration_s"] > 0.3
+    with h5py.File(out / "run.h5") as f:
+        assert f["tracker/ticks/q"].shape == (2000, 7)
+        assert f["tracker/estimates/T_co"].shape[0] > 0
+        assert "tracker_stats" in f["tracker"].attrs
+    assert not list(tmp_path.glob(".tmp-*"))
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("target.label=Teapot", "target.label: unknown HOPE object"),
+    ("target.standoff=1.5", "out of reach"),
+    ("panda.hand_eye_xyz=[0.0, 0.6, 0.0]", "outside the hand camera's view"),
+    ("target.unknown_key=1", "target.unknown_key"),
+    ("estimator.rate_hz=60.0", "estimator.rate_hz"),
+])
+def test_bad_configs_are_refused_with_one_line_and_exit_2(tmp_path, capsys, setting, message):
+    out = tmp_path / "run"
+    assert main(["run", "panda_tracking", "--out", str(out), "--set", setting, "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
+    assert not out.exists() and not list(tmp_path.glob(".tmp-*"))
+
+
+def test_an_unstable_gain_stops_the_run_cleanly_and_keeps_the_data(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["run", "panda_tracking", "--out", str(out), "-q", "--set", "duration=1.0", "--set", "video=false",
+            "--set", "variants=[ground_truth]", "--set", "camera.width=64", "--set", "camera.height=48",
+            "--set", "camera.fps=10.0", "--set", "controller.stiffness_r=20000.0",
+            "--set", "controller.damping_ratio=0.0", "--set", "controller.rate_hz=200.0"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "stopped" in err and "limit" in err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["stopped"] and s["variants"]["ground_truth"]["simulated_s"] < 1.0
+    with h5py.File(out / "run.h5") as f:
+        assert f["ground_truth/ticks/t"].shape[0] > 0
+
+
+def test_bundled_config_loads_and_unknown_config_is_refused():
+    assert load_run_config("panda_tracking").duration == 20.0
+    with pytest.raises(ConfigError):
+        load_run_config("no_such_config")
+    assert ControllerConfig().rate_hz == 1000.0
