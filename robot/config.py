@@ -55,7 +55,7 @@ class ControllerConfig:
                                  "task-space inertia Lambda's diagonal")
     nullspace_stiffness: Float = Field(5.0, ge=0.0, le=1000.0, description="N m/rad towards the start posture")
     max_error_t: Float = Field(0.05, gt=0.0, le=10.0, description="m")
-    max_error_r: Float = Field(0.25, gt=0.0, le=3.15, description="rad")
+    max_error_r: Float = Field(0.15, gt=0.0, le=3.15, description="rad")
 
 
 @config_model
@@ -71,6 +71,8 @@ class TargetConfig:
     standoff: Float = Field(0.35, gt=0.05, le=2.0, description="camera-to-object distance kept, m")
     view_from: Vec3 = Field((-0.6, 0.0, 1.0), description="direction from the object to the camera at t = 0 "
                             "(world); the desired relative pose T_oc is fixed in the object frame from there")
+    aim_offset: Vec3 = Field((0.0, 0.0, 0.0), description="the camera looks at the object centre plus this (world, "
+                             "at t = 0), m")
 
 
 @config_model

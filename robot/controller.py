@@ -19,7 +19,7 @@ from robot.config import ControllerConfig
 from robot.model import PandaArm
 
 LIMIT_ZONE = 0.2  # rad
-LIMIT_GAIN = 0.6  # fraction of the effort limit pushed back at the joint limit
+LIMIT_GAIN = 1.0  # fraction of the effort limit pushed back at the joint limit
 
 
 def saturate(v: np.ndarray, limit: float) -> np.ndarray:

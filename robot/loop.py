@@ -100,7 +100,8 @@ def build_scenario(cfg: RobotRunConfig, source: str = "<config>") -> Scenario:
     view = np.asarray(cfg.target.view_from, float)
     p_c0 = p_o0 + cfg.target.standoff * view / np.linalg.norm(view)
     try:
-        T_wc0 = look_at(p_c0, p_o0)
+        aim = p_o0 + np.asarray(cfg.target.aim_offset, float)
+        T_wc0 = look_at(p_c0, aim)
     except ValueError:
         raise ConfigError(f"{source}: target.view_from: must not be vertical (the camera's x axis is kept "
                           "horizontal)") from None
@@ -112,11 +113,11 @@ def build_scenario(cfg: RobotRunConfig, source: str = "<config>") -> Scenario:
     inside = (uv[:, 0] >= 0) & (uv[:, 0] < cfg.camera.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cfg.camera.height)
     if not np.any(inside):
         raise ConfigError(f"{source}: target: object {models[target_id].name} is outside the hand camera's view "
-                          "at the desired relative pose (target.standoff / target.view_from / panda.hand_eye_xyz "
-                          "/ camera), i.e. for the whole run")
+                          "at the desired relative pose (target.standoff / target.view_from / target.aim_offset / "
+                          "camera), i.e. for the whole run")
     T_fc = hand_eye_transform(cfg.panda.hand_eye_xyz)
     try:
-        q0 = nominal_configuration(_robot_cfg(cfg, p_c0, p_o0), T_fc)
+        q0 = nominal_configuration(_robot_cfg(cfg, p_c0, aim), T_fc)
         for t in np.arange(1.0, cfg.duration + 1e-9, 1.0):
             T_wc = path.at(np.array([t]))[0][0] @ T_oc_des
             nominal_configuration(_robot_cfg(cfg, T_wc[:3, 3], T_wc[:3, 3] + T_wc[:3, 2]), T_fc)
@@ -203,17 +204,21 @@ def estimator_profile(cfg: RobotRunConfig):
     return load_profile(cfg.estimator.profile, [f"detection.correlation={rho:.6g}"])
 
 
-def select_track(tracks, obj_id: int, followed: int | None):
-    """The reference track of label ``obj_id``: the followed one while it is valid; else the valid one with the
-    highest score (a second track of the label, e.g. of flipped estimates, never takes a valid followed track
-    over); with none valid (an occlusion: the covariance grows past the thresholds) the followed one while it
-    lives, so the robot follows its extrapolation; else None."""
+STALE_S = 0.6  # a followed track unmeasured this long gives way to another valid track of the label
+
+
+def select_track(tracks, obj_id: int, followed: int | None, t: float):
+    """The reference track of label ``obj_id``: the followed one while it lives, unless it went unmeasured for
+    ``STALE_S`` and another track of the label is valid (re-acquired after an occlusion); with no followed track
+    the valid one with the highest score; else None. Sticking to the followed track keeps a second track of the
+    label (e.g. of flipped estimates) from taking the robot over, and through an occlusion, when no track is
+    valid (the covariance grows past the thresholds), the robot follows the followed track's extrapolation."""
     mine = next((tr for tr in tracks if tr.track_id == followed), None) if followed is not None else None
-    if mine is not None and mine.valid:
+    if mine is not None and t - mine.t_last < STALE_S:
         return mine
     best = None
     for tr in tracks:
-        if tr.obj_id == obj_id and tr.valid and (best is None or tr.score > best.score):
+        if tr.obj_id == obj_id and tr.valid and tr is not mine and (best is None or tr.score > best.score):
             best = tr
     return best if best is not None else mine
 
@@ -274,7 +279,7 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
     rec = Record(variant)
     keys = {"t": (), "q": (7,), "qd": (7,), "tau": (7,), "tau_cmd": (7,), "T_wf": (4, 4), "twist": (6,),
             "T_wo_ref": (4, 4), "ref_valid": (), "T_wo_gt": (4, 4), "T_wc": (4, 4), "cover": (),
-            "err_t": (), "err_r": (), "track_sigma_t": ()}
+            "err_t": (), "err_r": (), "track_sigma_t": (), "track_id": ()}
     ticks = {k: np.full((n,) + s, np.nan) for k, s in keys.items()}
     frames_t, frames_vis = [], []
     path_T, path_tw = sc.path.at(np.arange(n) * dt)
@@ -320,13 +325,14 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
             elif variant == "per_frame":
                 ref_valid = held_valid
             elif tracker is not None:
-                best = select_track(tracker.predict(t), sc.target_id, followed)
+                best = select_track(tracker.predict(t), sc.target_id, followed, t)
                 ref_valid = best is not None and best.valid
                 have_track = best is not None
                 if best is not None:
                     followed = best.track_id
                     T_wo_ref = best.T_wo
                     ticks["track_sigma_t"][k] = math.sqrt(max(np.trace(best.cov[3:, 3:]), 0.0))
+                    ticks["track_id"][k] = best.track_id
             out = ctrl.step(q, qd, T_wo_ref @ T_des_cf)
             tau = np.clip(out.tau, -arm.effort, arm.effort)
             T_wc = out.T_wf @ sc.T_fc

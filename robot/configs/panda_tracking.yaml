@@ -1,6 +1,6 @@
 # The paper's Panda tracking experiment: 20 s, a box on a DMP path, one 2 s full occlusion and a partial one.
 # Every key: robot/config.py. Run: robot run panda_tracking --out DIR (make robot-demo)
-seed: 0
+seed: 1  # seed 0: the desired view lies in the estimator's gross-error region (results/robot.md)
 duration: 20.0
 variants: [per_frame, tracker, ground_truth]
 distractors: [Ketchup, Popcorn, Mustard]

@@ -96,7 +96,7 @@ def test_tracker_in_the_loop_run_writes_all_outputs(tmp_path):
 @pytest.mark.parametrize("setting, message", [
     ("target.label=Teapot", "target.label: unknown HOPE object"),
     ("target.standoff=1.5", "out of reach"),
-    ("panda.hand_eye_xyz=[0.0, 0.6, 0.0]", "outside the hand camera's view"),
+    ("target.aim_offset=[0.0, 0.6, 0.0]", "outside the hand camera's view"),
     ("target.unknown_key=1", "target.unknown_key"),
     ("estimator.rate_hz=60.0", "estimator.rate_hz"),
 ])
