@@ -4,8 +4,7 @@ SEED ?=
 WORKERS ?= 2
 DATA ?= data
 
-PHONY_ROBOT := robot-demo
-.PHONY: $(PHONY_ROBOT) install test test-perf test-all demo datasets static dynamic measurements experiments bench lint assets clean docs
+.PHONY: install test test-perf test-all demo datasets static dynamic measurements experiments bench lint assets clean docs
 
 install:
 	@bash scripts/setup.sh
@@ -69,5 +68,6 @@ clean:
 docs: install  # docs/config.md from the config models (tests/synth/test_config_docs.py checks it is current)
 	$(PY) -m synth.config_docs
 
+.PHONY: robot-demo
 robot-demo: install  # the closed-loop Panda tracking experiment (per-frame / tracker / ground truth), ~1-2 min
 	LP_NUM_THREADS=1 $(PY) -m robot run panda_tracking --out $(DATA)/robot-demo --overwrite

@@ -175,7 +175,8 @@ class FrameComposer:
             if T_wo is not None:
                 self._draw(img, self._sil(self.mesh, T_cw @ T_wo, sc.K, W, H), color, 1)
         text = f"{LABELS[self.variant]}  t={info['t']:5.2f}s  {PHASES[info['phase']]}"
-        cv2.putText(img, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+        for color, width in (((0, 0, 0), 3), ((255, 255, 255), 1)):  # outlined: readable on the white sheet too
+            cv2.putText(img, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, color, width, cv2.LINE_AA)
         self.writer.write(np.concatenate([img, ext], axis=1))
 
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("posebop", "poseeval", "poserender", "synth", "tracker")
+PACKAGES = ("posebop", "poseeval", "poserender", "synth", "tracker", "robot")
 # What a clean checkout would not hand to the build (caches, local data, earlier builds).
 _NOT_SOURCE = {".git", ".venv", "data", "build", "dist", "__pycache__", ".pytest_cache", ".ruff_cache"}
 TINY = ["--num-scenes", "1", "--frames", "10", "--set", "name=Tiny", "--set", "scene.objects.count=[4, 4]",
@@ -113,6 +113,7 @@ def test_installed_packages_and_bundled_files_come_from_the_wheel_not_the_checko
     assert {line.split()[0] for line in configs} >= {"synth_hope_static", "synth_hope_dynamic", "demo_static"}
     assert all(len(line.split()) > 3 for line in configs)  # each with its description
     assert "const-pose-recall" in _run(bin_dir, tmp_path, "tracker", "presets")
+    assert _run(bin_dir, tmp_path, "robot", "configs").startswith("panda_tracking: ")
 
 
 def test_installed_console_scripts_run_generate_measure_track_eval(installed, tmp_path):

@@ -128,3 +128,12 @@ def test_bundled_config_loads_and_unknown_config_is_refused():
     with pytest.raises(ConfigError):
         load_run_config("no_such_config")
     assert ControllerConfig().rate_hz == 1000.0
+
+
+def test_one_seed_fixes_the_run():
+    cfg = tiny_config(0.5)
+    a = run_variant(build_scenario(cfg), "per_frame")
+    b = run_variant(build_scenario(cfg), "per_frame")
+    for key in ("q", "tau", "T_wo_ref", "err_t"):
+        np.testing.assert_array_equal(a.ticks[key], b.ticks[key])
+    assert [len(e["detections"]) for e in a.estimates] == [len(e["detections"]) for e in b.estimates]
