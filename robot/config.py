@@ -142,6 +142,12 @@ class RobotRunConfig:
                                          description="key=value overrides of the preset; the default loosens the "
                                          "confidence thresholds tuned on 30 fps video for 5 Hz estimates arriving "
                                          "0.15 s late, and keeps an unseen track for 2.5 s (through the occlusion)")
+    tracker_max_extrapolation_s: Float = Field(0.55, ge=0.0, le=600.0, description="the tracker reference is "
+                                               "extrapolated at most this long past its track's last measurement, "
+                                               "then held: the default is the estimator's latency plus two "
+                                               "estimate periods (0.15 + 2 x 0.2 s: the normal lead plus one "
+                                               "missed estimate); beyond it the constant-velocity extrapolation "
+                                               "of the 5 Hz estimates' velocity drifts faster than the box moves")
     video: Bool = Field(True, description="write the side-by-side video")
     panda: PandaConfig = PandaConfig()
     controller: ControllerConfig = ControllerConfig()

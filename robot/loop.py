@@ -2,8 +2,11 @@
 the tracker, and the impedance controller whose reference comes from one of three sources:
 
 - ``per_frame``: the newest estimate of the target label (highest score in its image), held until the next;
-- ``tracker``: ``RealtimeTracker.predict(t)`` every tick, the valid track of the target label with the highest
-  score (the tracker is updated when an estimate arrives, with the image's time and camera pose);
+- ``tracker``: the ``RealtimeTracker``'s prediction at ``t`` every tick (``predict_tracks`` on its newest
+  snapshot, what ``RealtimeTracker.predict`` computes, with the snapshot taken ``TRACKER_UPDATE_S`` after each
+  update), the track of the target label chosen by :func:`select_track`, extrapolated at most
+  ``tracker_max_extrapolation_s`` past its last measurement (the tracker is updated when an estimate arrives,
+  with the image's time and camera pose);
 - ``ground_truth``: the object's true pose (the ideal reference).
 
 :func:`build_scenario` draws everything a seed fixes (object path, distractors, hand-eye error) and checks the
@@ -204,23 +207,33 @@ def estimator_profile(cfg: RobotRunConfig):
     return load_profile(cfg.estimator.profile, [f"detection.correlation={rho:.6g}"])
 
 
-STALE_S = 0.6  # a followed track unmeasured this long gives way to another valid track of the label
+TRACKER_UPDATE_S = 0.01  # simulated time the tracker's update may take before its state is used: 10 ms, the
+# p99 of RealtimeTracker's update (BENCHMARKS.md); the loop sends the update when an estimate arrives, runs the
+# physics on, and takes the worker's snapshot at this fixed delay, so that runs stay deterministic while the
+# worker computes on the other core (waiting at once for it cost the 1 kHz loop the worker's whole update)
 
 
-def select_track(tracks, obj_id: int, followed: int | None, t: float):
-    """The reference track of label ``obj_id``: the followed one while it lives, unless it went unmeasured for
-    ``STALE_S`` and another track of the label is valid (re-acquired after an occlusion); with no followed track
-    the valid one with the highest score; else None. Sticking to the followed track keeps a second track of the
-    label (e.g. of flipped estimates) from taking the robot over, and through an occlusion, when no track is
-    valid (the covariance grows past the thresholds), the robot follows the followed track's extrapolation."""
+def select_track(tracks, obj_id: int, followed: int | None, t: float = 0.0):
+    """The reference track of label ``obj_id`` among ``tracks`` (``TrackState``s): the followed one while it is
+    valid; else the valid one measured most recently (the highest score breaking ties); with none valid, the
+    most recently measured confirmed track (two measurements or more) measured after the followed one (after an
+    occlusion the estimates that started a new track are the newest evidence of where the object is, the
+    followed track only its extrapolation; one unconfirmed estimate, often a flip, does not take over); else the
+    followed one; else the newest track of the label; else None. Sticking to a valid followed track keeps a second
+    track of the label (e.g. of flipped estimates) from taking the robot over."""
     mine = next((tr for tr in tracks if tr.track_id == followed), None) if followed is not None else None
-    if mine is not None and t - mine.t_last < STALE_S:
+    if mine is not None and mine.valid:
         return mine
-    best = None
-    for tr in tracks:
-        if tr.obj_id == obj_id and tr.valid and tr is not mine and (best is None or tr.score > best.score):
-            best = tr
-    return best if best is not None else mine
+    label = [tr for tr in tracks if tr.obj_id == obj_id]
+    valid = [tr for tr in label if tr.valid]
+    if valid:
+        return max(valid, key=lambda tr: (tr.t_last, tr.score))
+    newer = [tr for tr in label if tr.n_meas >= 2 and (mine is None or tr.t_last > mine.t_last)]
+    if newer:
+        return max(newer, key=lambda tr: (tr.t_last, tr.score))
+    if mine is not None:
+        return mine
+    return max(label, key=lambda tr: (tr.t_last, tr.score)) if label else None
 
 
 def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray, np.ndarray, dict], None]
@@ -268,6 +281,12 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
         from tracker.realtime import RealtimeTracker
 
         tracker = RealtimeTracker(load_config(preset=cfg.tracker_preset, overrides=list(cfg.tracker_set)), sc.infos)
+    from tracker.snapshot import EMPTY_BATCH, predict_tracks
+
+    snap = EMPTY_BATCH
+    tracker_radius = {int(k): float(v.bounding_sphere_radius) for k, v in sc.infos.items()}
+    sync_at: float | None = None  # when the tracker's state of the newest update is taken (see TRACKER_UPDATE_S)
+    max_extra = cfg.tracker_max_extrapolation_s
 
     buf = PoseBuffer(int(rate * (cfg.estimator.latency + 2.0 / cfg.estimator.rate_hz + 1.0)))
     T_cf_meas = invert(sc.T_fc_measured)
@@ -318,19 +337,31 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
                 held_valid = bool(tgt)
                 if tracker is not None:
                     tracker.update(e["t_image"], T_wc_img, [Detection(d.obj_id, d.T_co, d.n_px, d.score)
-                                                            for d in dets], wait=True)
+                                                            for d in dets])
+                    sync_at = t + TRACKER_UPDATE_S
                 rec.estimates.append(e)
             if variant == "ground_truth":
                 T_wo_ref = path_T[k]
             elif variant == "per_frame":
                 ref_valid = held_valid
             elif tracker is not None:
-                best = select_track(tracker.predict(t), sc.target_id, followed, t)
+                if sync_at is not None and t >= sync_at - 1e-9:
+                    # the worker had TRACKER_UPDATE_S of simulated time (physics ran meanwhile): take its state
+                    tracker.sync()
+                    snap = tracker.snapshot()
+                    sync_at = None
+                best = select_track(predict_tracks(snap, t, tracker.config, tracker_radius), sc.target_id,
+                                    followed, t)
                 ref_valid = best is not None and best.valid
                 have_track = best is not None
                 if best is not None:
                     followed = best.track_id
                     T_wo_ref = best.T_wo
+                    if t - best.t_last > max_extra:
+                        # extrapolate at most max_extra past the last measurement, then hold that pose
+                        T_wo_ref = next(tr.T_wo for tr in predict_tracks(snap, best.t_last + max_extra,
+                                                                         tracker.config, tracker_radius)
+                                        if tr.track_id == best.track_id)
                     ticks["track_sigma_t"][k] = math.sqrt(max(np.trace(best.cov[3:, 3:]), 0.0))
                     ticks["track_id"][k] = best.track_id
             out = ctrl.step(q, qd, T_wo_ref @ T_des_cf)

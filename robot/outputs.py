@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from posebop.geometry import invert
+from posebop.geometry import invert, rotation_angle, so3_log_batch
 from robot.loop import Record, Scenario
 from robot.perception import PHASES, phase_of
 
@@ -30,7 +30,8 @@ def _p95(x: np.ndarray) -> float:
 def metrics(rec: Record, sc: Scenario) -> dict:
     """RMS and p95 of the relative-pose error (mm, deg) per phase, the hand's linear / angular acceleration
     RMS (m/s^2, rad/s^2, finite differences of the 1 kHz flange twist), the torque-rate RMS (N m/s, norm over
-    the joints), the time with no valid reference and the smallest distance to a joint limit (deg)."""
+    the joints), the time with no valid reference, the smallest distance to a joint limit (deg), and under
+    ``reference`` the commanded object pose's own error and steppiness (:func:`reference_metrics`)."""
     tk = rec.ticks
     dt = 1.0 / sc.cfg.controller.rate_hz
     phase = np.array([phase_of(c) for c in tk["cover"]])
@@ -41,6 +42,7 @@ def metrics(rec: Record, sc: Scenario) -> dict:
         et, er = tk["err_t"][sel] * 1000.0, np.degrees(tk["err_r"][sel])
         out["phases"][name] = {"duration_s": float(sel.sum() * dt), "err_t_rms_mm": _rms(et), "err_t_p95_mm": _p95(et),
                                "err_r_rms_deg": _rms(er), "err_r_p95_deg": _p95(er)}
+    out["reference"] = reference_metrics(rec, phase, dt)
     acc = np.diff(tk["twist"], axis=0) / dt
     out["hand_acc_lin_rms"] = _rms(np.linalg.norm(acc[:, :3], axis=1))
     out["hand_acc_ang_rms"] = _rms(np.linalg.norm(acc[:, 3:], axis=1))
@@ -55,6 +57,35 @@ def metrics(rec: Record, sc: Scenario) -> dict:
     out["estimates"] = len(rec.estimates)
     out["estimates_with_target"] = int(sum(any(d.obj_id == sc.target_id for d in e["detections"])
                                            for e in rec.estimates))
+    return out
+
+
+def reference_metrics(rec: Record, phase: np.ndarray, dt: float) -> dict:
+    """Perception apart from control: the commanded object pose ``T_wo_ref`` against the object's true pose
+    ``T_wo_gt``, per phase (RMS / p95, mm and deg), and how steppy the reference is: the RMS of its jump at the
+    ticks where an estimate arrived (mm, deg) and the RMS of its 1 kHz second difference (translation,
+    ``|p[k+1] - 2 p[k] + p[k-1]| / dt^2`` in m/s^2, and rotation, the rotation vector of ``R[k]^T R[k+1]``
+    differenced, rad/s^2). The ground-truth reference has zero error and the object's own acceleration as its second
+    difference."""
+    tk = rec.ticks
+    ref, gt = tk["T_wo_ref"], tk["T_wo_gt"]
+    et = np.linalg.norm(ref[:, :3, 3] - gt[:, :3, 3], axis=1) * 1000.0
+    er = np.degrees(rotation_angle(np.einsum("nji,njk->nik", ref[:, :3, :3], gt[:, :3, :3])))
+    out: dict = {"phases": {}}
+    for p, name in enumerate(PHASES):
+        sel = phase == p
+        out["phases"][name] = {"err_t_rms_mm": _rms(et[sel]), "err_t_p95_mm": _p95(et[sel]),
+                               "err_r_rms_deg": _rms(er[sel]), "err_r_p95_deg": _p95(er[sel])}
+    n = len(ref)
+    step_t = np.linalg.norm(np.diff(ref[:, :3, 3], axis=0), axis=1)  # step_t[k - 1]: from tick k - 1 to k
+    step_r = rotation_angle(np.einsum("nji,njk->nik", ref[:-1, :3, :3], ref[1:, :3, :3]))
+    arr = np.array(sorted({int(round(e["t_arrival"] / dt)) for e in rec.estimates}), dtype=np.int64)
+    arr = arr[(arr >= 1) & (arr < n)]
+    out["jump_at_arrival_t_rms_mm"] = _rms(step_t[arr - 1] * 1000.0)
+    out["jump_at_arrival_r_rms_deg"] = _rms(np.degrees(step_r[arr - 1]))
+    out["second_diff_t_rms"] = _rms(np.linalg.norm(np.diff(ref[:, :3, 3], 2, axis=0), axis=1) / dt**2)
+    w = so3_log_batch(np.einsum("nji,njk->nik", ref[:-1, :3, :3], ref[1:, :3, :3]))  # rotation per tick
+    out["second_diff_r_rms"] = _rms(np.linalg.norm(np.diff(w, axis=0), axis=1) / dt**2)
     return out
 
 
@@ -201,7 +232,21 @@ def summary_table(summary: dict) -> str:
                     f"{m['torque_rate_rms']:.1f} | {m['no_valid_reference_s']:.2f} | "
                     f"{'yes' if m['within_joint_limits'] else 'no'} ({m['min_joint_limit_margin_deg']:.1f}) | "
                     f"{m['real_time_factor']:.2f} | {m['stopped'] or 'no'} |")
-    return head + "\n".join(rows) + ctrl + "\n".join(crow) + "\n"
+    ref = ("\n\n| reference | reference error t RMS vis / partial / occl (mm) | angle RMS vis / partial / occl (deg) | "
+           "jump at arrival RMS (mm / deg) | 2nd difference RMS (m/s^2 / rad/s^2) |\n|---|---|---|---|---|\n")
+    rrow = []
+    for name, m in summary["variants"].items():
+        r = m["reference"]
+        et = " / ".join(_num(r["phases"][p]["err_t_rms_mm"], 1) for p in PHASES)
+        er = " / ".join(_num(r["phases"][p]["err_r_rms_deg"], 2) for p in PHASES)
+        rrow.append(f"| {LABELS[name]} | {et} | {er} | {_num(r['jump_at_arrival_t_rms_mm'], 2)} / "
+                    f"{_num(r['jump_at_arrival_r_rms_deg'], 2)} | {_num(r['second_diff_t_rms'], 1)} / "
+                    f"{_num(r['second_diff_r_rms'], 1)} |")
+    return head + "\n".join(rows) + ctrl + "\n".join(crow) + ref + "\n".join(rrow) + "\n"
+
+
+def _num(v: float | None, digits: int) -> str:
+    return "-" if v is None or not math.isfinite(v) else f"{v:.{digits}f}"
 
 
 def write_summary(path: Path, summary: dict) -> None:
