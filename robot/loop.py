@@ -287,6 +287,7 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
     tracker_radius = {int(k): float(v.bounding_sphere_radius) for k, v in sc.infos.items()}
     sync_at: float | None = None  # when the tracker's state of the newest update is taken (see TRACKER_UPDATE_S)
     max_extra = cfg.tracker_max_extrapolation_s
+    held: tuple | None = None  # ((track id, its last measurement time), the pose held from max_extra after it)
 
     buf = PoseBuffer(int(rate * (cfg.estimator.latency + 2.0 / cfg.estimator.rate_hz + 1.0)))
     T_cf_meas = invert(sc.T_fc_measured)
@@ -359,9 +360,12 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
                     T_wo_ref = best.T_wo
                     if t - best.t_last > max_extra:
                         # extrapolate at most max_extra past the last measurement, then hold that pose
-                        T_wo_ref = next(tr.T_wo for tr in predict_tracks(snap, best.t_last + max_extra,
-                                                                         tracker.config, tracker_radius)
-                                        if tr.track_id == best.track_id)
+                        key = (best.track_id, best.t_last)
+                        if held is None or held[0] != key:
+                            held = (key, next(tr.T_wo for tr in predict_tracks(snap, best.t_last + max_extra,
+                                                                               tracker.config, tracker_radius)
+                                              if tr.track_id == best.track_id))
+                        T_wo_ref = held[1]
                     ticks["track_sigma_t"][k] = math.sqrt(max(np.trace(best.cov[3:, 3:]), 0.0))
                     ticks["track_id"][k] = best.track_id
             out = ctrl.step(q, qd, T_wo_ref @ T_des_cf)
