@@ -7,7 +7,8 @@ reference the visible / partial / occluded relative-pose error RMS of the hand (
 error RMS (``T_wo_ref`` vs the object's true pose, mm, deg), the reference's jump at estimate arrivals, the
 hand's linear acceleration RMS, the time with no valid reference, whether the run stayed within the joint
 limits and the real-time factor (simulated / wall seconds of that run, on this machine, with whatever else runs
-on it, the load average printed with it); then the mean and standard deviation over the seeds.
+on it, the load average printed with it); then the mean and standard deviation over the seeds
+(mean±std) and the median.
 """
 
 from __future__ import annotations
@@ -82,8 +83,10 @@ def main() -> None:
     for name, rs in rows.items():
         mean = {k: float(np.nanmean([r[k] for r in rs])) for k in rs[0] if k != "limits"}
         std = {k: float(np.nanstd([r[k] for r in rs])) for k in rs[0] if k != "limits"}
+        med = {k: float(np.nanmedian([r[k] for r in rs])) for k in rs[0] if k != "limits"}
         print(f"| {seeds} | {LABELS[name]} | " +
               " | ".join(cells(mean, lambda k, d, m=mean, sd=std: f"{m[k]:.{d}f}±{sd[k]:.{d}f}")) + " |")
+        print(f"| {seeds} (median) | {LABELS[name]} | " + " | ".join(cells(med)) + " |")
 
 
 if __name__ == "__main__":

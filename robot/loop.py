@@ -215,7 +215,7 @@ TRACKER_UPDATE_S = 0.01  # simulated time the tracker's update may take before i
 
 def select_track(tracks, obj_id: int, followed: int | None, t: float = 0.0):
     """The reference track of label ``obj_id`` among ``tracks`` (``TrackState``s): the followed one while it is
-    valid; else the valid one measured most recently (the highest score breaking ties); with none valid, the
+    valid; else the valid one with the highest score (the issue's rule: the most confident); with none valid, the
     most recently measured confirmed track (two measurements or more) measured after the followed one (after an
     occlusion the estimates that started a new track are the newest evidence of where the object is, the
     followed track only its extrapolation; one unconfirmed estimate, often a flip, does not take over); else the
@@ -227,7 +227,7 @@ def select_track(tracks, obj_id: int, followed: int | None, t: float = 0.0):
     label = [tr for tr in tracks if tr.obj_id == obj_id]
     valid = [tr for tr in label if tr.valid]
     if valid:
-        return max(valid, key=lambda tr: (tr.t_last, tr.score))
+        return max(valid, key=lambda tr: tr.score)
     newer = [tr for tr in label if tr.n_meas >= 2 and (mine is None or tr.t_last > mine.t_last)]
     if newer:
         return max(newer, key=lambda tr: (tr.t_last, tr.score))
@@ -340,6 +340,7 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
                     tracker.update(e["t_image"], T_wc_img, [Detection(d.obj_id, d.T_co, d.n_px, d.score)
                                                             for d in dets])
                     sync_at = t + TRACKER_UPDATE_S
+                e["t_ref"] = sync_at if tracker is not None else t  # when it reaches the reference
                 rec.estimates.append(e)
             if variant == "ground_truth":
                 T_wo_ref = path_T[k]

@@ -63,7 +63,8 @@ def metrics(rec: Record, sc: Scenario) -> dict:
 def reference_metrics(rec: Record, phase: np.ndarray, dt: float) -> dict:
     """Perception apart from control: the commanded object pose ``T_wo_ref`` against the object's true pose
     ``T_wo_gt``, per phase (RMS / p95, mm and deg), and how steppy the reference is: the RMS of its jump at the
-    ticks where an estimate arrived (mm, deg) and the RMS of its 1 kHz second difference (translation,
+    ticks where an estimate reached it (``t_ref``: its arrival, or for the tracker the arrival plus the update's
+    ``TRACKER_UPDATE_S``; mm, deg) and the RMS of its 1 kHz second difference (translation,
     ``|p[k+1] - 2 p[k] + p[k-1]| / dt^2`` in m/s^2, and rotation, the rotation vector of ``R[k]^T R[k+1]``
     differenced, rad/s^2). The ground-truth reference has zero error and the object's own acceleration as its second
     difference."""
@@ -79,7 +80,7 @@ def reference_metrics(rec: Record, phase: np.ndarray, dt: float) -> dict:
     n = len(ref)
     step_t = np.linalg.norm(np.diff(ref[:, :3, 3], axis=0), axis=1)  # step_t[k - 1]: from tick k - 1 to k
     step_r = rotation_angle(np.einsum("nji,njk->nik", ref[:-1, :3, :3], ref[1:, :3, :3]))
-    arr = np.array(sorted({int(round(e["t_arrival"] / dt)) for e in rec.estimates}), dtype=np.int64)
+    arr = np.array(sorted({int(round(e.get("t_ref", e["t_arrival"]) / dt)) for e in rec.estimates}), dtype=np.int64)
     arr = arr[(arr >= 1) & (arr < n)]
     out["jump_at_arrival_t_rms_mm"] = _rms(step_t[arr - 1] * 1000.0)
     out["jump_at_arrival_r_rms_deg"] = _rms(np.degrees(step_r[arr - 1]))

@@ -137,3 +137,20 @@ def test_one_seed_fixes_the_run():
     for key in ("q", "tau", "T_wo_ref", "err_t"):
         np.testing.assert_array_equal(a.ticks[key], b.ticks[key])
     assert [len(e["detections"]) for e in a.estimates] == [len(e["detections"]) for e in b.estimates]
+
+
+def test_track_selection_follows_the_newest_confirmed_track_when_the_followed_one_is_lost():
+    from robot.loop import select_track
+    from tracker.types import TrackState
+
+    def track(tid, valid, t_last, n_meas, score=0.5, obj_id=12):
+        return TrackState(tid, obj_id, 16.0, np.eye(4), np.eye(6), 0.0, 0.0, valid, valid, score, t_last, n_meas,
+                          np.zeros(6))
+
+    old = track(1, False, 14.0, 40)  # unmeasured since the occlusion began: its extrapolation only
+    assert select_track([old, track(2, False, 15.8, 1)], 12, 1).track_id == 1  # one estimate: maybe a flip
+    assert select_track([old, track(2, False, 16.0, 2)], 12, 1).track_id == 2  # confirmed and newer
+    assert select_track([old, track(2, True, 16.0, 3, 0.4), track(3, True, 16.0, 3, 0.6)], 12, 1).track_id == 3
+    kept = track(1, True, 15.9, 40, 0.3)  # a valid followed track stays, even against a more confident one
+    assert select_track([kept, track(2, True, 16.0, 3, 0.9)], 12, 1).track_id == 1
+    assert select_track([track(5, True, 16.0, 9, obj_id=3)], 12, None) is None  # another label only
