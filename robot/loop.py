@@ -350,7 +350,10 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
                 if sync_at is not None and t >= sync_at - 1e-9:
                     # the worker had TRACKER_UPDATE_S of simulated time (physics ran meanwhile): take its state
                     tracker.sync()
+                    # the target label's tracks only: suppression is per label, so their prediction is the same
+                    # as from all tracks, at a quarter of the cost per tick (numpy's per-track overhead)
                     snap = tracker.snapshot()
+                    snap = snap.subset(snap.obj_id == sc.target_id)
                     sync_at = None
                 best = select_track(predict_tracks(snap, t, tracker.config, tracker_radius), sc.target_id,
                                     followed, t)

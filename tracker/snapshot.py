@@ -96,6 +96,14 @@ class SnapshotBatch:
             _ro(np.array([s.score if s.score is not None else np.nan for s in snaps], dtype=np.float64)),
             _ro(has_sc), _ro(np.array([s.n_meas for s in snaps], dtype=np.int64)))
 
+    def subset(self, keep: np.ndarray) -> SnapshotBatch:
+        """The tracks where ``keep`` (bool (n,) or indices) holds, e.g. ``batch.obj_id == label``: a caller that
+        needs one label's tracks at 1 kHz predicts only those (same-label suppression makes the result for that
+        label the same as from the whole batch)."""
+        return SnapshotBatch(_ro(self.track_id[keep]), _ro(self.obj_id[keep]), _ro(self.t[keep]), _ro(self.T_wo[keep]),
+                             _ro(self.cov[keep]), MappingProxyType({k: _ro(v[keep]) for k, v in self.motion.items()}),
+                             _ro(self.score[keep]), _ro(self.has_score[keep]), _ro(self.n_meas[keep]))
+
     def snapshots(self) -> tuple[TrackSnapshot, ...]:
         """Back to one record per track (passthrough rows without motion fields)."""
         return tuple(TrackSnapshot(int(self.track_id[i]), int(self.obj_id[i]), float(self.t[i]), self.T_wo[i],

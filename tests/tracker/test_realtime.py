@@ -19,7 +19,7 @@ from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import MotionConfig, TrackerConfig, load_preset
 from tracker.motion_models import MOTION_MODELS
 from tracker.realtime import _HAS_SCORE, RealtimeTracker, WorkerDied, _Layout, record_dtype
-from tracker.snapshot import SnapshotBatch
+from tracker.snapshot import SnapshotBatch, predict_tracks
 from tracker.tracker import Tracker
 
 FPS = 30.0
@@ -76,6 +76,19 @@ def test_same_predictions_as_tracker(preset):
         lat = rt.update_latencies()
         assert lat.shape == (len(frames), 3) and (lat[:, 0] > 0).all() and (lat[:, 1] >= lat[:, 0]).all()
         assert rt.update_latencies().shape == (0, 3)
+
+
+def test_a_label_subset_of_the_snapshot_predicts_the_same_tracks():
+    # the flipped hypotheses make a second track of label 1 (same-label suppression must come out the same)
+    cfg = load_preset("const-velocity-recall")
+    tr = Tracker(cfg, RADIUS)
+    for f in stream():
+        tr.update(*f)
+    snap = tr.snapshot()
+    sub = snap.subset(snap.obj_id == 1)
+    assert 0 < len(sub) < len(snap)
+    t = stream()[-1][0] + 0.05
+    same([s for s in predict_tracks(snap, t, cfg, RADIUS) if s.obj_id == 1], predict_tracks(sub, t, cfg, RADIUS))
 
 
 def test_predict_keeps_answering_while_a_long_update_runs():

@@ -148,16 +148,23 @@ class MotionModel(ABC):
         derivs = self.derivatives_of(motion)
         dt = np.maximum(np.asarray(dt, dtype=np.float64), 0.0)
         move = dt > 0.0
+        every = bool(move.all())  # the 1 kHz case: no boolean indexing (its copies cost more than the maths)
         T = T_wo
         if derivs and move.any():
-            T = np.array(T_wo, dtype=np.float64)
-            T[move] = T_wo[move] @ se3_exp_batch(self.increment([d[move] for d in derivs], dt[move, None]))
+            if every:
+                T = T_wo @ se3_exp_batch(self.increment(list(derivs), dt[:, None]))
+            else:
+                T = np.array(T_wo, dtype=np.float64)
+                T[move] = T_wo[move] @ se3_exp_batch(self.increment([d[move] for d in derivs], dt[move, None]))
         out = cov
         if move.any():
             coefs, noise = self.growth(dt)
             out = np.array(cov, dtype=np.float64)
             for name, c in zip(self.derivatives, coefs, strict=True):
-                out[move] += motion[cov_name(name)][move] * c[move][:, None, None]
+                if every:
+                    out += motion[cov_name(name)] * c[:, None, None]
+                else:
+                    out[move] += motion[cov_name(name)][move] * c[move][:, None, None]
             out[:, _DIAG, _DIAG] += noise
         if not derivs:
             twist = np.zeros((len(dt), 6))
