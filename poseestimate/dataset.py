@@ -144,13 +144,7 @@ def _check_dataset(layout: DatasetLayout, scene_ids: Sequence[int] | None) -> li
     root = layout.root
     if not layout.camera_json.is_file() or not (layout.models_dir / "models_info.json").is_file():
         raise BopFormatError(f"{root}: not a BOP dataset (needs camera.json and models/models_info.json)")
-    all_ids = layout.scene_ids()
-    if not all_ids:
-        raise BopFormatError(f"{layout.split_dir}: no scenes")
-    ids = list(all_ids if scene_ids is None else scene_ids)
-    missing = sorted(set(ids) - set(all_ids))
-    if missing:
-        raise UserError(f"{root}: no scene(s) {missing} in split '{layout.split}' (has {all_ids})")
+    ids = layout.select_scenes(scene_ids)
     for sid in ids:
         cam_file = layout.scene_file(sid, "scene_camera.json")
         if not cam_file.is_file():
