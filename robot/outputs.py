@@ -135,8 +135,8 @@ LABELS = {"per_frame": "(a) per-frame", "tracker": "(b) tracker", "ground_truth"
 COLORS = {"per_frame": "tab:red", "tracker": "tab:green", "ground_truth": "tab:gray"}
 
 
-def plot_errors(path: Path, records: dict[str, Record]) -> None:
-    """Relative-pose translation and angle error over time, the three variants, occlusion shaded."""
+def _shaded_figure(records: dict[str, Record]):
+    """Two time axes, one above the other, with the occlusion phases of the first record shaded."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -146,6 +146,20 @@ def plot_errors(path: Path, records: dict[str, Record]) -> None:
     first = next(iter(records.values()))
     for ax in axes:
         _shade(ax, first.ticks["t"], first.ticks["cover"])
+    return fig, axes
+
+
+def _save(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_errors(path: Path, records: dict[str, Record]) -> None:
+    """Relative-pose translation and angle error over time, the three variants, occlusion shaded."""
+    fig, axes = _shaded_figure(records)
     for name, rec in records.items():
         t = rec.ticks["t"]
         axes[0].plot(t, rec.ticks["err_t"] * 1000.0, color=COLORS[name], lw=1, label=LABELS[name])
@@ -155,22 +169,12 @@ def plot_errors(path: Path, records: dict[str, Record]) -> None:
     axes[1].set_xlabel("time (s); shaded: partial (yellow) / full (red) occlusion")
     axes[0].legend(loc="upper left", fontsize=8)
     axes[0].set_title("relative pose of the hand camera to the box vs. the desired one")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_control(path: Path, records: dict[str, Record]) -> None:
     """Commanded torque (norm) and hand linear acceleration over time."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, 1, figsize=(10, 5.5), sharex=True)
-    first = next(iter(records.values()))
-    for ax in axes:
-        _shade(ax, first.ticks["t"], first.ticks["cover"])
+    fig, axes = _shaded_figure(records)
     for name, rec in records.items():
         t = rec.ticks["t"]
         dt = t[1] - t[0] if len(t) > 1 else 1e-3
@@ -182,9 +186,7 @@ def plot_control(path: Path, records: dict[str, Record]) -> None:
     axes[1].set_yscale("log")
     axes[1].set_xlabel("time (s)")
     axes[0].legend(loc="upper left", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 class FrameComposer:
