@@ -26,7 +26,8 @@ __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
 # Numeric options outside the config and their meaningful ranges: (lo, hi, lo excluded).
 _OPTION_RANGES = {"workers": (1, None, False), "every": (1, None, False), "seed": (0, None, False),
                   "num_scenes": (0, None, False), "bootstrap": (0, None, False),
-                  "scene": (0, None, False), "downscale": (1, None, False)}
+                  "scene": (0, None, False), "downscale": (1, None, False),
+                  "min_support": (0.0, 1.0, True)}
 
 DESCRIPTION = ("Generate, validate, inspect and measure synthetic BOP-format video datasets of the HOPE objects "
                "(rendered with MuJoCo), and simulate a per-frame pose estimator on them.")
@@ -125,6 +126,23 @@ def cmd_measure_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_wrong_report(args: argparse.Namespace) -> int:
+    from posebop.cli import check_output_path
+    from posebop.jsonio import write_json
+    from synth.measure.wrong_outputs import format_wrong_report, wrong_report
+
+    if args.out:
+        check_output_path(Path(args.out))
+    report = wrong_report(Path(args.csv), None if args.dataset is None else Path(args.dataset),
+                          reference=args.reference, split=args.split, scenes=args.scenes,
+                          min_support=args.min_support)
+    print(format_wrong_report(report))
+    if args.out:
+        write_json(Path(args.out), report)
+        print(f"wrote {args.out}")
+    return 0
+
+
 def cmd_stats(args: argparse.Namespace) -> int:
     from synth.stats import format_stats, motion_stats, write_stats_json
 
@@ -211,6 +229,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="resamples of the object tracks for the 90%% intervals (0: none; default 200)")
     r.add_argument("--out", help="also write everything (figures, fine curve, intervals, real figures) to this JSON")
     r.set_defaults(func=cmd_measure_report)
+
+    w = sub.add_parser("wrong-report", help="where a per-frame estimator's wrong outputs fall (by visible pixel "
+                       "count, visible fraction and kind) and how long they last, beside real CosyPose's")
+    w.add_argument("csv", help="BOP results CSV with its sidecar (pixel counts; camera poses for --reference median)")
+    w.add_argument("--dataset", help="BOP dataset with ground truth (scene_gt.json) for --reference gt")
+    w.add_argument("--reference", choices=("auto", "gt", "median"), default="auto",
+                   help="gt: the dataset's GT instances; median: instances found from the estimates' world poses "
+                        "(data without GT); auto (default): gt with --dataset, else median")
+    w.add_argument("--min-support", type=float, default=0.1,
+                   help="median reference: share of frames a cluster needs to be an instance (default 0.1)")
+    w.add_argument("--split", default="test", help="dataset split folder (default test)")
+    add_scenes_option(w, what="scenes to analyse")
+    w.add_argument("--out", help="also write the figures to this JSON file")
+    w.set_defaults(func=cmd_wrong_report)
 
     st = sub.add_parser("stats", help="motion statistics of a dataset (speeds, accelerations) next to the paper's")
     st.add_argument("dataset", help="dataset folder written by 'synth generate' (reads each scene_extra.h5)")

@@ -94,6 +94,15 @@ def load_scene(layout: DatasetLayout, scene_id: int, width: int, height: int, fp
     return SceneData(scene_id, frames, t, T_wc)
 
 
+def dataset_pixel_scale(layout: DatasetLayout, scene_ids: Sequence[int], visib_min: float = 0.05) -> float | None:
+    """The dataset's pixel scale for the estimator profile's size model (``SizeModel``): the median visible pixel
+    count of the GT instances with ``visib_fract >= visib_min`` over ``scene_ids``; None when there are none."""
+    px = [i.px_count_visib for sid in scene_ids
+          for rows in read_scene_gt_info(layout.scene_file(sid, "scene_gt_info.json")).values()
+          for i in rows if i.visib_fract >= visib_min and i.px_count_visib > 0]
+    return float(np.median(px)) if px else None
+
+
 @dataclass
 class MeasureReport:
     """What ``measure_dataset`` wrote: files, row count and the count of each error kind."""
@@ -121,10 +130,10 @@ class _SceneMeasurements:
 
 def _measure_scene_job(job: tuple) -> _SceneMeasurements:
     """One scene's estimates (a process-pool job: everything it needs comes in ``job``)."""
-    layout, sid, width, height, profile, infos, seed = job
+    layout, sid, width, height, profile, infos, seed, pixel_scale = job
     sc = load_scene(layout, sid, width, height)
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(sid,)))
-    sim = SceneSimulator(profile, infos, rng)
+    sim = SceneSimulator(profile, infos, rng, pixel_scale=pixel_scale)
     rows: list[Estimate] = []
     cols: dict[str, list] = {"n_px": [], "bbox": [], "t": [], "gt_id": [], "error": []}
     for k, fr in enumerate(sc.frames):
@@ -181,7 +190,10 @@ def measure_dataset(dataset: Path, profile: Profile, out_dir: Path, seed: int = 
     rows: list[Estimate] = []
     cols: dict[str, list] = {"n_px": [], "bbox": [], "t": [], "gt_id": [], "error": []}
     frames_out: dict[int, SidecarFrames] = {}
-    jobs = [(layout, sid, cam.width, cam.height, profile, infos, seed) for sid in ids]
+    # every scene of the dataset, so that a scene's estimates do not depend on which scenes are measured
+    pixel_scale = dataset_pixel_scale(layout, [sid for sid in all_ids if layout.scene_file(
+        sid, "scene_gt_info.json").is_file()]) if profile.size.enabled and profile.size.relative else None
+    jobs = [(layout, sid, cam.width, cam.height, profile, infos, seed, pixel_scale) for sid in ids]
     engine = engine if engine is not None else LocalEngine(workers)
     engine.check_shared(dataset, read_only=True)
     # scenes draw from their own seeded generators, so how they are scheduled cannot change a byte

@@ -194,6 +194,24 @@ class TemporalModel:
 
 
 @config_model
+class SizeModel:
+    """How the rates of gross errors and wrong-label detections depend on the estimate's visible pixel count ``n``
+    (``enabled: false``, the default: they do not). Each rate is multiplied by ``m(n) = floor + (1 - floor) *
+    sigmoid(-(ln n - ln n_mid) / width)``, so the profile's fractions are the rates of the smallest objects and
+    ``floor`` times them the rate of the largest. ``n_mid = px_mid``, in pixels with ``relative: false``; with
+    ``relative: true``, ``px_mid`` is a share of the dataset's pixel scale: the median visible pixel count of its
+    GT instances with visib_fract >= 0.05 (all scenes, so that a scene's estimates do not depend on which scenes
+    are measured), or ``reference_px`` where there is no dataset (the closed loop)."""
+
+    enabled: bool = False
+    px_mid: Float = Field(0.3, gt=0.0, description="n at which m is halfway (px, or a share of the pixel scale)")
+    relative: bool = True
+    width: Float = Field(0.3, ge=1e-3, description="ln-pixel width of the logistic step")
+    floor: Float = Field(0.05, ge=0.0, le=1.0, description="m of the largest objects")
+    reference_px: Float = Field(7500.0, gt=0.0, description="pixel scale without a dataset (relative: true)")
+
+
+@config_model
 class ScoreModel:
     """Score per detection: ``sigmoid(bias + visib_gain * (visib_fract - 0.5) - error_gain * e - gross_penalty *
     [gross] - fp_penalty * [false positive] + N(0, noise))`` with ``e`` the standardised pose-error norm."""
@@ -225,6 +243,7 @@ class Profile:
     gross: GrossModel = Field(default_factory=GrossModel)
     false_positives: FalsePositiveModel = Field(default_factory=FalsePositiveModel)
     temporal: TemporalModel = Field(default_factory=TemporalModel)
+    size: SizeModel = Field(default_factory=SizeModel)
     score: ScoreModel = Field(default_factory=ScoreModel)
     timing: TimingModel = Field(default_factory=TimingModel)
 

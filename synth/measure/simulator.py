@@ -49,7 +49,7 @@ from scipy.spatial.transform import Rotation
 
 from posebop.geometry import ray_frame, relative_rotation_angle
 from posebop.models import ModelInfo
-from synth.measure.profile import GrossMode, GrossModel, Profile, SigmaModel
+from synth.measure.profile import GrossMode, GrossModel, Profile, SigmaModel, SizeModel
 from synth.measure.viewfield import RandomViewField, view_rotation
 
 # Error kinds recorded per row in the sidecar's ``sim.error`` column.
@@ -76,6 +76,16 @@ def student_t_scores(z: np.ndarray, dof: float) -> np.ndarray:
     # from the lower tail on both sides (ndtr(z) rounds to 1 from z ~ 8); |z| capped where ndtr(-|z|) underflows
     q = np.sign(z) * -student_t.ppf(ndtr(-np.minimum(np.abs(z), 37.0)), dof)
     return q * math.sqrt((dof - 2.0) / dof)
+
+
+def size_multiplier(m: SizeModel, n_px: float, pixel_scale: float) -> float:
+    """``SizeModel``'s ``m(n)``: the factor on the gross-error and wrong-label rates of an estimate with ``n_px``
+    visible pixels (1 when the model is off); ``pixel_scale``: the dataset's median visible pixel count."""
+    if not m.enabled:
+        return 1.0
+    mid = m.px_mid * (pixel_scale if m.relative else 1.0)
+    x = (math.log(max(float(n_px), 1.0)) - math.log(mid)) / m.width
+    return m.floor + (1.0 - m.floor) * _sigmoid(-x)
 
 
 def _sigmoid(x: float) -> float:
@@ -186,8 +196,11 @@ def _depth_scale(g: GrossModel, n: float) -> float:
 class SceneSimulator:
     """Simulates one scene's estimates frame by frame (call :meth:`frame` in image order)."""
 
-    def __init__(self, profile: Profile, infos: dict[int, ModelInfo], rng: np.random.Generator):
+    def __init__(self, profile: Profile, infos: dict[int, ModelInfo], rng: np.random.Generator,
+                 pixel_scale: float | None = None):
         self.p = profile
+        # the size model's pixel scale (SizeModel): the dataset's, else the profile's stand-in
+        self.pixel_scale = float(pixel_scale) if pixel_scale else profile.size.reference_px
         self.infos = infos
         # independent streams, so that changing one part of a profile leaves the others' draws unchanged
         self.rng, self.rng_noise, self.rng_score, self.rng_fp = rng.spawn(4)
@@ -250,6 +263,7 @@ class SceneSimulator:
     def _step_gross(self, tr: _Track, fr: FrameInput, i: int, same_label: list[int]) -> None:
         g = self.p.gross
         boost = 1.0 + g.occlusion_boost * (1.0 - float(np.clip(fr.visib[i], 0, 1)))
+        boost *= size_multiplier(self.p.size, fr.px[i], self.pixel_scale)
         if fr.blurred:
             boost *= 1.0 + g.blur_boost
         if tr.state != OK:
@@ -334,6 +348,8 @@ class SceneSimulator:
         boost = 1.0 + g.occlusion_boost * (1.0 - float(np.clip(fr.visib[i], 0, 1)))
         if fr.blurred:
             boost *= 1.0 + g.blur_boost
+        size = size_multiplier(self.p.size, fr.px[i], self.pixel_scale)
+        boost *= size
         latent = math.sqrt(1.0 - v.gross.iid) * f[6] + math.sqrt(v.gross.iid) * e_gross
         tr.state = OK
         if self._total > 0 and _phi(latent) > 1.0 - min(self._total * boost, 0.999):
@@ -350,7 +366,7 @@ class SceneSimulator:
                 tr.state = kind
         m = self.p.false_positives.wrong_label
         latent = math.sqrt(1.0 - v.wrong_label.iid) * f[10] + math.sqrt(v.wrong_label.iid) * e_wrong
-        on = m.fraction > 0 and _phi(latent) > 1.0 - m.fraction and len(self.labels) > 1
+        on = m.fraction > 0 and _phi(latent) > 1.0 - m.fraction * size and len(self.labels) > 1
         if on and not tr.wrong_on:  # a new stretch: its label and offset
             others = self.labels[self.labels != fr.obj_ids[i]]
             tr.wrong_label = int(others[int(self.rng_view.integers(len(others)))])
@@ -397,6 +413,7 @@ class SceneSimulator:
     def _step_wrong(self, tr: _Track, fr: FrameInput, i: int) -> None:
         m = self.p.false_positives.wrong_label
         enter, leave = _rates(m, m.fraction, tr.decay)
+        enter *= size_multiplier(self.p.size, fr.px[i], self.pixel_scale)
         if tr.wrong_on:
             if self.rng.random() < leave:
                 tr.wrong_on = False

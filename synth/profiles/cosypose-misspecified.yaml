@@ -1,12 +1,13 @@
 # A CosyPose-like estimator whose errors the tracker's covariance model does NOT describe: translation errors in
 # the camera frame (not C'), Student-t with 3 degrees of freedom (heavy tails), sigma a power law in n_px (not
-# a * exp(-b n_px)). Otherwise the bundled `cosypose` profile (view process, gross errors, false positives), with
+# a * exp(-b n_px)). Otherwise the bundled `cosypose` profile (view process, gross errors and false positives on
+# objects that show few pixels), with
 # the sigma scales calibrated to the same per-frame recall / precision on SynthHOPEStatic and SynthHOPEDynamic
 # (results/calibration.md). Keys: synth/measure/profile.py, docs/measurements.md.
 method: cosyposemis
 description: CosyPose-like estimator whose errors the tracker does not model (camera frame, Student-t, power-law sigma)
 detection:
-  p_max: 0.76
+  p_max: 0.78
   visib_mid: 0.3
   visib_width: 0.08
   px_mid: 500.0
@@ -23,19 +24,19 @@ noise:
   rot: {a: 0.14, scale: 1.14, min: 0.0, form: power, px_ref: 2000.0, power: 0.25}
   blur_scale: 1.1
 gross:
-  flip: {fraction: 0.06}
-  depth: {fraction: 0.04}
-  confusion: {fraction: 0.05}
+  flip: {fraction: 0.6}
+  depth: {fraction: 0.14}
+  confusion: {fraction: 0.08}
   depth_sigma: 0.15
   depth_min: 0.25
   flip_min_deg: 60.0
   occlusion_boost: 1.0
   blur_boost: 0.5
 false_positives:
-  wrong_label: {fraction: 0.025}
+  wrong_label: {fraction: 0.06}
   near_sigma: 0.02
-  spurious_rate: 0.15
-  spurious_depth: [0.3, 1.2]
+  spurious_rate: 0.03
+  spurious_depth: [0.6, 2.0]
 # Errors, gross errors and wrong labels follow the view (docs/measurements.md, synth/measure/viewfield.py):
 # per error axis the change (deg) of the viewing direction (view_deg) and in-plane (roll_deg) for 1/e correlation,
 # the share of per-frame noise (iid) and the kernel smoothness (nu). noise.correlation and mean_frames are unused.
@@ -50,6 +51,14 @@ temporal:
     rot: {view_deg: 100.0, roll_deg: 71.0, iid: 0.01, nu: 0.6}
     gross: {view_deg: 20.0, roll_deg: 40.0, iid: 0.05}
     wrong_label: {view_deg: 20.0, roll_deg: 40.0, iid: 0.05}
+# wrong outputs on objects that show few pixels, as the bundled `cosypose` profile (its comments say why)
+size:
+  enabled: true
+  px_mid: 0.6
+  relative: true
+  width: 0.2
+  floor: 0.03
+  reference_px: 7500.0
 score:
   bias: 2.0
   visib_gain: 2.0

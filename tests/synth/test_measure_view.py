@@ -21,7 +21,7 @@ K = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
 NO_GROSS = ["gross.flip.fraction=0", "gross.depth.fraction=0", "gross.confusion.fraction=0",
             "false_positives.wrong_label.fraction=0", "false_positives.spurious_rate=0", "detection.p_max=1.0",
             "detection.correlation=0", "detection.visib_mid=0.0", "detection.visib_width=0.01",
-            "detection.truncation_penalty=0", "detection.px_mid=1.0"]
+            "detection.truncation_penalty=0", "detection.px_mid=1.0", "size.enabled=false"]
 # the view process with fixed lengths, so that the tests do not follow the bundled profile's calibration
 VIEW = ["temporal.process=view", "temporal.view.x={view_deg: 16, roll_deg: 32, iid: 0.01, nu: 1.5}",
         "temporal.view.y={view_deg: 7, roll_deg: 14, iid: 0.01, nu: 1.5}",
