@@ -33,9 +33,9 @@ gross:
   occlusion_boost: 1.0
   blur_boost: 0.5
 false_positives:
-  wrong_label: {fraction: 0.06}
+  wrong_label: {fraction: 0.045}
   near_sigma: 0.02
-  spurious_rate: 0.03
+  spurious_rate: 0.025
   spurious_depth: [0.6, 2.0]
 # Errors, gross errors and wrong labels follow the view (docs/measurements.md, synth/measure/viewfield.py):
 # per error axis the change (deg) of the viewing direction (view_deg) and in-plane (roll_deg) for 1/e correlation,
