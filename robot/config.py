@@ -15,7 +15,45 @@ from synth.config import DmpConfig
 
 Vec3 = tuple[Float, Float, Float]
 CONFIGS_DIR = package_path("robot", "configs")
-VARIANTS = ("per_frame", "tracker", "ground_truth")
+VARIANTS = ("per_frame", "per_frame_limited", "tracker", "ground_truth")
+Variant = Literal["per_frame", "per_frame_limited", "tracker", "ground_truth"]
+
+
+@config_model
+class FrankaLimits:
+    """libfranka's published limits (``franka/rate_limiting.h``, the Panda's datasheet), applied to the torque
+    command as a real Panda does: the rate limiter (``limitRate``, on by default in libfranka) clamps each
+    joint's commanded torque to within ``torque_rate * dt`` of the previous command, then the torque is clipped
+    at ``torque``. A joint faster than ``joint_velocity`` is a reflex on a real Panda (the robot stops), as is a
+    command that stays at the rate limit for ``sustained_rate_limit_s`` (it is no longer what the controller
+    asked for); the simulation runs on and marks the run."""
+
+    rate_limit: Bool = Field(True, description="apply limitRate to the torque command (libfranka's default)")
+    torque_rate: Float = Field(1000.0, gt=0.0, le=1e6, description="kMaxTorqueRate, N m/s per joint")
+    torque: tuple[Float, Float, Float, Float, Float, Float, Float] = Field(
+        (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0), description="tau_max per joint, N m")
+    joint_velocity: tuple[Float, Float, Float, Float, Float, Float, Float] = Field(
+        (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61), description="dq_max per joint, rad/s")
+    sustained_rate_limit_s: Float = Field(0.05, ge=0.0, le=10.0, description="a joint's command at the rate "
+                                          "limit this long in a row marks the run as one a real robot would "
+                                          "not have followed")
+
+
+@config_model
+class JumpLimiterConfig:
+    """The per-frame baseline a user would write without a tracker (``per_frame_limited``): a new estimate more
+    than ``max_jump_t`` / ``max_jump_deg`` (grown by ``grow_t`` / ``grow_deg`` per second since the last accepted
+    one, the object's possible motion meanwhile) from the current reference target is rejected, unless
+    ``reinit_after`` estimates in a row agree with each other (then the newest is taken: the object did move);
+    the accepted ones are low-passed (``alpha`` of the way from the old target to the new estimate)."""
+
+    max_jump_t: Float = Field(0.05, gt=0.0, le=10.0, description="m")
+    max_jump_deg: Float = Field(20.0, gt=0.0, le=180.0, description="deg")
+    grow_t: Float = Field(0.1, ge=0.0, le=10.0, description="m/s")
+    grow_deg: Float = Field(20.0, ge=0.0, le=1000.0, description="deg/s")
+    reinit_after: Int = Field(3, ge=1, le=100, description="rejected estimates in a row, within the jump limit "
+                              "of each other, that replace the reference")
+    alpha: Float = Field(0.5, gt=0.0, le=1.0, description="low-pass weight of an accepted estimate")
 
 
 @config_model
@@ -39,6 +77,8 @@ class PandaConfig:
                                           "stops the run (unstable loop)")
     torque_saturation_s: Float = Field(0.1, ge=0.0, le=10.0, description="a torque command saturated at the "
                                        "Panda's effort limit this long in a row stops the run")
+    limits: FrankaLimits = Field(FrankaLimits(), description="libfranka's limits, applied to the commanded "
+                                 "torque")
 
 
 @config_model
@@ -134,7 +174,7 @@ class RobotRunConfig:
 
     seed: Int = Field(0, ge=0)
     duration: Float = Field(20.0, gt=0.0, le=600.0, description="simulated seconds")
-    variants: tuple[Literal["per_frame", "tracker", "ground_truth"], ...] = Field(VARIANTS, min_length=1)
+    variants: tuple[Variant, ...] = Field(VARIANTS, min_length=1)
     distractors: tuple[Str, ...] = Field(("Ketchup", "Popcorn", "Mustard"), description="HOPE names (or ids) "
                                          "resting on the table under the target's workspace")
     tracker_preset: Str = Field("const-velocity-recall", description="tracker preset (tracker presets)")
@@ -142,12 +182,19 @@ class RobotRunConfig:
                                          description="key=value overrides of the preset; the default loosens the "
                                          "confidence thresholds tuned on 30 fps video for 5 Hz estimates arriving "
                                          "0.15 s late, and keeps an unseen track for 2.5 s (through the occlusion)")
-    tracker_max_extrapolation_s: Float = Field(0.55, ge=0.0, le=600.0, description="the tracker reference is "
+    tracker_max_extrapolation_s: Float = Field(2.5, ge=0.0, le=600.0, description="the tracker reference is "
                                                "extrapolated at most this long past its track's last measurement, "
-                                               "then held: the default is the estimator's latency plus two "
-                                               "estimate periods (0.15 + 2 x 0.2 s: the normal lead plus one "
-                                               "missed estimate); beyond it the constant-velocity extrapolation "
-                                               "of the 5 Hz estimates' velocity drifts faster than the box moves")
+                                               "then held (a backstop: the uncertainty bound below is the rule)")
+    tracker_hold_sigma_t: Float = Field(0.03, gt=0.0, le=10.0, description="the followed track's predicted "
+                                        "position standard deviation (sqrt of the trace of its covariance's "
+                                        "translation block, m) beyond which its extrapolation stops and the "
+                                        "reference is held there: the predicted covariance, not a fixed time, "
+                                        "says when the motion model is no longer to be trusted")
+    reference_blend_s: Float = Field(0.2, ge=0.0, le=10.0, description="tracker and per_frame_limited: a new "
+                                     "estimate's correction of the reference is spread over this long (a smooth "
+                                     "blend from the old reference to the new one, zero velocity at both ends) "
+                                     "instead of a step; 0: a step. Default: the estimate period")
+    limiter: JumpLimiterConfig = JumpLimiterConfig()
     video: Bool = Field(True, description="write the side-by-side video")
     panda: PandaConfig = PandaConfig()
     controller: ControllerConfig = ControllerConfig()
@@ -177,9 +224,32 @@ def config_names() -> list[str]:
     return sorted(p.stem for p in CONFIGS_DIR.glob("*.yaml"))
 
 
+def check_tracker(cfg: RobotRunConfig, source: str = "<config>") -> None:
+    """ConfigError naming ``tracker_preset`` or ``tracker_set[i]`` (and the key) unless the tracker's config
+    loads: checked before any simulation, not when the tracker variant starts."""
+    from posebop.errors import ConfigError
+    from tracker.config import load_config
+
+    try:
+        load_config(preset=cfg.tracker_preset)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: tracker_preset: {exc}") from None
+    for i, item in enumerate(cfg.tracker_set):
+        try:
+            load_config(preset=cfg.tracker_preset, overrides=list(cfg.tracker_set[:i + 1]))
+        except ConfigError as exc:
+            msg = str(exc).removeprefix("<defaults>: ")
+            key = item.split("=", 1)[0].strip()
+            msg = msg.removeprefix(f"{key}: ")  # the item's key is named once, in full
+            raise ConfigError(f"{source}: tracker_set[{i}]: {key}: {msg}") from None
+
+
 def load_run_config(name_or_path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> RobotRunConfig:
-    """A bundled scenario by name or a YAML file, with ``key.path=value`` overrides."""
+    """A bundled scenario by name or a YAML file, with ``key.path=value`` overrides; the tracker settings
+    checked too (:func:`check_tracker`)."""
     p = Path(name_or_path)
     if not p.suffix and not p.exists() and str(name_or_path) in config_names():
         p = CONFIGS_DIR / f"{name_or_path}.yaml"
-    return load_model(RobotRunConfig, p, overrides)
+    cfg = load_model(RobotRunConfig, p, overrides)
+    check_tracker(cfg, str(p))
+    return cfg

@@ -2,17 +2,22 @@
 the tracker, and the impedance controller whose reference comes from one of three sources:
 
 - ``per_frame``: the newest estimate of the target label (highest score in its image), held until the next;
-- ``tracker``: the ``RealtimeTracker``'s prediction at ``t`` every tick (``predict_tracks`` on its newest
-  snapshot, what ``RealtimeTracker.predict`` computes, with the snapshot taken ``TRACKER_UPDATE_S`` after each
-  update), the track of the target label chosen by :func:`select_track`, extrapolated at most
-  ``tracker_max_extrapolation_s`` past its last measurement (the tracker is updated when an estimate arrives,
-  with the image's time and camera pose);
+- ``per_frame_limited``: the per-frame baseline a user would write without a tracker: the estimates through a
+  jump limiter and a low-pass (``robot.reference.JumpLimiter``), each new target reached by a smooth blend;
+- ``tracker``: the ``RealtimeTracker``'s prediction at ``t`` every tick (what ``RealtimeTracker.predict``
+  computes on its newest snapshot, taken ``TRACKER_UPDATE_S`` after each update, tabulated once per update by
+  ``robot.reference.TrackerReference``), the track of the target label chosen by
+  :func:`robot.reference.select_index`, extrapolated while its predicted position uncertainty stays under
+  ``tracker_hold_sigma_t`` (then held), each update's correction reached by a smooth blend
+  (``reference_blend_s``; the tracker is updated when an estimate arrives, with the image's time and camera
+  pose);
 - ``ground_truth``: the object's true pose (the ideal reference).
 
 :func:`build_scenario` draws everything a seed fixes (object path, distractors, hand-eye error) and checks the
 config against the world (label, reach, view); :func:`run_variant` runs one closed loop and returns its record.
 Each tick: encoders -> measured camera pose into the buffer; arrived estimates -> reference / tracker; control
--> torque; a camera frame when due (render, and every ``1 / estimator.rate_hz`` the estimator's input); step.
+-> torque, through libfranka's rate limiter and torque limits (``panda.limits``); a camera frame when due
+(render, and every ``1 / estimator.rate_hz`` the estimator's input); step.
 The encoder noise draws come from the seed's own stream, the estimator's from another, so the three variants
 see the same random draws wherever they see the same images.
 """
@@ -31,6 +36,7 @@ from posebop.geometry import invert, se3_exp
 from robot.config import RobotRunConfig
 from robot.model import RobotVisual, build_physics, panda_arm
 from robot.perception import PoseBuffer, cover_at, intrinsics, phase_of, project, sheet_pose
+from robot.reference import Blend, JumpLimiter, TrackerReference, limit_rate, select_index
 from synth.config import RobotConfig
 from synth.motion.camera_paths import look_at
 from synth.motion.object_paths import ObjectPath, dmp_object_path
@@ -214,26 +220,13 @@ TRACKER_UPDATE_S = 0.01  # simulated time the tracker's update may take before i
 
 
 def select_track(tracks, obj_id: int, followed: int | None, t: float = 0.0):
-    """The reference track of label ``obj_id`` among ``tracks`` (``TrackState``s): the followed one while it is
-    valid; else the valid one with the highest score (the issue's rule: the most confident); with none valid, the
-    most recently measured confirmed track (two measurements or more) measured after the followed one (after an
-    occlusion the estimates that started a new track are the newest evidence of where the object is, the
-    followed track only its extrapolation; one unconfirmed estimate, often a flip, does not take over); else the
-    followed one; else the newest track of the label; else None. Sticking to a valid followed track keeps a second
-    track of the label (e.g. of flipped estimates) from taking the robot over."""
-    mine = next((tr for tr in tracks if tr.track_id == followed), None) if followed is not None else None
-    if mine is not None and mine.valid:
-        return mine
+    """The reference track of label ``obj_id`` among ``tracks`` (``TrackState``s) by
+    :func:`robot.reference.select_index`'s rule; None when the label has none."""
     label = [tr for tr in tracks if tr.obj_id == obj_id]
-    valid = [tr for tr in label if tr.valid]
-    if valid:
-        return max(valid, key=lambda tr: tr.score)
-    newer = [tr for tr in label if tr.n_meas >= 2 and (mine is None or tr.t_last > mine.t_last)]
-    if newer:
-        return max(newer, key=lambda tr: (tr.t_last, tr.score))
-    if mine is not None:
-        return mine
-    return max(label, key=lambda tr: (tr.t_last, tr.score)) if label else None
+    ids = [tr.track_id for tr in label]
+    i = select_index([tr.valid for tr in label], [tr.score for tr in label], [tr.n_meas for tr in label],
+                     [tr.t_last for tr in label], ids.index(followed) if followed in ids else None)
+    return None if i is None else label[i]
 
 
 def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray, np.ndarray, dict], None]
@@ -276,36 +269,49 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
     s_enc, s_est = (np.random.default_rng(s) for s in root.spawn(5)[3:5])
     sim = SceneSimulator(profile, sc.infos, s_est)
     tracker = None
+    est_period = 1.0 / cfg.estimator.rate_hz
     if variant == "tracker":
         from tracker.config import load_config
         from tracker.realtime import RealtimeTracker
 
         tracker = RealtimeTracker(load_config(preset=cfg.tracker_preset, overrides=list(cfg.tracker_set)), sc.infos)
-    from tracker.snapshot import EMPTY_BATCH, predict_tracks
-
-    snap = EMPTY_BATCH
-    tracker_radius = {int(k): float(v.bounding_sphere_radius) for k, v in sc.infos.items()}
+        tracker_radius = {int(k): float(v.bounding_sphere_radius) for k, v in sc.infos.items()}
+        # one table per update, long enough for the next one (a missed one reloads the table)
+        tref = TrackerReference(tracker.config, tracker_radius, dt, int(round(1.5 * est_period * rate)) + 1)
+    limiter = JumpLimiter(cfg.limiter) if variant == "per_frame_limited" else None
+    blend = Blend(cfg.reference_blend_s)
+    limits = cfg.panda.limits
+    tau_max = np.asarray(limits.torque, float)
+    qd_max = np.asarray(limits.joint_velocity, float)
+    tau_prev: np.ndarray | None = None
     sync_at: float | None = None  # when the tracker's state of the newest update is taken (see TRACKER_UPDATE_S)
     max_extra = cfg.tracker_max_extrapolation_s
-    held: tuple | None = None  # ((track id, its last measurement time), the pose held from max_extra after it)
+    held: tuple | None = None  # ((track id, its last measurement time), the pose held from where it crossed)
+    ref_s = 0.0  # wall time of the tracker reference per tick (the followed track's prediction)
 
     buf = PoseBuffer(int(rate * (cfg.estimator.latency + 2.0 / cfg.estimator.rate_hz + 1.0)))
     T_cf_meas = invert(sc.T_fc_measured)
     cam_steps = set(int(round(k * rate / cam.fps)) for k in range(int(cfg.duration * cam.fps) + 1))
     ext_every = max(1, int(round(cam.fps / cam.external_fps)))
-    est_period = 1.0 / cfg.estimator.rate_hz
     next_est = 0.0
     pending: list[dict] = []
     rec = Record(variant)
     keys = {"t": (), "q": (7,), "qd": (7,), "tau": (7,), "tau_cmd": (7,), "T_wf": (4, 4), "twist": (6,),
-            "T_wo_ref": (4, 4), "ref_valid": (), "T_wo_gt": (4, 4), "T_wc": (4, 4), "cover": (),
-            "err_t": (), "err_r": (), "track_sigma_t": (), "track_id": ()}
+            "T_wo_ref": (4, 4), "ref_valid": (), "ref_reason": (), "T_wo_gt": (4, 4), "T_wc": (4, 4), "cover": (),
+            "err_t": (), "err_r": (), "track_sigma_t": (), "track_id": (), "held": (), "rate_limited": (7,),
+            "torque_limited": (7,), "velocity_over": (7,)}
     ticks = {k: np.full((n,) + s, np.nan) for k, s in keys.items()}
     frames_t, frames_vis = [], []
     path_T, path_tw = sc.path.at(np.arange(n) * dt)
     T_des_cf = sc.T_oc_des @ T_cf_meas
     T_wo_ref = path_T[0].copy()  # until a reference arrives the robot holds its start pose
+    T_target = T_wo_ref  # per_frame_limited: the limiter's target, reached through the blend
     ref_valid = variant == "ground_truth"
+    # why there is no valid reference: 1 none yet, 2 the newest estimate has no target (occluded, missed),
+    # 3 the target was estimated but the variant did not take it (limiter, track not confident)
+    reason = 0 if ref_valid else 1
+    seen_target = False  # the newest estimate had the target
+    initialised = False
     held_valid = False
     have_track = False
     followed: int | None = None
@@ -323,19 +329,31 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
             q, qd = data.qpos.copy(), data.qvel.copy()
             q_meas = q + s_enc.normal(0.0, cfg.panda.joint_noise, 7) if cfg.panda.joint_noise > 0 else q
             buf.push(t, ctrl.flange_pose(q_meas) @ sc.T_fc_measured)
-            # estimates whose latency has passed: the reference (a), the tracker (b)
+            # estimates whose latency has passed: the reference (a), the limiter, the tracker (b)
             while pending and pending[0]["t_arrival"] <= t + 1e-9:
                 e = pending.pop(0)
                 stamp, T_wc_img = buf.at(e["t_image"])
                 e["t_pose"], e["T_wc_measured"] = stamp, T_wc_img
                 dets = e["detections"]
                 tgt = [d for d in dets if d.obj_id == sc.target_id]
+                seen_target = bool(tgt)
                 if tgt:
                     d = max(tgt, key=lambda d: d.score)
                     est_newest = T_wc_img @ d.T_co
                     if variant == "per_frame":
                         T_wo_ref = est_newest
-                held_valid = bool(tgt)
+                        initialised = True
+                    elif limiter is not None:
+                        accepted = limiter.offer(t, est_newest)
+                        if accepted:
+                            T_target = limiter.target
+                            blend.start(t, T_wo_ref if initialised else None, T_target)
+                            initialised = True
+                        held_valid = accepted
+                if variant == "per_frame":
+                    held_valid = seen_target
+                elif limiter is not None and not tgt:
+                    held_valid = False
                 if tracker is not None:
                     tracker.update(e["t_image"], T_wc_img, [Detection(d.obj_id, d.T_co, d.n_px, d.score)
                                                             for d in dets])
@@ -346,34 +364,52 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
                 T_wo_ref = path_T[k]
             elif variant == "per_frame":
                 ref_valid = held_valid
+            elif limiter is not None:
+                ref_valid = held_valid
+                T_wo_ref = blend.apply(t, T_target)
             elif tracker is not None:
+                w0 = time.perf_counter()
+                synced = False
                 if sync_at is not None and t >= sync_at - 1e-9:
                     # the worker had TRACKER_UPDATE_S of simulated time (physics ran meanwhile): take its state
                     tracker.sync()
                     # the target label's tracks only: suppression is per label, so their prediction is the same
-                    # as from all tracks, at a quarter of the cost per tick (numpy's per-track overhead)
+                    # as from all tracks; predicted once for every tick up to the next update
                     snap = tracker.snapshot()
-                    snap = snap.subset(snap.obj_id == sc.target_id)
+                    tref.load(snap.subset(snap.obj_id == sc.target_id), t)
                     sync_at = None
-                best = select_track(predict_tracks(snap, t, tracker.config, tracker_radius), sc.target_id,
-                                    followed, t)
+                    synced = True
+                best = tref.at(t, followed)
                 ref_valid = best is not None and best.valid
                 have_track = best is not None
                 if best is not None:
+                    if best.track_id != followed:
+                        synced = True  # a switch of track is blended like an update
                     followed = best.track_id
-                    T_wo_ref = best.T_wo
-                    if t - best.t_last > max_extra:
-                        # extrapolate at most max_extra past the last measurement, then hold that pose
-                        key = (best.track_id, best.t_last)
-                        if held is None or held[0] != key:
-                            held = (key, next(tr.T_wo for tr in predict_tracks(snap, best.t_last + max_extra,
-                                                                               tracker.config, tracker_radius)
-                                              if tr.track_id == best.track_id))
-                        T_wo_ref = held[1]
-                    ticks["track_sigma_t"][k] = math.sqrt(max(np.trace(best.cov[3:, 3:]), 0.0))
+                    T_new = best.T_wo
+                    key = (best.track_id, best.t_last)
+                    if held is not None and held[0] == key:
+                        T_new = held[1]
+                    elif best.sigma_t > cfg.tracker_hold_sigma_t or t - best.t_last > max_extra:
+                        # the motion model is no longer to be trusted: hold where it stopped being
+                        held = (key, T_new)
+                    if synced:
+                        blend.start(t, T_wo_ref if initialised else None, T_new)
+                    T_wo_ref = blend.apply(t, T_new)
+                    initialised = True
+                    ticks["held"][k] = float(held is not None and held[0] == key)
+                    ticks["track_sigma_t"][k] = best.sigma_t
                     ticks["track_id"][k] = best.track_id
+                ref_s += time.perf_counter() - w0
+            if variant != "ground_truth":
+                reason = 0 if ref_valid else (1 if not initialised else (3 if seen_target else 2))
             out = ctrl.step(q, qd, T_wo_ref @ T_des_cf)
-            tau = np.clip(out.tau, -arm.effort, arm.effort)
+            # the command path of a real Panda: libfranka's rate limiter, then the torque limits
+            tau_rl, at_rate = limit_rate(out.tau, tau_prev, limits.torque_rate, dt) if limits.rate_limit else \
+                (out.tau, np.zeros(7, bool))
+            at_torque = np.abs(tau_rl) > tau_max
+            tau = np.clip(tau_rl, -tau_max, tau_max)
+            tau_prev = tau
             T_wc = out.T_wf @ sc.T_fc
             cover = cover_at(occ.phases, t)
             if k in cam_steps:
@@ -411,20 +447,22 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
                         ext_rgb = ext_r.render_rgb(built.data)
                     T_wc_now = buf.at(t)[1]
                     info = {"t": t, "cover": cover, "T_wc_measured": T_wc_now, "T_wc": T_wc,
-                            "estimate": est_newest, "tracker": T_wo_ref if variant == "tracker" and have_track
-                            else None, "phase": phase_of(cover)}
+                            "estimate": est_newest, "tracker": T_wo_ref if (variant == "tracker" and have_track)
+                            or (variant == "per_frame_limited" and initialised) else None, "phase": phase_of(cover)}
                     on_frame(frame_k, rgb, ext_rgb, info)
                 frame_k += 1
             T_oc = invert(path_T[k]) @ T_wc
             E = invert(sc.T_oc_des) @ T_oc
             row = {"t": t, "q": q, "qd": qd, "tau": tau, "tau_cmd": out.tau, "T_wf": out.T_wf, "twist": out.twist,
-                   "T_wo_ref": T_wo_ref, "ref_valid": float(ref_valid), "T_wo_gt": path_T[k], "T_wc": T_wc,
+                   "T_wo_ref": T_wo_ref, "ref_valid": float(ref_valid), "ref_reason": reason,
+                   "T_wo_gt": path_T[k], "T_wc": T_wc, "rate_limited": at_rate, "torque_limited": at_torque,
+                   "velocity_over": np.abs(qd) > qd_max,
                    "cover": cover, "err_t": float(np.linalg.norm(E[:3, 3])),
                    "err_r": float(np.arccos(np.clip((np.trace(E[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))}
             for key, v in row.items():
                 ticks[key][k] = v
             # an unstable loop: stop cleanly, keep what was recorded
-            sat_ticks = sat_ticks + 1 if np.any(np.abs(out.tau) > arm.effort) else 0
+            sat_ticks = sat_ticks + 1 if np.any(at_torque) else 0
             if sat_ticks >= sat_limit:
                 rec.stopped = (f"torque limit: the commanded torque stayed saturated for {sat_ticks / rate:.3f} s "
                                f"at t = {t:.3f} s (unstable loop? check controller gains)")
@@ -451,7 +489,7 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
         hand_r.close()
         ext_r.close()
         if tracker is not None:
-            rec.tracker = {"stats": dict(tracker.stats)}
+            rec.tracker = {"stats": dict(tracker.stats), "reference_s": ref_s}
             tracker.close()
     m = k + 1 if rec.stopped else n
     rec.ticks = {key: v[:m] for key, v in ticks.items()}

@@ -27,11 +27,76 @@ def _p95(x: np.ndarray) -> float:
     return float(np.percentile(x, 95)) if np.size(x) else float("nan")
 
 
+def _p99(x: np.ndarray) -> float:
+    return float(np.percentile(x, 99)) if np.size(x) else float("nan")
+
+
+def _max(x: np.ndarray) -> float:
+    return float(np.max(x)) if np.size(x) else float("nan")
+
+
+SMOOTH_S = 0.01  # hand accelerations are averaged over 10 ms: the 1 kHz finite difference is mostly integration noise
+UNSAFE_T = 0.05  # a reference step larger than this (m) or UNSAFE_R_DEG in one control tick counts as unsafe
+UNSAFE_R_DEG = 20.0
+
+
+def _runs(on: np.ndarray) -> tuple[int, int]:
+    """(number of runs of True, longest run in samples) of a bool series."""
+    edges = np.flatnonzero(np.diff(np.r_[0, on.astype(np.int8), 0]))
+    lengths = edges[1::2] - edges[::2]
+    return int(len(lengths)), int(lengths.max()) if len(lengths) else 0
+
+
+def limit_metrics(tk: dict, dt: float, sustained_s: float) -> dict:
+    """How often libfranka's limits engaged: time with some joint at the torque-rate limit, engagements (runs of
+    ticks with some joint at it), the longest run of one joint at it, time at the torque limit and with a joint
+    over its velocity limit; ``would_stop``: why a real Panda would have stopped (a velocity limit violated, the
+    rate limit held ``sustained_s`` or longer: the robot no longer does what the controller asks, which a real
+    controller must treat as a failure), or None."""
+    rl = np.nan_to_num(tk["rate_limited"]) > 0.5
+    tl = np.nan_to_num(tk["torque_limited"]) > 0.5
+    vo = np.nan_to_num(tk["velocity_over"]) > 0.5
+    any_rl = rl.any(axis=1) if rl.size else np.zeros(0, bool)
+    engagements, _ = _runs(any_rl)
+    longest = max((_runs(rl[:, j])[1] for j in range(rl.shape[1])), default=0) if rl.size else 0
+    out = {"rate_limited_s": float(any_rl.sum() * dt), "rate_limit_engagements": engagements,
+           "rate_limit_longest_s": longest * dt, "rate_limited_s_per_joint": (rl.sum(axis=0) * dt).tolist(),
+           "torque_limited_s": float(tl.any(axis=1).sum() * dt) if tl.size else 0.0,
+           "velocity_over_s": float(vo.any(axis=1).sum() * dt) if vo.size else 0.0}
+    why = []
+    if out["velocity_over_s"] > 0:
+        k = int(np.flatnonzero(vo.any(axis=1))[0])
+        why.append(f"joint velocity limit exceeded at t = {tk['t'][k]:.3f} s")
+    if longest * dt >= sustained_s > 0:
+        why.append(f"torque rate limited for {longest * dt:.3f} s in a row")
+    out["would_stop"] = "; ".join(why) or None
+    return out
+
+
+def smoothness_metrics(tk: dict, dt: float) -> dict:
+    """Hand linear / angular acceleration (the flange twist differenced, averaged over ``SMOOTH_S``; RMS, p99,
+    max; m/s^2, rad/s^2) and the torque rate (max over joints per tick; p99, max; N m/s) of the applied command
+    and of what the controller asked for before the limits."""
+    acc = np.diff(tk["twist"], axis=0) / dt
+    w = max(1, int(round(SMOOTH_S / dt)))
+    if len(acc) >= w:
+        c = np.cumsum(np.vstack([np.zeros((1, 6)), acc]), axis=0)
+        acc = (c[w:] - c[:-w]) / w
+    lin, ang = np.linalg.norm(acc[:, :3], axis=1), np.linalg.norm(acc[:, 3:], axis=1)
+    rate = np.abs(np.diff(tk["tau"], axis=0)).max(axis=1) / dt if len(tk["tau"]) > 1 else np.zeros(0)
+    req = np.abs(np.diff(tk["tau_cmd"], axis=0)).max(axis=1) / dt if len(tk["tau"]) > 1 else np.zeros(0)
+    return {"hand_acc_lin_rms": _rms(lin), "hand_acc_lin_p99": _p99(lin), "hand_acc_lin_max": _max(lin),
+            "hand_acc_ang_rms": _rms(ang), "hand_acc_ang_p99": _p99(ang), "hand_acc_ang_max": _max(ang),
+            "torque_rate_p99": _p99(rate), "torque_rate_max": _max(rate),
+            "requested_torque_rate_p99": _p99(req), "requested_torque_rate_max": _max(req)}
+
+
 def metrics(rec: Record, sc: Scenario) -> dict:
-    """RMS and p95 of the relative-pose error (mm, deg) per phase, the hand's linear / angular acceleration
-    RMS (m/s^2, rad/s^2, finite differences of the 1 kHz flange twist), the torque-rate RMS (N m/s, norm over
-    the joints), the time with no valid reference, the smallest distance to a joint limit (deg), and under
-    ``reference`` the commanded object pose's own error and steppiness (:func:`reference_metrics`)."""
+    """RMS and p95 of the relative-pose error (mm, deg) per phase, smoothness (:func:`smoothness_metrics`),
+    libfranka's limits (:func:`limit_metrics`), the time with no valid reference split by why (not yet
+    initialised / the target not in the newest estimate: occluded or missed / estimated but not taken: the
+    limiter or an unconfident track), the smallest distance to a joint limit (deg), and under ``reference`` the
+    commanded object pose's own error and steppiness (:func:`reference_metrics`)."""
     tk = rec.ticks
     dt = 1.0 / sc.cfg.controller.rate_hz
     phase = np.array([phase_of(c) for c in tk["cover"]])
@@ -43,11 +108,16 @@ def metrics(rec: Record, sc: Scenario) -> dict:
         out["phases"][name] = {"duration_s": float(sel.sum() * dt), "err_t_rms_mm": _rms(et), "err_t_p95_mm": _p95(et),
                                "err_r_rms_deg": _rms(er), "err_r_p95_deg": _p95(er)}
     out["reference"] = reference_metrics(rec, phase, dt)
-    acc = np.diff(tk["twist"], axis=0) / dt
-    out["hand_acc_lin_rms"] = _rms(np.linalg.norm(acc[:, :3], axis=1))
-    out["hand_acc_ang_rms"] = _rms(np.linalg.norm(acc[:, 3:], axis=1))
+    out |= smoothness_metrics(tk, dt)
+    out["limits"] = limit_metrics(tk, dt, sc.cfg.panda.limits.sustained_rate_limit_s)
     out["torque_rate_rms"] = _rms(np.linalg.norm(np.diff(tk["tau"], axis=0) / dt, axis=1))
     out["no_valid_reference_s"] = float(np.sum(tk["ref_valid"] < 0.5) * dt)
+    reason = tk["ref_reason"]
+    out["no_valid_reference"] = {"not_initialised_s": float(np.sum(reason == 1) * dt),
+                                 "occluded_or_missed_s": float(np.sum(reason == 2) * dt),
+                                 "rejected_s": float(np.sum(reason == 3) * dt)}
+    if rec.tracker.get("reference_s") is not None and len(tk["t"]):
+        out["tracker_reference_us_per_tick"] = rec.tracker["reference_s"] / len(tk["t"]) * 1e6
     from robot.model import panda_arm
 
     arm = panda_arm()
@@ -60,14 +130,22 @@ def metrics(rec: Record, sc: Scenario) -> dict:
     return out
 
 
+def update_ticks(rec: Record, dt: float) -> np.ndarray:
+    """The ticks where an estimate reached the reference (``t_ref``: its arrival, or for the tracker the
+    arrival plus the update's ``TRACKER_UPDATE_S``), sorted, within the record."""
+    n = len(rec.ticks["t"])
+    arr = np.array(sorted({int(round(e.get("t_ref", e["t_arrival"]) / dt)) for e in rec.estimates}), dtype=np.int64)
+    return arr[(arr >= 1) & (arr < n)]
+
+
 def reference_metrics(rec: Record, phase: np.ndarray, dt: float) -> dict:
     """Perception apart from control: the commanded object pose ``T_wo_ref`` against the object's true pose
-    ``T_wo_gt``, per phase (RMS / p95, mm and deg), and how steppy the reference is: the RMS of its jump at the
-    ticks where an estimate reached it (``t_ref``: its arrival, or for the tracker the arrival plus the update's
-    ``TRACKER_UPDATE_S``; mm, deg) and the RMS of its 1 kHz second difference (translation,
-    ``|p[k+1] - 2 p[k] + p[k-1]| / dt^2`` in m/s^2, and rotation, the rotation vector of ``R[k]^T R[k+1]``
-    differenced, rad/s^2). The ground-truth reference has zero error and the object's own acceleration as its second
-    difference."""
+    ``T_wo_gt``, per phase (RMS / p95, mm and deg), and how steppy the reference is: per update (an estimate
+    reaching the reference, :func:`update_ticks`) the largest one-tick step of the reference until the next
+    update (mm, deg; max, p99, RMS, and the count of unsafe ones: over ``UNSAFE_T`` or ``UNSAFE_R_DEG``), and
+    the RMS of its 1 kHz second difference (translation, ``|p[k+1] - 2 p[k] + p[k-1]| / dt^2`` in m/s^2, and
+    rotation, the rotation vector of ``R[k]^T R[k+1]`` differenced, rad/s^2). The ground-truth reference has
+    zero error and the object's own motion as its steps."""
     tk = rec.ticks
     ref, gt = tk["T_wo_ref"], tk["T_wo_gt"]
     et = np.linalg.norm(ref[:, :3, 3] - gt[:, :3, 3], axis=1) * 1000.0
@@ -77,17 +155,29 @@ def reference_metrics(rec: Record, phase: np.ndarray, dt: float) -> dict:
         sel = phase == p
         out["phases"][name] = {"err_t_rms_mm": _rms(et[sel]), "err_t_p95_mm": _p95(et[sel]),
                                "err_r_rms_deg": _rms(er[sel]), "err_r_p95_deg": _p95(er[sel])}
-    n = len(ref)
-    step_t = np.linalg.norm(np.diff(ref[:, :3, 3], axis=0), axis=1)  # step_t[k - 1]: from tick k - 1 to k
-    step_r = rotation_angle(np.einsum("nji,njk->nik", ref[:-1, :3, :3], ref[1:, :3, :3]))
-    arr = np.array(sorted({int(round(e.get("t_ref", e["t_arrival"]) / dt)) for e in rec.estimates}), dtype=np.int64)
-    arr = arr[(arr >= 1) & (arr < n)]
-    out["jump_at_arrival_t_rms_mm"] = _rms(step_t[arr - 1] * 1000.0)
-    out["jump_at_arrival_r_rms_deg"] = _rms(np.degrees(step_r[arr - 1]))
+    step_t = np.linalg.norm(np.diff(ref[:, :3, 3], axis=0), axis=1) * 1000.0
+    jt, jr = jumps(rec, dt)
+    out["updates"] = int(len(jt))
+    out["jump_t_max_mm"], out["jump_t_p99_mm"], out["jump_t_rms_mm"] = _max(jt), _p99(jt), _rms(jt)
+    out["jump_r_max_deg"], out["jump_r_p99_deg"], out["jump_r_rms_deg"] = _max(jr), _p99(jr), _rms(jr)
+    out["unsafe_jumps"] = int(np.sum((jt > UNSAFE_T * 1000.0) | (jr > UNSAFE_R_DEG)))
+    out["step_t_max_mm"] = _max(step_t)
     out["second_diff_t_rms"] = _rms(np.linalg.norm(np.diff(ref[:, :3, 3], 2, axis=0), axis=1) / dt**2)
     w = so3_log_batch(np.einsum("nji,njk->nik", ref[:-1, :3, :3], ref[1:, :3, :3]))  # rotation per tick
     out["second_diff_r_rms"] = _rms(np.linalg.norm(np.diff(w, axis=0), axis=1) / dt**2)
     return out
+
+
+def jumps(rec: Record, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per update, the largest one-tick step of the reference until the next (mm, deg): the histogram's data."""
+    ref = rec.ticks["T_wo_ref"]
+    n = len(ref)
+    step_t = np.linalg.norm(np.diff(ref[:, :3, 3], axis=0), axis=1) * 1000.0  # [k - 1]: from tick k - 1 to k
+    step_r = np.degrees(rotation_angle(np.einsum("nji,njk->nik", ref[:-1, :3, :3], ref[1:, :3, :3])))
+    bounds = np.r_[update_ticks(rec, dt), n]
+    pairs = [(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
+    return (np.array([step_t[a - 1:b - 1].max() for a, b in pairs]),
+            np.array([step_r[a - 1:b - 1].max() for a, b in pairs]))
 
 
 def write_h5(path: Path, records: dict[str, Record], sc: Scenario, config_yaml: str) -> None:
@@ -131,8 +221,10 @@ def _shade(ax, t: np.ndarray, cover: np.ndarray) -> None:
             ax.axvspan(t[a], t[b - 1], color=color, alpha=0.6, lw=0)
 
 
-LABELS = {"per_frame": "(a) per-frame", "tracker": "(b) tracker", "ground_truth": "(c) ground truth"}
-COLORS = {"per_frame": "tab:red", "tracker": "tab:green", "ground_truth": "tab:gray"}
+LABELS = {"per_frame": "(a) per-frame", "per_frame_limited": "(a') per-frame, jump-limited",
+          "tracker": "(b) tracker", "ground_truth": "(c) ground truth"}
+COLORS = {"per_frame": "tab:red", "per_frame_limited": "tab:orange", "tracker": "tab:green",
+          "ground_truth": "tab:gray"}
 
 
 def _shaded_figure(records: dict[str, Record]):
@@ -158,17 +250,52 @@ def _save(fig, path: Path) -> None:
 
 
 def plot_errors(path: Path, records: dict[str, Record]) -> None:
-    """Relative-pose translation and angle error over time, the three variants, occlusion shaded."""
+    """Relative-pose translation and angle error over time, every variant, occlusion shaded, the instants where
+    an estimate reached the tracker's reference marked (ticks at the top)."""
     fig, axes = _shaded_figure(records)
     for name, rec in records.items():
         t = rec.ticks["t"]
         axes[0].plot(t, rec.ticks["err_t"] * 1000.0, color=COLORS[name], lw=1, label=LABELS[name])
         axes[1].plot(t, np.degrees(rec.ticks["err_r"]), color=COLORS[name], lw=1)
+    marked = records.get("tracker") or next(iter(records.values()))
+    dt = 1.0 / 1000.0 if len(marked.ticks["t"]) < 2 else float(marked.ticks["t"][1] - marked.ticks["t"][0])
+    ups = marked.ticks["t"][update_ticks(marked, dt)]
+    for ax in axes:
+        ax.plot(ups, np.full(len(ups), 1.0), "|", color="k", ms=6, transform=ax.get_xaxis_transform(),
+                clip_on=False)
     axes[0].set_ylabel("translation error (mm)")
     axes[1].set_ylabel("angle error (deg)")
-    axes[1].set_xlabel("time (s); shaded: partial (yellow) / full (red) occlusion")
+    axes[1].set_xlabel("time (s); shaded: partial (yellow) / full (red) occlusion; ticks on top: estimate updates")
     axes[0].legend(loc="upper left", fontsize=8)
-    axes[0].set_title("relative pose of the hand camera to the box vs. the desired one")
+    axes[0].set_title("relative pose of the hand camera to the box vs. the desired one", pad=10)
+    _save(fig, path)
+
+
+def plot_jumps(path: Path, records: dict[str, Record]) -> None:
+    """Histograms of the reference's largest one-tick step per update (mm, deg), one line per variant, the
+    unsafe thresholds marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    data = {}
+    for name, rec in records.items():
+        t = rec.ticks["t"]
+        dt = float(t[1] - t[0]) if len(t) > 1 else 1e-3
+        data[name] = jumps(rec, dt)
+    for ax, i, unit, thr in ((axes[0], 0, "mm", UNSAFE_T * 1000.0), (axes[1], 1, "deg", UNSAFE_R_DEG)):
+        top = max([float(d[i].max()) for d in data.values() if d[i].size] + [thr * 1.2])
+        bins = np.linspace(0.0, top, 40)
+        for name, d in data.items():
+            if d[i].size:
+                ax.hist(d[i], bins=bins, histtype="step", color=COLORS[name], label=LABELS[name], lw=1.5)
+        ax.axvline(thr, color="k", ls="--", lw=1)
+        ax.set_yscale("log")
+        ax.set_xlabel(f"largest reference step per update ({unit}); dashed: unsafe")
+        ax.set_ylabel("updates")
+    axes[0].legend(fontsize=8)
     _save(fig, path)
 
 
@@ -189,9 +316,23 @@ def plot_control(path: Path, records: dict[str, Record]) -> None:
     _save(fig, path)
 
 
+def _label(img: np.ndarray, text: str, org: tuple[int, int], color: tuple[int, int, int], scale: float = 0.4
+           ) -> None:
+    """``text`` once, in ``color``, on a dark box behind it: readable on the white sheet and the bright table
+    alike (an outline drawn under antialiased text of this size doubles it)."""
+    (w, h), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    x, y = org
+    x = int(np.clip(x, 0, max(img.shape[1] - w - 4, 0)))
+    y = int(np.clip(y, h + 3, img.shape[0] - base - 1))
+    box = img[y - h - 3:y + base + 1, x:x + w + 4]
+    box[:] = (box * 0.25).astype(np.uint8)  # darken, keep a hint of the scene
+    cv2.putText(img, text, (x + 2, y), cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
+
+
 class FrameComposer:
-    """Hand camera with the newest estimate (red) and the tracker's prediction (green) drawn on it, next to
-    the external view, for ``posebop.video.Mp4Writer``."""
+    """Hand camera with the newest estimate (red) and the reference the controller is given (green: the
+    tracker's prediction, or the jump-limited per-frame reference), each outline labelled, next to the external
+    view, for ``posebop.video.Mp4Writer``."""
 
     def __init__(self, sc: Scenario, variant: str, writer) -> None:
         from tracker.viz import draw_contour, silhouette
@@ -199,53 +340,68 @@ class FrameComposer:
         self.sc, self.variant, self.writer = sc, variant, writer
         self._sil, self._draw = silhouette, draw_contour
         self.mesh = sc.models[sc.target_id]
+        self.ref_name = "tracker" if variant == "tracker" else "reference"
 
     def __call__(self, k: int, rgb: np.ndarray, ext: np.ndarray, info: dict) -> None:
         sc = self.sc
         img = rgb.copy()
         H, W = img.shape[:2]
         T_cw = invert(info["T_wc_measured"])  # where the robot believes its camera is
-        for T_wo, color in ((info["estimate"], RED), (info["tracker"], GREEN)):
-            if T_wo is not None:
-                self._draw(img, self._sil(self.mesh, T_cw @ T_wo, sc.K, W, H), color, 1)
-        text = f"{LABELS[self.variant]}  t={info['t']:5.2f}s  {PHASES[info['phase']]}"
-        for color, width in (((0, 0, 0), 3), ((255, 255, 255), 1)):  # outlined: readable on the white sheet too
-            cv2.putText(img, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, color, width, cv2.LINE_AA)
+        outlines = ((info["estimate"], RED, "estimate"), (info["tracker"], GREEN, self.ref_name))
+        for i, (T_wo, color, name) in enumerate(outlines):
+            if T_wo is None:
+                continue
+            mask = self._sil(self.mesh, T_cw @ T_wo, sc.K, W, H)
+            self._draw(img, mask, color, 1)
+            ys, xs = np.nonzero(mask)
+            if len(xs):  # the label at the outline's top left (estimate) or bottom left (tracker)
+                y = int(ys.min()) - 3 if i == 0 else int(ys.max()) + 12
+                _label(img, name, (int(xs.min()), y), color, 0.35)
+        _label(img, f"{LABELS[self.variant]}  t={info['t']:5.2f}s  {PHASES[info['phase']]}", (0, 12),
+               (255, 255, 255))
         self.writer.write(np.concatenate([img, ext], axis=1))
 
 
 def summary_table(summary: dict) -> str:
-    """The markdown table of a run's summary (results/robot.md)."""
-    head = ("| reference | phase | err t RMS / p95 (mm) | err angle RMS / p95 (deg) |\n"
-            "|---|---|---|---|\n")
+    """The verdict table of a run (one row per variant: safety, smoothness, Panda limits, errors, time without a
+    valid reference) and the errors per phase, in markdown."""
+    v = summary["variants"]
+    head = ("| reference | unsafe jumps (of updates) | jump per update max / p99 (mm, deg) | hand acc p99 / max "
+            "(m/s^2) | torque rate asked p99 / max (N m/s) | at rate limit (s, engagements) | a real Panda "
+            "would stop | hand err visible t RMS (mm) / angle (deg) | hand err occluded t RMS (mm) | no valid "
+            "reference: not init / occluded / rejected (s) | real-time factor |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|\n")
     rows = []
-    for name, m in summary["variants"].items():
+    for name, m in v.items():
+        r, lim, nv = m["reference"], m["limits"], m["no_valid_reference"]
+        ph = m["phases"]
+        rows.append(
+            f"| {LABELS[name]} | {r['unsafe_jumps']} ({r['updates']}) | {_num(r['jump_t_max_mm'], 1)} / "
+            f"{_num(r['jump_t_p99_mm'], 1)}, {_num(r['jump_r_max_deg'], 1)} / {_num(r['jump_r_p99_deg'], 1)} | "
+            f"{_num(m['hand_acc_lin_p99'], 2)} / {_num(m['hand_acc_lin_max'], 2)} | "
+            f"{_num(m['requested_torque_rate_p99'], 0)} / {_num(m['requested_torque_rate_max'], 0)} | "
+            f"{lim['rate_limited_s']:.3f} ({lim['rate_limit_engagements']}) | {lim['would_stop'] or 'no'} | "
+            f"{_num(ph['visible']['err_t_rms_mm'], 1)} / {_num(ph['visible']['err_r_rms_deg'], 2)} | "
+            f"{_num(ph['occluded']['err_t_rms_mm'], 1)} | {nv['not_initialised_s']:.2f} / "
+            f"{nv['occluded_or_missed_s']:.2f} / {nv['rejected_s']:.2f} | {_num(m['real_time_factor'], 2)} |")
+    phase_head = ("\n\n| reference | phase | hand err t RMS / p95 (mm) | hand err angle RMS / p95 (deg) | "
+                  "reference err t RMS / p95 (mm) | reference err angle RMS / p95 (deg) |\n|---|---|---|---|---|---|\n")
+    prow = []
+    for name, m in v.items():
         for p in PHASES:
-            ph = m["phases"][p]
+            ph, rp = m["phases"][p], m["reference"]["phases"][p]
             if ph["duration_s"] <= 0:
                 continue
-            rows.append(f"| {LABELS[name]} | {p} ({ph['duration_s']:.1f} s) | {ph['err_t_rms_mm']:.1f} / "
-                        f"{ph['err_t_p95_mm']:.1f} | {ph['err_r_rms_deg']:.2f} / {ph['err_r_p95_deg']:.2f} |")
-    ctrl = ("\n\n| reference | hand acc. RMS lin (m/s^2) / ang (rad/s^2) | torque rate RMS (N m/s) | no valid "
-            "reference (s) | joint limits kept (min margin, deg) | real-time factor | stopped |\n"
-            "|---|---|---|---|---|---|---|\n")
-    crow = []
-    for name, m in summary["variants"].items():
-        crow.append(f"| {LABELS[name]} | {m['hand_acc_lin_rms']:.3f} / {m['hand_acc_ang_rms']:.3f} | "
-                    f"{m['torque_rate_rms']:.1f} | {m['no_valid_reference_s']:.2f} | "
-                    f"{'yes' if m['within_joint_limits'] else 'no'} ({m['min_joint_limit_margin_deg']:.1f}) | "
-                    f"{m['real_time_factor']:.2f} | {m['stopped'] or 'no'} |")
-    ref = ("\n\n| reference | reference error t RMS vis / partial / occl (mm) | angle RMS vis / partial / occl (deg) | "
-           "jump at arrival RMS (mm / deg) | 2nd difference RMS (m/s^2 / rad/s^2) |\n|---|---|---|---|---|\n")
-    rrow = []
-    for name, m in summary["variants"].items():
-        r = m["reference"]
-        et = " / ".join(_num(r["phases"][p]["err_t_rms_mm"], 1) for p in PHASES)
-        er = " / ".join(_num(r["phases"][p]["err_r_rms_deg"], 2) for p in PHASES)
-        rrow.append(f"| {LABELS[name]} | {et} | {er} | {_num(r['jump_at_arrival_t_rms_mm'], 2)} / "
-                    f"{_num(r['jump_at_arrival_r_rms_deg'], 2)} | {_num(r['second_diff_t_rms'], 1)} / "
-                    f"{_num(r['second_diff_r_rms'], 1)} |")
-    return head + "\n".join(rows) + ctrl + "\n".join(crow) + ref + "\n".join(rrow) + "\n"
+            prow.append(f"| {LABELS[name]} | {p} ({ph['duration_s']:.1f} s) | {_num(ph['err_t_rms_mm'], 1)} / "
+                        f"{_num(ph['err_t_p95_mm'], 1)} | {_num(ph['err_r_rms_deg'], 2)} / "
+                        f"{_num(ph['err_r_p95_deg'], 2)} | {_num(rp['err_t_rms_mm'], 1)} / "
+                        f"{_num(rp['err_t_p95_mm'], 1)} | {_num(rp['err_r_rms_deg'], 2)} / "
+                        f"{_num(rp['err_r_p95_deg'], 2)} |")
+    notes = ("\n\nUnsafe jump: the reference moving more than 50 mm or 20 deg in one 1 ms control tick. Hand "
+             "acceleration averaged over 10 ms. Torque rate asked: what the controller commanded before "
+             "libfranka's rate limiter (1000 N m/s per joint), which then held the command at the limit for the "
+             "time given. Stopped runs: " + (summary.get("stopped") or "none") + ".\n")
+    return head + "\n".join(rows) + phase_head + "\n".join(prow) + notes
 
 
 def _num(v: float | None, digits: int) -> str:

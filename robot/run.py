@@ -15,7 +15,16 @@ from posebop.config import to_dict
 from posebop.errors import UserError
 from robot.config import RobotRunConfig
 from robot.loop import LoopStopped, Record, build_scenario, run_variant
-from robot.outputs import FrameComposer, metrics, plot_control, plot_errors, summary_table, write_h5, write_summary
+from robot.outputs import (
+    FrameComposer,
+    metrics,
+    plot_control,
+    plot_errors,
+    plot_jumps,
+    summary_table,
+    write_h5,
+    write_summary,
+)
 
 Progress = Callable[[str, int, int], None]
 
@@ -23,10 +32,12 @@ Progress = Callable[[str, int, int], None]
 def run_scenario(cfg: RobotRunConfig, out: Path, source: str = "<config>", progress: Progress | None = None,
                  overwrite: bool = False) -> dict:
     """Run ``cfg.variants`` and write ``out/``: ``run.h5``, ``summary.json``, ``summary.md``, ``errors.png``,
-    ``control.png`` and ``video_<variant>.mp4``. Returns the summary."""
+    ``control.png``, ``jumps.png`` and ``video_<variant>.mp4``. Returns the summary."""
     from posebop.video import Mp4Writer
 
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"{out}: is a file, not an output folder (nothing was replaced)")
     if out.exists() and not overwrite:
         raise UserError(f"{out}: exists (pass --overwrite to replace it)")
     sc = build_scenario(cfg, source)
@@ -56,6 +67,7 @@ def run_scenario(cfg: RobotRunConfig, out: Path, source: str = "<config>", progr
         (tmp / "summary.md").write_text(summary_table(summary))
         plot_errors(tmp / "errors.png", records)
         plot_control(tmp / "control.png", records)
+        plot_jumps(tmp / "jumps.png", records)
         (tmp / "config.yaml").write_text(config_yaml)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import math
+import time
 from dataclasses import replace
 
 import h5py
@@ -154,3 +156,124 @@ def test_track_selection_follows_the_newest_confirmed_track_when_the_followed_on
     kept = track(1, True, 15.9, 40, 0.3)  # a valid followed track stays, even against a more confident one
     assert select_track([kept, track(2, True, 16.0, 3, 0.9)], 12, 1).track_id == 1
     assert select_track([track(5, True, 16.0, 9, obj_id=3)], 12, None) is None  # another label only
+
+
+def test_a_bad_tracker_setting_is_refused_before_any_simulation(tmp_path, capsys):
+    out = tmp_path / "run"
+    t0 = time.monotonic()
+    assert main(["run", "panda_tracking", "--out", str(out), "--set", "tracker_set=[nosuch.key=1]", "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "tracker_set[0]: nosuch.key" in err and "\n" not in err
+    assert not out.exists() and not list(tmp_path.glob(".tmp-*"))
+    # refused by the config check, not by the tracker variant after the per-frame run: no scene was built
+    assert time.monotonic() - t0 < 20.0
+
+
+def test_an_output_path_that_is_a_file_is_refused_up_front_even_with_overwrite(tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("keep me\n")
+    assert main(["run", "panda_tracking", "--out", str(afile), "--overwrite", "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "afile" in err and "file" in err and "\n" not in err
+    assert afile.read_text() == "keep me\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+def test_rate_limiter_holds_each_joint_within_the_torque_rate_of_the_last_command():
+    from robot.reference import limit_rate
+
+    prev = np.zeros(7)
+    ask = np.array([5.0, -5.0, 0.5, 0.0, 1.0, -0.2, 3.0])
+    tau, hit = limit_rate(ask, prev, 1000.0, 1e-3)
+    np.testing.assert_allclose(tau, [1.0, -1.0, 0.5, 0.0, 1.0, -0.2, 1.0])
+    assert hit.tolist() == [True, True, False, False, False, False, True]
+    assert limit_rate(ask, None, 1000.0, 1e-3)[0] is ask  # the first command has nothing to be limited against
+
+
+def test_every_variant_keeps_the_pandas_limits_and_reports_them():
+    from robot.outputs import metrics
+
+    cfg = tiny_config(1.0)
+    sc = build_scenario(cfg)
+    lim = cfg.panda.limits
+    for variant in ("per_frame", "per_frame_limited", "tracker"):
+        rec = run_variant(sc, variant)
+        tau = rec.ticks["tau"]
+        assert np.all(np.abs(np.diff(tau, axis=0)) <= lim.torque_rate * 1e-3 + 1e-9)
+        assert np.all(np.abs(tau) <= np.asarray(lim.torque) + 1e-12)
+        m = metrics(rec, sc)
+        assert m["torque_rate_max"] <= lim.torque_rate + 1e-6
+        assert {"rate_limited_s", "rate_limit_engagements", "would_stop"} <= set(m["limits"])
+        nv = m["no_valid_reference"]
+        total = nv["not_initialised_s"] + nv["occluded_or_missed_s"] + nv["rejected_s"]
+        assert total == pytest.approx(m["no_valid_reference_s"], abs=1e-9)
+        assert nv["not_initialised_s"] >= cfg.estimator.latency - 1e-3  # nothing before the first estimate
+
+
+def test_the_tracker_reference_table_gives_what_predict_tracks_gives_at_every_tick():
+    from robot.loop import select_track
+    from robot.reference import TrackerReference
+    from tracker.config import load_config
+    from tracker.snapshot import predict_tracks
+    from tracker.tracker import Tracker
+    from tracker.types import Detection
+
+    cfg = load_config(preset="const-velocity-recall", overrides=["output.tau_t=3e-4", "output.tau_r=0.02"])
+    infos = build_scenario(tiny_config(0.2)).infos
+    radius = {int(k): float(v.bounding_sphere_radius) for k, v in infos.items()}
+    trk = Tracker(cfg, infos)
+    rng = np.random.default_rng(3)
+    T_wc = np.eye(4)
+    for i in range(8):  # a box moving 5 cm/s, measured at 5 Hz, and a second, flipped track now and then
+        T_co = np.eye(4)
+        T_co[:3, 3] = [0.01 * i + rng.normal(0, 0.002), 0.0, 0.4]
+        dets = [Detection(12, T_co, 2000, 0.9)]
+        if i % 3 == 0:
+            F = T_co.copy()
+            F[:3, :3] = np.diag([1.0, -1.0, -1.0])
+            dets.append(Detection(12, F, 2000, 0.8))
+        trk.update(0.2 * i, T_wc, dets)
+    snap = trk.snapshot()
+    snap = snap.subset(snap.obj_id == 12)
+    assert len(snap) >= 2
+    dt = 1e-3
+    t0 = 1.6
+    table = TrackerReference(cfg, radius, dt, 120)
+    table.load(snap, t0)
+    followed = None
+    for k in range(int(round(t0 / dt)), int(round(t0 / dt)) + 300):  # past the table's horizon: it reloads
+        t = k * dt
+        want = select_track(predict_tracks(snap, t, cfg, radius), 12, followed, t)
+        got = table.at(t, followed)
+        assert got.track_id == want.track_id and got.valid == want.valid
+        np.testing.assert_allclose(got.T_wo, want.T_wo, rtol=0, atol=1e-12)
+        assert got.sigma_t == pytest.approx(math.sqrt(np.trace(want.cov[3:, 3:])), rel=1e-12)
+        followed = got.track_id
+
+
+def test_the_jump_limiter_rejects_a_far_estimate_and_takes_the_object_when_estimates_agree():
+    from robot.config import JumpLimiterConfig
+    from robot.reference import JumpLimiter
+
+    lim = JumpLimiter(JumpLimiterConfig(max_jump_t=0.05, grow_t=0.0, grow_deg=0.0, reinit_after=3, alpha=0.5))
+    T = np.eye(4)
+    assert lim.offer(0.0, T)
+    near = T.copy()
+    near[0, 3] = 0.02
+    assert lim.offer(0.2, near) and lim.target[0, 3] == pytest.approx(0.01)  # low-passed
+    far = T.copy()
+    far[0, 3] = 0.3
+    assert not lim.offer(0.4, far) and not lim.offer(0.6, far)
+    assert lim.offer(0.8, far) and lim.target[0, 3] == pytest.approx(0.3)  # three agreeing: the object moved
+
+
+def test_the_blend_reaches_the_new_reference_without_a_step():
+    from robot.reference import Blend
+
+    b = Blend(0.2)
+    old, new = np.eye(4), np.eye(4)
+    new[0, 3] = 0.05
+    b.start(1.0, old, new)
+    xs = [b.apply(1.0 + k * 1e-3, new)[0, 3] for k in range(0, 201)]
+    assert xs[0] == pytest.approx(0.0, abs=1e-12) and xs[-1] == pytest.approx(0.05)
+    assert np.max(np.abs(np.diff(xs))) < 0.05 * 1.6 / 200  # smoothstep: at most 1.5x the mean rate
