@@ -288,6 +288,7 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
     max_extra = cfg.tracker_max_extrapolation_s
     held: tuple | None = None  # ((track id, its last measurement time), the pose held from where it crossed)
     ref_s = 0.0  # wall time of the tracker reference per tick (the followed track's prediction)
+    waits: list[float] = []  # wall time the loop waited for the tracker's worker at each update
 
     buf = PoseBuffer(int(rate * (cfg.estimator.latency + 2.0 / cfg.estimator.rate_hz + 1.0)))
     T_cf_meas = invert(sc.T_fc_measured)
@@ -347,7 +348,7 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
                         accepted = limiter.offer(t, est_newest)
                         if accepted:
                             T_target = limiter.target
-                            blend.start(t, T_wo_ref if initialised else None, T_target)
+                            blend.start(t, T_wo_ref, T_target)  # from the start pose too: no step
                             initialised = True
                         held_valid = accepted
                 if variant == "per_frame":
@@ -372,7 +373,9 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
                 synced = False
                 if sync_at is not None and t >= sync_at - 1e-9:
                     # the worker had TRACKER_UPDATE_S of simulated time (physics ran meanwhile): take its state
+                    w1 = time.perf_counter()
                     tracker.sync()
+                    waits.append(time.perf_counter() - w1)
                     # the target label's tracks only: suppression is per label, so their prediction is the same
                     # as from all tracks; predicted once for every tick up to the next update
                     snap = tracker.snapshot()
@@ -394,7 +397,7 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
                         # the motion model is no longer to be trusted: hold where it stopped being
                         held = (key, T_new)
                     if synced:
-                        blend.start(t, T_wo_ref if initialised else None, T_new)
+                        blend.start(t, T_wo_ref, T_new)
                     T_wo_ref = blend.apply(t, T_new)
                     initialised = True
                     ticks["held"][k] = float(held is not None and held[0] == key)
@@ -489,7 +492,7 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
         hand_r.close()
         ext_r.close()
         if tracker is not None:
-            rec.tracker = {"stats": dict(tracker.stats), "reference_s": ref_s}
+            rec.tracker = {"stats": dict(tracker.stats), "reference_s": ref_s - sum(waits), "sync_waits_s": waits}
             tracker.close()
     m = k + 1 if rec.stopped else n
     rec.ticks = {key: v[:m] for key, v in ticks.items()}

@@ -118,6 +118,9 @@ def metrics(rec: Record, sc: Scenario) -> dict:
                                  "rejected_s": float(np.sum(reason == 3) * dt)}
     if rec.tracker.get("reference_s") is not None and len(tk["t"]):
         out["tracker_reference_us_per_tick"] = rec.tracker["reference_s"] / len(tk["t"]) * 1e6
+        w = np.asarray(rec.tracker.get("sync_waits_s", []), float)
+        out["tracker_waits"] = {"total_s": float(w.sum()), "median_ms": float(np.median(w) * 1e3) if w.size else
+                                None, "max_ms": float(w.max() * 1e3) if w.size else None}
     from robot.model import panda_arm
 
     arm = panda_arm()

@@ -97,7 +97,7 @@ class JumpLimiter:
         self.cfg = cfg
         self.target: np.ndarray | None = None
         self.t_accept = 0.0
-        self._rejected: list[np.ndarray] = []
+        self._rejected: list[tuple[float, np.ndarray]] = []  # (arrival, estimate) rejected in a row
 
     def _within(self, A: np.ndarray, B: np.ndarray, age: float) -> bool:
         dt_, dr = pose_distance(A, B)
@@ -114,10 +114,11 @@ class JumpLimiter:
             self.target, self.t_accept = interpolate(self.target, T_wo, c.alpha), t
             self._rejected.clear()
             return True
-        # rejected: but estimates that keep agreeing with each other mean the object is there
-        if self._rejected and not self._within(self._rejected[-1], T_wo, 0.0):
+        # rejected: but estimates that keep agreeing with each other (allowing the object's motion between
+        # them) mean the object is there
+        if self._rejected and not self._within(self._rejected[-1][1], T_wo, t - self._rejected[-1][0]):
             self._rejected.clear()
-        self._rejected.append(T_wo.copy())
+        self._rejected.append((t, T_wo.copy()))
         if len(self._rejected) >= c.reinit_after:
             self.target, self.t_accept = T_wo.copy(), t
             self._rejected.clear()

@@ -2,7 +2,7 @@
 # Every key: robot/config.py. Run: robot run panda_tracking --out DIR (make robot-demo)
 seed: 1  # the demo's illustration; seed 0 is the estimator's gross-error case; all of 0-4: results/robot.md
 duration: 20.0
-variants: [per_frame, tracker, ground_truth]
+variants: [per_frame, per_frame_limited, tracker, ground_truth]
 distractors: [Ketchup, Popcorn, Mustard]
 tracker_preset: const-velocity-recall
 target:
