@@ -177,15 +177,19 @@ class RobotRunConfig:
     variants: tuple[Variant, ...] = Field(VARIANTS, min_length=1)
     distractors: tuple[Str, ...] = Field(("Ketchup", "Popcorn", "Mustard"), description="HOPE names (or ids) "
                                          "resting on the table under the target's workspace")
-    tracker_preset: Str = Field("const-velocity-recall", description="tracker preset (tracker presets)")
-    tracker_set: tuple[Str, ...] = Field(("output.tau_t=3e-4", "output.tau_r=0.02", "tracks.max_unseen_s=2.5"),
+    tracker_preset: Str = Field("const-pose-recall", description="tracker preset (tracker presets); the default "
+                                "and tracker_set's were chosen on training seeds (results/robot_training.md)")
+    tracker_set: tuple[Str, ...] = Field(("output.tau_t=3e-4", "output.tau_r=0.02", "tracks.max_unseen_s=2.5",
+                                          "motion.pose_noise_t=1e-3", "motion.pose_noise_r=1e-2"),
                                          description="key=value overrides of the preset; the default loosens the "
                                          "confidence thresholds tuned on 30 fps video for 5 Hz estimates arriving "
-                                         "0.15 s late, and keeps an unseen track for 2.5 s (through the occlusion)")
+                                         "0.15 s late, keeps an unseen track for 2.5 s (through the occlusion) and "
+                                         "lets the constant pose walk at the box's speeds (1e-3 m^2/s: ~3 cm in "
+                                         "1 s; 1e-2 rad^2/s)")
     tracker_max_extrapolation_s: Float = Field(2.5, ge=0.0, le=600.0, description="the tracker reference is "
                                                "extrapolated at most this long past its track's last measurement, "
                                                "then held (a backstop: the uncertainty bound below is the rule)")
-    tracker_hold_sigma_t: Float = Field(0.03, gt=0.0, le=10.0, description="the followed track's predicted "
+    tracker_hold_sigma_t: Float = Field(0.15, gt=0.0, le=10.0, description="the followed track's predicted "
                                         "position standard deviation (sqrt of the trace of its covariance's "
                                         "translation block, m) beyond which its extrapolation stops and the "
                                         "reference is held there: the predicted covariance, not a fixed time, "

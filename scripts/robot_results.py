@@ -42,6 +42,7 @@ CANDIDATES: dict[str, list[str]] = {
         "tracker_hold_sigma_t=0.15"],
 }
 HOLDS = (0.08, 0.15, 0.3)  # stage 2: the hold bound for the stage-1 winner
+BLENDS = (0.4,)  # stage 3: a longer blend of each update (reference_blend_s; default 0.2 s) for the stage-2 winner
 
 
 def run_seed(config: str, seed: int, out: Path, sets: list[str], variants: list[str] | None,
@@ -218,10 +219,15 @@ def main() -> int:
                                 for s in CANDIDATES[first]]
         run_all(stage2)
         pool = {n: results[n] for n in [first] + list(stage2)}
-        final = choose(pool)
-        sets = next((v for k, v in {**CANDIDATES, **stage2}.items() if k == final), [])
+        second = choose(pool)
+        known = {**CANDIDATES, **stage2}
+        stage3 = {f"{second}, blend {b} s": known[second] + [f"reference_blend_s={b}"] for b in BLENDS}
+        run_all(stage3)
+        final = choose({n: results[n] for n in [second] + list(stage3)})
+        sets = {**known, **stage3}[final]
         lines.append(f"Seeds {seeds}; stage 1 (motion model / noise, hold 0.15 m) chose **{first}**; stage 2 "
-                     f"(hold bound {HOLDS}) chose **{final}**: `{' '.join(sets)}`.\n\n"
+                     f"(hold bound {HOLDS}) chose **{second}**; stage 3 (update blend 0.2 s or {BLENDS} s) chose "
+                     f"**{final}**: `{' '.join(sets)}`.\n\n"
                      f"Rule ({choose.__doc__.split(':', 1)[1].strip()})\n")
         lines.append(median_table({"per_frame": list(base.values())} | results))
         lines.append("\nRows: per-frame, then each candidate's tracker run (median [25 %, 75 %] over the seeds).\n")
