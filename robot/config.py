@@ -186,6 +186,14 @@ class RobotRunConfig:
                                          "0.15 s late, keeps an unseen track for 2.5 s (through the occlusion) and "
                                          "lets the constant pose walk at the box's speeds (1e-3 m^2/s: ~3 cm in "
                                          "1 s; 1e-2 rad^2/s)")
+    tracker_process: Literal["inline", "worker"] = Field("inline", description="where the tracker's update runs: "
+                                                          "inline (in the loop's process, when its state is "
+                                                          "taken: TRACKER_UPDATE_S after the estimate's arrival) "
+                                                          "or worker (RealtimeTracker's process, sent on arrival, "
+                                                          "its state taken at the same time): the same states "
+                                                          "and runs; inline spares the simulation the two "
+                                                          "processes' wake-ups, which on a loaded machine cost "
+                                                          "more than the updates")
     tracker_max_extrapolation_s: Float = Field(2.5, ge=0.0, le=600.0, description="the tracker reference is "
                                                "extrapolated at most this long past its track's last measurement, "
                                                "then held (a backstop: the uncertainty bound below is the rule)")

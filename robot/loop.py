@@ -4,9 +4,10 @@ the tracker, and the impedance controller whose reference comes from one of thre
 - ``per_frame``: the newest estimate of the target label (highest score in its image), held until the next;
 - ``per_frame_limited``: the per-frame baseline a user would write without a tracker: the estimates through a
   jump limiter and a low-pass (``robot.reference.JumpLimiter``), each new target reached by a smooth blend;
-- ``tracker``: the ``RealtimeTracker``'s prediction at ``t`` every tick (what ``RealtimeTracker.predict``
-  computes on its newest snapshot, taken ``TRACKER_UPDATE_S`` after each update, tabulated once per update by
-  ``robot.reference.TrackerReference``), the track of the target label chosen by
+- ``tracker``: the tracker's prediction at ``t`` every tick (what ``RealtimeTracker.predict`` computes on its
+  newest snapshot, taken ``TRACKER_UPDATE_S`` after each update, tabulated once per update by
+  ``robot.reference.TrackerReference``; the update made in this process at that time, or by a
+  ``RealtimeTracker`` worker: ``tracker_process``, the same states), the track of the target label chosen by
   :func:`robot.reference.select_index`, extrapolated while its predicted position uncertainty stays under
   ``tracker_hold_sigma_t`` (then held), each update's correction reached by a smooth blend
   (``reference_blend_s``; the tracker is updated when an estimate arrives, with the image's time and camera
@@ -272,12 +273,20 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
     est_period = 1.0 / cfg.estimator.rate_hz
     if variant == "tracker":
         from tracker.config import load_config
-        from tracker.realtime import RealtimeTracker
 
-        tracker = RealtimeTracker(load_config(preset=cfg.tracker_preset, overrides=list(cfg.tracker_set)), sc.infos)
+        tcfg = load_config(preset=cfg.tracker_preset, overrides=list(cfg.tracker_set))
+        if cfg.tracker_process == "worker":
+            from tracker.realtime import RealtimeTracker
+
+            tracker = RealtimeTracker(tcfg, sc.infos)
+        else:
+            from tracker.tracker import Tracker
+
+            tracker = Tracker(tcfg, sc.infos)
         tracker_radius = {int(k): float(v.bounding_sphere_radius) for k, v in sc.infos.items()}
         # one table per update, long enough for the next one (a missed one reloads the table)
         tref = TrackerReference(tracker.config, tracker_radius, dt, int(round(1.5 * est_period * rate)) + 1)
+    inline: list[tuple] = []  # tracker_process inline: the updates to make when the worker's state is taken
     limiter = JumpLimiter(cfg.limiter) if variant == "per_frame_limited" else None
     blend = Blend(cfg.reference_blend_s)
     limits = cfg.panda.limits
@@ -356,8 +365,11 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
                 elif limiter is not None and not tgt:
                     held_valid = False
                 if tracker is not None:
-                    tracker.update(e["t_image"], T_wc_img, [Detection(d.obj_id, d.T_co, d.n_px, d.score)
-                                                            for d in dets])
+                    update = (e["t_image"], T_wc_img, [Detection(d.obj_id, d.T_co, d.n_px, d.score) for d in dets])
+                    if cfg.tracker_process == "worker":
+                        tracker.update(*update)
+                    else:
+                        inline.append(update)
                     sync_at = t + TRACKER_UPDATE_S
                 e["t_ref"] = sync_at if tracker is not None else t  # when it reaches the reference
                 rec.estimates.append(e)
@@ -372,9 +384,15 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
                 w0 = time.perf_counter()
                 synced = False
                 if sync_at is not None and t >= sync_at - 1e-9:
-                    # the worker had TRACKER_UPDATE_S of simulated time (physics ran meanwhile): take its state
+                    # the worker had TRACKER_UPDATE_S of simulated time (physics ran meanwhile): take its state;
+                    # a sync round trip only when it is not done (each costs a wake-up of both processes)
                     w1 = time.perf_counter()
-                    tracker.sync()
+                    if inline:  # the same updates, made here: the same state as the worker's
+                        for update in inline:
+                            tracker.update(*update)
+                        inline.clear()
+                    elif cfg.tracker_process == "worker" and tracker.pending:  # the update is still running
+                        tracker.sync()
                     waits.append(time.perf_counter() - w1)
                     # the target label's tracks only: suppression is per label, so their prediction is the same
                     # as from all tracks; predicted once for every tick up to the next update
@@ -492,8 +510,11 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
         hand_r.close()
         ext_r.close()
         if tracker is not None:
+            if cfg.tracker_process == "worker":
+                tracker.sync()  # the worker's counters (the loop only syncs when an update is late)
             rec.tracker = {"stats": dict(tracker.stats), "reference_s": ref_s - sum(waits), "sync_waits_s": waits}
-            tracker.close()
+            if cfg.tracker_process == "worker":
+                tracker.close()
     m = k + 1 if rec.stopped else n
     rec.ticks = {key: v[:m] for key, v in ticks.items()}
     rec.frames = {"t": np.array(frames_t), "target_visib": np.array(frames_vis)}

@@ -329,7 +329,8 @@ def _label(img: np.ndarray, text: str, org: tuple[int, int], color: tuple[int, i
     y = int(np.clip(y, h + 3, img.shape[0] - base - 1))
     box = img[y - h - 3:y + base + 1, x:x + w + 4]
     box[:] = (box * 0.25).astype(np.uint8)  # darken, keep a hint of the scene
-    cv2.putText(img, text, (x + 2, y), cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
+    light = tuple(min(255, c + 70) for c in color)  # a lighter tint: contrast on the dark box
+    cv2.putText(img, text, (x + 2, y), cv2.FONT_HERSHEY_SIMPLEX, scale, light, 1, cv2.LINE_AA)
 
 
 class FrameComposer:
