@@ -40,9 +40,13 @@ CANDIDATES: dict[str, list[str]] = {
         "tracker_preset=const-pose-recall",
         f"tracker_set=[{TRACKER_SET}, motion.pose_noise_t=1e-3, motion.pose_noise_r=1e-2]",
         "tracker_hold_sigma_t=0.15"],
+    "const pose (walk 1e-2 m^2/s, 1e-1 rad^2/s), hold 0.15 m": [
+        "tracker_preset=const-pose-recall",
+        f"tracker_set=[{TRACKER_SET}, motion.pose_noise_t=1e-2, motion.pose_noise_r=1e-1]",
+        "tracker_hold_sigma_t=0.15"],
 }
 HOLDS = (0.08, 0.15, 0.3)  # stage 2: the hold bound for the stage-1 winner
-BLENDS = (0.4,)  # stage 3: a longer blend of each update (reference_blend_s; default 0.2 s) for the stage-2 winner
+BLENDS = (0.1, 0.4)  # stage 3: a longer blend of each update (reference_blend_s; default 0.2 s) for the stage-2 winner
 
 
 def run_seed(config: str, seed: int, out: Path, sets: list[str], variants: list[str] | None,
@@ -212,7 +216,8 @@ def main() -> int:
         run_all(stage1)
         first = choose({n: results[n] for n in stage1})
         stage2 = {}
-        for h in HOLDS:
+        # a constant-pose track does not extrapolate: its hold bound changes nothing, stage 2 is skipped
+        for h in HOLDS if not first.startswith("const pose") else ():
             name = first.replace("hold 0.15 m", f"hold {h} m")
             if name not in results:
                 stage2[name] = [s.replace("tracker_hold_sigma_t=0.15", f"tracker_hold_sigma_t={h}")
@@ -226,7 +231,8 @@ def main() -> int:
         final = choose({n: results[n] for n in [second] + list(stage3)})
         sets = {**known, **stage3}[final]
         lines.append(f"Seeds {seeds}; stage 1 (motion model / noise, hold 0.15 m) chose **{first}**; stage 2 "
-                     f"(hold bound {HOLDS}) chose **{second}**; stage 3 (update blend 0.2 s or {BLENDS} s) chose "
+                     f"(hold bound {HOLDS}; skipped for constant pose) chose **{second}**; stage 3 (update blend "
+                     f"0.2 s or {BLENDS} s) chose "
                      f"**{final}**: `{' '.join(sets)}`.\n\n"
                      f"Rule ({choose.__doc__.split(':', 1)[1].strip()})\n")
         lines.append(median_table({"per_frame": list(base.values())} | results))
