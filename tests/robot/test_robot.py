@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from dataclasses import replace
 
 import h5py
@@ -160,13 +159,13 @@ def test_track_selection_follows_the_newest_confirmed_track_when_the_followed_on
 
 def test_a_bad_tracker_setting_is_refused_before_any_simulation(tmp_path, capsys):
     out = tmp_path / "run"
-    t0 = time.monotonic()
     assert main(["run", "panda_tracking", "--out", str(out), "--set", "tracker_set=[nosuch.key=1]", "-q"]) == 2
     err = capsys.readouterr().err.strip()
     assert "tracker_set[0]: nosuch.key" in err and "\n" not in err
     assert not out.exists() and not list(tmp_path.glob(".tmp-*"))
-    # refused by the config check, not by the tracker variant after the per-frame run: no scene was built
-    assert time.monotonic() - t0 < 20.0
+    # refused when the config is read, before any scene is built or run (not when the tracker variant starts)
+    with pytest.raises(ConfigError, match=r"tracker_set\[1\]: output.tau_t"):
+        load_run_config("panda_tracking", ["tracker_set=[tracks.max_unseen_s=2.5, output.tau_t=abc]"])
 
 
 def test_an_output_path_that_is_a_file_is_refused_up_front_even_with_overwrite(tmp_path, capsys):
