@@ -1,6 +1,6 @@
 # The paper's Panda tracking experiment: 20 s, a box on a DMP path, one 2 s full occlusion and a partial one.
 # Every key: robot/config.py. Run: robot run panda_tracking --out DIR (make robot-demo)
-seed: 1  # the demo's illustration; seed 0 is the estimator's gross-error case; all of 0-4: results/robot.md
+seed: 1  # the demo's illustration; seed 0 is the estimator's gross-error case; seeds 0-9: results/robot.md
 duration: 20.0
 variants: [per_frame, per_frame_limited, tracker, ground_truth]
 distractors: [Ketchup, Popcorn, Mustard]
