@@ -32,6 +32,10 @@ from posebop.scene import read_camera_json, read_scene_camera, read_scene_gt, re
 DEPTH_TOL = 0.015  # m
 MIN_POINTS = 20  # visible surface points needed before the depth checks say anything
 MASK_FRACTION_MIN = 0.98
+# A surface point whose pixel is on the image's first or last row or column has neighbours outside the image, where
+# the mask is unknown (not empty): a grazing silhouette that only touches the border (measured on SynthHOPE,
+# visibility 0.001-0.008: a point at v = 479.48 rounds into row 479, whose mask, sampled at v = 479.0, ends 2-4 px
+# before it; row 480 would hold it) is no pose/mask disagreement, so the outside counts as "in the mask".
 # scene_extra.h5 and the JSON poses hold the same float64 numbers (mm in JSON): any real disagreement is far above
 H5_POSE_TOL_M, H5_POSE_TOL_RAD = 1e-4, 1e-4
 # A world-pose jump (a frame off the path of its neighbours): the distance of a frame's implied object position
@@ -47,6 +51,19 @@ JUMP_WINDOW = 5  # steps each side that give the typical step
 CENTRE_MARGIN = 0.1  # of the mask box size, plus 2 px
 MAX_FRAMES_LISTED = 5
 NO_BOX = (-1, -1, -1, -1)  # bop_toolkit's box of an empty mask
+
+
+def silhouette_edge(mask: np.ndarray) -> np.ndarray:
+    """Pixels of ``mask`` with a 4-neighbour outside it (the image border is not an edge: the silhouette may go on).
+
+    The scene depth and the object-alone mask come from two renders with different projection matrices (full
+    image and a crop window): a pixel centre that lies on the silhouette's edge can fall inside one and outside
+    the other. Measured on SynthHOPEDynamic (46 such pixels, one per instance at most, against the empty
+    background): every one lies within 0.003 px of the projected mesh edge, so a mask_visib pixel without depth
+    there is that tie, not a lost depth; inside the silhouette it still is."""
+    pad = np.pad(mask, 1, constant_values=True)
+    inner = pad[:-2, 1:-1] & pad[2:, 1:-1] & pad[1:-1, :-2] & pad[1:-1, 2:]
+    return mask & ~inner
 
 
 @dataclass
@@ -107,7 +124,7 @@ def _check_instance(report: ValidationReport, where: str, pts: np.ndarray, T_co:
     if inside.sum() < 3:
         return
     u, v, z = u[inside], v[inside], pc[inside, 2]
-    frac = _neighbourhood(mask, v, u, False).any(axis=0).mean()
+    frac = _neighbourhood(mask, v, u, True).any(axis=0).mean()
     if frac < MASK_FRACTION_MIN:
         report.add(f"{where}: only {frac:.0%} of the projected model surface points fall in the mask (pose and "
                    "mask disagree)")
@@ -306,7 +323,10 @@ def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: di
             expect = inf.px_count_visib / inf.px_count_all if inf.px_count_all else 0.0
             if abs(inf.visib_fract - expect) > 1e-6:
                 report.add(f"{where}: visib_fract {inf.visib_fract} != px_count_visib / px_count_all")
-            visible_without_depth = int(np.count_nonzero(visib & no_depth))
+            lost = visib & no_depth
+            if lost.any():
+                lost &= ~silhouette_edge(mask)  # a tie of the two renders on the edge (see silhouette_edge)
+            visible_without_depth = int(np.count_nonzero(lost))
             valid = int(np.count_nonzero(mask & has_depth))
             if visible_without_depth:  # a visible object is a surface: 0 (none) there is a lost or blank depth
                 report.add(f"{where}: {visible_without_depth} of {int(visib.sum())} mask_visib pixels have no "
