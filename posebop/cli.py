@@ -5,7 +5,8 @@ paths made before any work starts.
 
 Exit codes: 0 done; 1 another failure (a bug, shown with its traceback; ``synth validate``: problems found); 2 bad
 input (a config key, a dataset or results file, an option, a usage error): one line ``PROG: FILE[: line N]:
-problem`` on stderr, nothing written (``-v`` adds the traceback); 130 interrupted (Ctrl-C).
+problem`` on stderr, nothing written (``-v`` adds the traceback); 130 interrupted (Ctrl-C); 141 the reader of the
+output went away (``| head -1``): no traceback, as a program killed by SIGPIPE.
 """
 
 from __future__ import annotations
@@ -28,13 +29,14 @@ EXIT_OK = 0
 EXIT_PROBLEMS = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: the status a shell shows for a program whose reader stopped reading
 
 DISTRIBUTION = "temporal-pose"
 
 # The --help epilog of every command line (README "Exit codes" says the same).
 EXIT_CODES_HELP = ("exit status: 0 done; 1 another failure (a bug, shown with its traceback, or problems found "
                    "by a check); 2 bad input (one line on stderr naming the file, key or option; nothing written); "
-                   "130 interrupted (Ctrl-C)")
+                   "130 interrupted (Ctrl-C); 141 the output's reader stopped (| head)")
 
 SCENES_SYNTAX = "comma-separated scene ids and ranges, e.g. 0,1,2 or 3-9 or 0,3-5"
 
@@ -81,13 +83,31 @@ def _user_message(exc: BaseException) -> str | None:
     return None
 
 
+def _stop_writing() -> int:
+    """The reader of stdout (or stderr) is gone (``| head -1``): stop quietly. stdout and stderr are pointed at
+    /dev/null first, otherwise Python prints a second traceback when it flushes stdout at exit."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            os.dup2(devnull, stream.fileno())
+        except (OSError, ValueError, AttributeError):  # a stream without a descriptor (a test's capture)
+            pass
+    os.close(devnull)
+    return EXIT_BROKEN_PIPE
+
+
 def run_command(prog: str, command: Callable[[], int | None], verbose: bool = False,
                 interrupted: str = "interrupted") -> int:
     """Run ``command``; a user error prints one line ``PROG: message`` to stderr (and the traceback with
-    ``verbose``) and returns 2; Ctrl-C prints ``PROG: interrupted`` (or ``interrupted``) and returns 130;
-    anything else propagates as the bug it is (Python exits with 1 and the traceback)."""
+    ``verbose``) and returns 2; Ctrl-C prints ``PROG: interrupted`` (or ``interrupted``) and returns 130; a closed
+    output pipe returns 141 silently; anything else propagates as the bug it is (Python exits with 1 and the
+    traceback)."""
     try:
-        return int(command() or EXIT_OK)
+        code = int(command() or EXIT_OK)
+        sys.stdout.flush()  # a closed pipe shows here, not in Python's flush at exit
+        return code
+    except BrokenPipeError:
+        return _stop_writing()
     except (UserError, OSError) as exc:
         message = _user_message(exc)
         if message is None:
@@ -106,10 +126,16 @@ def run_cli(prog: str, parser: argparse.ArgumentParser, argv: Sequence[str] | No
     """Parse ``argv`` with ``parser`` (a usage error is bad input: one line, 2), set up logging from ``-q/-v``
     and run ``command(args)`` under :func:`run_command`."""
     try:
-        args = parser.parse_args(argv)
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit:  # --help, --version: printed; flushed here so that a closed pipe is seen here
+            sys.stdout.flush()
+            raise
     except UserError as exc:
         print(f"{prog}: {one_line(str(exc))}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:
+        return _stop_writing()
     verbose = bool(getattr(args, "verbose", False))
     logging.basicConfig(level=logging.INFO if verbose else logging.WARNING, format="%(message)s")
     return run_command(prog, lambda: command(args), verbose, interrupted)

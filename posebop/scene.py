@@ -231,3 +231,31 @@ def targets_from_gt(scene_id: int, gt: Mapping[int, Sequence[GtPose]], info: Map
                 counts[inst.obj_id] = counts.get(inst.obj_id, 0) + 1
         targets += [Target(scene_id, im_id, o, n) for o, n in sorted(counts.items())]
     return targets
+
+
+# A camera path recorded with a dataset's images (a sidecar's measured T_wc, a tracks file's) lies within its
+# measurement noise of scene_camera.json's poses (hand-eye error: 2 mm by default); another dataset's camera, at
+# the same image ids, is off by decimetres. 5 cm (median over the images) keeps 25x the default noise.
+CAMERA_PATH_TOL_M = 0.05
+
+
+def foreign_camera_path(cams: Mapping[int, CameraFrame], im_ids: Sequence[int], T_wc: np.ndarray) -> str | None:
+    """Why a camera path ``T_wc`` (n, 4, 4, metres) over images ``im_ids`` is not this scene's (``cams``: its
+    scene_camera.json), or None: an image the scene lacks, or a median camera position more than
+    ``CAMERA_PATH_TOL_M`` from the scene's (images without ``cam_R/t_w2c`` are not compared)."""
+    ids = [int(i) for i in im_ids]
+    missing = [i for i in ids if i not in cams]
+    if missing:
+        more = f" and {len(missing) - 1} more" if len(missing) > 1 else ""
+        return f"image {missing[0]}{more} not in this scene (it has {len(cams)} images)"
+    pairs = [(T, cams[i].T_cw) for i, T in zip(ids, np.asarray(T_wc).reshape(-1, 4, 4), strict=True)
+             if cams[i].T_cw is not None]
+    if not pairs:
+        return None
+    # camera centre of T_cw: -R^T t
+    offsets = [float(np.linalg.norm(T[:3, 3] + T_cw[:3, :3].T @ T_cw[:3, 3])) for T, T_cw in pairs]
+    median = float(np.median(offsets))
+    if median > CAMERA_PATH_TOL_M:
+        return (f"its camera positions are {median:.3f} m (median) from scene_camera.json's, more than the "
+                f"{CAMERA_PATH_TOL_M} m of a measured camera path")
+    return None

@@ -9,6 +9,7 @@ meshes at their ground-truth world poses, the occluder boxes and the camera path
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import tempfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -24,8 +25,8 @@ from posebop.errors import BopFormatError, UserError
 from posebop.images import read_mask
 from posebop.layout import DatasetLayout
 from posebop.models import PlyMesh, model_path, read_ply
-from posebop.results import Estimate, ReadReport, unknown_id_problem
-from posebop.scene import CameraFrame, read_camera_json, read_scene_camera, read_scene_gt
+from posebop.results import Estimate, ReadReport, read_results, summarize_problems, unknown_id_problem
+from posebop.scene import CameraFrame, foreign_camera_path, read_camera_json, read_scene_camera, read_scene_gt
 
 GT_COLOR = (200, 200, 200)
 ESTIMATE_COLOR = (230, 40, 40)
@@ -161,6 +162,37 @@ def check_estimates(path: Path, estimates: Sequence[Estimate], report: ReadRepor
             raise BopFormatError(f"{path}: {where}{why} of {view.layout.split_dir}: a results file of another "
                                  "dataset?")
     return [e for e in estimates if e.scene_id == view.scene_id]  # none is fine: a tracker may output nothing
+
+
+def read_scene_estimates(path: Path, view: SceneView) -> list[Estimate]:
+    """The estimates of a results CSV in the viewed scene (:func:`check_estimates`); rows that cannot be used (a
+    NaN pose, a malformed field) are skipped and said so, with how many and why, as every reader of the project
+    does."""
+    estimates, report = read_results(Path(path), strict=False)
+    if report.skipped:
+        logging.getLogger("posebop").warning("%s: skipped %d of %d rows:\n  %s", path, report.skipped,
+                                             len(estimates) + report.skipped,
+                                             "\n  ".join(summarize_problems(report.problems)))
+    _check_sidecar(Path(path), len(estimates) + report.skipped, view)
+    return check_estimates(Path(path), estimates, report, view)
+
+
+def _check_sidecar(path: Path, rows: int, view: SceneView) -> None:
+    """BopFormatError when the CSV's sidecar (if any, and readable) records the viewed scene with other images or
+    another camera path: the estimates of another dataset with the same image ids."""
+    from posebop.formats.sidecar import read_sidecar, sidecar_path
+
+    sp = sidecar_path(path)
+    if not sp.is_file():
+        return
+    try:
+        side = read_sidecar(sp, n_rows=rows)
+    except BopFormatError:
+        return  # an unusable sidecar is ignored by the viewers (they draw poses only)
+    fr = side.frames.get(view.scene_id)
+    why = foreign_camera_path(view.cams, fr.im_id, fr.T_wc) if fr is not None else None
+    if why is not None:
+        raise BopFormatError(f"{sp}: frames of scene {view.scene_id}: {why}: the estimates of another dataset?")
 
 
 def _downscaled(image: np.ndarray, k: int, nearest: bool) -> np.ndarray:
@@ -330,6 +362,7 @@ def recording(app: str, out: Path | None, spawn: bool = False) -> Iterator[Any]:
     sinks = []
     if out is not None:
         out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)  # as every other --out: missing folders are made
         fd, name = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".rrd.part", dir=out.parent if
                                     str(out.parent) else ".")
         os.close(fd)

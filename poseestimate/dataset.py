@@ -62,9 +62,15 @@ def resolve_templates(models_dir: Path, templates: Path | None = None, rebuild: 
     settings = settings or TemplateSettings()
     path = Path(templates) if templates is not None else default_cache_path(fingerprint(models_dir, settings))
     if path.is_file() and not rebuild:
-        built_with = TemplateSettings.from_dict(read_template_meta(path)["settings"])
-        load_templates(path, fingerprint(models_dir, built_with))  # checks format and fingerprint
-        return path
+        try:
+            built_with = TemplateSettings.from_dict(read_template_meta(path)["settings"])
+            load_templates(path, fingerprint(models_dir, built_with))  # checks format and fingerprint
+            return path
+        except UserError as exc:
+            if templates is not None:  # the user's file: never replaced unasked
+                raise
+            # the cache's own entry (a crash while it was copied, a full disk): rebuilt, as a missing one is
+            print(f"estimate: {exc}: rebuilding this template cache entry", file=sys.stderr)
     if progress is None:
         # a run that needs its template set built first says so: it takes minutes, once per model set
         print(f"estimate: building the template set of {models_dir} into {path} (once per model set)",

@@ -13,6 +13,8 @@ import hashlib
 import json
 import math
 import os
+import zipfile
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -29,6 +31,9 @@ TEMPLATE_VERSION = 1
 # dataset's camera (PnP takes the frame's own K).
 TEMPLATE_K = np.array([[614.193, 0.0, 326.268], [0.0, 614.193, 238.851], [0.0, 0.0, 1.0]])
 TEMPLATE_SIZE = (640, 480)
+# What numpy raises on a file that is not a whole .npz: truncated (no zip directory), corrupt (bad CRC or
+# deflate stream), not a zip, a missing member or an unreadable one
+_UNREADABLE = (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile, zlib.error)
 
 
 @dataclass(frozen=True)
@@ -253,7 +258,7 @@ def read_template_meta(path: Path) -> dict:
     try:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
-    except (OSError, KeyError, ValueError, EOFError) as exc:
+    except _UNREADABLE as exc:
         raise UserError(f"{path}: not a readable template set ({exc})") from None
     if not isinstance(meta, dict) or meta.get("format") != TEMPLATE_FORMAT or meta.get("version") != TEMPLATE_VERSION:
         got = meta if not isinstance(meta, dict) else f"format {meta.get('format')!r}, version {meta.get('version')!r}"
@@ -273,7 +278,7 @@ def load_templates(path: Path, expected_fingerprint: str | None = None) -> Templ
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in ("desc", "pts", "obj", "view", "obj_ids", "T_co")}
-    except (OSError, KeyError, ValueError, EOFError) as exc:
+    except _UNREADABLE as exc:
         raise UserError(f"{path}: not a readable template set ({exc})") from None
     return TemplateSet(arrays["desc"], arrays["pts"], arrays["obj"], arrays["view"], arrays["obj_ids"],
                        arrays["T_co"], meta["fingerprint"], meta["settings"])

@@ -76,6 +76,8 @@ class EvalSettings:
     def __post_init__(self) -> None:
         check_number("visib_min", self.visib_min, 0.0, 1.0)
         check_number("workers", self.workers, 1)
+        if not self.metrics:  # AR would be the mean of nothing (nan)
+            raise ValueError(f"no metric given; choose from {', '.join(METRICS)}")
         for m in self.metrics:
             metric_thresholds(m)
         if self.targets not in ("all", "bop19"):

@@ -126,8 +126,11 @@ def cmd_measure_report(args: argparse.Namespace) -> int:
 
 
 def cmd_stats(args: argparse.Namespace) -> int:
+    from posebop.cli import check_output_path
     from synth.stats import format_stats, motion_stats, write_stats_json
 
+    if args.out:  # before the statistics are computed and printed
+        check_output_path(Path(args.out))
     stats = motion_stats(Path(args.dataset), split=args.split, scenes=args.scenes, reference=args.reference)
     print(format_stats(stats))
     if args.out:

@@ -159,11 +159,13 @@ def _cmd_fit_covariance(args: argparse.Namespace) -> int:
 
 
 def _cmd_viz(args: argparse.Namespace) -> int:
-    from posebop.results import read_results
+    from posebop.view import open_scene_view, read_scene_estimates
     from tracker.viz import write_scene_overlays
 
-    per_frame = read_results(args.estimates, strict=False)[0] if args.estimates else []
-    tracked = read_results(args.tracked, strict=False)[0] if args.tracked else []
+    # the same checks as 'tracker view': rows of another dataset are refused, skipped rows counted
+    scene = open_scene_view(None, args.dataset, args.scene, args.split, args.fps)
+    per_frame = read_scene_estimates(args.estimates, scene) if args.estimates else []
+    tracked = read_scene_estimates(args.tracked, scene) if args.tracked else []
     with progress_bar(args, "frames", "fr") as progress:
         files = write_scene_overlays(args.dataset, args.scene, per_frame, tracked, args.out, split=args.split,
                                      every=args.every, video=not args.no_video, fps=args.fps, progress=progress)

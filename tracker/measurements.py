@@ -33,7 +33,7 @@ from posebop.geometry import invert
 from posebop.layout import DatasetLayout, missing_files_error
 from posebop.models import model_path, read_models_info, read_ply
 from posebop.results import Estimate, read_results, summarize_problems, unknown_id_problem
-from posebop.scene import read_camera_json, read_scene_camera
+from posebop.scene import foreign_camera_path, read_camera_json, read_scene_camera
 from tracker.types import Detection
 
 log = logging.getLogger("tracker")
@@ -148,6 +148,20 @@ def load_detections(path: Path) -> dict[tuple[int, int], list[Estimate]]:
     return out
 
 
+def _check_sidecar_frames(path: Path, side, cams: Mapping[int, Mapping]) -> None:
+    """BopFormatError naming the sidecar when its frames are not those of the dataset's scenes (a sidecar of
+    another dataset next to a CSV of the same length): images the scene lacks, or another camera path."""
+    for sid, fr in sorted(side.frames.items()):
+        if sid not in cams:
+            continue  # a scene not selected (or not in the dataset: its rows are reported as unknown)
+        why = foreign_camera_path(cams[sid], fr.im_id, fr.T_wc)
+        if why is not None:
+            made = side.sim.get("dataset") if side.sim else None
+            made_for = f" (written by synth measure for dataset {made})" if isinstance(made, str) else ""
+            raise BopFormatError(f"{path}: frames of scene {sid}: {why}: the sidecar of another dataset"
+                                 f"{made_for}? Remove it to derive n_px, t and T_wc from this dataset")
+
+
 def read_measurements(dataset: Path, detections: Path, split: str = "test", fps: float = 30.0,
                       scene_ids: Sequence[int] | None = None, pixels: PixelCounter | None = None,
                       use_sidecar: bool = True) -> tuple[dict[int, list[Frame]], MeasurementReport]:
@@ -187,6 +201,7 @@ def read_measurements(dataset: Path, detections: Path, split: str = "test", fps:
             except ValueError as exc:
                 log.warning("%s; ignoring the sidecar (n_px, t and T_wc derived instead)", exc)
         if side is not None:
+            _check_sidecar_frames(sp, side, cams)
             report.with_sidecar.append(f)
             for sid, fr in side.frames.items():
                 d = side_frames.setdefault(sid, {})

@@ -11,18 +11,19 @@ import numpy as np
 
 from posebop.errors import BopFormatError
 from posebop.layout import DatasetLayout
-from posebop.results import Estimate, read_results
+from posebop.results import Estimate
+from posebop.scene import foreign_camera_path
 from posebop.view import (
     ESTIMATE_COLOR,
     TRACKED_COLOR,
     WORLD,
     SceneView,
-    check_estimates,
     check_scene,
     check_view_output,
     log_dataset_scene,
     open_scene_view,
     quaternions_xyzw,
+    read_scene_estimates,
     recording,
 )
 
@@ -50,8 +51,7 @@ def _by_image(estimates: Sequence[Estimate]) -> dict[int, list[Estimate]]:
 
 
 def _read_checked(path: Path, view: SceneView) -> list[Estimate]:
-    estimates, report = read_results(path, strict=False)
-    return check_estimates(path, estimates, report, view)
+    return read_scene_estimates(path, view)
 
 
 def _log_estimates(view: SceneView, layer: str, by_image: dict[int, list[Estimate]], objects: list[int],
@@ -65,16 +65,26 @@ def _log_estimates(view: SceneView, layer: str, by_image: dict[int, list[Estimat
     view.log_poses(layer, poses, objects, color, labels)
 
 
-def _track_states(h5: Path, scene_id: int) -> dict[int, list[tuple[int, int, np.ndarray, np.ndarray, bool]]]:
-    """im_id -> [(track id, obj id, T_wo, cov, valid)] of the scene in a tracks HDF5."""
+def _track_states(h5: Path, view: SceneView) -> dict[int, list[tuple[int, int, np.ndarray, np.ndarray, bool]]]:
+    """im_id -> [(track id, obj id, T_wo, cov, valid)] of the viewed scene in a tracks HDF5; BopFormatError when
+    the file's scene is not this one (a run on another dataset: other images, another camera path, objects the
+    dataset has no model of)."""
     from posebop.formats.tracks import read_tracks
 
+    scene_id = view.scene_id
     tracks = read_tracks(h5)
     if scene_id not in tracks.scenes:
         raise BopFormatError(f"{h5}: no scene {scene_id} (scenes there: "
                              f"{', '.join(map(str, sorted(tracks.scenes))) or 'none'})")
+    scene = tracks.scenes[scene_id]
+    why = foreign_camera_path(view.cams, scene.camera_im_id, scene.camera_T_wc)
+    unknown = sorted({rec.obj_id for rec in scene.tracks.values()} - view.models_info_ids)
+    if why is None and unknown:
+        why = f"object {unknown[0]} is not in models_info.json"
+    if why is not None:
+        raise BopFormatError(f"{h5}: scene {scene_id}: {why}: tracker states of a run on another dataset?")
     out: dict[int, list] = {}
-    for tid, rec in tracks.scenes[scene_id].tracks.items():
+    for tid, rec in scene.tracks.items():
         for k, im_id in enumerate(rec.im_id):
             out.setdefault(int(im_id), []).append((tid, rec.obj_id, rec.T_wo[k], rec.cov[k], bool(rec.valid[k])))
     return out
@@ -112,7 +122,7 @@ def write_tracker_view(dataset: Path, scene_id: int, out: Path | None, estimates
     view = open_scene_view(None, dataset, scene_id, split, fps)
     per_frame = _by_image(_read_checked(Path(estimates), view)) if estimates else {}
     tracked_by = _by_image(_read_checked(Path(tracked), view)) if tracked else {}
-    states = _track_states(Path(h5), scene_id) if h5 else {}
+    states = _track_states(Path(h5), view) if h5 else {}
     est_objects = sorted({e.obj_id for es in per_frame.values() for e in es})
     tracked_objects = sorted({e.obj_id for es in tracked_by.values() for e in es})
 
