@@ -166,9 +166,17 @@ def _cmd_viz(args: argparse.Namespace) -> int:
     scene = open_scene_view(None, args.dataset, args.scene, args.split, args.fps)
     per_frame = read_scene_estimates(args.estimates, scene) if args.estimates else []
     tracked = read_scene_estimates(args.tracked, scene) if args.tracked else []
+    h5 = args.h5
+    if h5 is None and args.tracked is not None and Path(args.tracked).with_suffix(".h5").is_file():
+        h5 = Path(args.tracked).with_suffix(".h5")
+    if h5 is not None:  # read and checked (another dataset's run refused) before anything is drawn
+        from tracker.view import check_track_file
+
+        check_track_file(Path(h5), scene)
     with progress_bar(args, "frames", "fr") as progress:
         files = write_scene_overlays(args.dataset, args.scene, per_frame, tracked, args.out, split=args.split,
-                                     every=args.every, video=not args.no_video, fps=args.fps, progress=progress)
+                                     every=args.every, video=not args.no_video, fps=args.fps, h5=h5,
+                                     progress=progress)
     print(f"wrote {len(files)} files to {args.out}")
     return 0
 
@@ -226,6 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", type=int, default=0, help="the scene id to draw (default 0)")
     p.add_argument("--estimates", type=Path, help="per-frame estimates, BOP results CSV (drawn red)")
     p.add_argument("--tracked", type=Path, help="tracker output, BOP results CSV (drawn green)")
+    p.add_argument("--h5", type=Path, help="tracker states HDF5: track ids on the outlines and the tracks not output "
+                                          "(grey); default: the one next to --tracked, if any")
     p.add_argument("--out", type=Path, required=True, help="output folder for the PNGs and the MP4")
     p.add_argument("--every", type=int, default=30, help="save every n-th overlay as PNG (default 30)")
     p.add_argument("--no-video", action="store_true", help="no MP4 of all the frames")

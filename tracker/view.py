@@ -65,6 +65,11 @@ def _log_estimates(view: SceneView, layer: str, by_image: dict[int, list[Estimat
     view.log_poses(layer, poses, objects, color, labels)
 
 
+def check_track_file(h5: Path, view: SceneView) -> None:
+    """BopFormatError unless ``h5`` holds tracker states of the viewed scene (see :func:`_track_states`)."""
+    _track_states(h5, view)
+
+
 def _track_states(h5: Path, view: SceneView) -> dict[int, list[tuple[int, int, np.ndarray, np.ndarray, bool]]]:
     """im_id -> [(track id, obj id, T_wo, cov, valid)] of the viewed scene in a tracks HDF5; BopFormatError when
     the file's scene is not this one (a run on another dataset: other images, another camera path, objects the
