@@ -21,14 +21,16 @@ done
 step "track"
 $BIN/tracker run "$OUT/DemoStatic" --detections "$OUT/measurements/cosypose_DemoStatic-test.csv" \
     --preset const-pose-recall --out "$OUT/tracked/constpose_DemoStatic-test.csv"
+# the authors' precision-oriented thresholds: the tuned const-pose-precision needs more than these 2 s of a track
+# before it outputs anything (its row would be all zero)
 $BIN/tracker run "$OUT/DemoStatic" --detections "$OUT/measurements/cosypose_DemoStatic-test.csv" \
-    --preset const-pose-precision --out "$OUT/tracked/constposeprecise_DemoStatic-test.csv"
+    --preset authors-const-pose-precision --out "$OUT/tracked/authorsconstposeprecise_DemoStatic-test.csv"
 $BIN/tracker run "$OUT/DemoDynamic" --detections "$OUT/measurements/cosypose_DemoDynamic-test.csv" \
     --preset const-velocity-recall --out "$OUT/tracked/constvelocity_DemoDynamic-test.csv"
 
 step "evaluate (BOP AR and precision over VSD, MSSD, MSPD; visib >= 0.05, every frame)"
 $BIN/tracker eval "$OUT/DemoStatic" "$OUT/measurements/cosypose_DemoStatic-test.csv" \
-    "$OUT/tracked/constpose_DemoStatic-test.csv" "$OUT/tracked/constposeprecise_DemoStatic-test.csv" \
+    "$OUT/tracked/constpose_DemoStatic-test.csv" "$OUT/tracked/authorsconstposeprecise_DemoStatic-test.csv" \
     --breakdown none --out "$OUT/eval_static.json"
 $BIN/tracker eval "$OUT/DemoDynamic" "$OUT/measurements/cosypose_DemoDynamic-test.csv" \
     "$OUT/tracked/constvelocity_DemoDynamic-test.csv" --breakdown none --out "$OUT/eval_dynamic.json"
