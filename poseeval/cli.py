@@ -79,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"{r.path or r.name}: skipped {len(r.problems)} of {r.counts['rows']} rows:\n  "
                   + "\n  ".join(summarize_problems(r.problems)), file=sys.stderr)
     print(report.summary_table(results))
+    print("AR and precision in % (the --out JSON holds them as fractions)")
     if len(results) == 1 and args.breakdown != "none":
         for by in (("object", "scene") if args.breakdown == "both" else (args.breakdown,)):
             print()

@@ -22,11 +22,14 @@ from research.experiments import markdown_table
 
 _CSS = """
 body { font-family: system-ui, sans-serif; line-height: 1.45; margin: 0 auto; padding: 0 1rem 3rem;
-       max-width: 72rem; color: #1b1b1b; }
+       max-width: 90rem; color: #1b1b1b; }
+p, ul, .note { max-width: 60rem; }
 h1, h2, h3 { line-height: 1.2; }
 .scroll { overflow-x: auto; -webkit-overflow-scrolling: touch; margin: 0.5rem 0 1rem; }
 table { border-collapse: collapse; font-size: 0.9rem; }
-th, td { border: 1px solid #ccc; padding: 0.25rem 0.5rem; text-align: left; white-space: nowrap; }
+/* cells wrap at their spaces when a table is wider than the page (a value "0.514 ± 0.004" stays whole); a
+   table scrolls in its box only where even its narrowest layout does not fit (a phone) */
+th, td { border: 1px solid #ccc; padding: 0.25rem 0.5rem; text-align: left; vertical-align: top; }
 th { background: #f2f2f2; }
 pre { background: #f6f6f6; padding: 0.5rem; overflow-x: auto; font-size: 0.85rem; }
 code { font-size: 0.9em; overflow-wrap: anywhere; }
@@ -35,6 +38,11 @@ img, video { max-width: 100%; height: auto; }
 .grid { display: grid; grid-template-columns: repeat(auto-fill, minmax(min(100%, 22rem), 1fr)); gap: 0.5rem; }
 nav a { margin-right: 0.75rem; }
 """
+
+# The one unit convention, stated once at the top of the page (README says the same)
+UNITS_NOTE = ("Recall (BOP average recall, AR) and precision are fractions between 0 and 1 on this page and in the "
+              "results files; the command lines (<code>tracker eval</code>, <code>python -m poseeval eval</code>) "
+              "print the same numbers in percent (0.514 here is 51.4 there).")
 
 _INLINE_CODE = re.compile(r"`([^`]+)`")
 _BOLD = re.compile(r"\*\*([^*]+)\*\*")
@@ -57,9 +65,13 @@ def _cells(line: str) -> list[str]:
 
 
 def table_html(lines: Sequence[str]) -> str:
-    """A markdown pipe table (header, separator, rows) as an HTML table in a horizontally scrolling box."""
-    head = "".join(f"<th>{inline(c)}</th>" for c in _cells(lines[0]))
-    rows = "".join("<tr>" + "".join(f"<td>{inline(c)}</td>" for c in _cells(r)) + "</tr>\n" for r in lines[2:])
+    """A markdown pipe table (header, separator, rows) as an HTML table in a box that scrolls horizontally where
+    the table cannot wrap to the page's width."""
+    def cell(text: str) -> str:
+        return inline(text).replace(" ± ", "\u00a0±\u00a0").replace(" / ", "\u00a0/ ")
+
+    head = "".join(f"<th>{cell(c)}</th>" for c in _cells(lines[0]))
+    rows = "".join("<tr>" + "".join(f"<td>{cell(c)}</td>" for c in _cells(r)) + "</tr>\n" for r in lines[2:])
     return f'<div class="scroll"><table>\n<thead><tr>{head}</tr></thead>\n<tbody>\n{rows}</tbody></table></div>'
 
 
@@ -134,6 +146,28 @@ def _read_results(results_dir: Path) -> tuple[list[dict], dict[str, str]]:
     return results, markdown_sections(md.read_text(encoding="utf-8"))
 
 
+_OVERLAY = re.compile(r"_overlay_(\d+)_(\d+)$")
+
+
+def caption(stem: str, dataset: str) -> str:
+    """What a figure of the results folder shows, for a reader (from its file name: ``DATASET[_ESTIMATOR]_pr``,
+    ``DATASET_figure1``, ``DATASET_overlay_SCENE_IMAGE``)."""
+    rest = stem[len(dataset):]
+    if rest.endswith("_pr"):
+        estimator = rest[1:-3] or "cosypose"
+        return (f"{dataset}, {estimator} estimates: precision against recall (BOP AR) of each motion model's "
+                "threshold sweep on the tuning scenes; stars mark the operating points chosen and the per-frame "
+                "estimates")
+    if rest == "_figure1":
+        return (f"{dataset}: the angle between each estimate of one object and its first-frame orientation over "
+                "time (the paper's figure 1): the per-frame estimates as dots, the tracker's output as a line")
+    m = _OVERLAY.search(stem)
+    if m:
+        return (f"{dataset}, scene {int(m[1])}, frame {int(m[2])}: outlines of the per-frame estimates (red) and "
+                "of the tracker's output (green)")
+    return stem.replace("_", " ")
+
+
 def _figure(src: str, caption: str) -> str:
     return (f'<figure><img src="{html.escape(src)}" alt="{html.escape(caption)}" loading="lazy">'
             f"<figcaption>{html.escape(caption)}</figcaption></figure>")
@@ -163,11 +197,14 @@ def build_report(results_dir: Path, out_dir: Path, videos_dir: Path | None = Non
     main = [r for r in results if r["estimator"] == "cosypose"] or results
     others = [r for r in results if r not in main]
 
-    body = ['<h1>Experiments: temporally consistent 6D pose tracking</h1>']
+    overlays_title = "Overlays and videos" if videos else "Overlays"
+    # the navigation names each section by its heading
     toc = [("main", "Main table"), ("misspecified", "Misspecified estimates"), ("pr", "PR fronts"),
-           ("ablation", "Ablation"), ("calibration", "Calibration"), ("figure1", "Figure 1"),
-           ("overlays", "Overlays and videos"), ("reproduce", "Reproduce")]
+           ("ablation", "Covariance-model ablation"), ("calibration", "Calibration"), ("figure1", "Figure 1"),
+           ("overlays", overlays_title), ("reproduce", "Reproduce")]
+    body = ['<h1>Experiments: temporally consistent 6D pose tracking</h1>']
     body.append("<nav>" + "".join(f'<a href="#{a}">{t}</a>' for a, t in toc) + "</nav>")
+    body.append(f'<p class="note">{UNITS_NOTE}</p>')
     body.append(markdown_html(sections.get("", "").replace("# Experiments", "", 1)))
 
     body.append('<section id="main"><h2>Main table</h2>')
@@ -184,10 +221,11 @@ def build_report(results_dir: Path, out_dir: Path, videos_dir: Path | None = Non
     body.append(markdown_html("\n".join(after)) + "</section>")
 
     def figs_named(pattern: str) -> list[str]:
-        return [_figure(f"{rel}/{f.name}", f.stem.replace("_", " "))
+        return [_figure(f"{rel}/{f.name}", caption(f.stem, d))
                 for d in datasets for f in sorted(figures.glob(f"{d}{pattern}"))]
 
-    body.append('<section id="pr"><h2>PR fronts (tuning scenes, chosen operating points)</h2><div class="grid">'
+    body.append('<section id="pr"><h2>PR fronts</h2><p>The tuning scenes\' precision-recall fronts and the '
+                'operating points chosen on them.</p><div class="grid">'
                 + "".join(figs_named("*_pr.png")) + "</div></section>")
     body.append('<section id="ablation"><h2>Covariance-model ablation</h2>'
                 + markdown_html(sections.get("Covariance-model ablation", "")) + "</section>")
@@ -195,9 +233,10 @@ def build_report(results_dir: Path, out_dir: Path, videos_dir: Path | None = Non
     body.append('<section id="calibration">' + (
         markdown_html(calibration.read_text(encoding="utf-8"), shift=1) if calibration.is_file()
         else "<h2>Calibration</h2><p>No calibration.md in this results folder.</p>") + "</section>")
-    body.append('<section id="figure1"><h2>Figure 1: angle to the first-frame pose</h2>'
+    body.append('<section id="figure1"><h2>Figure 1</h2><p>The angle of each estimate to the first-frame pose.</p>'
                 + "".join(figs_named("_figure1.png")) + "</section>")
-    body.append('<section id="overlays"><h2>Overlays (per-frame estimates red, tracker green)</h2>')
+    body.append(f'<section id="overlays"><h2>{overlays_title}</h2><p>Per-frame estimates red, the tracker\'s '
+                'output (the main model, recall-oriented) green, on the first scored scene.</p>')
     if videos:
         body.append("".join(f'<figure><video controls muted preload="metadata" src="videos/{html.escape(n)}">'
                             f"</video><figcaption>{html.escape(n)}</figcaption></figure>" for n, _ in videos))

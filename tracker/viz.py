@@ -5,6 +5,7 @@ precision-recall curves. Software rasterisation with OpenCV (no MuJoCo), matplot
 from __future__ import annotations
 
 import math
+import textwrap
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -333,7 +334,7 @@ def plot_angle_series(series: Sequence[AngleSeries], out: Path, title: str = "")
         ax.plot(s.t, s.angle_deg, label=s.label, **style)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("angle to reference [deg]")
-    ax.set_title(title)
+    ax.set_title(textwrap.fill(title, 80), fontsize=10)  # wrapped: a title wider than the figure is cut off
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -357,7 +358,7 @@ def plot_pr_curves(curves: Mapping[str, tuple[Sequence[float], Sequence[float]]]
         ax.plot([r], [p], marker="*", markersize=12, linestyle="none", label=name)
     ax.set_xlabel("recall (BOP AR)")
     ax.set_ylabel("precision")
-    ax.set_title(title)
+    ax.set_title(textwrap.fill(title, 48), fontsize=10)  # wrapped: a title wider than the figure is cut off
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -32,6 +32,8 @@ window.addEventListener("load", async () => {
                tables: document.querySelectorAll("table").length,
                rows: document.querySelectorAll("tbody tr").length,
                table_width: Math.max(...[...document.querySelectorAll("table")].map(t => t.offsetWidth)),
+               clipped: [...document.querySelectorAll("table")].filter(t => t.offsetWidth > t.parentElement.clientWidth)
+                 .map(t => t.querySelector("tr").textContent.slice(0, 40)),
                durations: videos.map(v => v.duration), errors: videos.map(v => v.error && v.error.code),
                page_width: document.documentElement.scrollWidth, window_width: window.innerWidth};
   const pre = document.createElement("pre"); pre.id = "probe"; pre.textContent = JSON.stringify(out);
@@ -56,7 +58,7 @@ def _probe(page: Path, width: int) -> dict:
 
 
 @needs_chromium
-@pytest.mark.parametrize("width", [1280, 390])  # a laptop and a phone
+@pytest.mark.parametrize("width", [1400, 1280, 390])  # a desktop, a laptop and a phone
 def test_report_renders_in_chromium(tmp_path: Path, width: int) -> None:
     page = build_report(RESULTS, tmp_path / "report")
     seen = _probe(page, width)
@@ -71,6 +73,8 @@ def test_report_renders_in_chromium(tmp_path: Path, width: int) -> None:
     assert seen["page_width"] <= seen["window_width"]
     if width < 1000:
         assert seen["table_width"] > seen["window_width"]
+    else:  # every table fits its box, wrapping its cells where needed: no column hidden behind a scroll bar
+        assert seen["clipped"] == []
     shot = tmp_path / "shot.png"
     _chromium(page.as_uri(), f"--window-size={width},1600", f"--screenshot={shot}")
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -97,7 +101,7 @@ def test_report_is_deterministic_and_links_relatively(tmp_path: Path) -> None:
     # every number of the main table, with its +- figure, and the command of each row
     results = json.loads((RESULTS / "experiments.json").read_text())
     cell = results[0]["table"]["per-frame"]
-    assert f"{cell['recall']:.3f} \u00b1 {cell['recall_std']:.3f}" in first
+    assert f"{cell['recall']:.3f}\u00a0\u00b1\u00a0{cell['recall_std']:.3f}" in first  # kept on one line
     assert "<code>tracker run data/SynthHOPEStatic --detections" in first
     assert '<meta name="viewport"' in first
 
@@ -119,3 +123,25 @@ def test_bad_input_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixt
     err = capsys.readouterr().err
     assert "experiments.json: line 1" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "r").exists()
+
+
+def test_navigation_captions_and_units_read_for_people(tmp_path: Path) -> None:
+    from research.report import UNITS_NOTE
+
+    page = build_report(RESULTS, tmp_path / "r").read_text()
+    nav = re.search(r"<nav>(.*?)</nav>", page).group(1)
+    links = re.findall(r'<a href="#([^"]+)">([^<]+)</a>', nav)
+    assert len(links) == 8
+    for anchor, text in links:  # each link's section exists and its heading begins with the link's words
+        heading = re.search(rf'<section id="{anchor}">\s*<h2>([^<]*)', page)
+        assert heading, anchor
+        assert heading.group(1).startswith(text), (anchor, text, heading.group(1))
+    assert "Overlays and videos" not in page  # no videos given: the section says what it has
+    captions = re.findall(r"<figcaption>([^<]+)</figcaption>", page)
+    assert captions and all("_" not in c and len(c.split()) >= 8 for c in captions), captions
+    assert page.count(UNITS_NOTE) == 1
+    with_videos = tmp_path / "w" / "cosypose" / "SynthHOPEStatic" / "video"
+    with_videos.mkdir(parents=True)
+    write_mp4(with_videos / "000003.mp4", [np.zeros((16, 16, 3), np.uint8)] * 3, fps=10.0)
+    page = build_report(RESULTS, tmp_path / "v", videos_dir=tmp_path / "w").read_text()
+    assert '<a href="#overlays">Overlays and videos</a>' in page and "<h2>Overlays and videos</h2>" in page
