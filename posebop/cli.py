@@ -240,21 +240,37 @@ def show_progress(args: argparse.Namespace, stream: TextIO | None = None) -> boo
     return not getattr(args, "quiet", False) and hasattr(stream, "isatty") and stream.isatty()
 
 
+HEARTBEAT_S = 30.0  # how often a run whose stderr is not a terminal says how far it is
+
+
 @contextmanager
 def progress_bar(args: argparse.Namespace, desc: str, unit: str, stream: TextIO | None = None,
-                 mininterval: float = 0.1) -> Iterator[Progress]:
+                 mininterval: float = 0.1, heartbeat_s: float = HEARTBEAT_S) -> Iterator[Progress]:
     """A tqdm bar on stderr (when :func:`show_progress`) driven by a library's ``progress(done, total)``
-    callback; a call with another total, or with ``done`` going back, starts the bar afresh (a new batch)."""
+    callback; a call with another total, or with ``done`` going back, starts the bar afresh (a new batch).
+    Where stderr is not a terminal (a log, a pipe, a batch job) and ``-q`` is not given, a heartbeat line
+    ``DESC: DONE/TOTAL (P %) after S s`` every ``heartbeat_s`` instead, so that a long run is seen to be alive."""
+    import time
+
     from tqdm import tqdm
 
     stream = sys.stderr if stream is None else stream
-    bar = tqdm(desc=desc, unit=unit, file=stream, disable=not show_progress(args, stream), leave=False,
+    drawn = show_progress(args, stream)
+    bar = tqdm(desc=desc, unit=unit, file=stream, disable=not drawn, leave=False,
                mininterval=mininterval, dynamic_ncols=True)
+    heartbeat = not drawn and not getattr(args, "quiet", False)
+    start = time.monotonic()
+    last = [start]
 
     def report(done: int, total: int) -> None:
         if bar.total != total or done < bar.n:
             bar.reset(total=total)
         bar.update(done - bar.n)
+        now = time.monotonic()
+        if heartbeat and now - last[0] >= heartbeat_s and total:
+            last[0] = now
+            print(f"{desc}: {done}/{total} ({100.0 * done / total:.0f} %) after {now - start:.0f} s", file=stream,
+                  flush=True)
 
     try:
         yield report

@@ -44,7 +44,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from poseestimate.dataset import estimate_dataset
 
     check_output_path(Path(args.out), folder=True)
-    with engine_from_args(args) as engine, progress_bar(args, "scenes", "sc") as progress:
+    with engine_from_args(args) as engine, progress_bar(args, "frames", "fr") as progress:
         report = estimate_dataset(Path(args.dataset), Path(args.out), method=args.method,
                                   templates=Path(args.templates) if args.templates else None,
                                   rebuild_templates=args.rebuild_templates, split=args.split, scene_ids=args.scenes,

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.engine import Engine, LocalEngine, thread_env
+from posebop.engine import Engine, LocalEngine, report, thread_env
 from posebop.errors import BopFormatError, UserError
 from posebop.formats.scene_extra import read_scene_extra
 from posebop.formats.sidecar import Sidecar, SidecarFrames, sidecar_path, write_sidecar
@@ -129,6 +129,7 @@ def _run_scene(job: _Job) -> Path:
             dets = est.estimate(rgb)
             dt = round(time.perf_counter() - t0, 4)
             times[str(im)] = dt
+            report(1)  # a frame done: the driver's progress moves per frame, not per scene
             for d in dets:
                 rows.append({"im_id": im, "obj_id": d.obj_id, "score": d.score, "T_co": d.T_co.reshape(16).tolist(),
                              "time": dt, "n_px": d.n_px, "bbox": list(d.bbox), "inliers": d.inliers})
@@ -187,8 +188,9 @@ def estimate_dataset(dataset: Path, out_dir: Path, method: str = "sift", templat
                      engine: Engine | None = None) -> EstimateReport:
     """Estimate every (or the given) scene of ``dataset`` with ``method`` and write
     ``out_dir/{method}_{dataset}-{split}.csv`` and its sidecar, one scene per task of ``engine`` (default:
-    ``workers`` local processes; see :mod:`posebop.engine`). UserError (exit 2) for a folder that is not a BOP
-    dataset, missing RGB images, untextured models or a template set of other models."""
+    ``workers`` local processes; see :mod:`posebop.engine`); ``progress(frames done, frames)`` after each image
+    (a resumed scene counts as done at the start). UserError (exit 2) for a folder that is not a BOP dataset,
+    missing RGB images, untextured models or a template set of other models."""
     settings = settings or RgbSettings()
     if method not in METHODS:
         raise UserError(f"--method {method}: unknown (choose from {', '.join(METHODS)})")
@@ -214,21 +216,24 @@ def estimate_dataset(dataset: Path, out_dir: Path, method: str = "sift", templat
             resumed += 1
         else:
             todo.append(j)
+    frames_of = {j.scene_id: len(read_scene_camera(layout.scene_file(j.scene_id, "scene_camera.json")))
+                 for j in jobs}
+    total = sum(frames_of.values())
+    done = [sum(frames_of[j.scene_id] for j in jobs if j not in todo)]  # frames of the resumed scenes
     if progress is not None:
-        progress(resumed, len(jobs))
+        progress(done[0], total)
     engine = engine if engine is not None else LocalEngine(workers)
     # workers read the dataset and write their part files into out_dir: on Ray both must be shared folders
     engine.check_shared(dataset, read_only=True)
     engine.check_shared(out_dir)
-    done = [resumed]
 
-    def finished(*_) -> None:
-        done[0] += 1
-        if progress is not None:
-            progress(done[0], len(jobs))
+    def frames_done(n: int) -> None:
+        done[0] += n
+        if progress is not None and n:
+            progress(done[0], total)
 
     # one scene per task; each builds its own matcher and renderer (GL contexts do not cross processes)
-    engine.map(_run_scene, todo, env=thread_env(), label=lambda j: f"scene {j.scene_id}", on_done=finished)
+    engine.map(_run_scene, todo, env=thread_env(), label=lambda j: f"scene {j.scene_id}", on_report=frames_done)
     rows: list[Estimate] = []
     n_px, bbox, tcol, times = [], [], [], []
     frames: dict[int, SidecarFrames] = {}

@@ -192,6 +192,21 @@ def test_progress_bars_only_on_a_terminal_and_never_with_quiet():
         assert ("frames" in text and "5/5" in text and "2/2" in text) == drawn, text
 
 
+def test_a_heartbeat_line_where_stderr_is_not_a_terminal_and_not_quiet():
+    loud, quiet = argparse.Namespace(quiet=False), argparse.Namespace(quiet=True)
+    for args, stream, beats in ((loud, io.StringIO(), True), (quiet, io.StringIO(), False),
+                                (loud, TtyStream(), False)):
+        with progress_bar(args, "frames", "fr", stream=stream, mininterval=0, heartbeat_s=0.0) as progress:
+            for k in range(1, 5):
+                progress(k, 4)
+        lines = [ln for ln in stream.getvalue().splitlines() if ln.startswith("frames: ")]
+        assert (lines[-1:] == ["frames: 4/4 (100 %) after 0 s"] and len(lines) == 4) == beats, stream.getvalue()
+    stream = io.StringIO()  # the default interval: nothing for a run shorter than it
+    with progress_bar(loud, "frames", "fr", stream=stream) as progress:
+        progress(1, 2)
+    assert stream.getvalue() == ""
+
+
 def test_tracker_run_and_replay_draw_progress_on_a_terminal(tmp_path, capsys, monkeypatch):
     from tests.tracker.test_offline import make_dataset
 

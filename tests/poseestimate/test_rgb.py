@@ -158,8 +158,10 @@ def test_interrupted_run_resumes_to_the_same_estimates(tiny, templates, tmp_path
     from poseestimate.dataset import _Job, _run_scene, estimate_dataset
     from poseestimate.rgb import RgbSettings
 
-    fresh = estimate_dataset(tiny, tmp_path / "a", templates=templates)
+    calls: list[tuple[int, int]] = []
+    fresh = estimate_dataset(tiny, tmp_path / "a", templates=templates, progress=lambda d, t: calls.append((d, t)))
     assert fresh.resumed == 0 and fresh.rows == 3
+    assert calls == [(0, 3), (1, 3), (2, 3), (3, 3)]  # per frame, not per scene (a 1-scene run moves)
     # an interrupted run: scene 0 finished (its part file written), the merge never happened
     parts = tmp_path / "b" / f".{fresh.csv.stem}.parts"
     parts.mkdir(parents=True)
