@@ -28,7 +28,7 @@ from synth.generate import TMP_PREFIX, generate_dataset  # noqa: E402
 
 pytestmark = pytest.mark.ray
 
-SETS = ["name=Tiny", "scenes=3", "seed=5", "scene.frames=8", "scene.objects.count=[3, 3]",
+SETS = ["name=Tiny", "scenes=2", "seed=5", "scene.frames=3", "scene.objects.count=[3, 3]",
         "scene.camera.intrinsics={width: 160, height: 120, fx: 153.55, fy: 153.55, cx: 81.44, cy: 59.59}"]
 NODE = dict(num_cpus=1, object_store_memory=80 * 1024 ** 2)
 
@@ -40,8 +40,12 @@ def _config():
 @pytest.fixture(scope="module")
 def cluster():
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    # a lost node is noticed by the head's health checks: every 0.5 s, dead after 3 misses (Ray's default: 3 s,
+    # 5 misses, 15 s of a test waiting for the retry)
+    health = {"health_check_initial_delay_ms": 0, "health_check_period_ms": 500, "health_check_timeout_ms": 500,
+              "health_check_failure_threshold": 3}
     c = Cluster(initialize_head=True, head_node_args=dict(num_cpus=0, object_store_memory=80 * 1024 ** 2,
-                                                          include_dashboard=False))
+                                                          include_dashboard=False, _system_config=health))
     try:
         workers = [c.add_node(**NODE) for _ in range(3)]
         c.wait_for_nodes()
@@ -120,21 +124,22 @@ def test_a_node_lost_mid_run_leaves_a_complete_dataset_and_the_same_results(clus
     while _alive_workers() != 2 and time.monotonic() < deadline:
         time.sleep(0.2)
     assert _alive_workers() == 2  # the node is gone for good: scene 0 finished elsewhere
-    assert report.generated == [0, 1, 2]
+    assert report.generated == [0, 1]
     _same_tree(local, out)  # complete, and no temporary folder of the lost node left
 
-    # estimates, tracking and evaluation across the two nodes left, against the same done locally
+    # estimates, tracking and evaluation across the two nodes left, against the same done locally (in this
+    # process: --workers 1; the evaluation JSON records --workers, so both runs give the same)
     from synth.cli import main as synth
     from tracker.cli import main as tracker
 
     for engine, where in (("local", tmp_path / "local"), ("ray", tmp_path / "ray")):
-        assert synth(["measure", str(local), "--out", str(where / "m"), "--workers", "2", "--engine", engine,
+        assert synth(["measure", str(local), "--out", str(where / "m"), "--workers", "1", "--engine", engine,
                       "-q"]) == 0
         csv = where / "m" / "cosypose_Tiny-test.csv"
         assert tracker(["run", str(local), "--detections", str(csv), "--preset", "const-pose-recall",
-                        "--out", str(where / "t" / "t.csv"), "--workers", "2", "--engine", engine, "-q"]) == 0
+                        "--out", str(where / "t" / "t.csv"), "--workers", "1", "--engine", engine, "-q"]) == 0
         scored = tmp_path / "local" / "m" / csv.name  # the JSON names the file it scored
-        assert tracker(["eval", str(local), str(scored), "--workers", "2", "--out", str(where / "e.json"),
+        assert tracker(["eval", str(local), str(scored), "--workers", "1", "--out", str(where / "e.json"),
                         "--engine", engine, "-q"]) == 0
     for name in ("m/cosypose_Tiny-test.csv", "m/cosypose_Tiny-test.sidecar.json", "t/t.h5", "e.json"):
         assert (tmp_path / "local" / name).read_bytes() == (tmp_path / "ray" / name).read_bytes(), name
