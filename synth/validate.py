@@ -51,6 +51,9 @@ JUMP_WINDOW = 5  # steps each side that give the typical step
 CENTRE_MARGIN = 0.1  # of the mask box size, plus 2 px
 MAX_FRAMES_LISTED = 5
 NO_BOX = (-1, -1, -1, -1)  # bop_toolkit's box of an empty mask
+# Edge pixels without depth an instance may have (render ties, see silhouette_edge): measured at most 1 per
+# instance over SynthHOPEDynamic's 25974; up to 2, or 5 % of its edge, pass
+EDGE_TIES_MIN, EDGE_TIES_FRACTION = 2, 0.05
 
 
 def silhouette_edge(mask: np.ndarray) -> np.ndarray:
@@ -325,7 +328,12 @@ def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: di
                 report.add(f"{where}: visib_fract {inf.visib_fract} != px_count_visib / px_count_all")
             lost = visib & no_depth
             if lost.any():
-                lost &= ~silhouette_edge(mask)  # a tie of the two renders on the edge (see silhouette_edge)
+                edge = silhouette_edge(mask)
+                ties = lost & edge
+                # a tie of the two renders on the edge (see silhouette_edge), a pixel here and there: a depth lost
+                # all along the edge (an eroded depth image) is still named
+                if np.count_nonzero(ties) <= max(EDGE_TIES_MIN, EDGE_TIES_FRACTION * np.count_nonzero(edge)):
+                    lost &= ~edge
             visible_without_depth = int(np.count_nonzero(lost))
             valid = int(np.count_nonzero(mask & has_depth))
             if visible_without_depth:  # a visible object is a surface: 0 (none) there is a lost or blank depth

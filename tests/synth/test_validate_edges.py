@@ -139,3 +139,16 @@ def test_silhouette_edge_is_the_inner_boundary_and_not_the_image_border():
     assert edge[1, 1] and edge[3, 4] and edge[0, 5]
     assert not edge[2, 5]  # on the image border with the mask on both sides: not the silhouette's edge
     assert not (edge & ~mask).any()
+
+
+def test_a_depth_lost_all_along_a_silhouette_edge_is_still_named(tiny_dataset, tmp_path):
+    """Ties are a pixel here and there; an eroded depth image (every edge pixel of an object blank) is a fault."""
+    lay = _copy(tiny_dataset, tmp_path / "eroded")
+    cams = read_scene_camera(lay.scene_file(0, "scene_camera.json"))
+    mask, visib = read_mask(lay.mask(0, 1, 0)), read_mask(lay.mask_visib(0, 1, 0))
+    scale = cams[1].depth_scale
+    depth = read_depth(lay.depth(0, 1), scale)
+    depth[silhouette_edge(mask) & visib] = 0.0
+    write_png(lay.depth(0, 1), depth_to_png(depth, scale))
+    text = str(validate_dataset(lay.root))
+    assert "scene 0 image 1 gt 0 (obj" in text and "mask_visib pixels have no depth" in text
