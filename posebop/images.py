@@ -5,19 +5,21 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from posebop.errors import BopFormatError
+from posebop.lazy import lazy_module
+
+cv2 = lazy_module("cv2")  # imported on first use (its import sets LD_LIBRARY_PATH)
 
 # Fixed PNG settings (the same pixels always give the same bytes), chosen for encoding speed: measured at
 # 640x480, zlib level 1 with the "up" filter encodes RGB 2.4x faster than level 3 for 9 % larger files, and
 # binary masks without filtering, run-length coded, 3.5x faster and smaller.
-_PNG_PARAMS = {
-    "image": [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP],
-    "mask": [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE,
-             cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE],
-}
+def _png_params(kind: str) -> list[int]:
+    if kind == "image":
+        return [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP]
+    return [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE,
+            cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
 
 
 def write_png(path: Path, image: np.ndarray, kind: str = "image") -> None:
@@ -26,7 +28,7 @@ def write_png(path: Path, image: np.ndarray, kind: str = "image") -> None:
     img = image
     if img.ndim == 3:
         img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
-    if not cv2.imwrite(str(path), img, _PNG_PARAMS[kind]):
+    if not cv2.imwrite(str(path), img, _png_params(kind)):
         raise OSError(f"{path}: could not write PNG")
 
 

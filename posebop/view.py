@@ -18,15 +18,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from posebop.errors import BopFormatError, UserError
 from posebop.images import read_mask
 from posebop.layout import DatasetLayout
+from posebop.lazy import lazy_module
 from posebop.models import PlyMesh, model_path, read_ply
 from posebop.results import Estimate, ReadReport, read_results, summarize_problems, unknown_id_problem
 from posebop.scene import CameraFrame, foreign_camera_path, read_camera_json, read_scene_camera, read_scene_gt
+
+cv2 = lazy_module("cv2")  # imported on first use (its import sets LD_LIBRARY_PATH)
 
 GT_COLOR = (200, 200, 200)
 ESTIMATE_COLOR = (230, 40, 40)

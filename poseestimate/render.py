@@ -9,13 +9,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from poserender.backend import select_backend
-
-select_backend()
-
-from poserender.renderer import OffscreenRenderer  # noqa: E402
-from synth.objects.library import ObjectModel  # noqa: E402
-from synth.scene import BuiltScene, SceneSpec  # noqa: E402
+from poserender.renderer import OffscreenRenderer
+from synth.objects.library import ObjectModel
+from synth.scene import BuiltScene, SceneSpec
 
 _SKY_M = 8.0
 _AWAY = np.eye(4)

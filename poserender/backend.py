@@ -42,3 +42,23 @@ def select_backend(forced: str | None = None) -> str:
     os.environ["MUJOCO_GL"] = choice
     os.environ["PYOPENGL_PLATFORM"] = choice
     return choice
+
+
+def load_mujoco():
+    """The ``mujoco`` module, imported after :func:`select_backend` on first use (never at import time)."""
+    if "mujoco" not in sys.modules:
+        select_backend()
+    import mujoco as module
+
+    return module
+
+
+class _LazyMujoco:
+    """Stands for the ``mujoco`` module in modules that render: the backend is chosen and MuJoCo imported at the
+    first attribute access, so importing those modules starts no subprocess and leaves ``os.environ`` alone."""
+
+    def __getattr__(self, name: str):
+        return getattr(load_mujoco(), name)
+
+
+mujoco = _LazyMujoco()

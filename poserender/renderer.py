@@ -8,11 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from poserender.backend import select_backend
-
-select_backend()
-
-import mujoco  # noqa: E402  (the GL backend must be chosen first)
+from poserender.backend import mujoco
 
 GROUP_TARGET = 0  # objects that are ground-truth targets
 GROUP_HIDDEN = 5  # where geoms go while another object is rendered alone

@@ -22,15 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from poserender.backend import select_backend
-
-select_backend()
-
-import mujoco  # noqa: E402
-
-from poserender.camera import configure_camera, mj_camera_pose, rotation_to_quat_wxyz  # noqa: E402
-from poserender.renderer import GROUP_SCENERY  # noqa: E402
-from synth.motion.robot import FLANGE_FRAME, N_ARM, load_panda  # noqa: E402
+from poserender.backend import mujoco
+from poserender.camera import configure_camera, mj_camera_pose, rotation_to_quat_wxyz
+from poserender.renderer import GROUP_SCENERY
+from synth.motion.robot import FLANGE_FRAME, N_ARM, load_panda
 
 LINK_RGBA = (0.93, 0.93, 0.93, 1.0)
 HAND_RGBA = (0.25, 0.25, 0.28, 1.0)

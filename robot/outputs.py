@@ -6,12 +6,14 @@ import json
 import math
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from posebop.geometry import invert, rotation_angle, so3_log_batch
+from posebop.lazy import lazy_module
 from robot.loop import Record, Scenario
 from robot.perception import PHASES, phase_of
+
+cv2 = lazy_module("cv2")  # imported on first use (its import sets LD_LIBRARY_PATH)
 
 FORMAT_VERSION = 1
 RED = (230, 40, 40)

@@ -9,15 +9,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from poserender.backend import select_backend
-
-select_backend()
-
-import mujoco  # noqa: E402
-
-from poserender.camera import R_CV_MJ, configure_camera, rotation_to_quat_wxyz  # noqa: E402
-from poserender.renderer import GROUP_SCENERY, GROUP_TARGET  # noqa: E402
-from synth.objects.library import ObjectModel  # noqa: E402
+from poserender.backend import mujoco
+from poserender.camera import R_CV_MJ, configure_camera, rotation_to_quat_wxyz
+from poserender.renderer import GROUP_SCENERY, GROUP_TARGET
+from synth.objects.library import ObjectModel
 
 TABLE_HALF = (0.6, 0.6, 0.02)  # m; the table top is the plane z = 0
 

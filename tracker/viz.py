@@ -10,16 +10,18 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from posebop.geometry import relative_rotation_angle
 from posebop.images import read_rgb
 from posebop.layout import DatasetLayout
+from posebop.lazy import lazy_module
 from posebop.models import PlyMesh, model_path, read_ply
 from posebop.results import Estimate
 from posebop.scene import read_scene_camera, read_scene_gt
 from posebop.video import Mp4Writer
+
+cv2 = lazy_module("cv2")  # imported on first use (its import sets LD_LIBRARY_PATH)
 
 RED = (230, 40, 40)
 GREEN = (40, 220, 60)
@@ -58,7 +60,6 @@ def draw_contour(rgb: np.ndarray, mask: np.ndarray, color: tuple[int, int, int],
                 cv2.polylines(rgb, [seg.reshape(-1, 1, 2)], False, color, thickness, lineType=cv2.LINE_AA)
 
 
-FONT = cv2.FONT_HERSHEY_SIMPLEX
 TEXT_BG = (20, 20, 20)
 INVALID = (170, 170, 170)  # a track the tracker holds but does not output at that frame
 
@@ -78,7 +79,7 @@ def draw_label(rgb: np.ndarray, text: str, x: int, y: int, color: tuple[int, int
     ``taken`` lists the boxes drawn before, moved up (then down) off them; the box ``(x0, y0, x1, y1)`` drawn
     (appended to ``taken``)."""
     H, W = rgb.shape[:2]
-    (tw, th), base = cv2.getTextSize(text, FONT, scale, 1)
+    (tw, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
     pad = 2
     h = th + base + 2 * pad
     x0 = int(np.clip(x, 0, max(W - tw - 2 * pad, 0)))
@@ -93,7 +94,7 @@ def draw_label(rgb: np.ndarray, text: str, x: int, y: int, color: tuple[int, int
     if taken is not None:
         taken.append((x0, y0, x0 + tw + 2 * pad, y1))
     cv2.rectangle(rgb, (x0, y0), (x0 + tw + 2 * pad, y1), TEXT_BG, thickness=-1)
-    cv2.putText(rgb, text, (x0 + pad, y1 - base - pad), FONT, scale, color, 1, cv2.LINE_AA)
+    cv2.putText(rgb, text, (x0 + pad, y1 - base - pad), cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
     return x0, y0, x0 + tw + 2 * pad, y1
 
 
@@ -221,7 +222,7 @@ def draw_legend(rgb: np.ndarray, with_states: bool) -> list[tuple[int, int, int,
         [("dashed: no GT object", (255, 255, 255))]
     y, boxes = 0, []
     for text, color in entries:
-        (_, th), base = cv2.getTextSize(text, FONT, scale, 1)
+        (_, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
         boxes.append(draw_label(rgb, text, 0, y + th + base + 4, color, scale))
         y = boxes[-1][3] + 1
     return boxes
