@@ -47,7 +47,7 @@ from posebop.formats.tracks import iter_scenes
 from posebop.geometry import invert
 from posebop.models import read_models_info
 from posebop.results import Estimate, read_results, write_results
-from tracker.config import OutputConfig, TrackerConfig, load_preset, preset_names
+from tracker.config import OutputConfig, TrackerConfig, config_yaml, load_preset, preset_names
 from tracker.output import confidence_scores, ellipsoid_volumes, output_flags
 
 # Covariance-volume thresholds swept (sqrt(det) of the 3x3 blocks): a static object tracked for 1 s reaches
@@ -606,35 +606,6 @@ def summarize(per_seed: Sequence[dict]) -> dict:
 
 
 # ------------------------------------------------------------------------------------------ tuned configs
-def _yaml_scalar(value) -> str:
-    """One YAML scalar; floats written so that they read back as the same float."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        text = repr(value)
-        if "e" in text and "." not in text.split("e")[0]:  # YAML 1.1 floats need a dot ("1.0e-07", not "1e-07")
-            mant, exp = text.split("e")
-            text = f"{mant}.0e{exp}"
-        return text
-    return str(value)
-
-
-def config_yaml(cfg: TrackerConfig, header: Sequence[str]) -> str:
-    """A full tracker config as YAML (every section and key) under the comment ``header`` (paragraphs, wrapped;
-    the first is the one-line description ``tracker presets`` shows); ``tracker run --config`` reads it back to
-    the same config, float for float."""
-    import textwrap
-
-    lines = [f"# {ln}" for par in header for ln in (textwrap.wrap(par, 114, break_on_hyphens=False) or [""])]
-    for k, v in _config_dict(cfg).items():
-        if isinstance(v, dict):
-            lines.append(f"{k}:")
-            lines += [f"  {sk}: {_yaml_scalar(sv)}" for sk, sv in v.items()]
-        else:
-            lines.append(f"{k}: {_yaml_scalar(v)}")
-    return "\n".join(lines) + "\n"
-
-
 def tuned_path(out_dir: Path, setup_tag: str, row_tag: str) -> Path:
     return Path(out_dir) / "tuned" / f"{setup_tag}_{row_tag}.yaml"
 

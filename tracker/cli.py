@@ -65,6 +65,13 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_presets(args: argparse.Namespace) -> int:
+    if args.show:
+        from tracker.config import config_yaml
+
+        print(config_yaml(load_config(preset=args.show), [f"{args.show}: {preset_description(args.show)}",
+                                                           "resolved: the defaults with the preset's changes"],
+                          full=True), end="")
+        return 0
     for name in preset_names():
         cfg = load_config(preset=name)
         print(f"{name:34s} {preset_description(name)}")
@@ -227,7 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", default="test", help="dataset split folder (default test)")
     add_scenes_option(p, what="scenes to fit on")
     p.set_defaults(func=_cmd_fit_covariance)
-    p = sub.add_parser("presets", help="list the parameter presets")
+    p = sub.add_parser("presets", help="list the parameter presets (each file holds what it changes from the "
+                       "defaults)")
+    p.add_argument("--show", metavar="NAME", help="print the preset's resolved config (every key) as YAML")
     p.set_defaults(func=_cmd_presets)
     p = sub.add_parser("viz", help="overlay per-frame (red) and tracked (green) estimates on a scene's frames")
     p.add_argument("dataset", type=Path, help="BOP dataset root")

@@ -202,6 +202,40 @@ def load_preset(name: str) -> TrackerConfig:
     return load_model(TrackerConfig, path, base=TrackerConfig(name=name))
 
 
+def config_changes(cfg: TrackerConfig, base: TrackerConfig | None = None) -> dict:
+    """What ``cfg`` changes from ``base`` (default: the defaults), as nested plain data ({section: {key: value}}):
+    a preset or tuned config file holds only this, so a changed default reaches it."""
+    from posebop.config import to_dict
+
+    new, old = to_dict(cfg), to_dict(base if base is not None else TrackerConfig())
+    out: dict = {}
+    for key, value in new.items():
+        if key == "name" or value == old.get(key):
+            continue
+        if isinstance(value, dict):
+            out[key] = {k: v for k, v in value.items() if v != old[key].get(k)}
+        else:
+            out[key] = value
+    return out
+
+
+def config_yaml(cfg: TrackerConfig, header: list[str] | tuple[str, ...] = (), full: bool = False) -> str:
+    """``cfg`` as YAML under the comment ``header`` (paragraphs, wrapped; the first is the one-line description
+    ``tracker presets`` shows): only what it changes from the defaults, or every key with ``full``. ``tracker run
+    --config`` reads it back to the same config, float for float."""
+    import textwrap
+
+    import yaml
+
+    from posebop.config import to_dict
+
+    data = to_dict(cfg) if full else config_changes(cfg)
+    data.pop("name", None)
+    lines = [f"# {ln}" for par in header for ln in (textwrap.wrap(par, 114, break_on_hyphens=False) or [""])]
+    body = yaml.safe_dump(data, sort_keys=False, default_flow_style=False) if data else ""
+    return "\n".join(lines) + ("\n" if lines else "") + body
+
+
 def load_config(path: Path | None = None, preset: str | None = None,
                 overrides: list[str] | tuple[str, ...] = ()) -> TrackerConfig:
     """Defaults, then the preset (if any), then the YAML file ``path`` (if any), then ``key.path=value``

@@ -82,6 +82,29 @@ def test_tuned_config_yaml_reads_back_float_for_float(tmp_path):
     back = load_config(p)
     assert back.to_dict() | {"name": ""} == cfg.to_dict() | {"name": ""}
     assert back.output.tau_r == 3.16e-10  # the exact float, not a rounded one
+    # only what the config changes from the defaults is written, so a changed default reaches it
+    body = [ln for ln in text.splitlines() if not ln.startswith("#")]
+    assert "tau_r: 3.16e-10" in "\n".join(body) and "xy_a" not in text and len(body) < 20
+
+
+def test_presets_hold_their_changes_and_show_resolved(capsys):
+    import yaml
+
+    from posebop.config import to_dict
+    from tracker.cli import main
+    from tracker.config import TrackerConfig, config_changes
+    from tracker.config import merge as merge_config
+
+    for name in preset_names():
+        body = [ln for ln in (PRESETS_DIR / f"{name}.yaml").read_text().splitlines() if not ln.startswith("#")]
+        changes = config_changes(load_preset(name))
+        assert len(body) <= 1 + sum(1 + len(v) if isinstance(v, dict) else 1 for v in changes.values())
+    assert main(["presets", "--show", "const-velocity-recall"]) == 0
+    shown = capsys.readouterr().out
+    assert "xy_a:" in shown and "model: constant_velocity" in shown
+    back = merge_config(TrackerConfig(name="const-velocity-recall"), yaml.safe_load(shown), "shown")
+    assert to_dict(back) == to_dict(load_preset("const-velocity-recall"))
+    assert main(["presets", "--show", "nosuch"]) == 2
 
 
 def test_shipped_presets_authors_values_and_descriptions(capsys):

@@ -3,8 +3,4 @@
 # pose random walk 1e-8 m^2/s, 1e-7 rad^2/s; output thresholds tau_t 2.5e-5 m^3, tau_r 1.2e-4 rad^3;
 # association gates 100 mm / 10 deg; horizon 30 frames (1 s), marginalised. Never tuned here: `tracker
 # experiments` starts its tuning from these values.
-method: factor_graph
-motion: {model: constant_pose, pose_noise_t: 1.0e-8, pose_noise_r: 1.0e-7}
-association: {gate_t: 0.1, gate_r_deg: 10.0}
-graph: {horizon: 30, marginalize: true}
-output: {tau_t: 2.5e-5, tau_r: 1.2e-4}
+{}

@@ -4,8 +4,8 @@
 # (twist covariance grows by accel_noise * dt, the pose by accel_noise * dt^3 / 3: GTSAM's WNOA prior);
 # output thresholds tau_t 5e-6 m^3, tau_r 1.87e-3 rad^3; gates 100 mm / 10 deg; horizon 30, marginalised.
 # Never tuned here: `tracker experiments` starts its tuning from these values.
-method: factor_graph
-motion: {model: constant_velocity, accel_noise_t: 0.1, accel_noise_r: 1.0}
-association: {gate_t: 0.1, gate_r_deg: 10.0}
-graph: {horizon: 30, marginalize: true}
-output: {tau_t: 5.0e-6, tau_r: 1.87e-3}
+motion:
+  model: constant_velocity
+output:
+  tau_t: 5.0e-06
+  tau_r: 0.00187
