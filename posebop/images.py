@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -66,8 +65,3 @@ def read_depth(path: Path, depth_scale: float) -> np.ndarray:
     if raw.dtype != np.uint16 or raw.ndim != 2:
         raise BopFormatError(f"{path}: depth must be a single-channel uint16 PNG, got {raw.dtype} {raw.shape}")
     return raw.astype(np.float64) * depth_scale / 1000.0
-
-
-def replace_dir(tmp_dir: Path, final_dir: Path) -> None:
-    """Move a finished folder to its final name in one rename (same file system)."""
-    os.replace(tmp_dir, final_dir)

@@ -260,12 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tracked", type=Path, help="tracker output, BOP results CSV (green)")
     p.add_argument("--h5", type=Path, help="tracker states HDF5 (default: the one next to --tracked, if any)")
     p.set_defaults(func=_cmd_view)
-    try:
-        from poseeval import cli as eval_cli
-    except ImportError:
-        eval_cli = None
-    if eval_cli is not None and hasattr(eval_cli, "add_parser"):
-        eval_cli.add_parser(sub)
+    from poseeval import cli as eval_cli  # installed with the tracker (same wheel)
+
+    eval_cli.add_parser(sub)
     add_common_options(parser)
     return parser
 

@@ -19,13 +19,6 @@ import numpy as np
 MAX_MOTION_STIFFNESS = 1.0e7
 
 
-def block_max_variances(cov: np.ndarray) -> tuple[float, float]:
-    """Largest variance (eigenvalue) of the rotation and translation 3x3 blocks of a 6x6 ``[omega; v]``
-    covariance: (rad^2, m^2)."""
-    cov = np.asarray(cov, dtype=np.float64)
-    return float(np.linalg.eigvalsh(cov[:3, :3])[-1]), float(np.linalg.eigvalsh(cov[3:, 3:])[-1])
-
-
 def floor_blocks(var: np.ndarray, ref_cov: np.ndarray, scale: float, max_stiffness: float) -> tuple[np.ndarray, bool]:
     """(6,) variances ``[r x3, t x3]`` with ``var * scale`` floored per block at λmax(ref block) / max_stiffness;
     returns the floored (6,) ``var`` and whether the floor bound. The trace bounds λmax from above: the

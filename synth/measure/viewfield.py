@@ -103,10 +103,3 @@ def view_rotation(T_co: np.ndarray) -> np.ndarray:
 
     T_co = np.asarray(T_co, float)
     return ray_frame(T_co[:3, 3]).T @ T_co[:3, :3]
-
-
-def viewing_direction(T_co: np.ndarray) -> np.ndarray:
-    """Unit vector from the object to the camera, in the object frame."""
-    T_co = np.asarray(T_co, float)
-    t = T_co[:3, 3]
-    return -(T_co[:3, :3].T @ t) / max(float(np.linalg.norm(t)), 1e-12)
