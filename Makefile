@@ -70,7 +70,7 @@ docs: install  # docs/config.md from the config models (tests/synth/test_config_
 
 .PHONY: robot-demo robot-results robot-training
 robot-demo: install  # the closed-loop Panda tracking experiment (per-frame, jump-limited, tracker, ground truth), ~2 min
-	LP_NUM_THREADS=1 $(PY) -m robot run panda_tracking --out $(DATA)/robot-demo --overwrite
+	LP_NUM_THREADS=1 $(PY) -m pandaloop run panda_tracking --out $(DATA)/robot-demo --overwrite
 
 ROBOT_HELDOUT := $(shell seq 0 19)  # the first 10 of them the Panda can reach
 ROBOT_TRAIN := $(shell seq 100 119)  # the first 5 of them the Panda can reach

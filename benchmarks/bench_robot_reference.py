@@ -17,15 +17,15 @@ import time
 
 import numpy as np
 
-from robot.loop import select_track
-from robot.reference import TrackerReference
+from pandaloop.loop import select_track
+from pandaloop.reference import TrackerReference
 from tracker.config import load_config
 from tracker.snapshot import predict_tracks
 from tracker.tracker import Tracker
 from tracker.types import Detection
 
 LABEL = 12
-OVERRIDES = ["output.tau_t=3e-4", "output.tau_r=0.02", "tracks.max_unseen_s=2.5"]  # robot/config.py's default
+OVERRIDES = ["output.tau_t=3e-4", "output.tau_r=0.02", "tracks.max_unseen_s=2.5"]  # pandaloop/config.py's default
 
 
 def snapshot(n_extra: int, seed: int = 0):

@@ -1,4 +1,4 @@
-"""The closed-loop results over many seeds, from one command: every seed's ``robot run`` (videos off) into
+"""The closed-loop results over many seeds, from one command: every seed's ``pandaloop run`` (videos off) into
 ``--out/seedN``, then the table of medians and interquartile ranges per variant (markdown) into ``--table``.
 
 Held-out results (results/robot.md): ``make robot-results`` (the first 10 seeds of 0-19 whose scenario the
@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from pandaloop.config import load_run_config
+from pandaloop.loop import LoopStopped
+from pandaloop.outputs import LABELS
+from pandaloop.run import run_scenario
 from posebop.errors import ConfigError
-from robot.config import load_run_config
-from robot.loop import LoopStopped
-from robot.outputs import LABELS
-from robot.run import run_scenario
 
 # the candidates for the robot's use of the tracker (--train): motion model and process noise for a slowly
 # moving box at 5 Hz, and the predicted-uncertainty bound of the hold; each a list of robot config overrides
@@ -159,7 +159,7 @@ def choose(results: dict[str, list[dict]]) -> str:
 def usable_seeds(args: argparse.Namespace, skipped: list[str]) -> list[int]:
     """The first ``--count`` seeds of ``--seeds`` whose scenario builds (the Panda reaches the whole path);
     the others' reasons appended to ``skipped``."""
-    from robot.loop import build_scenario
+    from pandaloop.loop import build_scenario
 
     out: list[int] = []
     for seed in args.seeds:

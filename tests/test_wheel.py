@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("posebop", "poseeval", "poserender", "synth", "tracker", "poseestimate", "robot")
+PACKAGES = ("posebop", "poseeval", "poserender", "synth", "tracker", "poseestimate", "pandaloop")
 # What a clean checkout would not hand to the build (caches, local data, earlier builds).
 _NOT_SOURCE = {".git", ".venv", "data", "build", "dist", "__pycache__", ".pytest_cache", ".ruff_cache"}
 TINY = ["--num-scenes", "1", "--frames", "10", "--set", "name=Tiny", "--set", "scene.objects.count=[4, 4]",
@@ -114,7 +114,7 @@ def test_installed_packages_and_bundled_files_come_from_the_wheel_not_the_checko
     assert all(len(line.split()) > 3 for line in configs)  # each with its description
     assert "const-pose-recall" in _run(bin_dir, tmp_path, "tracker", "presets")
     assert "build-templates" in _run(bin_dir, tmp_path, "estimate", "--help")
-    assert _run(bin_dir, tmp_path, "robot", "configs").startswith("panda_tracking: ")
+    assert _run(bin_dir, tmp_path, "pandaloop", "configs").startswith("panda_tracking: ")
 
 
 def test_installed_console_scripts_run_generate_measure_track_eval(installed, tmp_path):

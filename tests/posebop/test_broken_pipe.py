@@ -20,8 +20,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 # program -> (module with main, module with build_parser)
-PROGRAMS = {"synth": "synth.cli", "tracker": "tracker.cli", "estimate": "poseestimate.cli", "robot": "robot.cli",
-            "poseeval": "poseeval.__main__", "research": "research.__main__", "research.report": "research.report"}
+PROGRAMS = {"synth": "synth.cli", "tracker": "tracker.cli", "estimate": "poseestimate.cli",
+            "pandaloop": "pandaloop.cli", "poseeval": "poseeval.__main__", "research": "research.__main__",
+            "research.report": "research.report"}
 
 DRIVER = textwrap.dedent("""
     import importlib, io, json, os, sys
@@ -89,7 +90,7 @@ def tiny_dataset(tmp_path_factory) -> Path:
 def test_no_command_prints_a_traceback_when_its_reader_stops(tiny_dataset, tmp_path):
     ds = str(tiny_dataset)
     data = [["synth", ["validate", ds]], ["synth", ["stats", ds]], ["synth", ["configs"]],
-            ["tracker", ["presets"]], ["robot", ["configs"]]]
+            ["tracker", ["presets"]], ["pandaloop", ["configs"]]]
     report = tmp_path / "report.json"
     env = {**os.environ, "PYTHONPATH": str(ROOT), "LP_NUM_THREADS": "1"}
     proc = subprocess.run([sys.executable, "-c", DRIVER, json.dumps(PROGRAMS), json.dumps(data), str(report)],

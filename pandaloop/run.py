@@ -11,11 +11,9 @@ from pathlib import Path
 
 import yaml
 
-from posebop.config import to_dict
-from posebop.errors import UserError
-from robot.config import RobotRunConfig
-from robot.loop import LoopStopped, Record, build_scenario, run_variant
-from robot.outputs import (
+from pandaloop.config import RobotRunConfig
+from pandaloop.loop import LoopStopped, Record, build_scenario, run_variant
+from pandaloop.outputs import (
     FrameComposer,
     metrics,
     plot_control,
@@ -25,6 +23,8 @@ from robot.outputs import (
     write_h5,
     write_summary,
 )
+from posebop.config import to_dict
+from posebop.errors import UserError
 
 Progress = Callable[[str, int, int], None]
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robot.config import OccluderConfig, OcclusionPhase
+from pandaloop.config import OccluderConfig, OcclusionPhase
 
 
 class PoseBuffer:

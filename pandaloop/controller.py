@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robot.config import ControllerConfig
-from robot.model import PandaArm
+from pandaloop.config import ControllerConfig
+from pandaloop.model import PandaArm
 
 INERTIA_EVERY = 10  # ticks between refreshes of the task inertia and the null-space projector
 LIMIT_ZONE = 0.2  # rad

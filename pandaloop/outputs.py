@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
+from pandaloop.loop import Record, Scenario
+from pandaloop.perception import PHASES, phase_of
 from posebop.geometry import invert, rotation_angle, so3_log_batch
 from posebop.lazy import lazy_module
-from robot.loop import Record, Scenario
-from robot.perception import PHASES, phase_of
 
 cv2 = lazy_module("cv2")  # imported on first use (its import sets LD_LIBRARY_PATH)
 
@@ -123,7 +123,7 @@ def metrics(rec: Record, sc: Scenario) -> dict:
         w = np.asarray(rec.tracker.get("sync_waits_s", []), float)
         out["tracker_waits"] = {"total_s": float(w.sum()), "median_ms": float(np.median(w) * 1e3) if w.size else
                                 None, "max_ms": float(w.max() * 1e3) if w.size else None}
-    from robot.model import panda_arm
+    from pandaloop.model import panda_arm
 
     arm = panda_arm()
     room = np.minimum(tk["q"] - arm.lower, arm.upper - tk["q"])

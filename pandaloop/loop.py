@@ -32,12 +32,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pandaloop.config import RobotRunConfig
+from pandaloop.model import RobotVisual, build_physics, panda_arm
+from pandaloop.perception import PoseBuffer, cover_at, intrinsics, phase_of, project, sheet_pose
+from pandaloop.reference import Blend, JumpLimiter, TrackerReference, limit_rate, select_index
 from posebop.errors import ConfigError, UserError
 from posebop.geometry import invert, se3_exp
-from robot.config import RobotRunConfig
-from robot.model import RobotVisual, build_physics, panda_arm
-from robot.perception import PoseBuffer, cover_at, intrinsics, phase_of, project, sheet_pose
-from robot.reference import Blend, JumpLimiter, TrackerReference, limit_rate, select_index
 from synth.config import RobotConfig
 from synth.motion.camera_paths import look_at
 from synth.motion.object_paths import ObjectPath, dmp_object_path
@@ -251,7 +251,7 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
     data = mujoco.MjData(phys)
     data.qpos[:] = sc.q0
     mujoco.mj_forward(phys, data)
-    from robot.controller import ImpedanceController
+    from pandaloop.controller import ImpedanceController
 
     ctrl = ImpedanceController(arm, cfg.controller, sc.T_wb, sc.q0, cfg.panda.armature)
     cam = cfg.camera

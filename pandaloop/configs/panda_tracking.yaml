@@ -1,10 +1,10 @@
 # The paper's Panda tracking experiment: 20 s, a box on a DMP path, one 2 s full occlusion and a partial one.
-# Every key: robot/config.py. Run: robot run panda_tracking --out DIR (make robot-demo)
+# Every key: pandaloop/config.py. Run: pandaloop run panda_tracking --out DIR (make robot-demo)
 seed: 1  # the demo's illustration; seed 0 is the estimator's gross-error case; seeds 0-9: results/robot.md
 duration: 20.0
 variants: [per_frame, per_frame_limited, tracker, ground_truth]
 distractors: [Ketchup, Popcorn, Mustard]
-tracker_preset: const-pose-recall  # with robot/config.py's tracker_set: chosen on seeds 100-105 (results/robot_training.md)
+tracker_preset: const-pose-recall  # with pandaloop/config.py's tracker_set: chosen on seeds 100-105 (results/robot_training.md)
 target:
   label: MacaroniAndCheese
   standoff: 0.35

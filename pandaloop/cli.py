@@ -1,4 +1,4 @@
-"""``robot``: the closed-loop Panda simulation (``robot run CONFIG --out DIR``, ``robot configs``)."""
+"""``pandaloop``: the closed-loop Panda simulation (``pandaloop run CONFIG --out DIR``, ``pandaloop configs``)."""
 
 from __future__ import annotations
 
@@ -35,15 +35,15 @@ class Progress:
         if done >= total or now >= self._next:
             self._next = now + HEARTBEAT_S
             i = self.variants.index(name) + 1 if name in self.variants else 0
-            print(f"robot run: {name} ({i}/{len(self.variants)}): {done / self.rate:.1f} of {total / self.rate:.1f} "
-                  f"s simulated, {now - self._t0:.0f} s elapsed", file=sys.stderr, flush=True)
+            print(f"pandaloop run: {name} ({i}/{len(self.variants)}): {done / self.rate:.1f} of "
+                  f"{total / self.rate:.1f} s simulated, {now - self._t0:.0f} s elapsed", file=sys.stderr, flush=True)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from pandaloop.config import load_run_config
+    from pandaloop.outputs import summary_table
+    from pandaloop.run import run_scenario
     from posebop.cli import check_output_path
-    from robot.config import load_run_config
-    from robot.outputs import summary_table
-    from robot.run import run_scenario
 
     check_output_path(Path(args.out), "--out", folder=True)  # before any work: a file is never replaced
     cfg = load_run_config(args.config, args.set or [])
@@ -56,8 +56,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_configs(args: argparse.Namespace) -> int:
+    from pandaloop.config import CONFIGS_DIR, config_names
     from posebop.resources import first_comment_line
-    from robot.config import CONFIGS_DIR, config_names
 
     for name in config_names():
         print(f"{name}: {first_comment_line(CONFIGS_DIR / f'{name}.yaml')}")
@@ -65,7 +65,7 @@ def cmd_configs(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = ArgumentParser(prog="robot", description=DESCRIPTION)
+    p = ArgumentParser(prog="pandaloop", description=DESCRIPTION)
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a closed-loop scenario (the three references) into a folder")
     r.add_argument("config", help="YAML file or a bundled scenario name (see 'robot configs'), e.g. panda_tracking")
@@ -80,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_cli("robot", build_parser(), argv, lambda args: args.func(args))
+    return run_cli("pandaloop", build_parser(), argv, lambda args: args.func(args))
 
 
 if __name__ == "__main__":

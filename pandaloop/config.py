@@ -14,7 +14,7 @@ from posebop.resources import package_path
 from synth.config import DmpConfig
 
 Vec3 = tuple[Float, Float, Float]
-CONFIGS_DIR = package_path("robot", "configs")
+CONFIGS_DIR = package_path("pandaloop", "configs")
 VARIANTS = ("per_frame", "per_frame_limited", "tracker", "ground_truth")
 Variant = Literal["per_frame", "per_frame_limited", "tracker", "ground_truth"]
 
@@ -169,7 +169,7 @@ class EstimatorConfig:
 
 @config_model
 class RobotRunConfig:
-    """A closed-loop scenario (``robot run``): three runs with the same seed, the controller's reference from the
+    """A closed-loop scenario (``pandaloop run``): three runs with the same seed, the controller's reference from the
     per-frame estimates, from the tracker's 1 kHz prediction, and from the ground truth."""
 
     seed: Int = Field(0, ge=0)
@@ -232,7 +232,7 @@ class RobotRunConfig:
 
 
 def config_names() -> list[str]:
-    """The bundled scenarios (robot/configs/*.yaml), by name."""
+    """The bundled scenarios (pandaloop/configs/*.yaml), by name."""
     return sorted(p.stem for p in CONFIGS_DIR.glob("*.yaml"))
 
 

@@ -10,11 +10,11 @@ import h5py
 import numpy as np
 import pytest
 
+from pandaloop.cli import main
+from pandaloop.config import ControllerConfig, OccluderConfig, OcclusionPhase, RobotRunConfig, load_run_config
+from pandaloop.loop import build_scenario, run_variant
+from pandaloop.perception import PoseBuffer
 from posebop.errors import ConfigError
-from robot.cli import main
-from robot.config import ControllerConfig, OccluderConfig, OcclusionPhase, RobotRunConfig, load_run_config
-from robot.loop import build_scenario, run_variant
-from robot.perception import PoseBuffer
 
 
 def tiny_config(duration: float = 0.5, **kw) -> RobotRunConfig:
@@ -141,7 +141,7 @@ def test_one_seed_fixes_the_run():
 
 
 def test_track_selection_follows_the_newest_confirmed_track_when_the_followed_one_is_lost():
-    from robot.loop import select_track
+    from pandaloop.loop import select_track
     from tracker.types import TrackState
 
     def track(tid, valid, t_last, n_meas, score=0.5, obj_id=12):
@@ -179,7 +179,7 @@ def test_an_output_path_that_is_a_file_is_refused_up_front_even_with_overwrite(t
 
 
 def test_rate_limiter_holds_each_joint_within_the_torque_rate_of_the_last_command():
-    from robot.reference import limit_rate
+    from pandaloop.reference import limit_rate
 
     prev = np.zeros(7)
     ask = np.array([5.0, -5.0, 0.5, 0.0, 1.0, -0.2, 3.0])
@@ -190,7 +190,7 @@ def test_rate_limiter_holds_each_joint_within_the_torque_rate_of_the_last_comman
 
 
 def test_every_variant_keeps_the_pandas_limits_and_reports_them():
-    from robot.outputs import metrics
+    from pandaloop.outputs import metrics
 
     cfg = tiny_config(1.0)
     sc = build_scenario(cfg)
@@ -210,8 +210,8 @@ def test_every_variant_keeps_the_pandas_limits_and_reports_them():
 
 
 def test_the_tracker_reference_table_gives_what_predict_tracks_gives_at_every_tick():
-    from robot.loop import select_track
-    from robot.reference import TrackerReference
+    from pandaloop.loop import select_track
+    from pandaloop.reference import TrackerReference
     from tracker.config import load_config
     from tracker.snapshot import predict_tracks
     from tracker.tracker import Tracker
@@ -251,8 +251,8 @@ def test_the_tracker_reference_table_gives_what_predict_tracks_gives_at_every_ti
 
 
 def test_the_jump_limiter_rejects_a_far_estimate_and_takes_the_object_when_estimates_agree():
-    from robot.config import JumpLimiterConfig
-    from robot.reference import JumpLimiter
+    from pandaloop.config import JumpLimiterConfig
+    from pandaloop.reference import JumpLimiter
 
     lim = JumpLimiter(JumpLimiterConfig(max_jump_t=0.05, grow_t=0.0, grow_deg=0.0, reinit_after=3, alpha=0.5))
     T = np.eye(4)
@@ -267,7 +267,7 @@ def test_the_jump_limiter_rejects_a_far_estimate_and_takes_the_object_when_estim
 
 
 def test_the_blend_reaches_the_new_reference_without_a_step():
-    from robot.reference import Blend
+    from pandaloop.reference import Blend
 
     b = Blend(0.2)
     old, new = np.eye(4), np.eye(4)

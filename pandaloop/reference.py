@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pandaloop.config import JumpLimiterConfig
 from posebop.geometry import invert, rotation_angle, so3_exp, so3_log
-from robot.config import JumpLimiterConfig
 
 
 def _exp6(xi: np.ndarray) -> np.ndarray:
@@ -169,7 +169,7 @@ class TrackerReference:
     extrapolation, covariance growth, confidence and the hold through missed detections, vectorised over
     tracks x ticks); :meth:`at` (every tick) looks its row up and applies same-label suppression, which couples
     tracks at one instant, only where two tracks or more are confident at once. The result is the same as
-    ``predict_tracks`` at each tick (``tests/robot``)."""
+    ``predict_tracks`` at each tick (``tests/pandaloop``)."""
 
     def __init__(self, config, radius: Mapping[int, float], dt: float, horizon: int):
         from tracker.motion_models import motion_model

@@ -1,6 +1,6 @@
 import sys
 
-from robot.cli import main
+from pandaloop.cli import main
 
 if __name__ == "__main__":
     sys.exit(main())

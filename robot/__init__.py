@@ -1,1 +1,0 @@
-"""Closed-loop robot control in simulation: the paper's Panda tracking experiment (``robot run``)."""
