@@ -110,9 +110,25 @@ def _local_init(env: Mapping[str, str], queue) -> None:
 
 class LocalEngine(Engine):
     """This machine: in process for one worker or one item (today's behaviour of every command), else a spawn
-    pool of ``min(workers, items)`` processes."""
+    pool of ``min(workers, items)`` processes. With ``keep_pool`` the pool (of ``workers`` processes) outlives a
+    :meth:`map` and serves the next ones with the same ``env`` until :meth:`close`, so what a worker keeps between
+    tasks (the evaluator's renderer and GT renders) serves every call of a command."""
 
     name = "local"
+
+    def __init__(self, workers: int = 1, keep_pool: bool = False) -> None:
+        super().__init__(workers)
+        self.keep_pool = keep_pool
+        self._pool = None
+        self._pool_env: dict[str, str] | None = None
+        self._queue = None
+
+    def _open_pool(self, env: dict[str, str], n: int, with_queue: bool):
+        import multiprocessing as mp
+
+        ctx = mp.get_context("spawn")
+        queue = ctx.Queue() if with_queue else None
+        return ctx.Pool(n, initializer=_local_init, initargs=(env, queue)), queue
 
     def map(self, fn, items, *, cpus=1.0, env=None, label=str, on_done=None, on_report=None) -> list:
         global _REPORTER
@@ -128,17 +144,23 @@ class LocalEngine(Engine):
             finally:
                 _REPORTER = previous
             return results
-        import multiprocessing as mp
-
-        ctx = mp.get_context("spawn")
-        queue = ctx.Queue() if on_report is not None else None
-        with ctx.Pool(min(self.workers, len(items)), initializer=_local_init, initargs=(dict(env or {}), queue)) \
-                as pool:
+        env = dict(env or {})
+        if self.keep_pool:
+            if self._pool is None or self._pool_env != env:
+                self.close()
+                self._pool, self._queue = self._open_pool(env, self.workers, True)
+                self._pool_env = env
+            pool, queue = self._pool, self._queue
+        else:
+            pool, queue = self._open_pool(env, min(self.workers, len(items)), on_report is not None)
+        try:
             pending = {i: pool.apply_async(fn, (item,)) for i, item in enumerate(items)}
 
             def drain() -> None:
                 while queue is not None and not queue.empty():
-                    on_report(queue.get())
+                    n = queue.get()
+                    if on_report is not None:
+                        on_report(n)
 
             while pending:
                 drain()
@@ -149,7 +171,21 @@ class LocalEngine(Engine):
                 if pending:
                     time.sleep(0.05)
             drain()
+        except BaseException:
+            if self.keep_pool:  # tasks of this call may still run in it: the next call starts a clean pool
+                self.close()
+            raise
+        finally:
+            if not self.keep_pool:
+                pool.terminate()
+                pool.join()
         return results
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = self._queue = self._pool_env = None
 
 
 # ------------------------------------------------------------------------------------------------------ ray
@@ -357,7 +393,7 @@ def make_engine(kind: str = "local", workers: int = 1, address: str | None = Non
     if kind == "local":
         if address is not None:
             raise UserError("--address: only with --engine ray")
-        return LocalEngine(workers)
+        return LocalEngine(workers, keep_pool=True)  # callers close it (the commands: `with`)
     if kind == "ray":
         return RayEngine(workers, address)
     raise UserError(f"--engine: unknown engine '{kind}' (choose from {', '.join(ENGINES)})")

@@ -56,7 +56,6 @@ class VSD(Metric):
         return np.tile(E.VSD_THRESHOLDS, n_t), np.repeat(np.arange(n_t), n_th)
 
     def errors(self, img, obj_id, model, T_gts_mm, valid_ids, T_co):
-        gts = img.scene.gt[img.im_id]
         diam = model.diameter_mm
         K = img.K
         Te = mm(T_co)
@@ -66,11 +65,10 @@ class VSD(Metric):
         for b, (g, Tg) in enumerate(zip(valid_ids, T_gts_mm, strict=True)):
             if not E.overlapping_sphere_projections(0.5 * diam, Te[:3, 3], Tg[:3, 3]):
                 continue
-            if g not in img.gt_renders:
-                img.gt_renders[g] = img.ren.render_cropped(obj_id, gts[g].T_co, K)
+            rg = img.gt_render(g)
             if est_render is None:
                 est_render = (img.ren.render_cropped(obj_id, T_co, K),)
-            re_, rg = est_render[0], img.gt_renders[g]
+            re_ = est_render[0]
             if re_ is None and rg is None:
                 continue  # union empty: error 1
             win = _union([r[1] for r in (re_, rg) if r is not None])

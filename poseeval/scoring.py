@@ -30,6 +30,7 @@ Units: poses in metres in the API; errors are computed in millimetres as bop_too
 
 from __future__ import annotations
 
+import atexit
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -207,27 +208,94 @@ def load_results(path: Path, known_images: dict[int, set[int]], known_objects: s
 # ----------------------------------------------------------------------------------------------------------
 # Per-scene evaluation (runs in worker processes)
 
-_RENDERERS: dict = {}
-_MODELS: dict = {}
+class ScoringCache:
+    """What one process keeps between scenes and :func:`evaluate` calls: each dataset's models, one depth renderer
+    per (models, image size), and the depth renders of GT poses, keyed by everything a render depends on
+    (renderer, object, pose, intrinsics), so every results file and every later call scored on a scene reuses
+    them, within ``max_render_bytes`` (a scene of 351 frames of 640x480 with 4-5 objects holds ~140 MB of GT crops).
+    :meth:`close` frees the renderers' GL contexts."""
+
+    def __init__(self, max_render_bytes: int = 1 << 30) -> None:
+        self.max_render_bytes = int(max_render_bytes)
+        self._models: dict[tuple, dict[int, EvalModel]] = {}
+        self._renderers: dict[tuple, object] = {}
+        self._renders: dict[tuple, tuple[np.ndarray, tuple[int, int, int, int]] | None] = {}
+        self._bytes = 0
+        self.hits = self.misses = 0
+
+    @staticmethod
+    def _models_key(ds: EvalDataset) -> tuple:
+        info = ds.models_root / "models_info.json"  # a rewritten dataset at the same path is a new one
+        st = info.stat()
+        return (str(ds.models_root), st.st_mtime_ns, st.st_size)
+
+    def models(self, ds: EvalDataset) -> dict[int, EvalModel]:
+        """Every model of the dataset, loaded once."""
+        key = self._models_key(ds)
+        if key not in self._models:
+            self._models[key] = ds.load_models()
+        return self._models[key]
+
+    def renderer(self, ds: EvalDataset, width: int, height: int) -> tuple[tuple, object]:
+        """``(key, renderer)``: one depth renderer per dataset and image size, holding every object."""
+        key = (*self._models_key(ds), width, height)
+        if key not in self._renderers:
+            from poseeval.depth_render import ModelDepthRenderer, RenderMesh
+
+            self._renderers[key] = ModelDepthRenderer(
+                {o: RenderMesh(m.vertices_m, m.faces) for o, m in self.models(ds).items()}, width, height)
+        return key, self._renderers[key]
+
+    def gt_render(self, ren_key: tuple, ren, obj_id: int, T_co: np.ndarray, K: np.ndarray):
+        """``ren.render_cropped(obj_id, T_co, K)``, made once. Crops are stored as float32, which is exact: the
+        renderer's depths are float32 values."""
+        key = (ren_key, int(obj_id), np.asarray(T_co, dtype=np.float64).tobytes(),
+               np.asarray(K, dtype=np.float64).tobytes())
+        if key in self._renders:
+            self.hits += 1
+            hit = self._renders[key]
+            return None if hit is None else (hit[0].astype(np.float64), hit[1])
+        self.misses += 1
+        res = ren.render_cropped(obj_id, T_co, K)
+        stored = None if res is None else (res[0].astype(np.float32), res[1])
+        size = 0 if stored is None else stored[0].nbytes
+        if self._bytes + size > self.max_render_bytes:
+            # full: drop the renders of other renderers (another dataset) if any, else keep what is kept (a
+            # least-recently-used eviction would evict everything when a pass scans more than fits)
+            for k in [k for k in self._renders if k[0] != ren_key]:
+                old = self._renders.pop(k)
+                self._bytes -= 0 if old is None else old[0].nbytes
+        if self._bytes + size <= self.max_render_bytes:
+            self._renders[key] = stored
+            self._bytes += size
+        return res
+
+    def close(self) -> None:
+        """Free the GL contexts and drop everything kept."""
+        for ren in self._renderers.values():
+            ren.close()
+        self._renderers.clear()
+        self._models.clear()
+        self._renders.clear()
+        self._bytes = 0
+
+    def __enter__(self) -> ScoringCache:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
-def _dataset_models(ds: EvalDataset) -> dict[int, EvalModel]:
-    """Every model of the dataset, loaded once per process."""
-    key = str(ds.models_root)
-    if key not in _MODELS:
-        _MODELS[key] = ds.load_models()
-    return _MODELS[key]
+_PROCESS_CACHE: list[ScoringCache] = []  # the one cache of this process (a worker keeps it between tasks)
 
 
-def _renderer(ds: EvalDataset, models: dict[int, EvalModel], width: int, height: int):
-    """One depth renderer per dataset and process, holding every object of the dataset."""
-    key = (str(ds.models_root), width, height)
-    if key not in _RENDERERS:
-        from poseeval.depth_render import ModelDepthRenderer, RenderMesh
-
-        _RENDERERS[key] = ModelDepthRenderer(
-            {o: RenderMesh(m.vertices_m, m.faces) for o, m in models.items()}, width, height)
-    return _RENDERERS[key]
+def process_cache() -> ScoringCache:
+    """This process's :class:`ScoringCache`, made on first use and closed when the process exits."""
+    if not _PROCESS_CACHE:
+        cache = ScoringCache()
+        atexit.register(cache.close)
+        _PROCESS_CACHE.append(cache)
+    return _PROCESS_CACHE[0]
 
 
 def _read_depth_mm(path: Path, depth_scale: float) -> np.ndarray:
@@ -254,7 +322,8 @@ class ImageEval:
     ths: dict
     mspd_scale: float
     depth_mm: np.ndarray | None = None
-    gt_renders: dict = field(default_factory=dict)
+    cache: ScoringCache | None = None
+    ren_key: tuple = ()
 
     def depth(self) -> np.ndarray:
         """The scene depth of this image (mm), read on first use."""
@@ -262,6 +331,11 @@ class ImageEval:
             self.depth_mm = _read_depth_mm(self.ds.layout.depth(self.scene_id, self.im_id),
                                            self.scene.camera[self.im_id].depth_scale)
         return self.depth_mm
+
+    def gt_render(self, g: int):
+        """``render_cropped`` of GT instance ``g`` of this image (made once per process, :class:`ScoringCache`)."""
+        gt = self.scene.gt[self.im_id][g]
+        return self.cache.gt_render(self.ren_key, self.ren, gt.obj_id, gt.T_co, self.K)
 
     def error_row(self, m: str, obj_id: int, model: EvalModel, valid_ids: list[int], T_co: np.ndarray) -> np.ndarray:
         """Errors of one estimate ``T_co`` (m) against every valid GT instance of this (image, object), one
@@ -273,11 +347,13 @@ class ImageEval:
 
 
 def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[EstimateSet],
-                   settings: EvalSettings) -> list[SceneTally]:
-    """Tallies of each results file (``files``, estimates of this scene) for one scene."""
+                   settings: EvalSettings, cache: ScoringCache | None = None) -> list[SceneTally]:
+    """Tallies of each results file (``files``, estimates of this scene) for one scene; ``cache``: models,
+    renderer and GT renders kept across scenes and calls (default: this process's, :func:`process_cache`)."""
+    cache = cache if cache is not None else process_cache()
     ds = EvalDataset(Path(root), settings.split)
     scene = ds.scene(scene_id)
-    models = _dataset_models(ds)
+    models = cache.models(ds)
     cam = ds.camera()
     width, height = cam.width, cam.height
     metrics = settings.metrics
@@ -287,7 +363,7 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
     for t in targets:
         inst_by_im.setdefault(t.im_id, {})[t.obj_id] = t.inst_count
     images = sorted(scene.gt) if settings.targets == "all" else sorted(i for i in inst_by_im if i in scene.gt)
-    ren = _renderer(ds, models, width, height) if any(metric(m).needs_depth for m in metrics) else None
+    ren_key, ren = cache.renderer(ds, width, height) if any(metric(m).needs_depth for m in metrics) else ((), None)
 
     # Estimates grouped per file -> image -> object -> indices.
     grouped = []
@@ -316,7 +392,7 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
         inst = inst_by_im.get(im_id, {})
         valid = valid_gt_mask(gt_objs, visib, inst)
         K = scene.camera[im_id].K
-        img = ImageEval(ds, scene, scene_id, im_id, K, ren, settings, ths, mspd_scale)
+        img = ImageEval(ds, scene, scene_id, im_id, K, ren, settings, ths, mspd_scale, cache=cache, ren_key=ren_key)
         row_cache: dict[tuple, np.ndarray] = {}
         # files often share their evaluated estimates of an (image, object) (a threshold sweep of one tracker
         # run): the matches depend only on those poses in score order, so match each such list once
@@ -435,7 +511,7 @@ def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Es
         if progress:
             progress(finished, len(jobs))
 
-    # one scene per task; a worker keeps its models and depth renderer for its next scenes (_dataset_models)
+    # one scene per task; a worker keeps its models, depth renderer and GT renders for its next scenes and calls
     scene_out = engine.map(_scene_job, jobs, env=thread_env(1), label=lambda job: f"scene {job[1]}", on_done=done)
     results_out = []
     for fi, (name, path, ests, problems, n_rows) in enumerate(loaded):

@@ -69,3 +69,23 @@ def test_an_address_where_no_cluster_answers_is_bad_input(tmp_path, capsys):
     assert rc == 2
     assert "--address 127.0.0.1:1: no Ray cluster answers there" in err or "Ray is not installed" in err
     assert not (tmp_path / "x").exists()
+
+
+def _pid(_x: int) -> int:
+    import os
+    import time
+
+    time.sleep(0.05)  # both workers take a task
+    return os.getpid()
+
+
+def test_kept_pool_serves_later_maps_with_the_same_processes_until_closed():
+    with engines.make_engine("local", 2) as eng:
+        first = set(eng.map(_pid, range(4)))
+        assert set(eng.map(_pid, range(4))) <= first  # what a worker keeps between tasks serves the next call
+        reported = []
+        assert eng.map(_square_and_report, [1, 2], on_report=reported.append) == [1, 4]
+        assert sum(reported) == 3
+        eng.map(_pid, range(2), env={"X_TEST_ENV": "1"})  # another env: a new pool
+        assert eng._pool_env == {"X_TEST_ENV": "1"}
+    assert eng._pool is None
