@@ -70,6 +70,34 @@ def measurement_cov(T_co: np.ndarray, n_px: float, cfg: CovarianceConfig) -> np.
     return cov
 
 
+def measurement_covs(T_co: np.ndarray, n_px: np.ndarray, cfg: CovarianceConfig) -> np.ndarray:
+    """:func:`measurement_cov` of n measurements at once ((n, 4, 4) poses, (n,) pixel counts): (n, 6, 6), equal
+    to it to the last digit (the same operations, stacked; the sigmas stay scalar ``math.exp``)."""
+    T_co = np.asarray(T_co, dtype=np.float64)
+    n = len(T_co)
+    if not cfg.pixel_dependent:
+        n_px = [cfg.constant_n_px] * n
+    sig = np.empty((n, 3))
+    for i, npx in enumerate(np.asarray(n_px, dtype=np.float64).tolist()):
+        s_xy = max(sigma_of_pixels(cfg.xy_a, cfg.xy_b, npx), cfg.min_sigma_t)
+        s_z = max(sigma_of_pixels(cfg.z_a, cfg.z_b, npx), cfg.min_sigma_t)
+        s_r = max(sigma_of_pixels(cfg.rot_a, cfg.rot_b, npx), cfg.min_sigma_r)
+        if cfg.translation == "isotropic":
+            s_xy = s_z = math.sqrt((2.0 * s_xy**2 + s_z**2) / 3.0)
+        sig[i] = (s_xy**2, s_z**2, s_r**2)
+    if cfg.frame == "camera":
+        axis = np.broadcast_to(np.array([0.0, 0.0, 1.0]), (n, 3))
+    else:
+        axis = np.array([ray_direction(T[:3, 3]) for T in T_co]).reshape(n, 3)
+    u = (np.swapaxes(T_co[:, :3, :3], 1, 2) @ axis[:, :, None])[:, :, 0]
+    cov = np.zeros((n, 6, 6))
+    cov[:, 0, 0] = cov[:, 1, 1] = cov[:, 2, 2] = sig[:, 2]
+    cov[:, 3:, 3:] = (sig[:, 1] - sig[:, 0])[:, None, None] * (u[:, :, None] * u[:, None, :])
+    for d in (3, 4, 5):
+        cov[:, d, d] += sig[:, 0]
+    return cov
+
+
 def camera_cov(sigma_t: float, sigma_r: float) -> np.ndarray:
     """Diagonal 6x6 covariance ``[omega; v]`` of the measured camera pose (camera frame)."""
     return np.diag([sigma_r**2] * 3 + [sigma_t**2] * 3)
@@ -83,6 +111,23 @@ def world_measurement_cov(T_co: np.ndarray, cov_obj: np.ndarray, cov_cam: np.nda
     """
     Ad = adjoint(invert(T_co))  # Ad(T_oc)
     return cov_obj + Ad @ cov_cam @ Ad.T
+
+
+def world_measurement_covs(T_co: np.ndarray, cov_obj: np.ndarray, cov_cam: np.ndarray) -> np.ndarray:
+    """:func:`world_measurement_cov` of n measurements at once ((n, 4, 4), (n, 6, 6)): (n, 6, 6), equal to it to
+    the last digit."""
+    T_co = np.asarray(T_co, dtype=np.float64)
+    R = T_co[:, :3, :3]
+    Rt = np.swapaxes(R, 1, 2)  # R_oc
+    t = -(Rt @ T_co[:, :3, 3:4])[:, :, 0]  # t_oc, as invert()
+    S = np.zeros((len(T_co), 3, 3))  # skew(t_oc)
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -t[:, 2], t[:, 1], -t[:, 0]
+    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = t[:, 2], -t[:, 1], t[:, 0]
+    Ad = np.zeros((len(T_co), 6, 6))
+    Ad[:, :3, :3] = Rt
+    Ad[:, 3:, 3:] = Rt
+    Ad[:, 3:, :3] = S @ Rt
+    return cov_obj + Ad @ cov_cam @ np.swapaxes(Ad, 1, 2)
 
 
 def ellipsoid_volumes(cov: np.ndarray) -> tuple[float, float]:

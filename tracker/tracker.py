@@ -21,7 +21,13 @@ import numpy as np
 from posebop.geometry import rotation_error
 from tracker.association import assign, gated_costs
 from tracker.config import TrackerConfig
-from tracker.covariance import camera_cov, measurement_cov, world_measurement_cov
+from tracker.covariance import (
+    camera_cov,
+    measurement_cov,
+    measurement_covs,
+    world_measurement_cov,
+    world_measurement_covs,
+)
 from tracker.graph import GraphError, SmootherGraph, WindowGraph, make_graph
 from tracker.inputs import update_args
 from tracker.motion_models import motion_model
@@ -249,16 +255,22 @@ class Tracker:
         for tr in self._tracks.values():
             tracks_by_label.setdefault(tr.obj_id, []).append(tr)
         gate_r = math.radians(cfg.association.gate_r_deg)
+        if not dets:
+            return
+        # every detection's world pose and covariance at once (stacked; equal to the per-detection functions)
+        T_co_all = np.stack([d[1] for d in dets])
+        T_meas_all = T_wc @ T_co_all
+        covs_all = world_measurement_covs(
+            T_co_all, measurement_covs(T_co_all, np.array([d[2] for d in dets]), cfg.covariance), self._cam_cov)
         for obj_id, idx in by_label.items():
-            T_meas = np.stack([T_wc @ dets[i][1] for i in idx])
-            covs = [world_measurement_cov(dets[i][1], measurement_cov(dets[i][1], dets[i][2], cfg.covariance),
-                                          self._cam_cov) for i in idx]
+            T_meas = T_meas_all[idx]
+            covs = covs_all[idx]
             tracks = tracks_by_label.get(obj_id, [])
             pairs: list[tuple[int, int]] = []
             if tracks:
                 T_pred = np.stack([self._motion.extrapolate_pose(tr.graph.estimate.T_wo, tr.graph.estimate.motion,
                                                                  t - tr.t_last) for tr in tracks])
-                info = np.linalg.inv(np.stack(covs))
+                info = np.linalg.inv(covs)
                 cost = gated_costs(T_pred, T_meas, info, cfg.association.gate_t, gate_r)
                 pairs = assign(cost, cfg.association.assignment)
             matched = set()
