@@ -41,8 +41,9 @@ import numpy as np
 from posebop.cli import check_number
 from posebop.engine import Engine, LocalEngine, thread_env
 from posebop.errors import BopFormatError
+from posebop.jsonio import read_json
 from posebop.results import Estimate, read_results, unknown_id_problem
-from posebop.scene import Target, read_scene_gt
+from posebop.scene import Target
 from poseeval import errors as E
 from poseeval.dataset import EvalDataset, EvalModel
 from poseeval.matching import match_greedy, top_estimates, valid_gt_mask
@@ -464,6 +465,16 @@ def _targets_with_models(targets: dict[int, list[Target]], known_objects: set[in
     return out, sum(dropped.values())
 
 
+def _image_ids(path: Path) -> set[int]:
+    """The image ids of a scene_gt.json (its keys), to check results rows against: the poses are parsed only
+    for the scenes scored (a whole dataset's GT poses cost ~1 s per call otherwise)."""
+    data = read_json(path)
+    try:
+        return {int(k) for k in data}
+    except (TypeError, ValueError) as exc:
+        raise BopFormatError(f"{path}: keys must be image ids ({exc})") from exc
+
+
 def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Estimate]]],
              settings: EvalSettings = EvalSettings(), progress=None, engine: Engine | None = None) -> list[FileResult]:
     """Score results against a BOP dataset. ``results``: CSV paths, or ``(name, estimates)`` pairs. Scenes are
@@ -476,7 +487,7 @@ def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Es
     scene_ids = ds.check(list(settings.scene_ids) if settings.scene_ids is not None else None,
                          need_depth=any(metric(m).needs_depth for m in settings.metrics),
                          need_targets=settings.targets == "bop19")
-    known_images = {s: set(read_scene_gt(ds.layout.scene_file(s, "scene_gt.json"))) for s in ds.layout.scene_ids()}
+    known_images = {s: _image_ids(ds.layout.scene_file(s, "scene_gt.json")) for s in ds.layout.scene_ids()}
     known_objects = set(ds.models_info())
     loaded = []
     for r in results:
