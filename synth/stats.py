@@ -39,7 +39,7 @@ STATISTICS: dict[str, tuple[str, str, str]] = {
 }
 SUMMARIES = ("median", "rms", "p90", "max")
 
-# The paper's generator, measured (issue 11): the authors' trajectory sampler re-run unmodified (50 trajectories)
+# The paper's generator, measured: the authors' trajectory sampler re-run unmodified (50 trajectories)
 # and the camera paths of their published 351-frame sequences; 30 fps finite differences. The one place these
 # numbers live: docs/motion.md explains them, tests and the CLI read them from here.
 PAPER_REFERENCE: dict[str, dict[str, dict[str, float]]] = {

@@ -84,8 +84,8 @@ class MotionConfig:
     accel_noise_r: Float = Field(1.0, ge=0.0)
     init_velocity_sigma_t: Float = Field(0.5, ge=0.0)
     init_velocity_sigma_r: Float = Field(2.0, ge=0.0)
-    # constant_acceleration defaults from the measured motion of the paper's generator (design.md 6: linear
-    # acceleration RMS 0.55 m/s^2, angular speed RMS 0.79 rad/s, changing over about a second)
+    # constant_acceleration defaults from the measured motion of the paper's generator (docs/reference-facts.md
+    # section 6: linear acceleration RMS 0.55 m/s^2, angular speed RMS 0.79 rad/s, changing over about a second)
     jerk_noise_t: Float = Field(0.3, ge=0.0)
     jerk_noise_r: Float = Field(3.0, ge=0.0)
     init_twist_rate_sigma_t: Float = Field(1.0, ge=0.0)

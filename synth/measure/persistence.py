@@ -56,10 +56,10 @@ MOVING_DEG = 0.5
 
 # Real CosyPose, measured on its output for one 351-frame static sequence of the paper's kind (camera on a 0.5 m
 # hemisphere, ~2.2 deg view change per frame, 8 objects; median reference, camera-frame errors, gross left out):
-# issue 13's table and design.md section 6. The one place these numbers live. One sequence: wide intervals
+# the table of docs/reference-facts.md section 6. The one place these numbers live. One sequence: wide intervals
 # (e.g. y at lag 10 is [-0.04, 0.24] at 90 %), targets within tolerances, not exact values.
 REAL_COSYPOSE: dict = {
-    "source": "real CosyPose, one 351-frame static HOPE-like sequence (issue 13, design.md section 6)",
+    "source": "real CosyPose, one 351-frame static HOPE-like sequence (docs/reference-facts.md section 6)",
     "corr_below_1deg": (0.84, 0.98),  # range over the axes
     "decay_length_deg": {"x": 16.0, "y": 7.0, "z": 7.0, "rot": 12.0},  # L of corr ~ exp(-view change / L)
     "one_over_e_deg": {"x": (15.0, 15.0), "y": (5.0, 10.0), "z": (5.0, 10.0), "rot": (5.0, 10.0)},
@@ -71,7 +71,7 @@ REAL_COSYPOSE: dict = {
 
 
 def reference_curve(view_deg: float, axis: str) -> float:
-    """Real CosyPose's correlation at a view change (deg) as its fitted decay ``exp(-view / L)`` (design.md)."""
+    """Real CosyPose's correlation at a view change (deg) as its fitted decay ``exp(-view / L)`` (reference facts)."""
     return math.exp(-view_deg / REAL_COSYPOSE["decay_length_deg"][axis])
 
 
@@ -506,7 +506,7 @@ def format_persistence(report: dict) -> str:
     ]
     if ci:
         lines.append(f"[a,b]: 90 % interval, bootstrap over object tracks ({ci['bootstrap']} resamples); "
-                     "'real': real CosyPose (issue 13; one sequence, wide intervals)")
+                     "'real': real CosyPose (one sequence, wide intervals)")
     lines += ["", f"{'figure':<{label_w}}" + "".join(f"{a:>{width}}" for a in AXES)]
 
     def row(label: str, values: dict, intervals: dict | None = None, digits: int = 2) -> None:

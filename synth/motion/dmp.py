@@ -1,7 +1,7 @@
 """Cartesian dynamic movement primitives (position + unit quaternion), after Ude et al. 2014, with start and goal
 velocities that are honoured, and an optional start acceleration for C2 junctions between segments.
 
-Equations (design.md section 6), canonical time ``tau`` = the segment duration ``T`` (s):
+Equations (docs/reference-facts.md section 6), canonical time ``tau`` = the segment duration ``T`` (s):
 
 - canonical system ``tau x' = -alpha_x x``, ``x(0) = 1``; ``alpha_x = ln(100)`` so that ``x(T) = 0.01``;
 - forcing ``f(x) = (sum_i w_i psi_i(x) / sum_i psi_i(x)) x``, Gaussian bases ``psi_i = exp(-h_i (x - c_i)^2)`` with

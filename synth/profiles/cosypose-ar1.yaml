@@ -1,5 +1,5 @@
-# The previous bundled CosyPose-like profile, kept unchanged so that earlier results can be reproduced (it gives
-# the same CSV bytes as before): errors persist over FRAMES (AR(1) 0.9, Markov gross states), unlike real
+# A CosyPose-like profile kept unchanged so that results made with it can be reproduced (the same CSV bytes):
+# errors persist over FRAMES (AR(1) 0.9, Markov gross states), unlike real
 # CosyPose's, which follow the view (the bundled `cosypose` profile). Calibrated on the first SynthHOPE datasets
 # (camera orbit, not the paper's motion). Every key is documented in synth/measure/profile.py and
 # docs/measurements.md. Units: m, rad, s, px; sigma(n_px) = scale * a * exp(-b n_px).
