@@ -9,8 +9,8 @@ import numpy as np
 
 # The stiff-constraint trap of docs/reference-facts.md section 7, measured: GTSAM's Cholesky (iSAM2 and batch)
 # declares the system indeterminant once a motion factor's information exceeds that of the state it links by
-# about 5e7 (a two-state chain passes at a ratio of 3e7 and fails at 1e8). Process noise that scales with dt goes to ~0 for
-# tiny dt (constant pose 1e-8 m^2/s x 1 ms = 1e-11 next to measurement variances of 1e-4 and more), and a far
+# about 5e7 (a two-state chain passes at a ratio of 3e7 and fails at 1e8). Process noise that scales with dt goes
+# to ~0 for tiny dt (constant pose 1e-8 m^2/s x 1 ms = 1e-11 next to measurement variances of 1e-4 and more), and a far
 # object has a large camera-induced variance, so a valid 1 kHz or far-away stream crossed that line. The motion
 # covariance is therefore floored at the linked state's largest variance / MAX_MOTION_STIFFNESS, per block
 # (rotation, translation): 5x inside the failure line, and never binding at 30 Hz with the shipped presets
