@@ -1,63 +1,20 @@
 # short-horizon, tuned on SynthHOPEStatic with cosypose-misspecified estimates (python -m research).
 # Source: `python -m research` (make experiments) on SynthHOPEStatic (dataset seed 0) with cosypose-misspecified
 # estimates (measurement seed 0, cosyposemis_SynthHOPEStatic-test.csv), tuning scenes [0, 1, 2] (per-frame recall
-# 0.5869, precision 0.7436 there); rule recall-oriented (the highest recall with precision >= the per-frame
+# 0.5750, precision 0.7342 there); rule recall-oriented (the highest recall with precision >= the per-frame
 # precision): met. Window: 3 states, older ones forgotten (not marginalised), a track unseen for 0.1 s dropped
 # (research.experiments.SHORT_HORIZON). Values: preset authors-const-pose-recall with motion variant [gate_r_deg=20]
-# and the sweep's thresholds tau_t 1e-07 m^3, tau_r 0.000237 rad^3 (tuning recall 0.5236, precision 0.7952). Scored
-# on scenes [3, 4, 5, 6, 7, 8, 9]: results/experiments.md.
+# and the sweep's thresholds tau_t 1e-07 m^3, tau_r 0.0133 rad^3 (tuning recall 0.6852, precision 0.7492). Scored on
+# scenes [3, 4, 5, 6, 7, 8, 9]: results/experiments.md.
 # File: results/tuned/cosypose-misspecified_SynthHOPEStatic_short-horizon.yaml
 # Use: tracker run DATASET --detections CSV --config THIS_FILE --out OUT.csv
-method: factor_graph
-covariance:
-  xy_a: 0.0026
-  xy_b: 2.0e-05
-  z_a: 0.022
-  z_b: 1.5e-05
-  rot_a: 0.14
-  rot_b: 3.7e-05
-  min_sigma_t: 0.0001
-  min_sigma_r: 0.0001
-  translation: decoupled
-  pixel_dependent: true
-  constant_n_px: 10000.0
-  frame: cprime
-camera:
-  sigma_t: 0.0005
-  sigma_r: 0.0005
-motion:
-  model: constant_pose
-  pose_noise_t: 1.0e-08
-  pose_noise_r: 1.0e-07
-  accel_noise_t: 0.1
-  accel_noise_r: 1.0
-  init_velocity_sigma_t: 0.5
-  init_velocity_sigma_r: 2.0
-  jerk_noise_t: 0.3
-  jerk_noise_r: 3.0
-  init_twist_rate_sigma_t: 1.0
-  init_twist_rate_sigma_r: 3.0
-  min_dt: 0.001
 graph:
   horizon: 3
   marginalize: false
-  reseed_every: 2000
-  relinearize_threshold: 0.01
-  relinearize_skip: 10
 association:
-  gate_t: 0.1
   gate_r_deg: 20.0
-  assignment: hungarian
 tracks:
   max_unseen_s: 0.1
-  max_tracks: 500
-  max_detections_per_frame: 200
-  max_range: 20.0
 output:
   tau_t: 1.0e-07
-  tau_r: 0.000237
-  suppress: true
-  suppress_radius_scale: 1.0
-  suppress_prefer: confidence
-  hold_s: 0.0
-  hold_min_meas: 5
+  tau_r: 0.0133

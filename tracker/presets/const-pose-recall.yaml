@@ -1,9 +1,9 @@
 # const-pose (recall), tuned on SynthHOPEStatic with cosypose estimates (python -m research).
 # Source: `python -m research` (make experiments) on SynthHOPEStatic (dataset seed 0) with cosypose estimates
-# (measurement seed 0, cosypose_SynthHOPEStatic-test.csv), tuning scenes [0, 1, 2] (per-frame recall 0.5774,
-# precision 0.7315 there); rule recall-oriented (the highest recall with precision >= the per-frame precision): met.
+# (measurement seed 0, cosypose_SynthHOPEStatic-test.csv), tuning scenes [0, 1, 2] (per-frame recall 0.5664,
+# precision 0.7232 there); rule recall-oriented (the highest recall with precision >= the per-frame precision): met.
 # Values: preset authors-const-pose-recall with motion variant [gate_r_deg=20] and the sweep's thresholds tau_t
-# 1e-07 m^3, tau_r 0.000237 rad^3 (tuning recall 0.9227, precision 0.7508). Scored on scenes [3, 4, 5, 6, 7, 8, 9]:
+# 1e-07 m^3, tau_r 0.0133 rad^3 (tuning recall 0.8917, precision 0.7240). Scored on scenes [3, 4, 5, 6, 7, 8, 9]:
 # results/experiments.md.
 # File: results/tuned/cosypose_SynthHOPEStatic_const-pose-recall.yaml; the shipped preset const-pose-recall is a
 # copy of it (copied by hand after a run).
@@ -12,4 +12,4 @@ association:
   gate_r_deg: 20.0
 output:
   tau_t: 1.0e-07
-  tau_r: 0.000237
+  tau_r: 0.0133
