@@ -1,0 +1,146 @@
+"""Recall-precision fronts of output-threshold sweeps, for comparing trackers on the same estimates: the sweep
+grid, the stored project tracker runs with each track's measurement count (so that an output rule with a
+confirmation count can be re-applied too), the figures read off a front, and the recall-precision figure.
+
+The grid is finer than the tuning harness's (13 x 13 thresholds over the same decades): precision-oriented points
+lie between the coarse grid's steps.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from posebop.formats.tracks import iter_scenes
+from posebop.geometry import invert
+from posebop.results import Estimate
+from research.experiments import OperatingPoint, pareto_front, recall_precision
+from tracker.config import OutputConfig
+from tracker.output import confidence_scores, ellipsoid_volumes, output_flags
+
+TAU_T_FRONT = tuple(float(f"{x:.3g}") for x in np.logspace(-10.5, -3.5, 13))  # m^3
+TAU_R_FRONT = tuple(float(f"{x:.3g}") for x in np.logspace(-8.0, -1.0, 13))  # rad^3
+GRID = tuple((tt, tr) for tt in TAU_T_FRONT for tr in TAU_R_FRONT)
+
+
+@dataclass
+class ProjectOutputs:
+    """The project tracker's per-frame track states of a run (its ``.h5``), with each track's measurement count
+    so far: ``frames[(scene_id, im_id)]`` = (T_co (n,4,4), obj_ids (n,), world positions (n,3), vol_t (n,),
+    vol_r (n,), n_meas (n,)), tracks in id order (as ``Tracker.predict``)."""
+
+    frames: dict[tuple[int, int], tuple] = field(default_factory=dict)
+
+    @classmethod
+    def from_h5(cls, path: Path, scene_ids: Sequence[int] | None = None) -> ProjectOutputs:
+        frames: dict[tuple[int, int], tuple] = {}
+        for scene in iter_scenes(Path(path), scene_ids):
+            T_cw = {int(i): invert(T) for i, T in zip(scene.camera_im_id, scene.camera_T_wc, strict=True)}
+            per_im: dict[int, list] = {}
+            for tr in scene.tracks.values():
+                n_meas = np.cumsum(np.asarray(tr.measured, dtype=np.int64))
+                for im, T, cov, n in zip(tr.im_id, tr.T_wo, tr.cov, n_meas, strict=True):
+                    per_im.setdefault(int(im), []).append((tr.obj_id, T, cov, int(n)))
+            for im, rows in per_im.items():
+                T_wo = np.stack([r[1] for r in rows])
+                vt, vr = ellipsoid_volumes(np.stack([r[2] for r in rows]))
+                frames[(scene.scene_id, im)] = (np.stack([T_cw[im] @ T for T in T_wo]),
+                                                np.array([r[0] for r in rows]), T_wo[:, :3, 3], vt, vr,
+                                                np.array([r[3] for r in rows]))
+        return cls(dict(sorted(frames.items())))
+
+    def estimates(self, tau_t: float, tau_r: float, radius: Mapping[int, float], min_meas: int = 0,
+                  suppress: bool = True, suppress_scale: float = 1.0) -> list[Estimate]:
+        """The tracker's output rule (``tracker.output.output_flags``) at (tau_t, tau_r), a track counting as
+        confident only once it has ``min_meas`` measurements (0: the tracker's rule as shipped)."""
+        rule = OutputConfig(tau_t=tau_t, tau_r=tau_r, suppress=suppress, suppress_radius_scale=suppress_scale)
+        out = []
+        for (sid, im), (T_co, obj, pos, vt, vr, n) in self.frames.items():
+            young = n < min_meas
+            vt = np.where(young, np.inf, vt)  # an unconfirmed track is not confident and suppresses nothing
+            if not ((vt < tau_t) & (vr < tau_r)).any():
+                continue
+            scores = confidence_scores(vt, vr, tau_t, tau_r)
+            _, keep = output_flags(obj, pos, vt, vr, scores, rule, radius)
+            out += [Estimate(sid, im, int(obj[i]), float(scores[i]), T_co[i], -1.0) for i in np.nonzero(keep)[0]]
+        return out
+
+
+def sweep_points(dataset: Path, make: Callable[[float, float], list[Estimate]], scene_ids: Sequence[int],
+                 workers: int = 1, grid: Sequence[tuple[float, float]] = GRID, batch: int = 85,
+                 ) -> list[OperatingPoint]:
+    """Recall and precision on ``scene_ids`` of ``make(tau_t, tau_r)`` at every pair of ``grid`` (``batch``
+    pairs per evaluation pass: the passes share renders and errors, memory stays bounded)."""
+    points: list[OperatingPoint] = []
+    for start in range(0, len(grid), batch):
+        part = grid[start:start + batch]
+        scores = recall_precision(dataset, [(f"t{tt:.3e}r{tr:.3e}", make(tt, tr)) for tt, tr in part],
+                                  scene_ids, workers)
+        points += [OperatingPoint(tt, tr, r, p) for (tt, tr), (r, p) in zip(part, scores, strict=True)]
+    return points
+
+
+def precision_at_recall(points: Sequence[OperatingPoint], recall: float) -> float | None:
+    """The highest precision among points with recall >= ``recall`` (None when none reaches it)."""
+    ok = [p.precision for p in points if p.recall >= recall]
+    return max(ok) if ok else None
+
+
+def recall_at_precision(points: Sequence[OperatingPoint], precision: float) -> float | None:
+    """The highest recall among points with precision >= ``precision`` (None when none reaches it)."""
+    ok = [p.recall for p in points if p.precision >= precision]
+    return max(ok) if ok else None
+
+
+def front_summary(points: Sequence[OperatingPoint], per_frame: tuple[float, float]) -> dict:
+    """A front and what the paper's rule reads off it: precision at the per-frame recall, recall at the
+    per-frame precision, and the gains over per-frame."""
+    r0, p0 = per_frame
+    pr, rp = precision_at_recall(points, r0), recall_at_precision(points, p0)
+    return {"front": [[p.recall, p.precision, p.tau_t, p.tau_r] for p in pareto_front(points)],
+            "precision_at_per_frame_recall": pr, "recall_at_per_frame_precision": rp,
+            "precision_gain": None if pr is None else pr - p0, "recall_gain": None if rp is None else rp - r0}
+
+
+def front_gap(ours: Sequence[OperatingPoint], theirs: Sequence[OperatingPoint], recalls: Sequence[float]
+              ) -> list[tuple[float, float | None, float | None]]:
+    """(recall, our best precision at >= recall, theirs) at each recall level."""
+    return [(float(r), precision_at_recall(ours, r), precision_at_recall(theirs, r)) for r in recalls]
+
+
+def figure(path: Path, title: str, per_frame: tuple[float, float], curves: Mapping[str, Sequence[Sequence[float]]],
+           points: Mapping[str, tuple[float, float]], paper: Mapping[str, tuple[float, float]]) -> Path:
+    """One recall-precision figure: per-frame point, fronts (``curves``: label -> [[recall, precision, ...]]),
+    operating points (label -> (recall, precision)) and the paper's points."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    styles = {"authors": "tab:red", "project": "tab:blue"}
+    for label, front in curves.items():
+        color = next((c for k, c in styles.items() if label.startswith(k)), None)
+        ls = "--" if "true camera" in label else "-"
+        ax.plot([f[0] for f in front], [f[1] for f in front], ls, color=color, drawstyle="steps-post", label=label)
+    for label, (r, p) in points.items():
+        color = next((c for k, c in styles.items() if label.startswith(k)), "k")
+        ax.plot(r, p, "o" if "recall" in label else "s", color=color, mfc="none", ms=8)
+        ax.annotate(label, (r, p), fontsize=6, xytext=(4, 3), textcoords="offset points")
+    for label, (r, p) in paper.items():
+        ax.plot(r, p, "*", color="tab:green", ms=11)
+        ax.annotate(label, (r, p), fontsize=6, xytext=(4, -8), textcoords="offset points", color="tab:green")
+    ax.plot(*per_frame, "kx", ms=10, mew=2, label="per-frame")
+    ax.set_xlabel("recall (BOP AR)")
+    ax.set_ylabel("precision")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower left")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130, metadata={"Software": None})
+    plt.close(fig)
+    return path

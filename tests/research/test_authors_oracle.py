@@ -1,0 +1,137 @@
+"""The oracle harness: the authors' output rule re-applied to stored outputs, the project's stored runs with
+measurement counts, front read-outs, the true-camera input, the refusal without --authors-src; and (only where
+the authors' snapshot is present) their tracker run by the driver, its own validity flags reproduced."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from posebop.errors import UserError
+from research.authors_oracle import (
+    AuthorsOutputs,
+    authors_valid,
+    load_authors,
+    main,
+    true_camera_detections,
+)
+from research.experiments import OperatingPoint, TrackOutputs, with_output
+from research.fronts import (
+    ProjectOutputs,
+    front_gap,
+    front_summary,
+    precision_at_recall,
+    recall_at_precision,
+)
+from tests.research.test_experiments import _tiny
+from tracker.config import load_preset
+
+AUTHORS_SRC = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "authors-temporal-pose"
+
+
+def test_authors_rule_thresholds_then_overlaps_in_their_order():
+    obj = np.array([1, 1, 1, 2])
+    pos = np.array([[0, 0, 0], [0.01, 0, 0], [1, 0, 0], [0.01, 0, 0]], dtype=float)
+    vt = np.array([1e-6, 1e-6, 1e-6, 1e-6])
+    vr = np.array([1e-4, 1e-4, 1e-2, 1e-4])
+    det = np.array([2.0, 1.0, 1.0, 5.0])
+    # 0 and 1 overlap (same label, 1 cm): the smaller determinant (1) wins; 2 fails tau_r; 3 is another label
+    assert authors_valid(obj, pos, vt, vr, det, 1e-5, 1e-3, 0.05).tolist() == [False, True, False, True]
+    # a larger earlier determinant loses to a later one; with no radius both stay
+    assert authors_valid(obj, pos, vt, vr, det[[1, 0, 2, 3]], 1e-5, 1e-3, 0.05).tolist() == [True, False, False, True]
+    assert authors_valid(obj, pos, vt, vr, det, 1e-5, 1e-3, 0.0).tolist() == [True, True, False, True]
+
+
+def test_authors_outputs_round_trip_and_confirmation(tmp_path):
+    T = np.repeat(np.eye(4)[None], 2, axis=0)
+    frames = {(3, 1): (T, np.array([5, 6]), np.array([1, 2]), np.zeros((2, 3)), np.array([1e-6, 1e-6]),
+                       np.array([1e-4, 1e-4]), np.array([1.0, 1.0]), np.array([True, True]), np.array([1, 7])),
+              (3, 2): (np.zeros((0, 4, 4)), np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), np.zeros(0),
+                       np.zeros(0), np.zeros(0), np.zeros(0, bool), np.zeros(0, int))}
+    out = AuthorsOutputs(frames, 0.05)
+    out.save(tmp_path / "a.npz")
+    back = AuthorsOutputs.load(tmp_path / "a.npz")
+    assert sorted(back.frames) == [(3, 1), (3, 2)] and back.reject_overlaps == 0.05
+    assert [e.obj_id for e in back.estimates(1e-5, 1e-3)] == [5, 6]
+    assert [e.obj_id for e in back.estimates(1e-5, 1e-3, min_meas=5)] == [6]  # the track with 7 measurements
+    assert back.estimates(1e-7, 1e-3) == [] and back.subset([4]).frames == {}
+
+
+def test_front_read_outs():
+    pts = [OperatingPoint(1, 1, 0.40, 0.80), OperatingPoint(2, 2, 0.50, 0.70), OperatingPoint(3, 3, 0.60, 0.65),
+           OperatingPoint(4, 4, 0.45, 0.60)]
+    assert precision_at_recall(pts, 0.45) == 0.70 and precision_at_recall(pts, 0.7) is None
+    assert recall_at_precision(pts, 0.66) == 0.50
+    s = front_summary(pts, (0.45, 0.66))
+    assert [f[0] for f in s["front"]] == [0.40, 0.50, 0.60]  # the dominated point is not on the front
+    assert s["precision_gain"] == pytest.approx(0.04) and s["recall_gain"] == pytest.approx(0.05)
+    assert front_gap(pts, pts[:1], [0.4, 0.5]) == [(0.4, 0.8, 0.8), (0.5, 0.70, None)]
+
+
+def test_project_outputs_give_the_trackers_rule_and_a_confirmation_count(tmp_path):
+    from posebop.models import read_models_info
+    from tracker.offline import run_dataset
+
+    root, (csv,) = _tiny(tmp_path)
+    radius = {i: m.bounding_sphere_radius for i, m in read_models_info(root / "models/models_info.json").items()}
+    cfg = with_output(load_preset("authors-const-pose-recall"), 1e-3, 1e-1)
+    run_dataset(root, csv, cfg, tmp_path / "loose_Exp-test.csv")
+    ours = ProjectOutputs.from_h5(tmp_path / "loose_Exp-test.h5")
+    theirs = TrackOutputs.from_h5(tmp_path / "loose_Exp-test.h5")
+    for tt, tr in ((1e-3, 1e-1), (3e-6, 2e-3)):
+        a, b = ours.estimates(tt, tr, radius), theirs.estimates(tt, tr, radius)
+        assert [(e.scene_id, e.im_id, e.obj_id, e.score) for e in a] == [
+            (e.scene_id, e.im_id, e.obj_id, e.score) for e in b]
+    every = ours.estimates(1e-3, 1e-1, radius)
+    confirmed = ours.estimates(1e-3, 1e-1, radius, min_meas=4)
+    assert 0 < len(confirmed) < len(every)
+    # a track counts its measurements from its first frame on: none has 4 before the dataset's 4th image
+    assert min(e.im_id for e in confirmed) >= min(e.im_id for e in every) + 3
+
+
+def test_true_camera_input_replaces_only_the_camera_poses(tmp_path):
+    from posebop.formats.sidecar import read_sidecar, sidecar_path
+    from posebop.geometry import invert
+    from posebop.scene import read_scene_camera
+
+    root, (csv,) = _tiny(tmp_path)
+    out = true_camera_detections(root, csv, tmp_path / "tc")
+    assert out.name.startswith("truecam_") and out.read_bytes() == csv.read_bytes()
+    a, b = read_sidecar(sidecar_path(csv)), read_sidecar(sidecar_path(out))
+    assert np.array_equal(a.n_px, b.n_px) and sorted(a.frames) == sorted(b.frames)
+    for sid, fr in b.frames.items():
+        cams = read_scene_camera(root / "test" / f"{sid:06d}" / "scene_camera.json")
+        assert np.allclose(fr.T_wc, [invert(cams[int(i)].T_cw) for i in fr.im_id])
+        assert np.array_equal(fr.t, a.frames[sid].t)
+
+
+def test_refuses_without_authors_src(tmp_path, capsys):
+    with pytest.raises(UserError, match="--authors-src"):
+        load_authors(None)
+    with pytest.raises(UserError, match="--authors-src"):
+        load_authors(tmp_path)
+    root, (csv,) = _tiny(tmp_path)
+    assert main(["--static", str(root), "--measurements", str(csv.parent), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--authors-src" in err[0]
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.skipif(not (AUTHORS_SRC / "sam" / "SamWrapper.py").is_file(), reason="the authors' snapshot is absent")
+def test_their_tracker_runs_and_its_validity_is_reproduced(tmp_path):
+    from research.authors_oracle import AUTHORS_PARAMS, run_authors
+
+    root, (csv,) = _tiny(tmp_path)
+    mods = load_authors(AUTHORS_SRC)
+    for model in ("const-pose", "const-velocity"):
+        out = run_authors(mods, root, csv, [0, 1], model, "true", log=lambda *_: None)
+        p = AUTHORS_PARAMS[model]
+        assert sorted({k[0] for k in out.frames}) == [0, 1] and len(out.frames) == 16
+        n_valid = 0
+        for T_co, obj, _, pos, vt, vr, det, valid, n in out.frames.values():
+            again = authors_valid(obj, pos, vt, vr, det, p["t_validity_treshold"], p["R_validity_treshold"],
+                                  p["reject_overlaps"])
+            assert np.array_equal(again, valid)  # their own flags at their thresholds
+            assert (n >= 1).all() and T_co.shape == (len(obj), 4, 4)
+            n_valid += int(valid.sum())
+        assert len(out.estimates(p["t_validity_treshold"], p["R_validity_treshold"])) == n_valid
