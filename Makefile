@@ -4,7 +4,8 @@ SEED ?=
 WORKERS ?= 2
 DATA ?= data
 
-.PHONY: install test test-perf test-all demo datasets static dynamic measurements experiments bench lint assets clean docs
+.PHONY: install test test-perf test-all demo datasets static dynamic measurements experiments authors-oracle bench lint \
+	assets clean docs
 
 install:
 	@bash scripts/setup.sh
@@ -55,6 +56,17 @@ experiments: install
 		--measurements $(MEAS) --seeds $(SEEDS) --out results --work $(DATA)/experiments --workers $(WORKERS)
 	$(PY) -m research.report results --out results/report  # the committed page (no videos: they are not in git)
 	$(PY) -m research.report results --out $(DATA)/experiments/report --videos $(DATA)/experiments  # with the videos
+
+# The authors' tracker (their sam/, from AUTHORS_SRC; never copied here) and the project's on the same estimates
+# ($(MEAS), as `make measurements` writes them): held-out fronts, points and the ablation on the tuning scenes,
+# into results/authors_oracle.{md,json} and results/figures/authors_oracle_*.png; runs and sweeps in
+# $(DATA)/authors_oracle (kept per estimates: a rerun on new estimates tracks again).
+AUTHORS_SRC ?= ../shared/reference/authors-temporal-pose
+
+authors-oracle: install
+	LP_NUM_THREADS=1 $(PY) -m research.authors_oracle --authors-src $(AUTHORS_SRC) \
+		--static $(DATA)/SynthHOPEStatic --dynamic $(DATA)/SynthHOPEDynamic --measurements $(MEAS) \
+		--out results --work $(DATA)/authors_oracle
 
 bench: install
 	$(PY) benchmarks/bench_render.py

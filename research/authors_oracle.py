@@ -131,14 +131,15 @@ class AuthorsOutputs:
 
     @classmethod
     def load(cls, path: Path) -> AuthorsOutputs:
-        d = np.load(path)
+        names = ("T_co", "obj", "track", "pos", "vol_t", "vol_r", "det", "valid", "n_meas")
+        with np.load(path) as d:  # each access of an npz member decompresses it: read each once
+            arrays = {k: d[k] for k in (*names, "keys", "counts", "reject_overlaps")}
         frames = {}
         start = 0
-        names = ("T_co", "obj", "track", "pos", "vol_t", "vol_r", "det", "valid", "n_meas")
-        for (sid, im), n in zip(d["keys"].tolist(), d["counts"].tolist(), strict=True):
-            frames[(int(sid), int(im))] = tuple(d[k][start:start + n] for k in names)
+        for (sid, im), n in zip(arrays["keys"].tolist(), arrays["counts"].tolist(), strict=True):
+            frames[(int(sid), int(im))] = tuple(arrays[k][start:start + n] for k in names)
             start += n
-        return cls(frames, float(d["reject_overlaps"]))
+        return cls(frames, float(arrays["reject_overlaps"]))
 
     def subset(self, scene_ids: Iterable[int]) -> AuthorsOutputs:
         keep = set(scene_ids)

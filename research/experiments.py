@@ -232,9 +232,10 @@ class TrackOutputs:
         per-track history, so the options that need one (``output.hold_s``, ``output.suppress_prefer``) are
         refused: run such a config with ``tracker run``."""
         o = cfg.output
-        if o.hold_s > 0.0 or o.suppress_prefer != OutputConfig.suppress_prefer:
+        if o.hold_s > 0.0 or o.suppress_prefer != OutputConfig.suppress_prefer or o.min_meas > 0:
             raise UserError(f"{cfg.name}: re-thresholding stored runs applies the paper's output rule only "
-                            "(output.hold_s 0, output.suppress_prefer confidence); track with this config instead")
+                            "(output.hold_s 0, output.suppress_prefer confidence, output.min_meas 0); track with "
+                            "this config instead")
         return self.estimates(o.tau_t, o.tau_r, radius, o.suppress, o.suppress_radius_scale)
 
 

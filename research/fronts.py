@@ -54,17 +54,16 @@ class ProjectOutputs:
 
     def estimates(self, tau_t: float, tau_r: float, radius: Mapping[int, float], min_meas: int = 0,
                   suppress: bool = True, suppress_scale: float = 1.0) -> list[Estimate]:
-        """The tracker's output rule (``tracker.output.output_flags``) at (tau_t, tau_r), a track counting as
-        confident only once it has ``min_meas`` measurements (0: the tracker's rule as shipped)."""
-        rule = OutputConfig(tau_t=tau_t, tau_r=tau_r, suppress=suppress, suppress_radius_scale=suppress_scale)
+        """The tracker's output rule (``tracker.output.output_flags``) at (tau_t, tau_r) with ``output.min_meas``
+        = ``min_meas`` (0: the paper's rule)."""
+        rule = OutputConfig(tau_t=tau_t, tau_r=tau_r, suppress=suppress, suppress_radius_scale=suppress_scale,
+                            min_meas=min_meas)
         out = []
         for (sid, im), (T_co, obj, pos, vt, vr, n) in self.frames.items():
-            young = n < min_meas
-            vt = np.where(young, np.inf, vt)  # an unconfirmed track is not confident and suppresses nothing
-            if not ((vt < tau_t) & (vr < tau_r)).any():
+            if not ((vt < tau_t) & (vr < tau_r) & (n >= min_meas)).any():
                 continue
             scores = confidence_scores(vt, vr, tau_t, tau_r)
-            _, keep = output_flags(obj, pos, vt, vr, scores, rule, radius)
+            _, keep = output_flags(obj, pos, vt, vr, scores, rule, radius, n_meas=n)
             out += [Estimate(sid, im, int(obj[i]), float(scores[i]), T_co[i], -1.0) for i in np.nonzero(keep)[0]]
         return out
 

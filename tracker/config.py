@@ -144,7 +144,10 @@ class OutputConfig:
     ``hold_s`` (s): a track confident at its last measured state stays confident for up to ``hold_s`` after it
     while its detections are missed (pose extrapolated by the motion model), instead of turning off and on
     again, when it has at least ``hold_min_meas`` measurements; 0 (the paper's) lets the extrapolated covariance
-    alone decide. See ``tracker.output.output_flags``."""
+    alone decide. ``min_meas``: a track is confident only once it has at least this many measurements (a
+    confirmation count: most tracks started by a gross error end within a few frames, while their first states
+    can already be under the thresholds); 0 (the paper's) confirms every track at once. See
+    ``tracker.output.output_flags``."""
 
     tau_t: Float = Field(2.5e-5, ge=0.0)
     tau_r: Float = Field(1.2e-4, ge=0.0)
@@ -156,6 +159,8 @@ class OutputConfig:
     # a track confident at its last measurement stays valid this long (s) through missed detections (0: off)
     hold_s: Float = Field(0.0, ge=0.0)
     hold_min_meas: Int = Field(5, ge=0)  # only tracks with at least this many measurements are held
+    # a track is confident only from this many measurements on (0: at once, the paper's rule)
+    min_meas: Int = Field(0, ge=0)
 
 
 @config_model

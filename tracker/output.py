@@ -73,8 +73,10 @@ def output_flags(obj_ids: np.ndarray, positions: np.ndarray, vol_t: np.ndarray, 
     the track's last measured state (``vol_*_last``) under them, that state at most ``hold_s`` old (``age_s``,
     s) and the track established (``n_meas >= cfg.hold_min_meas``): a track holds its output through short runs
     of missed detections instead of flickering off and on (young tracks are not held: most of them start from
-    gross errors that end). ``valid``: confident minus same-label suppression (when ``cfg.suppress`` and ``radius``; the
-    preference ``cfg.suppress_prefer``: ``confidence`` or ``measurements``, which needs ``n_meas``)."""
+    gross errors that end); with ``cfg.min_meas > 0`` only tracks with that many measurements (``n_meas``) are
+    confident, so an unconfirmed track neither outputs nor suppresses. ``valid``: confident minus same-label
+    suppression (when ``cfg.suppress`` and ``radius``; the preference ``cfg.suppress_prefer``: ``confidence`` or
+    ``measurements``, which needs ``n_meas``)."""
     conf = (vol_t < cfg.tau_t) & (vol_r < cfg.tau_r)
     if cfg.hold_s > 0.0 and vol_t_last is not None and vol_r_last is not None and age_s is not None:
         # the tolerance: stamps like k / 30 s do not difference exactly, and hold_s = 0.1 means 3 frames
@@ -82,6 +84,10 @@ def output_flags(obj_ids: np.ndarray, positions: np.ndarray, vol_t: np.ndarray, 
         if n_meas is not None:
             held &= np.asarray(n_meas) >= cfg.hold_min_meas
         conf = conf | held
+    if cfg.min_meas > 0:
+        if n_meas is None:
+            raise ValueError("output.min_meas needs the tracks' measurement counts (n_meas)")
+        conf = conf & (np.asarray(n_meas) >= cfg.min_meas)
     if not cfg.suppress or radius is None:
         return conf, conf
     prefer = n_meas if cfg.suppress_prefer == "measurements" else None

@@ -81,3 +81,21 @@ def test_default_output_is_the_papers_rule():
     for name in ("const-velocity-recall", "const-velocity-precision", "const-pose-recall", "const-pose-precision"):
         o = load_preset(name).output  # the shipped presets leave both options off
         assert o.hold_s == 0.0 and o.suppress_prefer == "confidence"
+
+
+def test_min_meas_confirms_a_track_after_that_many_measurements_and_unconfirmed_tracks_suppress_nothing():
+    cfg = with_output(load_preset("const-velocity-recall"), tau_t=1.0, tau_r=1.0)
+    base = [s.valid for s in moving_run(cfg, n=12)]
+    confirmed = moving_run(with_output(cfg, min_meas=5), n=12)
+    assert all(base)  # loose thresholds: valid from the first frame on
+    assert [s.valid for s in confirmed] == [s.n_meas >= 5 for s in confirmed] == [False] * 4 + [True] * 8
+    assert [s.confident for s in confirmed][:4] == [False] * 4
+    # a young duplicate more confident than an established one: not confirmed, it does not take the output
+    ids, pos = np.array([1, 1]), np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0]])
+    vt, vr, n_meas = np.array([2e-6, 1e-6]), np.array([1e-4, 1e-4]), np.array([50, 3])
+    scores = confidence_scores(vt, vr, 1e-5, 1e-3)
+    _, valid = output_flags(ids, pos, vt, vr, scores, OutputConfig(tau_t=1e-5, tau_r=1e-3, min_meas=5), RADIUS,
+                            n_meas=n_meas)
+    assert valid.tolist() == [True, False]
+    assert OutputConfig().min_meas == 0 and all(load_preset(p).output.min_meas == 0 for p in
+                                                ("const-velocity-recall", "const-pose-precision"))
