@@ -403,10 +403,11 @@ class Runner:
         return recall_precision(Path(self.inputs.dataset), list(items), scenes, self.workers)
 
 
-def compare(runner: Runner, scenes: Sequence[int]) -> dict:
+def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping] = ()) -> dict:
     """Both trackers on ``scenes`` of one dataset, each with both camera inputs: full output-threshold sweeps
     (fronts), their published points and the project's shipped presets, scored from the CSVs ``tracker eval``
-    reads, and the per-frame estimates."""
+    reads, and the per-frame estimates; each of ``candidates`` (ablation rows chosen on the tuning scenes) adds
+    a front of its own."""
     from posebop.results import write_results
 
     inp = runner.inputs
@@ -431,10 +432,13 @@ def compare(runner: Runner, scenes: Sequence[int]) -> dict:
                                    lambda tt, tr, o=outs: o.estimates(tt, tr, runner.radius), scenes)
             csvs[f"project {preset}{cam}"] = str(csv)
         sweeps[f"project{cam}"] = pooled
+        for row in candidates:
+            sweeps[f"{row['tracker']}, {row['label']}{cam}"] = candidate_sweep(runner, row, scenes, camera)
     for label, (r, p) in zip(csvs, runner.score([Path(c) for c in csvs.values()], scenes), strict=True):
         points[label] = (r, p)
     recalls = np.round(np.arange(per_frame[0] - 0.10, 1.0, 0.02), 3)
     return {"dataset": inp.name, "model": inp.model, "scenes": list(scenes), "detections": str(inp.detections),
+            "candidates": [dict(c) for c in candidates],
             "per_frame": {"recall": per_frame[0], "precision": per_frame[1]},
             "fronts": {k: front_summary(v, per_frame) for k, v in sweeps.items()},
             "points": {k: {"recall": r, "precision": p, "csv": csvs[k]} for k, (r, p) in points.items()},
@@ -456,6 +460,7 @@ def ablation_rows(model: str) -> list[dict]:
         {"tracker": "authors", "label": "no overlap rejection", "output": {"reject_overlaps": 0.0}},
         {"tracker": "authors", "label": "overlap radius 0.10 m", "output": {"reject_overlaps": 0.10}},
         {"tracker": "authors", "label": "output after 5 measurements", "output": {"min_meas": 5}},
+        {"tracker": "authors", "label": "output after 10 measurements", "output": {"min_meas": 10}},
         {"tracker": "authors", "label": "track age 0.5 s", "run": {"max_track_age": 0.5}},
         {"tracker": "project", "label": f"{recall_preset} settings", "preset": recall_preset},
         {"tracker": "project", "label": "true camera poses", "preset": recall_preset, "camera": "true"},
@@ -471,10 +476,35 @@ def ablation_rows(model: str) -> list[dict]:
          "output": {"min_meas": 5}},
         {"tracker": "project", "label": "output after 10 measurements", "preset": recall_preset,
          "output": {"min_meas": 10}},
+        {"tracker": "project", "label": "rotation gate 10 deg, output after 5 measurements", "preset": recall_preset,
+         "run": {"association": {"gate_r_deg": 10.0}}, "output": {"min_meas": 5}},
+        {"tracker": "project", "label": "rotation gate 10 deg, output after 10 measurements", "preset": recall_preset,
+         "run": {"association": {"gate_r_deg": 10.0}}, "output": {"min_meas": 10}},
         {"tracker": "project", "label": "track age 0.5 s", "preset": recall_preset,
          "run": {"tracks": {"max_unseen_s": 0.5}}},
         {"tracker": "project", "label": f"{PROJECT_PRESETS[model][1]} settings", "preset": PROJECT_PRESETS[model][1]},
     ]
+
+
+def candidate_sweep(runner: Runner, row: Mapping, scenes: Sequence[int], camera: str | None = None
+                    ) -> list[OperatingPoint]:
+    """The full sweep of one candidate (a row of :func:`ablation_rows`) on ``scenes``; ``camera`` overrides
+    the row's camera input."""
+    own = row.get("camera", "measured")
+    tag = f"ablation {dict(row) if camera in (None, own) else dict(row, camera=camera)}"
+    camera = camera or own
+    o = dict(row.get("output", {}))
+    if row["tracker"] == "authors":
+        run = runner.authors(scenes, camera, row.get("run"))
+
+        def make(tt: float, tr: float) -> list[Estimate]:
+            return run.estimates(tt, tr, o.get("reject_overlaps"), o.get("min_meas", 0))
+    else:
+        prun, _ = runner.project(row["preset"], scenes, camera, row.get("run"))
+
+        def make(tt: float, tr: float) -> list[Estimate]:
+            return prun.estimates(tt, tr, runner.radius, o.get("min_meas", 0), o.get("suppress", True))
+    return runner.sweep(tag, make, scenes)
 
 
 def ablation(runner: Runner, scenes: Sequence[int], rows: Sequence[dict] | None = None) -> dict:
@@ -484,18 +514,7 @@ def ablation(runner: Runner, scenes: Sequence[int], rows: Sequence[dict] | None 
     (per_frame,) = runner.score([Path(inp.detections)], scenes)
     out = []
     for row in rows if rows is not None else ablation_rows(inp.model):
-        camera = row.get("camera", "measured")
-        o = dict(row.get("output", {}))
-        if row["tracker"] == "authors":
-            run = runner.authors(scenes, camera, row.get("run"))
-            def make(tt, tr, run=run, o=o):
-                return run.estimates(tt, tr, o.get("reject_overlaps"), o.get("min_meas", 0))
-        else:
-            run, _ = runner.project(row["preset"], scenes, camera, row.get("run"))
-            def make(tt, tr, run=run, o=o):
-                return run.estimates(tt, tr, runner.radius, o.get("min_meas", 0), o.get("suppress", True))
-        pts = runner.sweep(f"ablation {row}", make, scenes)
-        s = front_summary(pts, per_frame)
+        s = front_summary(candidate_sweep(runner, row, scenes), per_frame)
         out.append({**row, "precision_at_per_frame_recall": s["precision_at_per_frame_recall"],
                     "recall_at_per_frame_precision": s["recall_at_per_frame_precision"], "front": s["front"]})
         runner.log(f"    {row['tracker']}: {row['label']}: precision at per-frame recall "
@@ -503,6 +522,18 @@ def ablation(runner: Runner, scenes: Sequence[int], rows: Sequence[dict] | None 
                    f"{_f(s['recall_at_per_frame_precision'])}")
     return {"dataset": inp.name, "model": inp.model, "scenes": list(scenes),
             "per_frame": {"recall": per_frame[0], "precision": per_frame[1]}, "rows": out}
+
+
+def best_candidate(abl: Mapping) -> dict | None:
+    """The project candidate of an ablation with the highest precision at the per-frame recall (ties: the
+    higher recall at the per-frame precision), its camera input the measured one; None when none has any."""
+    rows = [r for r in abl["rows"] if r["tracker"] == "project" and r.get("camera", "measured") == "measured"
+            and r["precision_at_per_frame_recall"] is not None]
+    if not rows:
+        return None
+    best = max(rows, key=lambda r: (r["precision_at_per_frame_recall"], r["recall_at_per_frame_precision"] or 0.0))
+    return {k: v for k, v in best.items() if k not in ("front", "precision_at_per_frame_recall",
+                                                          "recall_at_per_frame_precision")}
 
 
 def _f(x: float | None, digits: int = 3) -> str:
@@ -633,11 +664,14 @@ def _run(args) -> int:
     for inp in inputs:
         tune, held = split_scenes(inp.dataset, args.tune_scenes)
         runner = Runner(inp, mods, args.workers)
-        print(f"{inp.name}: held-out scenes {held}")
-        results.append(compare(runner, held))
-        if not args.no_ablation:
+        candidates = []
+        if not args.no_ablation:  # first: its best project candidate is also compared on the held-out scenes
             print(f"{inp.name}: ablation on tuning scenes {tune}")
             ablations.append(ablation(runner, tune))
+            best = best_candidate(ablations[-1])
+            candidates = [best] if best is not None else []
+        print(f"{inp.name}: held-out scenes {held}")
+        results.append(compare(runner, held, candidates))
     out = Path(args.out)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     for r in results:

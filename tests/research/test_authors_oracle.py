@@ -135,3 +135,24 @@ def test_their_tracker_runs_and_its_validity_is_reproduced(tmp_path):
             assert (n >= 1).all() and T_co.shape == (len(obj), 4, 4)
             n_valid += int(valid.sum())
         assert len(out.estimates(p["t_validity_treshold"], p["R_validity_treshold"])) == n_valid
+
+
+def test_best_candidate_is_chosen_on_the_ablation_by_the_precision_rule():
+    from research.authors_oracle import ablation_rows, best_candidate
+
+    rows = [{"tracker": "authors", "label": "a", "precision_at_per_frame_recall": 0.9,
+             "recall_at_per_frame_precision": 0.6, "front": []},
+            {"tracker": "project", "label": "p", "precision_at_per_frame_recall": 0.70,
+             "recall_at_per_frame_precision": 0.5, "front": []},
+            {"tracker": "project", "label": "q", "output": {"min_meas": 5}, "precision_at_per_frame_recall": 0.72,
+             "recall_at_per_frame_precision": 0.4, "front": []},
+            {"tracker": "project", "label": "true", "camera": "true", "precision_at_per_frame_recall": 0.8,
+             "recall_at_per_frame_precision": 0.6, "front": []},
+            {"tracker": "project", "label": "none", "precision_at_per_frame_recall": None,
+             "recall_at_per_frame_precision": None, "front": []}]
+    # the authors' rows and the true-camera input are never the project's candidate
+    assert best_candidate({"rows": rows}) == {"tracker": "project", "label": "q", "output": {"min_meas": 5}}
+    assert best_candidate({"rows": rows[:1]}) is None
+    for model in ("const-pose", "const-velocity"):
+        got = ablation_rows(model)
+        assert got[0]["tracker"] == "authors" and all("preset" in r for r in got if r["tracker"] == "project")
