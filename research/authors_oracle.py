@@ -633,7 +633,8 @@ def build_parser():
                    help="runs, sweeps and point CSVs (default data/authors_oracle)")
     p.add_argument("--tune-scenes", type=int, default=3, metavar="N",
                    help="the first N scenes tune (the ablation runs there), the others are held out (default 3)")
-    p.add_argument("--no-ablation", action="store_true", help="only the held-out comparison")
+    p.add_argument("--ablation", choices=("all", "static", "dynamic", "none"), default="all",
+                   help="the datasets whose tuning scenes the ablation runs on (default all)")
     p.add_argument("--workers", type=int, default=1, help="evaluation processes (default 1)")
     add_common_options(p)
     return p
@@ -649,9 +650,11 @@ def _run(args) -> int:
     if args.static is None and args.dynamic is None:
         raise UserError("give --static DATASET and/or --dynamic DATASET")
     inputs = []
+    ablate = []
     for opt, ds, model in (("--static", args.static, "const-pose"), ("--dynamic", args.dynamic, "const-velocity")):
         if ds is None:
             continue
+        ablate.append(args.ablation in ("all", opt[2:]))
         if not Path(ds).is_dir():
             raise UserError(f"{opt} {ds}: no such dataset folder")
         det = Path(args.measurements) / f"cosypose_{Path(ds).name}-test.csv"
@@ -661,11 +664,11 @@ def _run(args) -> int:
     mods = load_authors(args.authors_src)  # refuse before any work
     check_output_path(args.out, "--out", folder=True)
     results, ablations = [], []
-    for inp in inputs:
+    for inp, with_ablation in zip(inputs, ablate, strict=True):
         tune, held = split_scenes(inp.dataset, args.tune_scenes)
         runner = Runner(inp, mods, args.workers)
         candidates = []
-        if not args.no_ablation:  # first: its best project candidate is also compared on the held-out scenes
+        if with_ablation:  # first: its best project candidate is also compared on the held-out scenes
             print(f"{inp.name}: ablation on tuning scenes {tune}")
             ablations.append(ablation(runner, tune))
             best = best_candidate(ablations[-1])
