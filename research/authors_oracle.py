@@ -403,6 +403,18 @@ class Runner:
         return recall_precision(Path(self.inputs.dataset), list(items), scenes, self.workers)
 
 
+def estimates_label(detections: Path, digest: str) -> str:
+    """Which estimates a result is on: the file, its content hash, and the simulator's profile and seed."""
+    from posebop.formats.sidecar import read_sidecar, sidecar_path
+
+    side = sidecar_path(detections)
+    sim = (read_sidecar(side).sim or {}) if side.is_file() else {}
+    prof = sim.get("profile")
+    name = prof.get("method") if isinstance(prof, dict) else prof
+    made = f", simulated: profile {name}, seed {sim.get('seed')}" if prof is not None else ""
+    return f"{Path(detections).name} (CSV + sidecar sha256 {digest}{made})"
+
+
 def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping] = ()) -> dict:
     """Both trackers on ``scenes`` of one dataset, each with both camera inputs: full output-threshold sweeps
     (fronts), their published points and the project's shipped presets, scored from the CSVs ``tracker eval``
@@ -439,6 +451,7 @@ def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping]
     recalls = np.round(np.arange(per_frame[0] - 0.10, 1.0, 0.02), 3)
     return {"dataset": inp.name, "model": inp.model, "scenes": list(scenes), "detections": str(inp.detections),
             "candidates": [dict(c) for c in candidates],
+            "estimates": estimates_label(inp.detections, runner.digest),
             "per_frame": {"recall": per_frame[0], "precision": per_frame[1]},
             "fronts": {k: front_summary(v, per_frame) for k, v in sweeps.items()},
             "points": {k: {"recall": r, "precision": p, "csv": csvs[k]} for k, (r, p) in points.items()},
@@ -568,8 +581,10 @@ def markdown(results: Sequence[dict], ablations: Sequence[dict], commands: Seque
         pf = r["per_frame"]
         lines += [f"## {r['dataset']} ({r['model']}), held-out scenes {r['scenes']}", "",
                   f"![fronts](figures/authors_oracle_{r['dataset']}.png)", "",
-                  f"Estimates: `{r['detections']}`. Per-frame: recall {pf['recall']:.3f}, precision "
-                  f"{pf['precision']:.3f}.", "",
+                  f"Estimates: `{r.get('estimates', r['detections'])}`. Per-frame: recall {pf['recall']:.3f}, "
+                  f"precision {pf['precision']:.3f}."
+                  + (f" Candidate chosen on the tuning scenes (ablation below): "
+                     f"{'; '.join(c['label'] for c in r['candidates'])}." if r.get("candidates") else ""), "",
                   "| front | precision at per-frame recall | recall at per-frame precision |", "|---|---|---|"]
         for k, v in r["fronts"].items():
             lines.append(f"| {k} | {_f(v['precision_at_per_frame_recall'])} | "
