@@ -399,8 +399,17 @@ class Runner:
         path.write_text(json.dumps([dataclasses.asdict(p) for p in pts]))
         return pts
 
-    def score(self, items: Sequence, scenes: Sequence[int]) -> list[tuple[float, float]]:
-        return recall_precision(Path(self.inputs.dataset), list(items), scenes, self.workers)
+    def score(self, csvs: Sequence[Path], scenes: Sequence[int]) -> list[tuple[float, float]]:
+        """Recall and precision of results CSVs on ``scenes``, kept under the files' contents."""
+        import json
+
+        path = self.inputs.work / "scores" / f"{key_of([file_digest(c) for c in csvs], sorted(scenes))}.json"
+        if path.is_file():
+            return [tuple(x) for x in json.loads(path.read_text())]
+        got = recall_precision(Path(self.inputs.dataset), list(csvs), scenes, self.workers)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(got))
+        return got
 
 
 def estimates_label(detections: Path, digest: str) -> str:
@@ -493,6 +502,11 @@ def ablation_rows(model: str) -> list[dict]:
          "run": {"association": {"gate_r_deg": 10.0}}, "output": {"min_meas": 5}},
         {"tracker": "project", "label": "rotation gate 10 deg, output after 10 measurements", "preset": recall_preset,
          "run": {"association": {"gate_r_deg": 10.0}}, "output": {"min_meas": 10}},
+        {"tracker": "project", "label": "initial twist sigma 10 m/s, 10 rad/s (the authors' prior)",
+         "preset": recall_preset, "run": {"motion": {"init_velocity_sigma_t": 10.0, "init_velocity_sigma_r": 10.0}}},
+        {"tracker": "project", "label": "initial twist sigma 10, rotation gate 10 deg", "preset": recall_preset,
+         "run": {"motion": {"init_velocity_sigma_t": 10.0, "init_velocity_sigma_r": 10.0},
+                 "association": {"gate_r_deg": 10.0}}},
         {"tracker": "project", "label": "track age 0.5 s", "preset": recall_preset,
          "run": {"tracks": {"max_unseen_s": 0.5}}},
         {"tracker": "project", "label": f"{PROJECT_PRESETS[model][1]} settings", "preset": PROJECT_PRESETS[model][1]},
