@@ -670,8 +670,6 @@ def build_parser():
 
 
 def _run(args) -> int:
-    import json
-
     from posebop.cli import check_options, check_output_path
     from research.experiments import split_scenes
 
@@ -693,7 +691,10 @@ def _run(args) -> int:
     mods = load_authors(args.authors_src)  # refuse before any work
     check_output_path(args.out, "--out", folder=True)
     results, ablations = [], []
-    for inp, with_ablation in zip(inputs, ablate, strict=True):
+    out = Path(args.out)
+    command = " ".join(["python -m research.authors_oracle", *sys.argv[1:]])
+    # the dynamic dataset first (the open question is there); the page is rewritten after each dataset
+    for inp, with_ablation in sorted(zip(inputs, ablate, strict=True), key=lambda x: x[0].model != "const-velocity"):
         tune, held = split_scenes(inp.dataset, args.tune_scenes)
         runner = Runner(inp, mods, args.workers)
         candidates = []
@@ -704,16 +705,21 @@ def _run(args) -> int:
             candidates = [best] if best is not None else []
         print(f"{inp.name}: held-out scenes {held}")
         results.append(compare(runner, held, candidates))
-    out = Path(args.out)
+        write_outputs(out, results, ablations, command)
+    print(f"wrote {out / 'authors_oracle.md'}")
+    return 0
+
+
+def write_outputs(out: Path, results: Sequence[dict], ablations: Sequence[dict], command: str) -> None:
+    """The JSON, the figures and the page of what has been compared so far."""
+    import json
+
     (out / "figures").mkdir(parents=True, exist_ok=True)
     for r in results:
         figure_of(r, out / "figures" / f"authors_oracle_{r['dataset']}.png")
-    command = " ".join(["python -m research.authors_oracle", *sys.argv[1:]])
     (out / "authors_oracle.json").write_text(json.dumps(_jsonable({"command": command, "comparison": results,
                                                                    "ablation": ablations}), indent=1) + "\n")
     (out / "authors_oracle.md").write_text(markdown(results, ablations, [command]) + "\n")
-    print(f"wrote {out / 'authors_oracle.md'}")
-    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
