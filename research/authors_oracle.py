@@ -336,7 +336,9 @@ class Runner:
 
     def __init__(self, inputs: Inputs, mods: AuthorsModules, workers: int = 1, log: Callable[[str], None] = print):
         self.inputs, self.mods, self.workers, self.log = inputs, mods, workers, log
-        self.digest = file_digest(inputs.detections, Path(str(inputs.detections)[:-4] + ".sidecar.json"))
+        from posebop.formats.sidecar import sidecar_path
+
+        self.digest = file_digest(inputs.detections, sidecar_path(inputs.detections))
         self._radius: dict[int, float] | None = None
 
     @property
@@ -690,24 +692,51 @@ def _run(args) -> int:
         inputs.append(Inputs(Path(ds), det, model, Path(args.work) / Path(ds).name))
     mods = load_authors(args.authors_src)  # refuse before any work
     check_output_path(args.out, "--out", folder=True)
-    results, ablations = [], []
     out = Path(args.out)
     command = " ".join(["python -m research.authors_oracle", *sys.argv[1:]])
-    # the dynamic dataset first (the open question is there); the page is rewritten after each dataset
-    for inp, with_ablation in sorted(zip(inputs, ablate, strict=True), key=lambda x: x[0].model != "const-velocity"):
-        tune, held = split_scenes(inp.dataset, args.tune_scenes)
-        runner = Runner(inp, mods, args.workers)
-        candidates = []
-        if with_ablation:  # first: its best project candidate is also compared on the held-out scenes
-            print(f"{inp.name}: ablation on tuning scenes {tune}")
-            ablations.append(ablation(runner, tune))
-            best = best_candidate(ablations[-1])
-            candidates = [best] if best is not None else []
-        print(f"{inp.name}: held-out scenes {held}")
-        results.append(compare(runner, held, candidates))
+    # the dynamic dataset first (the open question is there); the held-out comparisons before the ablation, the
+    # page rewritten after each step (all runs, sweeps and scores are kept: a rerun continues where one stopped)
+    order = sorted(zip(inputs, ablate, strict=True), key=lambda x: x[0].model != "const-velocity")
+    runners = [(Runner(snapshot_inputs(inp), mods, args.workers), with_ablation) for inp, with_ablation in order]
+    results: list[dict] = []
+    ablations: list[dict] = []
+    for runner, _ in runners:
+        tune, held = split_scenes(runner.inputs.dataset, args.tune_scenes)
+        print(f"{runner.inputs.name}: held-out scenes {held}")
+        results.append(compare(runner, held))
+        write_outputs(out, results, ablations, command)
+    for i, (runner, with_ablation) in enumerate(runners):
+        if not with_ablation:
+            continue
+        tune, held = split_scenes(runner.inputs.dataset, args.tune_scenes)
+        print(f"{runner.inputs.name}: ablation on tuning scenes {tune}")
+        ablations.append(ablation(runner, tune))
+        best = best_candidate(ablations[-1])  # the best project candidate there also gets a held-out front
+        if best is not None:
+            print(f"{runner.inputs.name}: held-out scenes {held}, with the candidate {best['label']}")
+            results[i] = compare(runner, held, [best])
         write_outputs(out, results, ablations, command)
     print(f"wrote {out / 'authors_oracle.md'}")
     return 0
+
+
+def snapshot_inputs(inp: Inputs) -> Inputs:
+    """``inp`` with its estimates (CSV and sidecar) copied into its work folder under their content hash, so
+    that estimates rewritten while this runs cannot mix into it."""
+    import shutil
+
+    from posebop.formats.sidecar import sidecar_path
+
+    digest = file_digest(inp.detections, sidecar_path(inp.detections))
+    folder = inp.work / "estimates" / digest
+    folder.mkdir(parents=True, exist_ok=True)
+    csv = folder / Path(inp.detections).name
+    for src, dst in ((Path(inp.detections), csv), (sidecar_path(inp.detections), sidecar_path(csv))):
+        if src.is_file() and not dst.is_file():
+            shutil.copyfile(src, dst)
+    if file_digest(csv, sidecar_path(csv)) != digest:  # rewritten while being copied
+        raise UserError(f"{inp.detections}: changed while being read; run again once it is written")
+    return Inputs(inp.dataset, csv, inp.model, inp.work)
 
 
 def write_outputs(out: Path, results: Sequence[dict], ablations: Sequence[dict], command: str) -> None:
