@@ -459,14 +459,14 @@ def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping]
             sweeps[f"{row['tracker']}, {row['label']}{cam}"] = candidate_sweep(runner, row, scenes, camera)
     for label, (r, p) in zip(csvs, runner.score([Path(c) for c in csvs.values()], scenes), strict=True):
         points[label] = (r, p)
-    recalls = np.round(np.arange(per_frame[0] - 0.10, 1.0, 0.02), 3)
+    recalls = np.round(per_frame[0] - 0.10 + 0.02 * np.arange(int(round((1.1 - per_frame[0]) / 0.02))), 3)
     return {"dataset": inp.name, "model": inp.model, "scenes": list(scenes), "detections": str(inp.detections),
             "candidates": [dict(c) for c in candidates],
             "estimates": estimates_label(inp.detections, runner.digest),
             "per_frame": {"recall": per_frame[0], "precision": per_frame[1]},
             "fronts": {k: front_summary(v, per_frame) for k, v in sweeps.items()},
             "points": {k: {"recall": r, "precision": p, "csv": csvs[k]} for k, (r, p) in points.items()},
-            "gap": {cam or "measured camera": [
+            "gap": {cam.lstrip(", ") or "measured camera": [
                 {"recall": float(r), "project": a, "authors": b}
                 for r, a, b in front_gap(sweeps[f"project{cam}"], sweeps[f"authors{cam}"], recalls)]
                 for cam in ("", ", true camera")}}
@@ -614,7 +614,7 @@ def markdown(results: Sequence[dict], ablations: Sequence[dict], commands: Seque
             cells = [f"{_f(g[i]['project'])} / {_f(g[i]['authors'])}" for g in r["gap"].values()]
             if all(c == "- / -" for c in cells):
                 break
-            lines.append(f"| {lvl:.2f} | " + " | ".join(cells) + " |")
+            lines.append(f"| {lvl:.3f} | " + " | ".join(cells) + " |")
         lines.append("")
     for a in ablations:
         pf = a["per_frame"]

@@ -124,7 +124,8 @@ def figure(path: Path, title: str, per_frame: tuple[float, float], curves: Mappi
     for label, front in curves.items():
         color = next((c for k, c in styles.items() if label.startswith(k)), None)
         ls = "--" if "true camera" in label else "-"
-        ax.plot([f[0] for f in front], [f[1] for f in front], ls, color=color, drawstyle="steps-post", label=label)
+        # the best precision reachable at recall r is that of the next front point at or above r: steps-pre
+        ax.plot([f[0] for f in front], [f[1] for f in front], ls, color=color, drawstyle="steps-pre", label=label)
     for label, (r, p) in points.items():
         color = next((c for k, c in styles.items() if label.startswith(k)), "k")
         ax.plot(r, p, "o" if "recall" in label else "s", color=color, mfc="none", ms=8)
@@ -133,6 +134,7 @@ def figure(path: Path, title: str, per_frame: tuple[float, float], curves: Mappi
         ax.plot(r, p, "*", color="tab:green", ms=11)
         ax.annotate(label, (r, p), fontsize=6, xytext=(4, -8), textcoords="offset points", color="tab:green")
     ax.plot(*per_frame, "kx", ms=10, mew=2, label="per-frame")
+    ax.set_xlim(max(0.0, per_frame[0] - 0.25), None)  # the fronts' low-recall ends say little
     ax.set_xlabel("recall (BOP AR)")
     ax.set_ylabel("precision")
     ax.set_title(title)
