@@ -123,6 +123,8 @@ def figure(path: Path, title: str, per_frame: tuple[float, float], curves: Mappi
     styles = {"authors": "tab:red", "project": "tab:blue"}
     for label, front in curves.items():
         color = next((c for k, c in styles.items() if label.startswith(k)), None)
+        if label.startswith(("project, ", "authors, ")) and not label.split(", ", 1)[1].startswith("true camera"):
+            color = "tab:purple" if label.startswith("project") else "tab:orange"  # a candidate's own front
         ls = "--" if "true camera" in label else "-"
         # the best precision reachable at recall r is that of the next front point at or above r: steps-pre
         ax.plot([f[0] for f in front], [f[1] for f in front], ls, color=color, drawstyle="steps-pre", label=label)
