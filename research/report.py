@@ -165,6 +165,7 @@ def build_report(results_dir: Path, out_dir: Path, videos_dir: Path | None = Non
 
     body = ['<h1>Experiments: temporally consistent 6D pose tracking</h1>']
     toc = [("main", "Main table"), ("misspecified", "Misspecified estimates"), ("pr", "PR fronts"),
+           ("oracle", "Authors' tracker"),
            ("ablation", "Ablation"), ("calibration", "Calibration"), ("figure1", "Figure 1"),
            ("overlays", "Overlays and videos"), ("reproduce", "Reproduce")]
     body.append("<nav>" + "".join(f'<a href="#{a}">{t}</a>' for a, t in toc) + "</nav>")
@@ -189,6 +190,12 @@ def build_report(results_dir: Path, out_dir: Path, videos_dir: Path | None = Non
 
     body.append('<section id="pr"><h2>PR fronts (tuning scenes, chosen operating points)</h2><div class="grid">'
                 + "".join(figs_named("*_pr.png")) + "</div></section>")
+    oracle = [_figure(f"{rel}/{f.name}", f.stem.replace("_", " "))
+              for f in sorted(figures.glob("authors_oracle_*.png"))]
+    body.append('<section id="oracle"><h2>Against the authors\' tracker (held-out fronts, same estimates)</h2>'
+                + ('<p>Tables and commands: authors_oracle.md (<code>python -m research.authors_oracle</code>).</p>'
+                   '<div class="grid">' + "".join(oracle) + "</div>" if oracle
+                   else "<p>No authors_oracle figures in this results folder.</p>") + "</section>")
     body.append('<section id="ablation"><h2>Covariance-model ablation</h2>'
                 + markdown_html(sections.get("Covariance-model ablation", "")) + "</section>")
     calibration = results_dir / "calibration.md"
