@@ -200,6 +200,7 @@ def build_report(results_dir: Path, out_dir: Path, videos_dir: Path | None = Non
     overlays_title = "Overlays and videos" if videos else "Overlays"
     # the navigation names each section by its heading
     toc = [("main", "Main table"), ("misspecified", "Misspecified estimates"), ("pr", "PR fronts"),
+           ("oracle", "Authors' tracker"),
            ("ablation", "Covariance-model ablation"), ("calibration", "Calibration"), ("figure1", "Figure 1"),
            ("overlays", overlays_title), ("reproduce", "Reproduce")]
     body = ['<h1>Experiments: temporally consistent 6D pose tracking</h1>']
@@ -227,6 +228,14 @@ def build_report(results_dir: Path, out_dir: Path, videos_dir: Path | None = Non
     body.append('<section id="pr"><h2>PR fronts</h2><p>The tuning scenes\' precision-recall fronts and the '
                 'operating points chosen on them.</p><div class="grid">'
                 + "".join(figs_named("*_pr.png")) + "</div></section>")
+    oracle = [_figure(f"{rel}/{f.name}", f"{f.stem.removeprefix('authors_oracle_')}: the authors' tracker and this "
+                      "one, fronts over their output thresholds on the held-out scenes")
+              for f in sorted(figures.glob("authors_oracle_*.png"))]
+    body.append('<section id="oracle"><h2>Authors\' tracker</h2><p>The authors\' tracker and this one on the same '
+                'estimates: held-out precision-recall fronts.</p>'
+                + ('<p>Tables and commands: authors_oracle.md (<code>python -m research.authors_oracle</code>).</p>'
+                   '<div class="grid">' + "".join(oracle) + "</div>" if oracle
+                   else "<p>No authors_oracle figures in this results folder.</p>") + "</section>")
     body.append('<section id="ablation"><h2>Covariance-model ablation</h2>'
                 + markdown_html(sections.get("Covariance-model ablation", "")) + "</section>")
     calibration = results_dir / "calibration.md"

@@ -131,7 +131,7 @@ def test_navigation_captions_and_units_read_for_people(tmp_path: Path) -> None:
     page = build_report(RESULTS, tmp_path / "r").read_text()
     nav = re.search(r"<nav>(.*?)</nav>", page).group(1)
     links = re.findall(r'<a href="#([^"]+)">([^<]+)</a>', nav)
-    assert len(links) == 8
+    assert len(links) == 9
     for anchor, text in links:  # each link's section exists and its heading begins with the link's words
         heading = re.search(rf'<section id="{anchor}">\s*<h2>([^<]*)', page)
         assert heading, anchor
