@@ -132,21 +132,23 @@ def _cmd(out: Path, scenes: int) -> list[str]:
 
 def test_killed_generation_resumes_to_the_same_files_as_an_uninterrupted_run(tmp_path):
     env = {k: v for k, v in os.environ.items()}
+    scenes = 6  # enough that the kill lands while scenes are left, however fast the machine
     ref = tmp_path / "ref"
-    subprocess.run(_cmd(ref, 3), check=True, env=env, cwd=ROOT, capture_output=True, timeout=300)
+    subprocess.run(_cmd(ref, scenes), check=True, env=env, cwd=ROOT, capture_output=True, timeout=300)
     out = tmp_path / "killed"
-    proc = subprocess.Popen(_cmd(out, 3), env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(_cmd(out, scenes), env=env, cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and not (out / "test" / "000001").exists():
-        time.sleep(0.02)
-    time.sleep(0.3)  # now inside a later scene
-    proc.send_signal(signal.SIGKILL)
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)  # inside a later scene
     proc.wait()
     names = sorted(p.name for p in (out / "test").iterdir())
     assert "000001" in names and all(n.isdigit() or n.startswith(".tmp-") for n in names)
-    assert "000002" not in names or proc.returncode == 0
-    subprocess.run(_cmd(out, 3), check=True, env=env, cwd=ROOT, capture_output=True, timeout=300)
-    assert sorted(p.name for p in (out / "test").iterdir()) == ["000000", "000001", "000002"]
+    finished = [n for n in names if n.isdigit()]
+    assert len(finished) < scenes, "the run was over before the kill: nothing to resume"
+    subprocess.run(_cmd(out, scenes), check=True, env=env, cwd=ROOT, capture_output=True, timeout=300)
+    assert sorted(p.name for p in (out / "test").iterdir()) == [f"{k:06d}" for k in range(scenes)]
     files = sorted(str(p.relative_to(ref)) for p in ref.rglob("*") if p.is_file() and p.suffix in (".png", ".json"))
     _, mismatch, errors = filecmp.cmpfiles(ref, out, files, shallow=False)
     assert len(files) > 50 and mismatch == [] and errors == []
