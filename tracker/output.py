@@ -33,11 +33,6 @@ def confidence_scores(vol_t: np.ndarray, vol_r: np.ndarray, tau_t: float, tau_r:
         return 1.0 / (1.0 + rt + rr)
 
 
-def is_confident(vol_t: float, vol_r: float, cfg: OutputConfig) -> bool:
-    """Both volumes (m^3, rad^3) below ``tau_t`` and ``tau_r``."""
-    return bool(vol_t < cfg.tau_t and vol_r < cfg.tau_r)
-
-
 def suppress(obj_ids: np.ndarray, positions: np.ndarray, scores: np.ndarray, confident: np.ndarray,
              radius: dict[int, float], scale: float = 1.0, n_meas: np.ndarray | None = None) -> np.ndarray:
     """Which tracks to output: confident ones, minus those with a preferred same-label track closer than the
