@@ -4,22 +4,28 @@ environment variable (OpenCV's import sets ``LD_LIBRARY_PATH``)."""
 from __future__ import annotations
 
 import importlib
-from types import ModuleType
+from collections.abc import Callable
 
 
 class LazyModule:
-    """Stands for the module ``name``: it is imported at the first attribute access."""
+    """Stands for the module ``name``: ``before()`` (if given) runs and the module is imported at the first
+    attribute access. The module's names are then copied onto the stand-in, so later accesses cost what an
+    attribute of the module costs (rendering and the 1 kHz control loop use them on every step)."""
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, before: Callable[[], object] | None = None) -> None:
         self._name = name
-        self._module: ModuleType | None = None
+        self._before = before
 
-    def __getattr__(self, attr: str):
-        if self._module is None:
-            self._module = importlib.import_module(self._name)
-        return getattr(self._module, attr)
+    def __getattr__(self, attr: str):  # only called for names not yet copied
+        if attr.startswith("__"):
+            raise AttributeError(attr)
+        if self._before is not None:
+            self._before()
+        module = importlib.import_module(self._name)
+        self.__dict__.update(vars(module))
+        return getattr(module, attr)
 
 
-def lazy_module(name: str) -> LazyModule:
-    """A stand-in for ``import name`` that imports on first use."""
-    return LazyModule(name)
+def lazy_module(name: str, before: Callable[[], object] | None = None) -> LazyModule:
+    """A stand-in for ``import name`` that imports on first use, after ``before()``."""
+    return LazyModule(name, before)

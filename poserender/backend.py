@@ -6,6 +6,8 @@ import os
 import subprocess
 import sys
 
+from posebop.lazy import lazy_module
+
 BACKENDS = ("egl", "osmesa")
 _PROBE = "import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); r = mujoco.Renderer(m, 8, 8); r.render()"
 
@@ -44,21 +46,11 @@ def select_backend(forced: str | None = None) -> str:
     return choice
 
 
-def load_mujoco():
-    """The ``mujoco`` module, imported after :func:`select_backend` on first use (never at import time)."""
+def _backend_before_mujoco() -> None:
     if "mujoco" not in sys.modules:
         select_backend()
-    import mujoco as module
-
-    return module
 
 
-class _LazyMujoco:
-    """Stands for the ``mujoco`` module in modules that render: the backend is chosen and MuJoCo imported at the
-    first attribute access, so importing those modules starts no subprocess and leaves ``os.environ`` alone."""
-
-    def __getattr__(self, name: str):
-        return getattr(load_mujoco(), name)
-
-
-mujoco = _LazyMujoco()
+# Stands for the ``mujoco`` module in modules that render: the backend is chosen and MuJoCo imported at the first
+# attribute access, so importing those modules starts no subprocess and leaves ``os.environ`` alone.
+mujoco = lazy_module("mujoco", before=_backend_before_mujoco)

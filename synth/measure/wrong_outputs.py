@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -90,9 +90,9 @@ def classify(t_est: np.ndarray, R_est: np.ndarray, same_t: np.ndarray, same_R: n
         d = np.linalg.norm(same_t - t_est, axis=1) * 1000.0
         a = _rotation_deg(same_R, R_est)
         near = d <= WRONG_MM
-        if np.any(near & (a <= WRONG_DEG)):
-            i = int(np.flatnonzero(near & (a <= WRONG_DEG))[np.argmin(d[near & (a <= WRONG_DEG)])])
-            return OK, i
+        right = near & (a <= WRONG_DEG)
+        if right.any():
+            return OK, int(np.argmin(np.where(right, d, np.inf)))
         nearest = int(np.argmin(d))
         if near.any():
             return FLIP, nearest
@@ -123,9 +123,8 @@ def label_against_gt(dataset: Path, estimates: Sequence[Estimate], split: str = 
     track_ids: dict[tuple, int] = {}
     for sid, images in _by_image(estimates).items():
         scene = layout.scene(sid)
-        missing = missing_files_error(scene.scene_gt, what=f"scene {sid}") if not scene.scene_gt.is_file() else None
-        if missing:
-            raise UserError(missing)
+        if not scene.scene_gt.is_file():
+            raise UserError(missing_files_error(scene.scene_gt, what=f"scene {sid}"))
         gt = read_scene_gt(scene.scene_gt)
         info = read_scene_gt_info(scene.scene_gt_info) if scene.scene_gt_info.is_file() else {}
         present = {g.obj_id for rows in gt.values() for g in rows}
@@ -149,13 +148,13 @@ def label_against_gt(dataset: Path, estimates: Sequence[Estimate], split: str = 
     return _labelled(estimates, kind, visib, track)
 
 
-def _labelled(estimates: Sequence[Estimate], kind, visib, track, n_px=None) -> LabelledEstimates:
+def _labelled(estimates: Sequence[Estimate], kind, visib, track) -> LabelledEstimates:
+    """Labelled estimates without pixel counts (NaN: the caller adds the sidecar's)."""
     return LabelledEstimates(
         scene_id=np.array([e.scene_id for e in estimates], np.int64),
         im_id=np.array([e.im_id for e in estimates], np.int64),
         obj_id=np.array([e.obj_id for e in estimates], np.int64),
-        n_px=np.full(len(estimates), np.nan) if n_px is None else np.asarray(n_px, float),
-        visib=visib, kind=kind, track=track)
+        n_px=np.full(len(estimates), np.nan), visib=visib, kind=kind, track=track)
 
 
 def _instances(t_w: np.ndarray, R_w: np.ndarray, im_ids: np.ndarray, n_frames: int,
@@ -184,6 +183,7 @@ def label_against_median(estimates: Sequence[Estimate], T_wc: dict[tuple[int, in
     n = len(estimates)
     kind = np.zeros(n, np.int64)
     track = np.full(n, -1, np.int64)
+    track_ids: dict[tuple, int] = {}
     for sid, images in _by_image(estimates).items():
         idx = np.array([k for ks in images.values() for k in ks])
         missing = [im for im in images if (sid, im) not in T_wc]
@@ -193,19 +193,21 @@ def label_against_median(estimates: Sequence[Estimate], T_wc: dict[tuple[int, in
         T_w = np.array([T_wc[(sid, estimates[k].im_id)] @ estimates[k].T_co for k in idx])
         labels = np.array([estimates[k].obj_id for k in idx])
         ims = np.array([estimates[k].im_id for k in idx])
-        inst: dict[int, list] = {}
+        # per label: its instances' reference translations and rotations, and the other labels' translations
+        refs: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         for lab in np.unique(labels):
             m = labels == lab
-            inst[int(lab)] = _instances(T_w[m, :3, 3], T_w[m, :3, :3], ims[m], len(images), min_support)
+            found = _instances(T_w[m, :3, 3], T_w[m, :3, :3], ims[m], len(images), min_support)
+            refs[int(lab)] = (np.array([t for t, _ in found]).reshape(-1, 3),
+                              np.array([R for _, R in found]).reshape(-1, 3, 3))
+        others = {lab: np.concatenate([t for o, (t, _) in refs.items() if o != lab] or [np.zeros((0, 3))])
+                  for lab in refs}
         for row, k in enumerate(idx):
             lab = int(labels[row])
-            same = inst[lab]
-            same_t = np.array([t for t, _ in same]).reshape(-1, 3)
-            same_R = np.array([R for _, R in same]).reshape(-1, 3, 3)
-            other_t = np.array([t for o, v in inst.items() if o != lab for t, _ in v]).reshape(-1, 3)
-            kd, j = classify(T_w[row, :3, 3], T_w[row, :3, :3], same_t, same_R, other_t, bool(same))
+            same_t, same_R = refs[lab]
+            kd, j = classify(T_w[row, :3, 3], T_w[row, :3, :3], same_t, same_R, others[lab], len(same_t) > 0)
             kind[k] = kd
-            track[k] = hash((sid, lab, j)) & 0x7FFFFFFF
+            track[k] = track_ids.setdefault((sid, lab, j), len(track_ids))
     return _labelled(estimates, kind, np.full(n, np.nan), track)
 
 
@@ -313,7 +315,7 @@ def wrong_report(csv: Path, dataset: Path | None = None, reference: str = "auto"
         lab = label_against_gt(Path(dataset), estimates, split)
     else:
         lab = label_against_median(estimates, _camera_poses(sidecar), min_support)
-    lab = LabelledEstimates(lab.scene_id, lab.im_id, lab.obj_id, n_px, lab.visib, lab.kind, lab.track)
+    lab = replace(lab, n_px=n_px)
     return {"csv": str(csv), "dataset": None if dataset is None else str(dataset), "reference": reference,
             "thresholds": {"mm": WRONG_MM, "deg": WRONG_DEG}, "figures": wrong_figures(lab),
             "real": REAL_COSYPOSE_WRONG}
