@@ -72,5 +72,20 @@ def assign(cost: np.ndarray, method: str = "hungarian") -> list[tuple[int, int]]
     return [(int(i), int(j)) for i, j in zip(rows, cols, strict=True) if finite[i, j]]
 
 
+def assign_tiered(cost: np.ndarray, first: np.ndarray, method: str = "hungarian") -> list[tuple[int, int]]:
+    """:func:`assign` in two rounds: the tracks where ``first`` (bool (n,)) holds, then the others among the
+    measurements left; (measurement, track) pairs with indices into ``cost`` (m, n)."""
+    first = np.asarray(first, dtype=bool)
+    if first.all() or not first.any():
+        return assign(cost, method)
+    a, b = np.nonzero(first)[0], np.nonzero(~first)[0]
+    pairs = [(i, int(a[j])) for i, j in assign(cost[:, a], method)]
+    taken = {i for i, _ in pairs}
+    rest = np.array([i for i in range(cost.shape[0]) if i not in taken], dtype=np.int64)
+    if len(rest):
+        pairs += [(int(rest[i]), int(b[j])) for i, j in assign(cost[np.ix_(rest, b)], method)]
+    return pairs
+
+
 def deg(x: float) -> float:
     return math.radians(x)

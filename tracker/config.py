@@ -115,11 +115,15 @@ class GraphConfig:
 class AssociationConfig:
     """Per-label gating. ``gate_t`` (m) and ``gate_r_deg`` (degrees): hard gates between the predicted track
     pose and the measurement; among gated tracks the Mahalanobis distance with the measurement covariance
-    decides. ``assignment``: ``hungarian`` (globally optimal one-to-one) or ``greedy`` (nearest first)."""
+    decides. ``assignment``: ``hungarian`` (globally optimal one-to-one) or ``greedy`` (nearest first).
+    ``established_min_meas``: tracks with at least this many measurements are assigned first, and younger tracks
+    only get the measurements they leave, so a young track started beside an established one (often from its
+    own measurement after a miss) cannot take its measurements; 0 (the paper's) assigns all tracks at once."""
 
     gate_t: Float = Field(0.1, ge=0.0)
     gate_r_deg: Float = Field(10.0, ge=0.0)
     assignment: Literal["hungarian", "greedy"] = "hungarian"
+    established_min_meas: Int = Field(0, ge=0)
 
 
 @config_model

@@ -19,7 +19,7 @@ import gtsam
 import numpy as np
 
 from posebop.geometry import rotation_error
-from tracker.association import assign, gated_costs
+from tracker.association import assign, assign_tiered, gated_costs
 from tracker.config import TrackerConfig
 from tracker.covariance import (
     camera_cov,
@@ -272,7 +272,12 @@ class Tracker:
                                                                  t - tr.t_last) for tr in tracks])
                 info = np.linalg.inv(covs)
                 cost = gated_costs(T_pred, T_meas, info, cfg.association.gate_t, gate_r)
-                pairs = assign(cost, cfg.association.assignment)
+                k = cfg.association.established_min_meas
+                if k > 0:
+                    pairs = assign_tiered(cost, np.array([tr.n_meas >= k for tr in tracks]),
+                                          cfg.association.assignment)
+                else:
+                    pairs = assign(cost, cfg.association.assignment)
             matched = set()
             for mi, ti in pairs:
                 matched.add(mi)

@@ -99,3 +99,33 @@ def test_min_meas_confirms_a_track_after_that_many_measurements_and_unconfirmed_
     assert valid.tolist() == [True, False]
     assert OutputConfig().min_meas == 0 and all(load_preset(p).output.min_meas == 0 for p in
                                                 ("const-velocity-recall", "const-pose-precision"))
+
+
+def test_established_tracks_are_assigned_first_when_configured():
+    # an established track at x = 0 and a young one at x = 0.03 (started by a duplicate); the next measurement
+    # at x = 0.02 is nearer the young track: by default it takes it, with association.established_min_meas the
+    # established track does
+    cfg = load_preset("const-pose-recall")
+
+    def run(k):
+        c = dataclasses.replace(cfg, association=dataclasses.replace(cfg.association, established_min_meas=k))
+        tr = Tracker(c, RADIUS)
+        for i in range(20):
+            tr.update(i / FPS, np.eye(4), [det(1, pose((0.0, 0.0, 0.6)))])
+        tr.update(20 / FPS, np.eye(4), [det(1, pose((0.0, 0.0, 0.6))), det(1, pose((0.03, 0.0, 0.6)))])
+        tr.update(21 / FPS, np.eye(4), [det(1, pose((0.02, 0.0, 0.6)))])
+        return sorted(s.n_meas for s in tr.predict(21 / FPS))
+
+    assert cfg.association.established_min_meas == 0
+    assert run(0) == [2, 21]  # the young track took it
+    assert run(5) == [1, 22]  # the established one did
+    assert run(50) == [2, 21]  # no track is established yet: one assignment over all, as by default
+
+
+def test_tiered_assignment_gives_the_first_tracks_their_pick():
+    from tracker.association import assign_tiered
+
+    cost = np.array([[1.0, 0.5], [np.inf, 3.0]])  # measurement 0 is nearer track 1; only track 1 gates m 1
+    assert sorted(assign_tiered(cost, np.array([True, True]))) == [(0, 0), (1, 1)]
+    assert sorted(assign_tiered(cost, np.array([False, True]))) == [(0, 1)]
+    assert sorted(assign_tiered(cost, np.array([True, False]))) == [(0, 0), (1, 1)]
