@@ -3,7 +3,8 @@
 Run: ``PYTHONPATH=. .venv/bin/python benchmarks/bench_tracker.py [--frames 3000] [--objects 10]``. Prints a
 Markdown table (times in ms, predict in microseconds per track). ``--output KEY=VALUE ...`` (e.g.
 ``hold_s=0.1 suppress_prefer=measurements``) adds, after each preset's row, a row of the same preset with those
-``output`` options, in the same run (a same-run baseline).
+``output`` options, in the same run (a same-run baseline); ``SECTION.KEY=VALUE`` sets another section's option
+(e.g. ``association.established_min_meas=5``).
 """
 
 from __future__ import annotations
@@ -24,8 +25,10 @@ from tracker.types import Detection
 def run(preset: str, n_obj: int, n_frames: int, seed: int = 0, output: dict | None = None) -> dict:
     rng = np.random.default_rng(seed)
     cfg = load_preset(preset)
-    if output:
-        cfg = dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, **output))
+    for key, value in (output or {}).items():
+        section, _, name = key.rpartition(".")
+        section = section or "output"
+        cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), **{name: value})})
     tr = Tracker(cfg, {1: 0.05})
     T0 = [se3_exp(np.r_[rng.normal(size=3), 0.25 * i - 1.2, 0.0, 1.0]) for i in range(n_obj)]
     tw = [np.r_[rng.normal(0, 0.2, 3), rng.normal(0, 0.05, 3)] for _ in range(n_obj)]
@@ -64,7 +67,8 @@ def main() -> None:
     output = {}
     for item in args.output:
         key, _, value = item.partition("=")
-        default = getattr(load_preset(args.presets[0]).output, key)
+        section, _, name = key.rpartition(".")
+        default = getattr(getattr(load_preset(args.presets[0]), section or "output"), name)
         output[key] = type(default)(value)
     print(f"{args.objects} objects, {args.frames} frames at 30 fps, H = horizon of each preset\n")
     print("| preset | tracks | update median (ms) | update p99 (ms) | predict (us/track) | "

@@ -32,8 +32,10 @@ import numpy as np
 from posebop.errors import UserError
 from posebop.geometry import invert
 from posebop.results import Estimate
+from research import oracle_ablation
 from research.experiments import OperatingPoint, recall_precision
 from research.fronts import GRID, ProjectOutputs, front_gap, front_summary, sweep_points
+from research.oracle_ablation import best_candidate  # noqa: F401 (the harness's rule, used by _run)
 
 # What their ablation script sets (its ``base_params`` for static and its commented-out dynamic set), as fields
 # of their ``GlobalParams``: SynthHOPEStatic = constant pose, SynthHOPEDynamic = constant velocity.
@@ -55,6 +57,7 @@ AUTHORS_POINTS: dict[str, dict[str, float]] = {
 INTEGRATION_VARIANCE = 1e-8
 CAMERA_COVARIANCE = 1e-6  # their driver's camera prior, times I(6)
 CAMERAS = ("measured", "true")
+ALL = "project, presets and candidate"  # the front of the project's shipped presets and candidate together
 MODEL_OF = {"SynthHOPEStatic": "const-pose", "SynthHOPEDynamic": "const-velocity"}
 
 
@@ -451,12 +454,16 @@ def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping]
         pooled: list[OperatingPoint] = []
         for preset in PROJECT_PRESETS[inp.model]:
             outs, csv = runner.project(preset, scenes, camera)
-            pooled += runner.sweep(f"project {preset} {camera}",
+            pooled += runner.sweep(f"project {preset} {camera} {csv.name}",
                                    lambda tt, tr, o=outs: o.estimates(tt, tr, runner.radius), scenes)
             csvs[f"project {preset}{cam}"] = str(csv)
         sweeps[f"project{cam}"] = pooled
+        every = list(pooled)
         for row in candidates:
-            sweeps[f"{row['tracker']}, {row['label']}{cam}"] = candidate_sweep(runner, row, scenes, camera)
+            sweeps[f"{row['tracker']}, {row['label']}{cam}"] = got = candidate_sweep(runner, row, scenes, camera)
+            every += got if row["tracker"] == "project" else []
+        if candidates:  # the project's front over its shipped presets and the candidates together
+            sweeps[f"{ALL}{cam}"] = every
     for label, (r, p) in zip(csvs, runner.score([Path(c) for c in csvs.values()], scenes), strict=True):
         points[label] = (r, p)
     recalls = np.round(per_frame[0] - 0.10 + 0.02 * np.arange(int(round((1.1 - per_frame[0]) / 0.02))), 3)
@@ -468,71 +475,39 @@ def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping]
             "points": {k: {"recall": r, "precision": p, "csv": csvs[k]} for k, (r, p) in points.items()},
             "gap": {cam.lstrip(", ") or "measured camera": [
                 {"recall": float(r), "project": a, "authors": b}
-                for r, a, b in front_gap(sweeps[f"project{cam}"], sweeps[f"authors{cam}"], recalls)]
+                for r, a, b in front_gap(sweeps.get(f"{ALL}{cam}", sweeps[f"project{cam}"]), sweeps[f"authors{cam}"],
+                                         recalls)]
                 for cam in ("", ", true camera")}}
 
 
 def ablation_rows(model: str) -> list[dict]:
-    """The candidates of the ablation, per tracker: ``run`` changes (a new run), ``output`` changes (the same
-    run, another output rule). The first row of each tracker is its own reference setting."""
-    recall_preset = PROJECT_PRESETS[model][0]
-    deg = math.pi / 180
-    return [
-        {"tracker": "authors", "label": "their settings (gate 10 deg, overlap 0.05 m, track age 1 s)"},
-        {"tracker": "authors", "label": "true camera poses", "camera": "true"},
-        {"tracker": "authors", "label": "rotation gate 30 deg", "run": {"outlier_rejection_treshold_rot": 30 * deg}},
-        {"tracker": "authors", "label": "no overlap rejection", "output": {"reject_overlaps": 0.0}},
-        {"tracker": "authors", "label": "overlap radius 0.10 m", "output": {"reject_overlaps": 0.10}},
-        {"tracker": "authors", "label": "output after 5 measurements", "output": {"min_meas": 5}},
-        {"tracker": "authors", "label": "output after 10 measurements", "output": {"min_meas": 10}},
-        {"tracker": "authors", "label": "track age 0.5 s", "run": {"max_track_age": 0.5}},
-        {"tracker": "project", "label": f"{recall_preset} settings", "preset": recall_preset},
-        {"tracker": "project", "label": "true camera poses", "preset": recall_preset, "camera": "true"},
-        {"tracker": "project", "label": "rotation gate 10 deg", "preset": recall_preset,
-         "run": {"association": {"gate_r_deg": 10.0}}},
-        {"tracker": "project", "label": "camera sigmas 1 mm / 1 mrad (the authors' prior)", "preset": recall_preset,
-         "run": {"camera": {"sigma_t": 1e-3, "sigma_r": 1e-3}}},
-        {"tracker": "project", "label": "no duplicate suppression", "preset": recall_preset,
-         "output": {"suppress": False}},
-        {"tracker": "project", "label": "output after 3 measurements", "preset": recall_preset,
-         "output": {"min_meas": 3}},
-        {"tracker": "project", "label": "output after 5 measurements", "preset": recall_preset,
-         "output": {"min_meas": 5}},
-        {"tracker": "project", "label": "output after 10 measurements", "preset": recall_preset,
-         "output": {"min_meas": 10}},
-        {"tracker": "project", "label": "rotation gate 10 deg, output after 5 measurements", "preset": recall_preset,
-         "run": {"association": {"gate_r_deg": 10.0}}, "output": {"min_meas": 5}},
-        {"tracker": "project", "label": "rotation gate 10 deg, output after 10 measurements", "preset": recall_preset,
-         "run": {"association": {"gate_r_deg": 10.0}}, "output": {"min_meas": 10}},
-        {"tracker": "project", "label": "initial twist sigma 10 m/s, 10 rad/s (the authors' prior)",
-         "preset": recall_preset, "run": {"motion": {"init_velocity_sigma_t": 10.0, "init_velocity_sigma_r": 10.0}}},
-        {"tracker": "project", "label": "initial twist sigma 10, rotation gate 10 deg", "preset": recall_preset,
-         "run": {"motion": {"init_velocity_sigma_t": 10.0, "init_velocity_sigma_r": 10.0},
-                 "association": {"gate_r_deg": 10.0}}},
-        {"tracker": "project", "label": "track age 0.5 s", "preset": recall_preset,
-         "run": {"tracks": {"max_unseen_s": 0.5}}},
-        {"tracker": "project", "label": f"{PROJECT_PRESETS[model][1]} settings", "preset": PROJECT_PRESETS[model][1]},
-    ]
+    """The ablation's candidates (:func:`research.oracle_ablation.ablation_rows`) with the shipped presets."""
+    return oracle_ablation.ablation_rows(model, PROJECT_PRESETS)
 
 
 def candidate_sweep(runner: Runner, row: Mapping, scenes: Sequence[int], camera: str | None = None
                     ) -> list[OperatingPoint]:
     """The full sweep of one candidate (a row of :func:`ablation_rows`) on ``scenes``; ``camera`` overrides
     the row's camera input."""
-    own = row.get("camera", "measured")
-    tag = f"ablation {dict(row) if camera in (None, own) else dict(row, camera=camera)}"
-    camera = camera or own
+    camera = camera or row.get("camera", "measured")
+    # what the sweep depends on, not the label: rows that share a run and a rule share one sweep
+    tag = f"ablation {({k: v for k, v in row.items() if k != 'label'}, camera)}"
     o = dict(row.get("output", {}))
+    counts = o.get("min_meas", 0)
+    if isinstance(counts, (list, tuple)):  # a pooled row: one sweep per confirmation count, one front
+        return [p for n in counts for p in candidate_sweep(
+            runner, {**row, "output": {**o, "min_meas": n}}, scenes, camera)]
     if row["tracker"] == "authors":
         run = runner.authors(scenes, camera, row.get("run"))
 
         def make(tt: float, tr: float) -> list[Estimate]:
-            return run.estimates(tt, tr, o.get("reject_overlaps"), o.get("min_meas", 0))
+            return run.estimates(tt, tr, o.get("reject_overlaps"), counts)
     else:
         prun, _ = runner.project(row["preset"], scenes, camera, row.get("run"))
+        support = tuple(o["support"]) if o.get("support") else None
 
         def make(tt: float, tr: float) -> list[Estimate]:
-            return prun.estimates(tt, tr, runner.radius, o.get("min_meas", 0), o.get("suppress", True))
+            return prun.estimates(tt, tr, runner.radius, counts, o.get("suppress", True), support=support)
     return runner.sweep(tag, make, scenes)
 
 
@@ -551,18 +526,6 @@ def ablation(runner: Runner, scenes: Sequence[int], rows: Sequence[dict] | None 
                    f"{_f(s['recall_at_per_frame_precision'])}")
     return {"dataset": inp.name, "model": inp.model, "scenes": list(scenes),
             "per_frame": {"recall": per_frame[0], "precision": per_frame[1]}, "rows": out}
-
-
-def best_candidate(abl: Mapping) -> dict | None:
-    """The project candidate of an ablation with the highest precision at the per-frame recall (ties: the
-    higher recall at the per-frame precision), its camera input the measured one; None when none has any."""
-    rows = [r for r in abl["rows"] if r["tracker"] == "project" and r.get("camera", "measured") == "measured"
-            and r["precision_at_per_frame_recall"] is not None]
-    if not rows:
-        return None
-    best = max(rows, key=lambda r: (r["precision_at_per_frame_recall"], r["recall_at_per_frame_precision"] or 0.0))
-    return {k: v for k, v in best.items() if k not in ("front", "precision_at_per_frame_recall",
-                                                          "recall_at_per_frame_precision")}
 
 
 def _f(x: float | None, digits: int = 3) -> str:

@@ -55,6 +55,10 @@ from tracker.output import confidence_scores, ellipsoid_volumes, output_flags
 # threshold written into a tuned config reads back as the very float the row was scored with.
 TAU_T_GRID = tuple(float(f"{x:.3g}") for x in np.logspace(-10.5, -3.5, 9))  # m^3
 TAU_R_GRID = tuple(float(f"{x:.3g}") for x in np.logspace(-8.0, -1.0, 9))  # rad^3
+# Confirmation counts (``output.min_meas``) swept with the thresholds: a track outputs only from that many
+# measurements on. Most tracks started by a gross error end within a few frames while their first states can
+# already be under the thresholds; the count is the largest lever on precision the authors-oracle ablation found.
+MIN_MEAS_GRID = (0, 5, 10)
 
 # Motion-model variants tried on the tuning scenes, as changes ({section: {key: value}}) to the authors'
 # configuration of the model (``base_config``); the first is that configuration itself. Constant velocity:
@@ -121,8 +125,11 @@ def apply_changes(cfg: TrackerConfig, change: dict) -> TrackerConfig:
     return cfg
 
 
-def with_output(cfg: TrackerConfig, tau_t: float, tau_r: float) -> TrackerConfig:
-    return dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, tau_t=tau_t, tau_r=tau_r))
+def with_output(cfg: TrackerConfig, tau_t: float, tau_r: float, min_meas: int | None = None) -> TrackerConfig:
+    """``cfg`` with the output thresholds (and the confirmation count, when given)."""
+    values = {"tau_t": tau_t, "tau_r": tau_r} if min_meas is None else {"tau_t": tau_t, "tau_r": tau_r,
+                                                                         "min_meas": int(min_meas)}
+    return dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, **values))
 
 
 def variant_label(change: dict) -> str:
@@ -141,6 +148,7 @@ class OperatingPoint:
     tau_r: float
     recall: float
     precision: float
+    min_meas: int = 0  # the confirmation count (output.min_meas) of the point
 
 
 def pareto_front(points: Sequence[OperatingPoint]) -> list[OperatingPoint]:
@@ -185,9 +193,9 @@ class TrackOutputs:
     """Every track state of one or more runs, per frame: enough to re-apply any output thresholds.
 
     ``frames[(scene_id, im_id)]`` = (T_co (n,4,4) in the frame's camera, obj_ids (n,), world positions (n,3),
-    vol_t (n,), vol_r (n,)), tracks in id order, frames sorted. Computed with the same operations as the
-    tracker's ``predict`` and ``run_dataset``, so that :meth:`estimates` gives the very floats ``tracker run``
-    writes at those thresholds.
+    vol_t (n,), vol_r (n,), measurements of each track so far (n,)), tracks in id order, frames sorted.
+    Computed with the same operations as the tracker's ``predict`` and ``run_dataset``, so that :meth:`estimates`
+    gives the very floats ``tracker run`` writes at those thresholds.
     """
 
     frames: dict[tuple[int, int], tuple] = field(default_factory=dict)
@@ -201,42 +209,44 @@ class TrackOutputs:
                 T_cw = {int(i): invert(T) for i, T in zip(scene.camera_im_id, scene.camera_T_wc, strict=True)}
                 per_im: dict[int, list] = {}
                 for tr in scene.tracks.values():  # track-id order, as predict
-                    for im, T, cov in zip(tr.im_id, tr.T_wo, tr.cov, strict=True):
-                        per_im.setdefault(int(im), []).append((tr.obj_id, T, cov))
+                    n_meas = np.cumsum(np.asarray(tr.measured, dtype=np.int64))
+                    for im, T, cov, n in zip(tr.im_id, tr.T_wo, tr.cov, n_meas, strict=True):
+                        per_im.setdefault(int(im), []).append((tr.obj_id, T, cov, int(n)))
                 for im, rows in per_im.items():
                     T_wo = np.stack([r[1] for r in rows])
                     cov = np.stack([r[2] for r in rows])
                     vt, vr = ellipsoid_volumes(cov)  # the tracker's own output volumes
                     T_co = np.stack([T_cw[im] @ T for T in T_wo])
-                    frames[(sid, im)] = (T_co, np.array([r[0] for r in rows]), T_wo[:, :3, 3], vt, vr)
+                    frames[(sid, im)] = (T_co, np.array([r[0] for r in rows]), T_wo[:, :3, 3], vt, vr,
+                                         np.array([r[3] for r in rows], dtype=np.int64))
         return cls(dict(sorted(frames.items())))
 
     def estimates(self, tau_t: float, tau_r: float, radius: dict[int, float], suppress_duplicates: bool = True,
-                  suppress_scale: float = 1.0) -> list[Estimate]:
-        """The tracker's output at thresholds (tau_t, tau_r): confident tracks, same-label duplicates
-        suppressed, scored as the tracker scores them (``time`` -1)."""
+                  suppress_scale: float = 1.0, min_meas: int = 0) -> list[Estimate]:
+        """The tracker's output at thresholds (tau_t, tau_r) and confirmation count ``min_meas``: confident
+        tracks, same-label duplicates suppressed, scored as the tracker scores them (``time`` -1)."""
         out = []
         rule = OutputConfig(tau_t=tau_t, tau_r=tau_r, suppress=suppress_duplicates,
-                            suppress_radius_scale=suppress_scale)
-        for (sid, im), (T_co, obj, pos, vt, vr) in self.frames.items():
-            if not ((vt < tau_t) & (vr < tau_r)).any():
+                            suppress_radius_scale=suppress_scale, min_meas=min_meas)
+        for (sid, im), (T_co, obj, pos, vt, vr, n) in self.frames.items():
+            if not ((vt < tau_t) & (vr < tau_r) & (n >= min_meas)).any():
                 continue
             scores = confidence_scores(vt, vr, tau_t, tau_r)
-            _, keep = output_flags(obj, pos, vt, vr, scores, rule, radius)  # the tracker's output rule
+            _, keep = output_flags(obj, pos, vt, vr, scores, rule, radius, n_meas=n)  # the tracker's output rule
             for i in np.nonzero(keep)[0]:
                 out.append(Estimate(sid, im, int(obj[i]), float(scores[i]), T_co[i], -1.0))
         return out
 
     def estimates_of(self, cfg: TrackerConfig, radius: dict[int, float]) -> list[Estimate]:
         """The output of ``cfg`` (its thresholds and suppression) from these states. The stored states hold no
-        per-track history, so the options that need one (``output.hold_s``, ``output.suppress_prefer``) are
-        refused: run such a config with ``tracker run``."""
+        last-measured volumes, so the options that need them (``output.hold_s``, ``output.suppress_prefer``)
+        are refused: run such a config with ``tracker run``."""
         o = cfg.output
-        if o.hold_s > 0.0 or o.suppress_prefer != OutputConfig.suppress_prefer or o.min_meas > 0:
-            raise UserError(f"{cfg.name}: re-thresholding stored runs applies the paper's output rule only "
-                            "(output.hold_s 0, output.suppress_prefer confidence, output.min_meas 0); track with "
-                            "this config instead")
-        return self.estimates(o.tau_t, o.tau_r, radius, o.suppress, o.suppress_radius_scale)
+        if o.hold_s > 0.0 or o.suppress_prefer != OutputConfig.suppress_prefer:
+            raise UserError(f"{cfg.name}: re-thresholding stored runs applies the paper's output rule and the "
+                            "confirmation count only (output.hold_s 0, output.suppress_prefer confidence); track "
+                            "with this config instead")
+        return self.estimates(o.tau_t, o.tau_r, radius, o.suppress, o.suppress_radius_scale, o.min_meas)
 
 
 # ------------------------------------------------------------------------------------------- evaluation
@@ -254,16 +264,21 @@ def recall_precision(dataset: Path, items: Sequence[Path | tuple[str, Sequence[E
             for r in evaluate(Path(dataset), list(items), settings, engine=engine)]
 
 
+def output_grid() -> list[tuple[float, float, int]]:
+    """The output rules swept: (tau_t, tau_r, min_meas)."""
+    return [(tt, tr, n) for n in MIN_MEAS_GRID for tt in TAU_T_GRID for tr in TAU_R_GRID]
+
+
 def _grid_estimates(outputs: TrackOutputs, radius: dict[int, float]) -> list[tuple[str, list[Estimate]]]:
-    return [(f"t{tt:.3e}r{tr:.3e}", outputs.estimates(tt, tr, radius)) for tt in TAU_T_GRID for tr in TAU_R_GRID]
+    return [(f"t{tt:.3e}r{tr:.3e}n{n}", outputs.estimates(tt, tr, radius, min_meas=n)) for tt, tr, n in output_grid()]
 
 
 def sweeps(dataset: Path, outputs: Sequence[TrackOutputs], radius: dict[int, float], scene_ids: Sequence[int],
            workers: int = 2, extra: Sequence[tuple[str, Sequence[Estimate]]] = (), batch: int = 4,
            ) -> tuple[list[list[OperatingPoint]], list[tuple[float, float]]]:
-    """Recall and precision on ``scene_ids`` at every (tau_t, tau_r) of the grid for each of ``outputs``
-    (evaluated ``batch`` runs per pass: fewer passes, bounded memory), and the scores of ``extra``."""
-    grid = [(tt, tr) for tt in TAU_T_GRID for tr in TAU_R_GRID]
+    """Recall and precision on ``scene_ids`` at every (tau_t, tau_r, min_meas) of the grid for each of
+    ``outputs`` (evaluated ``batch`` runs per pass: fewer passes, bounded memory), and the scores of ``extra``."""
+    grid = output_grid()
     points: list[list[OperatingPoint]] = []
     extra_scores: list[tuple[float, float]] = []
     subs = [TrackOutputs({k: v for k, v in o.frames.items() if k[0] in scene_ids}) for o in outputs]
@@ -277,7 +292,7 @@ def sweeps(dataset: Path, outputs: Sequence[TrackOutputs], radius: dict[int, flo
             extra_scores, scores = scores[:len(extra)], scores[len(extra):]
         for k in range(len(chunk)):
             part = scores[k * len(grid):(k + 1) * len(grid)]
-            points.append([OperatingPoint(tt, tr, r, p) for (tt, tr), (r, p) in zip(grid, part, strict=True)])
+            points.append([OperatingPoint(tt, tr, r, p, n) for (tt, tr, n), (r, p) in zip(grid, part, strict=True)])
     return points, extra_scores
 
 
@@ -439,7 +454,7 @@ def _run_key(cfg: TrackerConfig) -> str:
     """What a run depends on: the config without its output thresholds (they are re-applied afterwards)."""
     d = cfg.to_dict()
     d.pop("name")
-    d["output"] = {k: v for k, v in d["output"].items() if k not in ("tau_t", "tau_r")}
+    d["output"] = {k: v for k, v in d["output"].items() if k not in ("tau_t", "tau_r", "min_meas")}
     return json.dumps(d, sort_keys=True)
 
 
@@ -507,7 +522,7 @@ def tune_dataset(setup: ExperimentSetup, out_dir: Path, workers: int = 2,
         for kind in (("recall",) if g == SHORT else KINDS):
             op, vi = chosen[kind], which[kind]
             met = meets_rule(kind, op, pf_tune)
-            cfg = with_output(config_of(g, groups[g][vi]), op.tau_t, op.tau_r)
+            cfg = with_output(config_of(g, groups[g][vi]), op.tau_t, op.tau_r, op.min_meas)
             tag = SHORT if g == SHORT else f"{g}-{kind}"
             label = SHORT if g == SHORT else f"{g} ({kind})"
             result["rows"].append({
@@ -515,7 +530,8 @@ def tune_dataset(setup: ExperimentSetup, out_dir: Path, workers: int = 2,
                 "variant_label": variant_label(groups[g][vi]), "config": _config_dict(cfg),
                 "tuning": {"recall": op.recall, "precision": op.precision}, "met": met,
                 "fallback": None if met else fallback_text(kind, pf_tune)})
-            log(f"  {label}: [{variant_label(groups[g][vi])}] tau_t {op.tau_t:.3g} tau_r {op.tau_r:.3g} (tuning: "
+            log(f"  {label}: [{variant_label(groups[g][vi])}] tau_t {op.tau_t:.3g} tau_r {op.tau_r:.3g} min_meas "
+                f"{op.min_meas} (tuning: "
                 f"recall {op.recall:.3f} precision {op.precision:.3f}{'' if met else '; rule not met'})")
     result["seconds"] = time.perf_counter() - t0
     return result
@@ -627,7 +643,8 @@ def _tuned_header(setup: ExperimentSetup, tuning: dict, row: dict, seeds: dict) 
         f"{tuning['tune_scenes']} (per-frame recall {pf['recall']:.4f}, precision {pf['precision']:.4f} there); "
         f"rule {row['kind']}-oriented ({rule}): {outcome}.{window} Values: preset {base} with motion variant "
         f"[{row['variant_label']}] and the sweep's thresholds tau_t {c['tau_t']:.3g} m^3, tau_r {c['tau_r']:.3g} "
-        f"rad^3 (tuning recall {row['tuning']['recall']:.4f}, precision {row['tuning']['precision']:.4f}). Scored on "
+        f"rad^3, output from measurement {max(c.get('min_meas', 0), 1)} on (tuning recall "
+        f"{row['tuning']['recall']:.4f}, precision {row['tuning']['precision']:.4f}). Scored on "
         f"scenes {tuning['test_scenes']}: results/experiments.md.",
         "Use: tracker run DATASET --detections CSV --config THIS_FILE --out OUT.csv",
     ]
@@ -777,7 +794,8 @@ def write_report(results: Sequence[dict], out_dir: Path, commands: Sequence[str]
         for row in r["rows"]:
             c = row["config"]["output"]
             text.append(f"- {row['label']}{' ' + MARK if not row['met'] else ''}: [{row['variant_label']}] tau_t "
-                        f"{c['tau_t']:.3g}, tau_r {c['tau_r']:.3g} (tuning recall {row['tuning']['recall']:.3f}, "
+                        f"{c['tau_t']:.3g}, tau_r {c['tau_r']:.3g}, min_meas {c.get('min_meas', 0)} (tuning recall "
+                        f"{row['tuning']['recall']:.3f}, "
                         f"precision {row['tuning']['precision']:.3f}): "
                         f"`{Path(out_text) / 'tuned' / (r['estimator'] + '_' + r['dataset'] + '_' + row['tag'])}.yaml`")
         text.append("")
@@ -846,7 +864,7 @@ def run_ablation(setup: ExperimentSetup, tuning: dict, scored: dict, out_dir: Pa
             name = f"{label} ({kind})"
             chosen[name] = {**dataclasses.asdict(op), "met": meets_rule(kind, op, pf)}
             csv = folder / _csv_name(f"ablation{i}{kind}", setup.name)
-            write_results(csv, outs.estimates(op.tau_t, op.tau_r, radius))
+            write_results(csv, outs.estimates(op.tau_t, op.tau_r, radius, min_meas=op.min_meas))
             items.append(csv)
             names.append(name)
     scores = recall_precision(setup.dataset, items, score, workers)
@@ -911,7 +929,7 @@ def _tuning_key(setup: ExperimentSetup) -> dict:
             "models": {m: base_config(m).to_dict() for m in setup.models}, "main": setup.main_model,
             "short_horizon": SHORT_HORIZON, "variants": {m: list(setup.variants_of(m)) for m in setup.models},
             "n_tune": setup.n_tune, "score_scenes": setup.score_scenes, "fit_covariance": setup.fit_covariance,
-            "grid": [TAU_T_GRID, TAU_R_GRID]}
+            "grid": [TAU_T_GRID, TAU_R_GRID, MIN_MEAS_GRID]}
 
 
 def _scoring_key(setup: ExperimentSetup, tuning: dict) -> dict:

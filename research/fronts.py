@@ -26,11 +26,16 @@ TAU_R_FRONT = tuple(float(f"{x:.3g}") for x in np.logspace(-8.0, -1.0, 13))  # r
 GRID = tuple((tt, tr) for tt in TAU_T_FRONT for tr in TAU_R_FRONT)
 
 
+# the support rules an ablation can re-apply: at least k measurements within the last w seconds, k one of these
+SUPPORT_K = (1, 3, 5, 10)
+
+
 @dataclass
 class ProjectOutputs:
     """The project tracker's per-frame track states of a run (its ``.h5``), with each track's measurement count
     so far: ``frames[(scene_id, im_id)]`` = (T_co (n,4,4), obj_ids (n,), world positions (n,3), vol_t (n,),
-    vol_r (n,), n_meas (n,)), tracks in id order (as ``Tracker.predict``)."""
+    vol_r (n,), n_meas (n,), support ages (n, len(SUPPORT_K)): seconds since the track's k-th newest measurement,
+    inf with fewer), tracks in id order (as ``Tracker.predict``)."""
 
     frames: dict[tuple[int, int], tuple] = field(default_factory=dict)
 
@@ -41,25 +46,37 @@ class ProjectOutputs:
             T_cw = {int(i): invert(T) for i, T in zip(scene.camera_im_id, scene.camera_T_wc, strict=True)}
             per_im: dict[int, list] = {}
             for tr in scene.tracks.values():
-                n_meas = np.cumsum(np.asarray(tr.measured, dtype=np.int64))
-                for im, T, cov, n in zip(tr.im_id, tr.T_wo, tr.cov, n_meas, strict=True):
-                    per_im.setdefault(int(im), []).append((tr.obj_id, T, cov, int(n)))
+                measured = np.asarray(tr.measured, dtype=bool)
+                n_meas = np.cumsum(measured.astype(np.int64))
+                t_meas = np.asarray(tr.t)[measured]
+                ages = np.full((len(n_meas), len(SUPPORT_K)), np.inf)
+                for c, k in enumerate(SUPPORT_K):
+                    ok = n_meas >= k
+                    ages[ok, c] = np.asarray(tr.t)[ok] - t_meas[n_meas[ok] - k]
+                for im, T, cov, n, a in zip(tr.im_id, tr.T_wo, tr.cov, n_meas, ages, strict=True):
+                    per_im.setdefault(int(im), []).append((tr.obj_id, T, cov, int(n), a))
             for im, rows in per_im.items():
                 T_wo = np.stack([r[1] for r in rows])
                 vt, vr = ellipsoid_volumes(np.stack([r[2] for r in rows]))
                 frames[(scene.scene_id, im)] = (np.stack([T_cw[im] @ T for T in T_wo]),
                                                 np.array([r[0] for r in rows]), T_wo[:, :3, 3], vt, vr,
-                                                np.array([r[3] for r in rows]))
+                                                np.array([r[3] for r in rows]), np.stack([r[4] for r in rows]))
         return cls(dict(sorted(frames.items())))
 
     def estimates(self, tau_t: float, tau_r: float, radius: Mapping[int, float], min_meas: int = 0,
-                  suppress: bool = True, suppress_scale: float = 1.0) -> list[Estimate]:
+                  suppress: bool = True, suppress_scale: float = 1.0, support: tuple[int, float] | None = None
+                  ) -> list[Estimate]:
         """The tracker's output rule (``tracker.output.output_flags``) at (tau_t, tau_r) with ``output.min_meas``
-        = ``min_meas`` (0: the paper's rule)."""
+        = ``min_meas`` (0: the paper's rule); ``support`` (k, w), an ablation the tracker does not have: only
+        tracks with at least k measurements (k in ``SUPPORT_K``) in the last w seconds are confident (the others
+        neither output nor suppress, as unconfirmed tracks)."""
         rule = OutputConfig(tau_t=tau_t, tau_r=tau_r, suppress=suppress, suppress_radius_scale=suppress_scale,
                             min_meas=min_meas)
+        col = None if support is None else SUPPORT_K.index(int(support[0]))
         out = []
-        for (sid, im), (T_co, obj, pos, vt, vr, n) in self.frames.items():
+        for (sid, im), (T_co, obj, pos, vt, vr, n, ages) in self.frames.items():
+            if col is not None:  # stamps like k / 30 s do not difference exactly
+                vt = np.where(ages[:, col] <= support[1] + 1e-9, vt, np.inf)
             if not ((vt < tau_t) & (vr < tau_r) & (n >= min_meas)).any():
                 continue
             scores = confidence_scores(vt, vr, tau_t, tau_r)

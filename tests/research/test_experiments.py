@@ -181,8 +181,8 @@ def test_rethresholding_a_stored_run_gives_the_trackers_csv_exactly(tmp_path):
     loose = with_output(load_preset("authors-const-pose-recall"), 1e-3, 1e-1)
     run_dataset(root, csv, loose, tmp_path / "loose_Exp-test.csv")
     outputs = TrackOutputs.from_h5(tmp_path / "loose_Exp-test.h5")
-    for tau_t, tau_r in ((1e-3, 1e-1), (1e-4, 1e-2), (3e-6, 2e-3)):
-        cfg = with_output(loose, tau_t, tau_r)
+    for tau_t, tau_r, n in ((1e-3, 1e-1, 0), (1e-4, 1e-2, 0), (3e-6, 2e-3, 0), (1e-3, 1e-1, 4)):
+        cfg = with_output(loose, tau_t, tau_r, n)  # n: the confirmation count output.min_meas
         direct = tmp_path / "direct_Exp-test.csv"
         run_dataset(root, csv, cfg, direct)
         again = tmp_path / "again_Exp-test.csv"

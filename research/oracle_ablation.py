@@ -1,0 +1,109 @@
+"""The ablation of the authors-oracle comparison: the candidate levers of both trackers, each a full
+output-threshold sweep on the tuning scenes, and the rule that picks the project's candidate for the held-out
+scenes.
+
+A row: ``tracker`` (``authors`` / ``project``), ``label``, ``preset`` (project), ``camera`` (``measured`` /
+``true``), ``run`` (changes that need a new run: their ``GlobalParams`` fields, or the project's
+{section: {key: value}}) and ``output`` (another output rule on the same run: ``min_meas`` (an int, or a list
+whose sweeps are pooled into one front), ``support`` (k, w), ``suppress``, ``reject_overlaps``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+from research.fronts import precision_at_recall
+
+# the confirmation counts whose sweeps a pooled row joins (min_meas is an output-rule parameter like the
+# thresholds: its sweep is part of the front)
+POOLED_MIN_MEAS = [0, 3, 5, 10]
+LOOSE_TWIST = {"init_velocity_sigma_t": 10.0, "init_velocity_sigma_r": 10.0}  # the authors' new-track prior
+
+
+def _authors_rows() -> list[dict]:
+    deg = math.pi / 180
+    return [
+        {"tracker": "authors", "label": "their settings (gate 10 deg, overlap 0.05 m, track age 1 s)"},
+        {"tracker": "authors", "label": "true camera poses", "camera": "true"},
+        {"tracker": "authors", "label": "rotation gate 30 deg", "run": {"outlier_rejection_treshold_rot": 30 * deg}},
+        {"tracker": "authors", "label": "no overlap rejection", "output": {"reject_overlaps": 0.0}},
+        {"tracker": "authors", "label": "overlap radius 0.10 m", "output": {"reject_overlaps": 0.10}},
+        {"tracker": "authors", "label": "output after 5 measurements", "output": {"min_meas": 5}},
+        {"tracker": "authors", "label": "output after 10 measurements", "output": {"min_meas": 10}},
+        {"tracker": "authors", "label": f"output after {'/'.join(map(str, POOLED_MIN_MEAS))} measurements, pooled",
+         "output": {"min_meas": POOLED_MIN_MEAS}},
+        {"tracker": "authors", "label": "track age 0.5 s", "run": {"max_track_age": 0.5}},
+    ]
+
+
+def ablation_rows(model: str, presets: Mapping[str, Sequence[str]]) -> list[dict]:
+    """The candidates of the ablation, per tracker (``presets``: model -> the project's (recall, precision)
+    presets). The first row of each tracker is its own reference setting."""
+    ref = presets[model][0]
+    pooled = f"output after {'/'.join(map(str, POOLED_MIN_MEAS))} measurements, pooled"
+    velocity = model == "const-velocity"
+
+    def p(label: str, **kw) -> dict:
+        return {"tracker": "project", "label": label, "preset": ref, **kw}
+
+    rows = [
+        p(f"{ref} settings"),
+        p("true camera poses", camera="true"),
+        p("rotation gate 10 deg", run={"association": {"gate_r_deg": 10.0}}),
+        p("rotation gate 30 deg", run={"association": {"gate_r_deg": 30.0}}),
+        p("camera sigmas 1 mm / 1 mrad (the authors' prior)", run={"camera": {"sigma_t": 1e-3, "sigma_r": 1e-3}}),
+        p("no duplicate suppression", output={"suppress": False}),
+        p("output after 3 measurements", output={"min_meas": 3}),
+        p("output after 5 measurements", output={"min_meas": 5}),
+        p("output after 10 measurements", output={"min_meas": 10}),
+        p(pooled, output={"min_meas": POOLED_MIN_MEAS}),
+        p("support: measured in the last 0.1 s", output={"support": (1, 0.1)}),
+        p("support: 5 measurements in the last 0.33 s", output={"support": (5, 0.33)}),
+        p("established tracks assigned first (5 measurements)", run={"association": {"established_min_meas": 5}}),
+        p(f"established tracks assigned first (5), {pooled}", run={"association": {"established_min_meas": 5}},
+          output={"min_meas": POOLED_MIN_MEAS}),
+        p("smoother horizon 10 states", run={"graph": {"horizon": 10}}),
+        p("track age 0.5 s", run={"tracks": {"max_unseen_s": 0.5}}),
+    ]
+    if velocity:
+        twist = {"motion": LOOSE_TWIST}
+        rows += [
+            p("initial twist sigma 10 m/s, 10 rad/s (the authors' prior)", run=twist),
+            p("initial twist sigma 10, output after 5 measurements", run=twist, output={"min_meas": 5}),
+            p(f"initial twist sigma 10, {pooled}", run=twist, output={"min_meas": POOLED_MIN_MEAS}),
+            p("initial twist sigma 10, rotation gate 15 deg", run={**twist, "association": {"gate_r_deg": 15.0}}),
+            p(f"initial twist sigma 10, rotation gate 15 deg, {pooled}",
+              run={**twist, "association": {"gate_r_deg": 15.0}}, output={"min_meas": POOLED_MIN_MEAS}),
+            p("initial twist sigma 10, rotation gate 30 deg", run={**twist, "association": {"gate_r_deg": 30.0}}),
+        ]
+    rows.append({"tracker": "project", "label": f"{presets[model][1]} settings", "preset": presets[model][1]})
+    return _authors_rows() + rows
+
+
+def front_levels(per_frame_recall: float) -> list[float]:
+    """The recall levels a front is compared at: from the per-frame recall - 0.10 up, every 0.02 for 0.24."""
+    return [round(per_frame_recall - 0.10 + 0.02 * i, 3) for i in range(13)]
+
+
+def front_score(front: Sequence[Sequence[float]], levels: Sequence[float]) -> float:
+    """Mean over ``levels`` of the front's best precision at recall >= the level (0 where it does not reach
+    it): how high a front lies over the whole range the comparison reads, not at one recall only."""
+    from research.experiments import OperatingPoint
+
+    pts = [OperatingPoint(f[2], f[3], f[0], f[1]) for f in front]
+    return sum(precision_at_recall(pts, r) or 0.0 for r in levels) / max(len(levels), 1)
+
+
+def best_candidate(abl: Mapping) -> dict | None:
+    """The project candidate of an ablation whose front lies highest over the compared recall range
+    (:func:`front_score`; ties: the higher precision at the per-frame recall), its camera input the measured
+    one; None when none has a front there."""
+    levels = front_levels(abl["per_frame"]["recall"]) if "per_frame" in abl else []
+    rows = [r for r in abl["rows"] if r["tracker"] == "project" and r.get("camera", "measured") == "measured"
+            and r["precision_at_per_frame_recall"] is not None]
+    if not rows:
+        return None
+    best = max(rows, key=lambda r: (front_score(r["front"], levels), r["precision_at_per_frame_recall"]))
+    return {k: v for k, v in best.items() if k not in ("front", "precision_at_per_frame_recall",
+                                                          "recall_at_per_frame_precision")}
