@@ -669,12 +669,13 @@ def _run(args) -> int:
         results.append(compare(runner, held))
         write_outputs(out, results, ablations, command)
     for i, (runner, with_ablation) in enumerate(runners):
-        if not with_ablation:
-            continue
         tune, held = split_scenes(runner.inputs.dataset, args.tune_scenes)
-        print(f"{runner.inputs.name}: ablation on tuning scenes {tune}")
-        ablations.append(ablation(runner, tune))
-        best = best_candidate(ablations[-1])  # the best project candidate there also gets a held-out front
+        if with_ablation:
+            print(f"{runner.inputs.name}: ablation on tuning scenes {tune}")
+            ablations.append(ablation(runner, tune))
+            best = best_candidate(ablations[-1])  # the best project candidate there also gets a held-out front
+        else:  # no ablation here: the recall preset with the confirmation counts pooled, a choice made elsewhere
+            best = oracle_ablation.pooled_row(runner.inputs.model, PROJECT_PRESETS)
         if best is not None:
             print(f"{runner.inputs.name}: held-out scenes {held}, with the candidate {best['label']}")
             results[i] = compare(runner, held, [best])

@@ -81,6 +81,14 @@ def ablation_rows(model: str, presets: Mapping[str, Sequence[str]]) -> list[dict
     return _authors_rows() + rows
 
 
+def pooled_row(model: str, presets: Mapping[str, Sequence[str]]) -> dict:
+    """The row of ``model``'s recall preset with the confirmation counts pooled (the held-out candidate of a
+    dataset without an ablation)."""
+    label = f"output after {'/'.join(map(str, POOLED_MIN_MEAS))} measurements, pooled"
+    return next(r for r in ablation_rows(model, presets)
+                if r["tracker"] == "project" and r["label"] == label and "run" not in r)
+
+
 def front_levels(per_frame_recall: float) -> list[float]:
     """The recall levels a front is compared at: from the per-frame recall - 0.10 up, every 0.02 for 0.24."""
     return [round(per_frame_recall - 0.10 + 0.02 * i, 3) for i in range(13)]
