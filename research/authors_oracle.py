@@ -495,8 +495,12 @@ def candidate_sweep(runner: Runner, row: Mapping, scenes: Sequence[int], camera:
     o = dict(row.get("output", {}))
     counts = o.get("min_meas", 0)
     if isinstance(counts, (list, tuple)):  # a pooled row: one sweep per confirmation count, one front
-        return [p for n in counts for p in candidate_sweep(
-            runner, {**row, "output": {**o, "min_meas": n}}, scenes, camera)]
+        pts = []
+        for n in counts:  # each as the row of that count alone would be (shared sweeps)
+            rest = {k: v for k, v in o.items() if k != "min_meas"} | ({"min_meas": n} if n else {})
+            sub = {k: v for k, v in row.items() if k != "output"} | ({"output": rest} if rest else {})
+            pts += candidate_sweep(runner, sub, scenes, camera)
+        return pts
     if row["tracker"] == "authors":
         run = runner.authors(scenes, camera, row.get("run"))
 

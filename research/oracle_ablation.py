@@ -27,13 +27,10 @@ def _authors_rows() -> list[dict]:
         {"tracker": "authors", "label": "their settings (gate 10 deg, overlap 0.05 m, track age 1 s)"},
         {"tracker": "authors", "label": "true camera poses", "camera": "true"},
         {"tracker": "authors", "label": "rotation gate 30 deg", "run": {"outlier_rejection_treshold_rot": 30 * deg}},
-        {"tracker": "authors", "label": "no overlap rejection", "output": {"reject_overlaps": 0.0}},
-        {"tracker": "authors", "label": "overlap radius 0.10 m", "output": {"reject_overlaps": 0.10}},
         {"tracker": "authors", "label": "output after 5 measurements", "output": {"min_meas": 5}},
         {"tracker": "authors", "label": "output after 10 measurements", "output": {"min_meas": 10}},
         {"tracker": "authors", "label": f"output after {'/'.join(map(str, POOLED_MIN_MEAS))} measurements, pooled",
          "output": {"min_meas": POOLED_MIN_MEAS}},
-        {"tracker": "authors", "label": "track age 0.5 s", "run": {"max_track_age": 0.5}},
     ]
 
 
@@ -47,13 +44,13 @@ def ablation_rows(model: str, presets: Mapping[str, Sequence[str]]) -> list[dict
     def p(label: str, **kw) -> dict:
         return {"tracker": "project", "label": label, "preset": ref, **kw}
 
+    from tracker.config import load_preset
+
+    gate = load_preset(ref).association.gate_r_deg
     rows = [
-        p(f"{ref} settings"),
+        p(f"{ref} settings (rotation gate {gate:g} deg)"),
         p("true camera poses", camera="true"),
-        p("rotation gate 10 deg", run={"association": {"gate_r_deg": 10.0}}),
-        p("rotation gate 30 deg", run={"association": {"gate_r_deg": 30.0}}),
-        p("camera sigmas 1 mm / 1 mrad (the authors' prior)", run={"camera": {"sigma_t": 1e-3, "sigma_r": 1e-3}}),
-        p("no duplicate suppression", output={"suppress": False}),
+        *[p(f"rotation gate {g:g} deg", run={"association": {"gate_r_deg": g}}) for g in (10.0, 30.0) if g != gate],
         p("output after 3 measurements", output={"min_meas": 3}),
         p("output after 5 measurements", output={"min_meas": 5}),
         p("output after 10 measurements", output={"min_meas": 10}),
@@ -61,16 +58,12 @@ def ablation_rows(model: str, presets: Mapping[str, Sequence[str]]) -> list[dict
         p("support: measured in the last 0.1 s", output={"support": (1, 0.1)}),
         p("support: 5 measurements in the last 0.33 s", output={"support": (5, 0.33)}),
         p("established tracks assigned first (5 measurements)", run={"association": {"established_min_meas": 5}}),
-        p(f"established tracks assigned first (5), {pooled}", run={"association": {"established_min_meas": 5}},
-          output={"min_meas": POOLED_MIN_MEAS}),
         p("smoother horizon 10 states", run={"graph": {"horizon": 10}}),
-        p("track age 0.5 s", run={"tracks": {"max_unseen_s": 0.5}}),
     ]
     if velocity:
         twist = {"motion": LOOSE_TWIST}
         rows += [
             p("initial twist sigma 10 m/s, 10 rad/s (the authors' prior)", run=twist),
-            p("initial twist sigma 10, output after 5 measurements", run=twist, output={"min_meas": 5}),
             p(f"initial twist sigma 10, {pooled}", run=twist, output={"min_meas": POOLED_MIN_MEAS}),
             p("initial twist sigma 10, rotation gate 15 deg", run={**twist, "association": {"gate_r_deg": 15.0}}),
             p(f"initial twist sigma 10, rotation gate 15 deg, {pooled}",
