@@ -772,6 +772,9 @@ def write_report(results: Sequence[dict], out_dir: Path, commands: Sequence[str]
                              f"{row['tuning']['precision']:.3f}).")
     if notes:
         text += ["Rows where the rule fell back:", "", *notes, ""]
+    from research.holdout import holdout_markdown
+
+    text += holdout_markdown(results)
     others = [e for e in dict.fromkeys(r["estimator"] for r in results) if e != "cosypose"]
     text += [
         "The tracker's measurement covariance model (translation sigmas across / along the camera-to-object ray "

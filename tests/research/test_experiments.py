@@ -305,3 +305,17 @@ def test_experiments_cli_refuses_to_score_on_tuning_scenes(tmp_path, capsys):
     code = main(["--static", str(root), "--static-detections", str(csvs[0]), "--seeds", "0", "1",
                  "--out", str(tmp_path / "res")])
     assert code == 2 and "--seeds" in capsys.readouterr().err and not (tmp_path / "res").exists()
+
+
+def test_holdout_rows_flag_a_moved_figure_with_the_per_frame_shift():
+    from research.holdout import holdout_markdown, holdout_rows
+
+    res = {"dataset": "D", "estimator": "e", "per_frame_tune": {"recall": 0.55, "precision": 0.70},
+           "rows": [{"label": "a", "tag": "a", "tuning": {"recall": 0.70, "precision": 0.90}},
+                    {"label": "b", "tag": "b", "tuning": {"recall": 0.80, "precision": 0.72}}],
+           "per_seed": [{"per-frame": {"recall": 0.50, "precision": 0.70},
+                         "a": {"recall": 0.65, "precision": 0.91}, "b": {"recall": 0.60, "precision": 0.71}}]}
+    a, b = holdout_rows(res)
+    assert "recall -0.050" in a["flag"] and "gain over them holds" in a["flag"]  # per-frame moved as much
+    assert "gain over them changes by -0.150" in b["flag"]
+    assert "| a | 0.700 / 0.900 | 0.650 / 0.910 |" in "\n".join(holdout_markdown([res]))
