@@ -459,11 +459,13 @@ def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping]
             csvs[f"project {preset}{cam}"] = str(csv)
         sweeps[f"project{cam}"] = pooled
         every = list(pooled)
+        if camera != "measured":  # the candidates are read with the camera input the project gets
+            continue
         for row in candidates:
-            sweeps[f"{row['tracker']}, {row['label']}{cam}"] = got = candidate_sweep(runner, row, scenes, camera)
+            sweeps[f"{row['tracker']}, {row['label']}"] = got = candidate_sweep(runner, row, scenes, camera)
             every += got if row["tracker"] == "project" else []
         if candidates:  # the project's front over its shipped presets and the candidates together
-            sweeps[f"{ALL}{cam}"] = every
+            sweeps[ALL] = every
     for label, (r, p) in zip(csvs, runner.score([Path(c) for c in csvs.values()], scenes), strict=True):
         points[label] = (r, p)
     recalls = np.round(per_frame[0] - 0.10 + 0.02 * np.arange(int(round((1.1 - per_frame[0]) / 0.02))), 3)
@@ -558,7 +560,12 @@ def markdown(results: Sequence[dict], ablations: Sequence[dict], commands: Seque
              "variance 1e-8: gtsam 4.3 cannot factor their 1e-12). Fronts: 13 x 13 output thresholds (tau_t "
              "1e-10.5..1e-3.5 m^3, tau_r 1e-8..1e-1 rad^3), re-applied to stored runs with each tracker's own "
              "output rule; points: the BOP CSVs scored as `tracker eval` scores them (recall = BOP AR, "
-             "precision with the same errors; visib_fract >= 0.05, every frame).", "",
+             "precision with the same errors; visib_fract >= 0.05, every frame). A row 'output after 0/3/5/10 "
+             "measurements, pooled' is one front over the sweeps of those confirmation counts (`output.min_meas`, "
+             "an output-rule parameter like the thresholds). The project's candidate for the held-out scenes is "
+             "the ablation row whose tuning front lies highest over the compared recall range (mean of its best "
+             "precision at recall >= per-frame - 0.10, ..., + 0.14 in steps of 0.02); the front gap tables read "
+             f"the front of the shipped presets and the candidate together ('{ALL}').", "",
              "Commands:", "", "```", *commands, "```", ""]
     for r in results:
         pf = r["per_frame"]
