@@ -352,6 +352,17 @@ class Runner:
             self._radius = _radius(Path(self.inputs.dataset))
         return self._radius
 
+    def true_is_measured(self, scenes: Sequence[int]) -> bool:
+        """Whether the sidecar's camera poses are the dataset's true ones on ``scenes`` (to 1e-9 m / rad)."""
+        from posebop.formats.sidecar import read_sidecar, sidecar_path
+
+        side = read_sidecar(sidecar_path(self.inputs.detections))
+        for sid in scenes:
+            fr, cams = side.frames.get(sid), true_camera_poses(Path(self.inputs.dataset), sid)
+            if fr is None or any(np.abs(T - cams[int(i)]).max() > 1e-9 for i, T in zip(fr.im_id, fr.T_wc, strict=True)):
+                return False
+        return True
+
     def authors(self, scenes: Sequence[int], camera: str = "measured", changes: Mapping | None = None
                 ) -> AuthorsOutputs:
         key = key_of("authors", self.digest, sorted(scenes), camera, self.inputs.model, dict(changes or {}),
@@ -452,8 +463,10 @@ def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping]
             write_results(csv, out.estimates(base["t_validity_treshold"], tau_r))
             csvs[f"authors {kind}{cam}"] = str(csv)
         pooled: list[OperatingPoint] = []
+        # where the sidecar already carries the true camera poses, the project's runs are the measured ones
+        own = "measured" if camera == "true" and runner.true_is_measured(scenes) else camera
         for preset in PROJECT_PRESETS[inp.model]:
-            outs, csv = runner.project(preset, scenes, camera)
+            outs, csv = runner.project(preset, scenes, own)
             pooled += runner.sweep(f"project {preset} {camera} {csv.name}",
                                    lambda tt, tr, o=outs: o.estimates(tt, tr, runner.radius), scenes)
             csvs[f"project {preset}{cam}"] = str(csv)
@@ -674,22 +687,22 @@ def _run(args) -> int:
     runners = [(Runner(snapshot_inputs(inp), mods, args.workers), with_ablation) for inp, with_ablation in order]
     results: list[dict] = []
     ablations: list[dict] = []
-    for runner, _ in runners:
+    for runner, with_ablation in runners:  # one dataset at a time, the page rewritten after each step
         tune, held = split_scenes(runner.inputs.dataset, args.tune_scenes)
-        print(f"{runner.inputs.name}: held-out scenes {held}")
-        results.append(compare(runner, held))
-        write_outputs(out, results, ablations, command)
-    for i, (runner, with_ablation) in enumerate(runners):
-        tune, held = split_scenes(runner.inputs.dataset, args.tune_scenes)
+        best = None
         if with_ablation:
+            print(f"{runner.inputs.name}: held-out scenes {held}")
+            results.append(compare(runner, held))
+            write_outputs(out, results, ablations, command)
             print(f"{runner.inputs.name}: ablation on tuning scenes {tune}")
             ablations.append(ablation(runner, tune))
             best = best_candidate(ablations[-1])  # the best project candidate there also gets a held-out front
+            results.pop()
         else:  # no ablation here: the recall preset with the confirmation counts pooled, a choice made elsewhere
             best = oracle_ablation.pooled_row(runner.inputs.model, PROJECT_PRESETS)
-        if best is not None:
-            print(f"{runner.inputs.name}: held-out scenes {held}, with the candidate {best['label']}")
-            results[i] = compare(runner, held, [best])
+        print(f"{runner.inputs.name}: held-out scenes {held}"
+              + (f", with the candidate {best['label']}" if best else ""))
+        results.append(compare(runner, held, [best] if best else []))
         write_outputs(out, results, ablations, command)
     print(f"wrote {out / 'authors_oracle.md'}")
     return 0

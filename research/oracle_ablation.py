@@ -74,12 +74,11 @@ def ablation_rows(model: str, presets: Mapping[str, Sequence[str]]) -> list[dict
     return _authors_rows() + rows
 
 
-def pooled_row(model: str, presets: Mapping[str, Sequence[str]]) -> dict:
-    """The row of ``model``'s recall preset with the confirmation counts pooled (the held-out candidate of a
-    dataset without an ablation)."""
-    label = f"output after {'/'.join(map(str, POOLED_MIN_MEAS))} measurements, pooled"
-    return next(r for r in ablation_rows(model, presets)
-                if r["tracker"] == "project" and r["label"] == label and "run" not in r)
+def pooled_row(model: str, presets: Mapping[str, Sequence[str]], counts: Sequence[int] = (0, 10)) -> dict:
+    """``model``'s recall preset with the confirmation counts ``counts`` pooled: the held-out candidate of a
+    dataset without an ablation (two counts: its sweeps are the slow part)."""
+    return {"tracker": "project", "label": f"output after {'/'.join(map(str, counts))} measurements, pooled",
+            "preset": presets[model][0], "output": {"min_meas": list(counts)}}
 
 
 def front_levels(per_frame_recall: float) -> list[float]:
