@@ -687,22 +687,21 @@ def _run(args) -> int:
     runners = [(Runner(snapshot_inputs(inp), mods, args.workers), with_ablation) for inp, with_ablation in order]
     results: list[dict] = []
     ablations: list[dict] = []
-    for runner, with_ablation in runners:  # one dataset at a time, the page rewritten after each step
+    for runner, _ in runners:  # the held-out comparisons first, then the ablations (the page rewritten after each)
         tune, held = split_scenes(runner.inputs.dataset, args.tune_scenes)
-        best = None
-        if with_ablation:
-            print(f"{runner.inputs.name}: held-out scenes {held}")
-            results.append(compare(runner, held))
-            write_outputs(out, results, ablations, command)
-            print(f"{runner.inputs.name}: ablation on tuning scenes {tune}")
-            ablations.append(ablation(runner, tune))
-            best = best_candidate(ablations[-1])  # the best project candidate there also gets a held-out front
-            results.pop()
-        else:  # no ablation here: the recall preset with the confirmation counts pooled, a choice made elsewhere
-            best = oracle_ablation.pooled_row(runner.inputs.model, PROJECT_PRESETS)
-        print(f"{runner.inputs.name}: held-out scenes {held}"
-              + (f", with the candidate {best['label']}" if best else ""))
-        results.append(compare(runner, held, [best] if best else []))
+        print(f"{runner.inputs.name}: held-out scenes {held}")
+        results.append(compare(runner, held))
+        write_outputs(out, results, ablations, command)
+    for i, (runner, with_ablation) in enumerate(runners):
+        if not with_ablation:
+            continue
+        tune, held = split_scenes(runner.inputs.dataset, args.tune_scenes)
+        print(f"{runner.inputs.name}: ablation on tuning scenes {tune}")
+        ablations.append(ablation(runner, tune))
+        best = best_candidate(ablations[-1])  # the best project candidate there also gets a held-out front
+        if best is not None:
+            print(f"{runner.inputs.name}: held-out scenes {held}, with the candidate {best['label']}")
+            results[i] = compare(runner, held, [best])
         write_outputs(out, results, ablations, command)
     print(f"wrote {out / 'authors_oracle.md'}")
     return 0

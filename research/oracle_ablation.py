@@ -10,25 +10,19 @@ whose sweeps are pooled into one front), ``support`` (k, w), ``suppress``, ``rej
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 
 from research.fronts import precision_at_recall
 
 # the confirmation counts whose sweeps a pooled row joins (min_meas is an output-rule parameter like the
 # thresholds: its sweep is part of the front)
-POOLED_MIN_MEAS = [0, 3, 5, 10]
+POOLED_MIN_MEAS = [0, 5, 10]
 LOOSE_TWIST = {"init_velocity_sigma_t": 10.0, "init_velocity_sigma_r": 10.0}  # the authors' new-track prior
 
 
 def _authors_rows() -> list[dict]:
-    deg = math.pi / 180
     return [
         {"tracker": "authors", "label": "their settings (gate 10 deg, overlap 0.05 m, track age 1 s)"},
-        {"tracker": "authors", "label": "true camera poses", "camera": "true"},
-        {"tracker": "authors", "label": "rotation gate 30 deg", "run": {"outlier_rejection_treshold_rot": 30 * deg}},
-        {"tracker": "authors", "label": "output after 5 measurements", "output": {"min_meas": 5}},
-        {"tracker": "authors", "label": "output after 10 measurements", "output": {"min_meas": 10}},
         {"tracker": "authors", "label": f"output after {'/'.join(map(str, POOLED_MIN_MEAS))} measurements, pooled",
          "output": {"min_meas": POOLED_MIN_MEAS}},
     ]
@@ -49,14 +43,10 @@ def ablation_rows(model: str, presets: Mapping[str, Sequence[str]]) -> list[dict
     gate = load_preset(ref).association.gate_r_deg
     rows = [
         p(f"{ref} settings (rotation gate {gate:g} deg)"),
-        p("true camera poses", camera="true"),
-        *[p(f"rotation gate {g:g} deg", run={"association": {"gate_r_deg": g}}) for g in (10.0, 30.0) if g != gate],
-        p("output after 3 measurements", output={"min_meas": 3}),
         p("output after 5 measurements", output={"min_meas": 5}),
         p("output after 10 measurements", output={"min_meas": 10}),
         p(pooled, output={"min_meas": POOLED_MIN_MEAS}),
         p("support: measured in the last 0.1 s", output={"support": (1, 0.1)}),
-        p("support: 5 measurements in the last 0.33 s", output={"support": (5, 0.33)}),
         p("established tracks assigned first (5 measurements)", run={"association": {"established_min_meas": 5}}),
         p("smoother horizon 10 states", run={"graph": {"horizon": 10}}),
     ]
@@ -65,12 +55,7 @@ def ablation_rows(model: str, presets: Mapping[str, Sequence[str]]) -> list[dict
         rows += [
             p("initial twist sigma 10 m/s, 10 rad/s (the authors' prior)", run=twist),
             p(f"initial twist sigma 10, {pooled}", run=twist, output={"min_meas": POOLED_MIN_MEAS}),
-            p("initial twist sigma 10, rotation gate 15 deg", run={**twist, "association": {"gate_r_deg": 15.0}}),
-            p(f"initial twist sigma 10, rotation gate 15 deg, {pooled}",
-              run={**twist, "association": {"gate_r_deg": 15.0}}, output={"min_meas": POOLED_MIN_MEAS}),
-            p("initial twist sigma 10, rotation gate 30 deg", run={**twist, "association": {"gate_r_deg": 30.0}}),
         ]
-    rows.append({"tracker": "project", "label": f"{presets[model][1]} settings", "preset": presets[model][1]})
     return _authors_rows() + rows
 
 
