@@ -467,7 +467,7 @@ def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping]
         own = "measured" if camera == "true" and runner.true_is_measured(scenes) else camera
         for preset in PROJECT_PRESETS[inp.model]:
             outs, csv = runner.project(preset, scenes, own)
-            pooled += runner.sweep(f"project {preset} {camera} {csv.name}",
+            pooled += runner.sweep(f"project {preset} {own} {csv.name}",
                                    lambda tt, tr, o=outs: o.estimates(tt, tr, runner.radius), scenes)
             csvs[f"project {preset}{cam}"] = str(csv)
         sweeps[f"project{cam}"] = pooled
