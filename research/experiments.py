@@ -7,8 +7,9 @@ Protocol (the paper's, made explicit):
   the authors' parameters (the shipped ``authors-*`` presets) and each is tried with a few motion-model variants
   (noise levels and association gates: the paper chose "the prediction thresholds and the variances of the
   motion models" on the same sweep). Every variant is tracked once on the tuning scenes and its stored per-frame
-  track covariances are re-thresholded for every (tau_t, tau_r) of the grid (validity and duplicate suppression
-  re-applied exactly as the tracker applies them, no re-optimisation). Optionally (``fit_covariance``) a second
+  track covariances are re-thresholded for every (tau_t, tau_r, min_meas) of the grid (validity, the
+  confirmation count and duplicate suppression re-applied exactly as the tracker applies them, no
+  re-optimisation). Optionally (``fit_covariance``) a second
   round tries the chosen variants with sigma(n_px) fitted to the estimator on the tuning scenes;
 - operating points (variant and thresholds) are chosen on the tuning scenes of the first measurement seed by the
   paper's rule: recall-oriented = the highest recall with precision at least the per-frame estimates'
