@@ -68,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog="pandaloop", description=DESCRIPTION)
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a closed-loop scenario (the three references) into a folder")
-    r.add_argument("config", help="YAML file or a bundled scenario name (see 'robot configs'), e.g. panda_tracking")
+    r.add_argument("config", help="YAML file or a bundled scenario name (see 'pandaloop configs'), e.g. panda_tracking")
     r.add_argument("--out", required=True, help="output folder (written in a temporary folder, then renamed)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (repeatable)")
     r.add_argument("--overwrite", action="store_true", help="replace an existing output folder")

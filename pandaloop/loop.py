@@ -235,8 +235,7 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
     """One closed-loop run with the reference from ``variant``. ``on_frame(k, hand_rgb, external_rgb, info)`` is
     called for every camera frame (the video writer). A loop that goes unstable stops: the record so far is
     returned with ``stopped`` set."""
-    import mujoco
-
+    from poserender.backend import mujoco
     from poserender.renderer import OffscreenRenderer
     from synth.measure.simulator import SceneSimulator
     from synth.scene import BoxSpec, BuiltScene, SceneSpec

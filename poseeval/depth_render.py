@@ -45,11 +45,7 @@ class ModelDepthRenderer:
 
     def __init__(self, meshes: Mapping[int, RenderMesh], width: int, height: int, znear: float = 0.01,
                  zfar: float = 20.0) -> None:
-        from poserender.backend import select_backend
-
-        select_backend()
-        import mujoco
-
+        from poserender.backend import mujoco
         from poserender.camera import mj_camera_pose, rotation_to_quat_wxyz
 
         self._mj = mujoco

@@ -32,7 +32,7 @@ def mj_camera_pose(T_wc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def rotation_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
     """Unit quaternion [w, x, y, z] of a rotation matrix (w >= 0)."""
-    import mujoco
+    from poserender.backend import mujoco
 
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=np.float64).reshape(9))

@@ -37,3 +37,18 @@ def test_importing_every_module_does_no_work():
                          text=True, check=True).stdout.split(" ", 1)
     assert int(out[0]) > 80  # every module was imported
     assert out[1].strip() == "[] [] []"  # no subprocess, no environment variable, neither library
+
+
+def test_mujoco_is_imported_only_through_the_backend_chooser():
+    # a plain `import mujoco` that runs first makes MuJoCo pick its default (windowed) GL and rendering fails
+    import ast
+
+    direct = []
+    for pkg in PACKAGES:
+        for path in (ROOT / pkg).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                    [node.module] if isinstance(node, ast.ImportFrom) and node.level == 0 else []
+                if any(n == "mujoco" or (n or "").startswith("mujoco.") for n in names):
+                    direct.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert direct == []
