@@ -9,14 +9,15 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
+from pandaloop.strategies import STRATEGIES
 from posebop.config import Bool, Float, FloatIn, Int, Str, config_model, load_model
 from posebop.resources import package_path
 from synth.config import DmpConfig
 
 Vec3 = tuple[Float, Float, Float]
 CONFIGS_DIR = package_path("pandaloop", "configs")
-VARIANTS = ("per_frame", "per_frame_limited", "tracker", "ground_truth")
-Variant = Literal["per_frame", "per_frame_limited", "tracker", "ground_truth"]
+VARIANTS = tuple(STRATEGIES)  # the reference strategies, by name
+Variant = Literal[VARIANTS]
 
 
 @config_model

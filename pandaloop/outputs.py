@@ -103,7 +103,9 @@ def metrics(rec: Record, sc: Scenario) -> dict:
     dt = 1.0 / sc.cfg.controller.rate_hz
     phase = np.array([phase_of(c) for c in tk["cover"]])
     out: dict = {"stopped": rec.stopped, "simulated_s": rec.sim_s, "wall_s": round(rec.wall_s, 3),
-                 "real_time_factor": round(rec.sim_s / rec.wall_s, 3) if rec.wall_s > 0 else None, "phases": {}}
+                 "real_time_factor": round(rec.sim_s / rec.wall_s, 3) if rec.wall_s > 0 else None,
+                 "cpu_s": round(rec.cpu_s, 3),
+                 "real_time_factor_cpu": round(rec.sim_s / rec.cpu_s, 3) if rec.cpu_s > 0 else None, "phases": {}}
     for p, name in enumerate(PHASES):
         sel = phase == p
         et, er = tk["err_t"][sel] * 1000.0, np.degrees(tk["err_r"][sel])
@@ -375,7 +377,7 @@ def summary_table(summary: dict) -> str:
     head = ("| reference | unsafe jumps (of updates) | jump per update max / p99 (mm, deg) | hand acc p99 / max "
             "(m/s^2) | torque rate asked p99 / max (N m/s) | at rate limit (s, engagements) | a real Panda "
             "would stop | hand err visible t RMS (mm) / angle (deg) | hand err occluded t RMS (mm) | no valid "
-            "reference: not init / occluded / rejected (s) | real-time factor |\n"
+            "reference: not init / occluded / rejected (s) | real-time factor, wall / CPU |\n"
             "|---|---|---|---|---|---|---|---|---|---|---|\n")
     rows = []
     for name, m in v.items():
@@ -389,7 +391,8 @@ def summary_table(summary: dict) -> str:
             f"{lim['rate_limited_s']:.3f} ({lim['rate_limit_engagements']}) | {lim['would_stop'] or 'no'} | "
             f"{_num(ph['visible']['err_t_rms_mm'], 1)} / {_num(ph['visible']['err_r_rms_deg'], 2)} | "
             f"{_num(ph['occluded']['err_t_rms_mm'], 1)} | {nv['not_initialised_s']:.2f} / "
-            f"{nv['occluded_or_missed_s']:.2f} / {nv['rejected_s']:.2f} | {_num(m['real_time_factor'], 2)} |")
+            f"{nv['occluded_or_missed_s']:.2f} / {nv['rejected_s']:.2f} | {_num(m['real_time_factor'], 2)} / "
+            f"{_num(m.get('real_time_factor_cpu'), 2)} |")
     phase_head = ("\n\n| reference | phase | hand err t RMS / p95 (mm) | hand err angle RMS / p95 (deg) | "
                   "reference err t RMS / p95 (mm) | reference err angle RMS / p95 (deg) |\n|---|---|---|---|---|---|\n")
     prow = []
@@ -406,7 +409,9 @@ def summary_table(summary: dict) -> str:
     notes = ("\n\nUnsafe jump: the reference moving more than 50 mm or 20 deg in one 1 ms control tick. Hand "
              "acceleration averaged over 10 ms. Torque rate asked: what the controller commanded before "
              "libfranka's rate limiter (1000 N m/s per joint), which then held the command at the limit for the "
-             "time given. Stopped runs: " + (summary.get("stopped") or "none") + ".\n")
+             "time given. Real-time factor: simulated over elapsed seconds, wall clock and the loop process's CPU "
+             "(the CPU figure is what the loop needs of one core, whatever else the machine runs). Stopped runs: "
+             + (summary.get("stopped") or "none") + ".\n")
     return head + "\n".join(rows) + phase_head + "\n".join(prow) + notes
 
 

@@ -13,11 +13,14 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pandaloop.config import JumpLimiterConfig
 from posebop.geometry import invert, rotation_angle, so3_exp, so3_log
+
+if TYPE_CHECKING:  # the config imports the strategies, which use this module
+    from pandaloop.config import JumpLimiterConfig
 
 
 def _exp6(xi: np.ndarray) -> np.ndarray:
@@ -90,7 +93,7 @@ def interpolate(A: np.ndarray, B: np.ndarray, a: float) -> np.ndarray:
 
 
 class JumpLimiter:
-    """The per-frame baseline's filter (:class:`robot.config.JumpLimiterConfig`): :meth:`offer` an estimate,
+    """The per-frame baseline's filter (:class:`pandaloop.config.JumpLimiterConfig`): :meth:`offer` an estimate,
     get whether it was accepted and the new target pose."""
 
     def __init__(self, cfg: JumpLimiterConfig):

@@ -30,20 +30,27 @@ from posebop.errors import ConfigError
 # the candidates for the robot's use of the tracker (--train): motion model and process noise for a slowly
 # moving box at 5 Hz, and the predicted-uncertainty bound of the hold; each a list of robot config overrides
 TRACKER_SET = "output.tau_t=3e-4, output.tau_r=0.02, tracks.max_unseen_s=2.5"
+
+
+def _candidate(preset: str, *sets: str) -> list[str]:
+    return [f"tracker_preset={preset}", f"tracker_set=[{', '.join((TRACKER_SET, *sets))}]",
+            "tracker_hold_sigma_t=0.15"]
+
+
+CV, CP = "const-velocity-recall", "const-pose-recall"
 CANDIDATES: dict[str, list[str]] = {
-    "cv (preset noise), hold 0.15 m": ["tracker_hold_sigma_t=0.15"],
-    "cv, angular noise / 10, hold 0.15 m": [f"tracker_set=[{TRACKER_SET}, motion.accel_noise_r=0.1]",
-                                             "tracker_hold_sigma_t=0.15"],
-    "cv, noise / 3 t, / 10 r, hold 0.15 m": [f"tracker_set=[{TRACKER_SET}, motion.accel_noise_t=0.03, "
-                                              "motion.accel_noise_r=0.1]", "tracker_hold_sigma_t=0.15"],
-    "const pose (walk 1e-3 m^2/s, 1e-2 rad^2/s), hold 0.15 m": [
-        "tracker_preset=const-pose-recall",
-        f"tracker_set=[{TRACKER_SET}, motion.pose_noise_t=1e-3, motion.pose_noise_r=1e-2]",
-        "tracker_hold_sigma_t=0.15"],
-    "const pose (walk 1e-2 m^2/s, 1e-1 rad^2/s), hold 0.15 m": [
-        "tracker_preset=const-pose-recall",
-        f"tracker_set=[{TRACKER_SET}, motion.pose_noise_t=1e-2, motion.pose_noise_r=1e-1]",
-        "tracker_hold_sigma_t=0.15"],
+    "cv (preset noise), hold 0.15 m": _candidate(CV),
+    "cv, angular noise / 10, hold 0.15 m": _candidate(CV, "motion.accel_noise_r=0.1"),
+    "cv, noise / 3 t, / 10 r, hold 0.15 m": _candidate(CV, "motion.accel_noise_t=0.03", "motion.accel_noise_r=0.1"),
+    # the box turns slowly and its rotation estimates are view-locked: a velocity in translation only
+    "cv, translation only (angular noise 1e-4, twist prior 0.01 rad/s), hold 0.15 m": _candidate(
+        CV, "motion.accel_noise_r=1e-4", "motion.init_velocity_sigma_r=0.01"),
+    "const pose (walk 1e-3 m^2/s, 1e-2 rad^2/s), hold 0.15 m": _candidate(
+        CP, "motion.pose_noise_t=1e-3", "motion.pose_noise_r=1e-2"),
+    "const pose (walk 1e-2 m^2/s, 1e-1 rad^2/s), hold 0.15 m": _candidate(
+        CP, "motion.pose_noise_t=1e-2", "motion.pose_noise_r=1e-1"),
+    "const pose (walk 3e-2 m^2/s, 3e-1 rad^2/s), hold 0.15 m": _candidate(
+        CP, "motion.pose_noise_t=3e-2", "motion.pose_noise_r=3e-1"),
 }
 HOLDS = (0.08, 0.15, 0.3)  # stage 2: the hold bound for the stage-1 winner
 BLENDS = (0.1, 0.4)  # stage 3: a longer blend of each update (reference_blend_s; default 0.2 s) for the stage-2 winner
@@ -86,7 +93,7 @@ def figures(m: dict) -> dict[str, float]:
          "occ_t": ph["occluded"]["err_t_rms_mm"], "occ_r": ph["occluded"]["err_r_rms_deg"], "all_t": float(whole),
          "ref_vis_t": r["phases"]["visible"]["err_t_rms_mm"], "ref_occ_t": r["phases"]["occluded"]["err_t_rms_mm"],
          "noinit": nv["not_initialised_s"], "nocc": nv["occluded_or_missed_s"], "nrej": nv["rejected_s"],
-         "rtf": m["real_time_factor"] or float("nan")}
+         "rtf": m["real_time_factor"] or float("nan"), "rtf_cpu": m.get("real_time_factor_cpu") or float("nan")}
     return {k: float("nan") if v is None else float(v) for k, v in f.items()}
 
 
@@ -99,7 +106,7 @@ COLUMNS = [  # (header, key, digits)
     ("hand err t RMS visible (mm)", "vis_t", 0), ("angle visible (deg)", "vis_r", 1),
     ("hand err t RMS occluded (mm)", "occ_t", 0), ("hand err t RMS whole run (mm)", "all_t", 0),
     ("no valid ref: not init / occluded / rejected (s)", ("noinit", "nocc", "nrej"), 1),
-    ("real-time factor", "rtf", 2),
+    ("real-time factor, wall / CPU", ("rtf", "rtf_cpu"), 2),
 ]
 
 
@@ -133,7 +140,8 @@ def seed_table(per_seed: dict[int, dict[str, dict]]) -> str:
     """A few figures per seed and variant."""
     keys = [("unsafe jumps", "unsafe", 0), ("hand acc p99", "acc_p99", 2), ("at rate limit (s)", "rate_s", 2),
             ("hand err t vis / occl (mm)", ("vis_t", "occ_t"), 0), ("angle vis (deg)", "vis_r", 1),
-            ("ref err t vis / occl (mm)", ("ref_vis_t", "ref_occ_t"), 0), ("real-time factor", "rtf", 2)]
+            ("ref err t vis / occl (mm)", ("ref_vis_t", "ref_occ_t"), 0),
+            ("real-time factor, wall / CPU", ("rtf", "rtf_cpu"), 2)]
     head = "| seed | variant | " + " | ".join(h for h, _, _ in keys) + " |\n|---|---|" + "---|" * len(keys) + "\n"
     out = []
     for seed, vs in per_seed.items():
@@ -143,6 +151,19 @@ def seed_table(per_seed: dict[int, dict[str, dict]]) -> str:
             out.append(f"| {seed} | {LABELS.get(name, name)}{' (stopped)' if f['stopped'] else ''} | "
                        + " | ".join(cells) + " |")
     return head + "\n".join(out) + "\n"
+
+
+def realtime_line(per_seed: dict[int, dict[str, dict]]) -> str:
+    """The tracker loop's real-time factor over the ground-truth loop's of the same run, per seed."""
+    both = [vs for vs in per_seed.values() if "tracker" in vs and "ground_truth" in vs]
+    if not both:
+        return ""
+    out = []
+    for key, what in (("rtf", "wall clock"), ("rtf_cpu", "CPU")):
+        r = np.array([vs["tracker"][key] / vs["ground_truth"][key] for vs in both])
+        out.append(f"{what}: median {np.median(r):.2f} (min {r.min():.2f}), {int((r >= 0.9).sum())} of {r.size} "
+                   "seeds >= 0.9")
+    return "\nTracker loop's real-time factor over the ground-truth loop's, same run: " + "; ".join(out) + ".\n"
 
 
 def choose(results: dict[str, list[dict]]) -> str:
@@ -177,6 +198,54 @@ def usable_seeds(args: argparse.Namespace, skipped: list[str]) -> list[int]:
     return out
 
 
+def train(args: argparse.Namespace, seeds: list[int]) -> list[str]:
+    """Stages 1-3 of the tracker settings' choice on the training seeds; the lines of the training table."""
+    lines: list[str] = []
+    results: dict[str, list[dict]] = {}
+    base: dict[int, dict] = {}
+    stage1 = dict(CANDIDATES)
+
+    def run_all(cands: dict[str, list[str]]) -> None:
+        for seed in seeds:
+            if seed not in base:
+                s = run_seed(args.config, seed, args.out / f"seed{seed}-per_frame", args.set, ["per_frame"],
+                             args.duration)
+                base[seed] = figures(s["variants"]["per_frame"])
+            for i, (name, sets) in enumerate(cands.items()):
+                tag = "".join(c if c.isalnum() else "_" for c in name)[:60]
+                s = run_seed(args.config, seed, args.out / f"seed{seed}-{tag}", args.set + sets, ["tracker"],
+                             args.duration)
+                results.setdefault(name, []).append(figures(s["variants"]["tracker"]))
+                print(f"seed {seed} candidate {i + 1}/{len(cands)} {name}: whole-run hand err "
+                      f"{results[name][-1]['all_t']:.1f} mm", file=sys.stderr, flush=True)
+
+    run_all(stage1)
+    first = choose({n: results[n] for n in stage1})
+    stage2 = {}
+    # a constant-pose track does not extrapolate: its hold bound changes nothing, stage 2 is skipped
+    for h in HOLDS if not first.startswith("const pose") else ():
+        name = first.replace("hold 0.15 m", f"hold {h} m")
+        if name not in results:
+            stage2[name] = [s.replace("tracker_hold_sigma_t=0.15", f"tracker_hold_sigma_t={h}")
+                            for s in CANDIDATES[first]]
+    run_all(stage2)
+    pool = {n: results[n] for n in [first] + list(stage2)}
+    second = choose(pool)
+    known = {**CANDIDATES, **stage2}
+    stage3 = {f"{second}, blend {b} s": known[second] + [f"reference_blend_s={b}"] for b in BLENDS}
+    run_all(stage3)
+    final = choose({n: results[n] for n in [second] + list(stage3)})
+    sets = {**known, **stage3}[final]
+    lines.append(f"Seeds {seeds}; stage 1 (motion model / noise, hold 0.15 m) chose **{first}**; stage 2 "
+                 f"(hold bound {HOLDS}; skipped for constant pose) chose **{second}**; stage 3 (update blend "
+                 f"0.2 s or {BLENDS} s) chose "
+                 f"**{final}**: `{' '.join(sets)}`.\n\n"
+                 f"Rule ({choose.__doc__.split(':', 1)[1].strip()})\n")
+    lines.append(median_table({"per_frame": list(base.values())} | results))
+    lines.append("\nRows: per-frame, then each candidate's tracker run (median [25 %, 75 %] over the seeds).\n")
+    return lines
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", required=True, help="candidate seeds, in order")
@@ -195,48 +264,7 @@ def main() -> int:
     lines = [f"Command: `PYTHONPATH=. LP_NUM_THREADS=1 .venv/bin/python scripts/robot_results.py "
              f"{' '.join(sys.argv[1:])}`\n"]
     if args.train:
-        results: dict[str, list[dict]] = {}
-        base: dict[int, dict] = {}
-        stage1 = dict(CANDIDATES)
-
-        def run_all(cands: dict[str, list[str]]) -> None:
-            for seed in seeds:
-                if seed not in base:
-                    s = run_seed(args.config, seed, args.out / f"seed{seed}-per_frame", args.set, ["per_frame"],
-                                 args.duration)
-                    base[seed] = figures(s["variants"]["per_frame"])
-                for i, (name, sets) in enumerate(cands.items()):
-                    tag = "".join(c if c.isalnum() else "_" for c in name)[:60]
-                    s = run_seed(args.config, seed, args.out / f"seed{seed}-{tag}", args.set + sets, ["tracker"],
-                                 args.duration)
-                    results.setdefault(name, []).append(figures(s["variants"]["tracker"]))
-                    print(f"seed {seed} candidate {i + 1}/{len(cands)} {name}: whole-run hand err "
-                          f"{results[name][-1]['all_t']:.1f} mm", file=sys.stderr, flush=True)
-
-        run_all(stage1)
-        first = choose({n: results[n] for n in stage1})
-        stage2 = {}
-        # a constant-pose track does not extrapolate: its hold bound changes nothing, stage 2 is skipped
-        for h in HOLDS if not first.startswith("const pose") else ():
-            name = first.replace("hold 0.15 m", f"hold {h} m")
-            if name not in results:
-                stage2[name] = [s.replace("tracker_hold_sigma_t=0.15", f"tracker_hold_sigma_t={h}")
-                                for s in CANDIDATES[first]]
-        run_all(stage2)
-        pool = {n: results[n] for n in [first] + list(stage2)}
-        second = choose(pool)
-        known = {**CANDIDATES, **stage2}
-        stage3 = {f"{second}, blend {b} s": known[second] + [f"reference_blend_s={b}"] for b in BLENDS}
-        run_all(stage3)
-        final = choose({n: results[n] for n in [second] + list(stage3)})
-        sets = {**known, **stage3}[final]
-        lines.append(f"Seeds {seeds}; stage 1 (motion model / noise, hold 0.15 m) chose **{first}**; stage 2 "
-                     f"(hold bound {HOLDS}; skipped for constant pose) chose **{second}**; stage 3 (update blend "
-                     f"0.2 s or {BLENDS} s) chose "
-                     f"**{final}**: `{' '.join(sets)}`.\n\n"
-                     f"Rule ({choose.__doc__.split(':', 1)[1].strip()})\n")
-        lines.append(median_table({"per_frame": list(base.values())} | results))
-        lines.append("\nRows: per-frame, then each candidate's tracker run (median [25 %, 75 %] over the seeds).\n")
+        lines += train(args, seeds)
     else:
         rows: dict[str, list[dict]] = {}
         per_seed: dict[int, dict[str, dict]] = {}
@@ -248,6 +276,7 @@ def main() -> int:
             print(f"seed {seed} done (load average {os.getloadavg()[0]:.1f})", file=sys.stderr, flush=True)
         lines.append(f"Seeds {seeds}: median [25 %, 75 %] over the seeds.\n")
         lines.append(median_table(rows))
+        lines.append(realtime_line(per_seed))
         lines.append("\nPer seed:\n")
         lines.append(seed_table(per_seed))
         if args.figures:

@@ -20,8 +20,7 @@ camera:
   fps: 30.0
   external_fps: 10.0
 estimator:
-  # the profile whose wrong outputs come at every object size: results/robot.md was measured with it; the
-  # default `cosypose` profile's size model (wrong outputs on objects with few pixels) is not yet run here
-  profile: cosypose-uniform
+  # the bundled CosyPose-like profile: view-tied errors, wrong outputs mostly on objects that show few pixels
+  profile: cosypose
   rate_hz: 5.0
   latency: 0.15

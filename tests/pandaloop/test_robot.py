@@ -276,3 +276,9 @@ def test_the_blend_reaches_the_new_reference_without_a_step():
     xs = [b.apply(1.0 + k * 1e-3, new)[0, 3] for k in range(0, 201)]
     assert xs[0] == pytest.approx(0.0, abs=1e-12) and xs[-1] == pytest.approx(0.05)
     assert np.max(np.abs(np.diff(xs))) < 0.05 * 1.6 / 200  # smoothstep: at most 1.5x the mean rate
+
+
+def test_distractors_that_do_not_fit_on_the_table_are_refused_not_overlapped():
+    cfg = replace(tiny_config(), distractors=("Ketchup", "Popcorn", "Mustard") * 10)
+    with pytest.raises(ConfigError, match="distractors: no free place on the table"):
+        build_scenario(cfg)
