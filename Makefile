@@ -77,8 +77,8 @@ assets: install
 clean:
 	rm -rf $(DATA)/demo .pytest_cache .ruff_cache build *.egg-info
 
-docs: install  # docs/config.md from the config models (tests/synth/test_config_docs.py checks it is current)
-	$(PY) -m synth.config_docs
+docs: install  # docs/config.md from the config models (tests/test_config_docs.py checks it is current)
+	$(PY) scripts/config_docs.py
 
 .PHONY: robot-demo robot-results robot-training
 robot-demo: install  # the closed-loop Panda tracking experiment (per-frame, jump-limited, tracker, ground truth), ~2 min

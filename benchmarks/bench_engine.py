@@ -87,7 +87,7 @@ def main() -> None:
 
     import ray
 
-    from posebop.engine import RayEngine
+    from posecore.engine import RayEngine
 
     cfg = load_config(bundled_config("synth_hope_static"), [f"scenes={args.scenes}", f"scene.frames={args.frames}"])
     frames = args.scenes * args.frames

@@ -1,4 +1,4 @@
-"""The hand-written kernels of posebop.geometry against the library versions, at the sizes their callers use.
+"""The hand-written kernels of posecore.geometry against the library versions, at the sizes their callers use.
 
 Run: ``PYTHONPATH=. .venv/bin/python benchmarks/bench_geometry.py [--repeats 200]``. Prints the median wall time per
 call of each kernel and of its library reference (scipy, or pinocchio in a Python loop where scipy has no
@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy.spatial.transform import RigidTransform, Rotation
 
-from posebop import geometry as g
+from posecore import geometry as g
 
 
 def median_us(fn: Callable[[], object], repeats: int) -> float:

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from posebop.geometry import se3_exp
+from posecore.geometry import se3_exp
 from tracker.config import load_preset
 from tracker.covariance import measurement_cov
 from tracker.tracker import Tracker

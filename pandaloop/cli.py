@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from posebop.cli import ArgumentParser, add_common_options, progress_bar, run_cli, show_progress
+from posecore.cli import ArgumentParser, add_common_options, progress_bar, run_cli, show_progress
 
 DESCRIPTION = ("Closed-loop simulation of the paper's Panda tracking experiment: a hand camera, the simulated "
                "per-frame estimator, the tracker and a Cartesian impedance controller keeping a constant relative "
@@ -43,7 +43,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from pandaloop.config import load_run_config
     from pandaloop.outputs import summary_table
     from pandaloop.run import run_scenario
-    from posebop.cli import check_output_path
+    from posecore.cli import check_output_path
 
     check_output_path(Path(args.out), "--out", folder=True)  # before any work: a file is never replaced
     cfg = load_run_config(args.config, args.set or [])
@@ -57,7 +57,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_configs(args: argparse.Namespace) -> int:
     from pandaloop.config import CONFIGS_DIR, config_names
-    from posebop.resources import first_comment_line
+    from posecore.resources import first_comment_line
 
     for name in config_names():
         print(f"{name}: {first_comment_line(CONFIGS_DIR / f'{name}.yaml')}")

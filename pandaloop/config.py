@@ -1,4 +1,4 @@
-"""The closed-loop scenario: one validated, frozen config (``posebop.config``), loaded from YAML with
+"""The closed-loop scenario: one validated, frozen config (``posecore.config``), loaded from YAML with
 ``FILE:LINE: key: problem`` errors. Units: metres, seconds, radians unless a key says ``_deg``; positions in the
 world frame of ``synth`` (table top ``z = 0``, robot base ``panda_link0`` at ``robot.base_xyz``)."""
 
@@ -9,8 +9,8 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from posebop.config import Bool, Float, FloatIn, Int, Str, config_model, load_model
-from posebop.resources import package_path
+from posecore.config import Bool, Float, FloatIn, Int, Str, config_model, load_model
+from posecore.resources import package_path
 from synth.config import DmpConfig
 
 Vec3 = tuple[Float, Float, Float]
@@ -239,7 +239,7 @@ def config_names() -> list[str]:
 def check_tracker(cfg: RobotRunConfig, source: str = "<config>") -> None:
     """ConfigError naming ``tracker_preset`` or ``tracker_set[i]`` (and the key) unless the tracker's config
     loads: checked before any simulation, not when the tracker variant starts."""
-    from posebop.errors import ConfigError
+    from posecore.errors import ConfigError
     from tracker.config import load_config
 
     try:

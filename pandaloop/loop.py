@@ -36,8 +36,8 @@ from pandaloop.config import RobotRunConfig
 from pandaloop.model import RobotVisual, build_physics, panda_arm
 from pandaloop.perception import PoseBuffer, cover_at, intrinsics, phase_of, project, sheet_pose
 from pandaloop.reference import Blend, JumpLimiter, TrackerReference, limit_rate, select_index
-from posebop.errors import ConfigError, UserError
-from posebop.geometry import invert, se3_exp
+from posecore.errors import ConfigError, UserError
+from posecore.geometry import invert, se3_exp
 from synth.config import RobotConfig
 from synth.motion.camera_paths import look_at
 from synth.motion.object_paths import ObjectPath, dmp_object_path

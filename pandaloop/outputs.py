@@ -10,8 +10,8 @@ import numpy as np
 
 from pandaloop.loop import Record, Scenario
 from pandaloop.perception import PHASES, phase_of
-from posebop.geometry import invert, rotation_angle, so3_log_batch
-from posebop.lazy import lazy_module
+from posecore.geometry import invert, rotation_angle, so3_log_batch
+from posecore.lazy import lazy_module
 
 cv2 = lazy_module("cv2")  # imported on first use (its import sets LD_LIBRARY_PATH)
 
@@ -338,10 +338,10 @@ def _label(img: np.ndarray, text: str, org: tuple[int, int], color: tuple[int, i
 class FrameComposer:
     """Hand camera with the newest estimate (red) and the reference the controller is given (green: the
     tracker's prediction, or the jump-limited per-frame reference), each outline labelled, next to the external
-    view, for ``posebop.video.Mp4Writer``."""
+    view, for ``poseview.video.Mp4Writer``."""
 
     def __init__(self, sc: Scenario, variant: str, writer) -> None:
-        from tracker.viz import draw_contour, silhouette
+        from poseview.overlays import draw_contour, silhouette
 
         self.sc, self.variant, self.writer = sc, variant, writer
         self._sil, self._draw = silhouette, draw_contour

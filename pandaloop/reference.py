@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pandaloop.config import JumpLimiterConfig
-from posebop.geometry import invert, rotation_angle, so3_exp, so3_log
+from posecore.geometry import invert, rotation_angle, so3_exp, so3_log
 
 
 def _exp6(xi: np.ndarray) -> np.ndarray:

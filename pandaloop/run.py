@@ -23,8 +23,8 @@ from pandaloop.outputs import (
     write_h5,
     write_summary,
 )
-from posebop.config import to_dict
-from posebop.errors import UserError
+from posecore.config import to_dict
+from posecore.errors import UserError
 
 Progress = Callable[[str, int, int], None]
 
@@ -33,7 +33,7 @@ def run_scenario(cfg: RobotRunConfig, out: Path, source: str = "<config>", progr
                  overwrite: bool = False) -> dict:
     """Run ``cfg.variants`` and write ``out/``: ``run.h5``, ``summary.json``, ``summary.md``, ``errors.png``,
     ``control.png``, ``jumps.png`` and ``video_<variant>.mp4``. Returns the summary."""
-    from posebop.video import Mp4Writer
+    from poseview.video import Mp4Writer
 
     out = Path(out)
     if out.exists() and not out.is_dir():

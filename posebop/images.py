@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import BopFormatError
-from posebop.lazy import lazy_module
+from posecore.lazy import lazy_module
 
 cv2 = lazy_module("cv2")  # imported on first use (its import sets LD_LIBRARY_PATH)
 

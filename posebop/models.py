@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import BopFormatError
-from posebop.geometry import so3_exp
 from posebop.jsonio import read_json
+from posecore.geometry import so3_exp
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """BOP pose I/O: 4x4 poses in metres to and from BOP's row-major rotation lists with millimetre translations.
 
-The maths of poses (inverse, rotation checks, frames) lives in ``posebop.geometry``."""
+The maths of poses (inverse, rotation checks, frames) lives in ``posecore.geometry``."""
 
 from __future__ import annotations
 

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import BopFormatError
-from posebop.geometry import is_rotation, nearest_rotation
 from posebop.poses import pose_from_bop, pose_to_bop
+from posecore.geometry import is_rotation, nearest_rotation
 
 HEADER = ("scene_id", "im_id", "obj_id", "score", "R", "t", "time")
 

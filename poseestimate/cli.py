@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from posebop.cli import (
+from posecore.cli import (
     ArgumentParser,
     add_common_options,
     add_engine_options,
@@ -86,7 +86,7 @@ def build_parser() -> ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     def command(args: argparse.Namespace) -> int:
-        from posebop.cli import check_options
+        from posecore.cli import check_options
 
         check_options(args, {"views": (4, 100000, False), "workers": (1, 1024, False), "span_px": (0, 10000, True),
                              "max_distance": (0.25, 100, False)})

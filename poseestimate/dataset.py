@@ -21,14 +21,15 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.engine import Engine, LocalEngine, report, thread_env
-from posebop.errors import BopFormatError, UserError
+from posebop.errors import BopFormatError
 from posebop.formats.scene_extra import read_scene_extra
 from posebop.formats.sidecar import Sidecar, SidecarFrames, sidecar_path, write_sidecar
-from posebop.geometry import invert
 from posebop.layout import DatasetLayout
 from posebop.results import Estimate, write_results
 from posebop.scene import read_camera_json, read_scene_camera
+from posecore.engine import Engine, LocalEngine, report, thread_env
+from posecore.errors import UserError
+from posecore.geometry import invert
 from poseestimate.rgb import RgbSettings
 from poseestimate.templates import (
     TemplateSet,
@@ -188,7 +189,7 @@ def estimate_dataset(dataset: Path, out_dir: Path, method: str = "sift", templat
                      engine: Engine | None = None) -> EstimateReport:
     """Estimate every (or the given) scene of ``dataset`` with ``method`` and write
     ``out_dir/{method}_{dataset}-{split}.csv`` and its sidecar, one scene per task of ``engine`` (default:
-    ``workers`` local processes; see :mod:`posebop.engine`); ``progress(frames done, frames)`` after each image
+    ``workers`` local processes; see :mod:`posecore.engine`); ``progress(frames done, frames)`` after each image
     (a resumed scene counts as done at the start). UserError (exit 2) for a folder that is not a BOP dataset,
     missing RGB images, untextured models or a template set of other models."""
     settings = settings or RgbSettings()

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from posebop.geometry import relative_rotation_angle
+from posecore.geometry import relative_rotation_angle
 from poseestimate.templates import TemplateSet, crop_to_object, features_with_points, make_sift
 
 

@@ -21,9 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.errors import BopFormatError, UserError
-from posebop.geometry import invert
+from posebop.errors import BopFormatError
 from posebop.models import model_path, read_ply
+from posecore.errors import UserError
+from posecore.geometry import invert
 
 TEMPLATE_FORMAT = "poseestimate-templates"
 TEMPLATE_VERSION = 1

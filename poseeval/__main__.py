@@ -2,7 +2,7 @@
 
 import sys
 
-from posebop.cli import ArgumentParser, add_common_options, run_cli
+from posecore.cli import ArgumentParser, add_common_options, run_cli
 from poseeval.cli import add_parser
 
 DESCRIPTION = ("Score 6D pose estimates (BOP results CSVs) against a BOP dataset with the BOP19 errors (VSD, MSSD, "

@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from posebop.cli import (
+from posecore.cli import (
     add_engine_options,
     add_scenes_option,
     check_number,
@@ -18,7 +18,7 @@ from posebop.cli import (
     engine_from_args,
     progress_bar,
 )
-from posebop.errors import UserError
+from posecore.errors import UserError
 from poseeval.metrics import METRICS
 
 

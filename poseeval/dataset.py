@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import BopFormatError
-from posebop.geometry import convex_hull_points
 from posebop.layout import SCENE_FILES, DatasetLayout, missing_files_error
 from posebop.models import ModelInfo, model_path, read_models_info, read_ply, symmetry_transformations
 from posebop.scene import (
@@ -27,6 +26,7 @@ from posebop.scene import (
     read_targets,
     targets_from_gt,
 )
+from posecore.geometry import convex_hull_points
 
 
 class DatasetError(BopFormatError):

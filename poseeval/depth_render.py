@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from posebop.geometry import convex_hull_points
+from posecore.geometry import convex_hull_points
 
 Window = tuple[int, int, int, int]  # (u0, v0, width, height) in pixels of the full image
 _HIDDEN_GROUP = 5  # geom group of the objects not being rendered (disabled in the scene options)

@@ -38,12 +38,12 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.cli import check_number
-from posebop.engine import Engine, LocalEngine, thread_env
 from posebop.errors import BopFormatError
 from posebop.jsonio import read_json
 from posebop.results import Estimate, read_results, unknown_id_problem
 from posebop.scene import Target
+from posecore.cli import check_number
+from posecore.engine import Engine, LocalEngine, thread_env
 from poseeval import errors as E
 from poseeval.dataset import EvalDataset, EvalModel
 from poseeval.matching import match_greedy, top_estimates, valid_gt_mask

@@ -6,7 +6,7 @@ import os
 import subprocess
 import sys
 
-from posebop.lazy import lazy_module
+from posecore.lazy import lazy_module
 
 BACKENDS = ("egl", "osmesa")
 _PROBE = "import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); r = mujoco.Renderer(m, 8, 8); r.render()"

@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from posebop.cli import (
+from posecore.cli import (
     ArgumentParser,
     add_common_options,
     add_engine_options,
@@ -18,7 +18,7 @@ from posebop.cli import (
     progress_bar,
     run_cli,
 )
-from posebop.errors import UserError
+from posecore.errors import UserError
 from research.experiments import run_experiments
 
 _OPTION_RANGES = {"workers": (1, None, False), "tune_scenes": (1, None, False), "score_scenes": (0, None, False)}

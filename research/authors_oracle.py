@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.errors import UserError
-from posebop.geometry import invert
 from posebop.results import Estimate
+from posecore.errors import UserError
+from posecore.geometry import invert
 from research.experiments import OperatingPoint, recall_precision
 from research.fronts import GRID, ProjectOutputs, front_gap, front_summary, sweep_points
 
@@ -644,7 +644,7 @@ def _jsonable(x):
 
 # ------------------------------------------------------------------------------------------------- CLI
 def build_parser():
-    from posebop.cli import ArgumentParser, add_common_options
+    from posecore.cli import ArgumentParser, add_common_options
 
     p = ArgumentParser(prog="python -m research.authors_oracle",
                        description="The authors' tracker (their sam/, from --authors-src) and the project's on "
@@ -672,7 +672,7 @@ def build_parser():
 
 
 def _run(args) -> int:
-    from posebop.cli import check_options, check_output_path
+    from posecore.cli import check_options, check_output_path
     from research.experiments import split_scenes
 
     check_options(args, {"workers": (1, None, False), "tune_scenes": (1, None, False)})
@@ -752,7 +752,7 @@ def write_outputs(out: Path, results: Sequence[dict], ablations: Sequence[dict],
 
 
 def main(argv: list[str] | None = None) -> int:
-    from posebop.cli import run_cli
+    from posecore.cli import run_cli
 
     return run_cli("research.authors_oracle", build_parser(), argv, _run)
 

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.cli import ArgumentParser, add_common_options, check_output_path, run_cli
 from posebop.jsonio import write_json
+from posecore.cli import ArgumentParser, add_common_options, check_output_path, run_cli
 from research.real_streams import convert_stream
 from synth.measure.dataset import measure_dataset, results_name
 from synth.measure.profile import load_profile

@@ -39,14 +39,14 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.cli import Progress
-from posebop.engine import Engine, as_engine, thread_env
-from posebop.errors import UserError
 from posebop.formats.sidecar import read_sidecar, sidecar_path
 from posebop.formats.tracks import iter_scenes
-from posebop.geometry import invert
 from posebop.models import read_models_info
 from posebop.results import Estimate, read_results, write_results
+from posecore.cli import Progress
+from posecore.engine import Engine, as_engine, thread_env
+from posecore.errors import UserError
+from posecore.geometry import invert
 from tracker.config import OutputConfig, TrackerConfig, config_yaml, load_preset, preset_names
 from tracker.output import confidence_scores, ellipsoid_volumes, output_flags
 
@@ -859,7 +859,7 @@ def run_ablation(setup: ExperimentSetup, tuning: dict, scored: dict, out_dir: Pa
 # ----------------------------------------------------------------------------------------------- pictures
 def figures(tuning: dict, out: Path) -> Path:
     """PR figure of one dataset: the Pareto front of each group's pooled sweep and the chosen operating points."""
-    from tracker.viz import plot_pr_curves
+    from poseview.overlays import plot_pr_curves
 
     curves, points = {}, {}
     for group, pts in tuning["sweeps"].items():
@@ -877,7 +877,7 @@ def pictures(setup: ExperimentSetup, tuning: dict, scored: dict, figures_dir: Pa
              every: int = 70) -> list[Path]:
     """Overlays (every ``every``-th frame) and a video of the first scored scene (per-frame red, the main model's
     recall-oriented row green), and the figure-1 plot for the scene's first GT instance."""
-    from tracker.viz import angle_series, plot_angle_series, write_scene_overlays
+    from poseview.overlays import angle_series, plot_angle_series, write_scene_overlays
 
     sid = tuning["test_scenes"][0]
     tag = f"{setup.main_model}-recall"

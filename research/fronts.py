@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from posebop.formats.tracks import iter_scenes
-from posebop.geometry import invert
 from posebop.results import Estimate
+from posecore.geometry import invert
 from research.experiments import OperatingPoint, pareto_front, recall_precision
 from tracker.config import OutputConfig
 from tracker.output import confidence_scores, ellipsoid_volumes, output_flags

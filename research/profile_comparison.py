@@ -9,8 +9,8 @@ import json
 import sys
 from pathlib import Path
 
-from posebop.cli import ArgumentParser, add_common_options, run_cli
-from posebop.errors import UserError
+from posecore.cli import ArgumentParser, add_common_options, run_cli
+from posecore.errors import UserError
 
 
 def _load(path: Path) -> list[dict]:

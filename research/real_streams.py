@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.cli import ArgumentParser, add_common_options, check_output_path, run_cli
-from posebop.errors import UserError
 from posebop.formats.sidecar import Sidecar, SidecarFrames, sidecar_path, write_sidecar
 from posebop.results import Estimate, write_results
+from posecore.cli import ArgumentParser, add_common_options, check_output_path, run_cli
+from posecore.errors import UserError
 
 HOPE_NAMES = ("AlphabetSoup", "BBQSauce", "Butter", "Cherries", "ChocolatePudding", "Cookies", "Corn", "CreamCheese",
               "GranolaBars", "GreenBeans", "Ketchup", "MacaroniAndCheese", "Mayo", "Milk", "Mushrooms", "Mustard",

@@ -15,9 +15,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from posebop.cli import ArgumentParser, add_common_options, check_output_path, run_cli
-from posebop.errors import UserError
 from posebop.jsonio import read_json
+from posecore.cli import ArgumentParser, add_common_options, check_output_path, run_cli
+from posecore.errors import UserError
 from research.experiments import markdown_table
 
 _CSS = """

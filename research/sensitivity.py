@@ -38,10 +38,10 @@ TRACKERS: dict[str, tuple[str, dict]] = {
 
 
 def main() -> int:
-    from posebop.cli import add_scenes_option
     from posebop.layout import DatasetLayout
     from posebop.models import read_models_info
     from posebop.results import read_results
+    from posecore.cli import add_scenes_option
     from research.experiments import TrackOutputs, apply_changes, choose, pareto_front, recall_precision, sweep
     from synth.measure import load_profile, measure_dataset
     from tracker.config import load_preset

@@ -32,12 +32,12 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.errors import UserError
 from posebop.formats.tracks import iter_scenes
-from posebop.geometry import invert, relative_rotation_angle
 from posebop.layout import DatasetLayout
 from posebop.results import read_results
 from posebop.scene import read_scene_camera, read_scene_gt, read_scene_gt_info
+from posecore.errors import UserError
+from posecore.geometry import invert, relative_rotation_angle
 
 NO_ID = -1  # the id of an output without one (per-frame estimates)
 LINEAR_BINS = (0.0, 0.05, 0.1, 0.2, math.inf)  # m/s
@@ -311,7 +311,7 @@ def _run_name(path: Path, all_paths: Sequence[Path]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from posebop.cli import run_command
+    from posecore.cli import run_command
 
     ap = argparse.ArgumentParser(prog="python -m research.stability", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -22,12 +22,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 def main() -> int:
 
-    from posebop.cli import add_scenes_option
     from posebop.formats.tracks import read_tracks
-    from posebop.geometry import relative_rotation_angle
     from posebop.layout import DatasetLayout
     from posebop.results import read_results
     from posebop.scene import read_scene_camera, read_scene_gt
+    from posecore.cli import add_scenes_option
+    from posecore.geometry import relative_rotation_angle
     from tracker.covariance import ellipsoid_volumes
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -25,7 +25,7 @@ from pandaloop.config import load_run_config
 from pandaloop.loop import LoopStopped
 from pandaloop.outputs import LABELS
 from pandaloop.run import run_scenario
-from posebop.errors import ConfigError
+from posecore.errors import ConfigError
 
 # the candidates for the robot's use of the tracker (--train): motion model and process noise for a slowly
 # moving box at 5 Hz, and the predicted-uncertainty bound of the hold; each a list of robot config overrides

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from posebop.errors import UserError
-from posebop.resources import first_comment_line, package_path
+from posecore.errors import UserError
+from posecore.resources import first_comment_line, package_path
 
 CONFIGS_DIR = package_path("synth", "configs")
 

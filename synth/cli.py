@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from posebop.cli import (
+from posecore.cli import (
     EXIT_BAD_INPUT,
     ArgumentParser,
     add_common_options,
@@ -19,7 +19,7 @@ from posebop.cli import (
     run_cli,
     show_progress,
 )
-from posebop.errors import ConfigError
+from posecore.errors import ConfigError
 
 __all__ = ["EXIT_BAD_INPUT", "build_parser", "main"]
 
@@ -112,7 +112,7 @@ def cmd_measure(args: argparse.Namespace) -> int:
 
 
 def cmd_measure_report(args: argparse.Namespace) -> int:
-    from posebop.cli import check_output_path
+    from posecore.cli import check_output_path
     from synth.measure.persistence import format_persistence, persistence_report, write_persistence_json
 
     if args.out:
@@ -127,8 +127,8 @@ def cmd_measure_report(args: argparse.Namespace) -> int:
 
 
 def cmd_wrong_report(args: argparse.Namespace) -> int:
-    from posebop.cli import check_output_path
     from posebop.jsonio import write_json
+    from posecore.cli import check_output_path
     from synth.measure.wrong_outputs import format_wrong_report, wrong_report
 
     if args.out:
@@ -144,7 +144,7 @@ def cmd_wrong_report(args: argparse.Namespace) -> int:
 
 
 def cmd_stats(args: argparse.Namespace) -> int:
-    from posebop.cli import check_output_path
+    from posecore.cli import check_output_path
     from synth.stats import format_stats, motion_stats, write_stats_json
 
     if args.out:  # before the statistics are computed and printed
@@ -158,8 +158,8 @@ def cmd_stats(args: argparse.Namespace) -> int:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    from posebop.cli import progress_bar
-    from posebop.view import write_scene_view
+    from posecore.cli import progress_bar
+    from poseview.recording import write_scene_view
 
     with progress_bar(args, "frames", "fr") as progress:
         frames = write_scene_view(Path(args.dataset), args.scene, Path(args.out) if args.out else None,
@@ -257,7 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.set_defaults(func=cmd_stats)
 
     vw = sub.add_parser("view", help="log a scene to a rerun recording (.rrd): camera, images, masks, GT meshes")
-    from posebop.view import add_view_options
+    from poseview.recording import add_view_options
 
     vw.add_argument("dataset", help="BOP dataset folder")
     add_view_options(vw)

@@ -1,6 +1,6 @@
 """The scene/dataset configuration (YAML): its models, defaults, bounds and cross-field checks.
 
-Every key is documented in ``docs/config.md`` (generated from these models: ``python -m synth.config_docs``);
+Every key is documented in ``docs/config.md`` (generated from these models: ``python scripts/config_docs.py``);
 ``synth/configs/`` holds examples (``synth configs`` lists them). Loading goes through :func:`load_config`, which
 applies ``--set key=value`` overrides and names the file and key of any problem. Units: metres, seconds, degrees
 where a key ends in ``_deg``; world frame with the table top at z = 0.
@@ -15,7 +15,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from posebop.config import Bool, Float, FloatIn, Int, IntIn, Str, config_model, load_model, to_dict, validate
+from posecore.config import Bool, Float, FloatIn, Int, IntIn, Str, config_model, load_model, to_dict, validate
 
 ObjectRef = Int | Str
 Vec3 = tuple[Float, Float, Float]

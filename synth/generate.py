@@ -20,10 +20,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from posebop import engine as engines
-from posebop.errors import ConfigError
 from posebop.formats.scene_extra import SceneExtra, write_scene_extra
-from posebop.geometry import invert, so3_log
 from posebop.images import depth_to_png, write_png
 from posebop.layout import IMAGE_FOLDERS, MODELS_INFO, DatasetLayout, SceneLayout, scene_dir_name
 from posebop.scene import (
@@ -40,6 +37,9 @@ from posebop.scene import (
     write_scene_gt_info,
     write_targets,
 )
+from posecore import engine as engines
+from posecore.errors import ConfigError
+from posecore.geometry import invert, so3_log
 from synth.config import DatasetConfig, config_from_dict, config_to_dict
 from synth.plan import ScenePlan, plan_scene, resolve_object_ids, scene_seed
 
@@ -361,7 +361,7 @@ def _stored_fingerprint(out: Path) -> tuple[dict | None, str]:
             raise ConfigError(f"{fp_file}: unreadable ({exc}); use --overwrite to replace the dataset") from None
         return data, str(fp_file)
     if cfg_file.is_file():
-        from posebop.config import load_yaml
+        from posecore.config import load_yaml
 
         try:
             return {"format": 0, "config": load_yaml(cfg_file), "content": {}}, str(cfg_file)
@@ -519,7 +519,7 @@ def generate_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, overwrite:
     folder made with another one is replaced, its scenes beyond ``cfg.scenes`` removed too).
 
     ``engine`` runs one task per scene (default: ``workers`` local processes); a Ray engine's workers must see
-    ``out`` (checked first: :meth:`posebop.engine.Engine.check_shared`). The bytes do not depend on it."""
+    ``out`` (checked first: :meth:`posecore.engine.Engine.check_shared`). The bytes do not depend on it."""
     from tqdm import tqdm
 
     from synth.objects.library import default_models_dir

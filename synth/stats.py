@@ -21,10 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.errors import BopFormatError, ConfigError
+from posebop.errors import BopFormatError
 from posebop.formats.scene_extra import read_scene_extra
-from posebop.geometry import so3_log
 from posebop.layout import DatasetLayout
+from posecore.errors import ConfigError
+from posecore.geometry import so3_log
 
 # name -> (unit, label, short label of the per-scene table); the order is the order of the printed tables
 STATISTICS: dict[str, tuple[str, str, str]] = {

@@ -21,11 +21,11 @@ from tqdm import tqdm
 
 from posebop.errors import BopFormatError
 from posebop.formats.scene_extra import read_scene_extra
-from posebop.geometry import invert
 from posebop.images import read_depth, read_mask, read_rgb
 from posebop.layout import SCENE_FILES, DatasetLayout
 from posebop.models import model_path, read_models_info, read_ply
 from posebop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info, read_targets
+from posecore.geometry import invert
 
 # A visible point may lie up to bop_toolkit's visibility delta (15 mm) behind the surface that is seen (e.g. where
 # two moving objects interpenetrate), so "some visible point is on the seen surface" is checked with that delta.
@@ -203,7 +203,7 @@ def _check_camera_poses(report: ValidationReport, layout: DatasetLayout, sid: in
 def _check_against_h5(report: ValidationReport, h5_path: Path, sid: int, im_ids: list[int], gt: dict,
                       T_cw: np.ndarray, T_wc: np.ndarray) -> None:
 
-    from posebop.geometry import rotation_angle
+    from posecore.geometry import rotation_angle
 
     try:
         extra = read_scene_extra(h5_path)

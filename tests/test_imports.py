@@ -7,7 +7,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ["posebop", "poseeval", "poserender", "poseestimate", "synth", "tracker", "pandaloop"]
+PACKAGES = ["posecore", "posebop", "poseview", "poseeval", "poserender", "poseestimate", "synth", "tracker",
+            "pandaloop"]
 
 CHECK = """
 import importlib, os, pkgutil, subprocess, sys

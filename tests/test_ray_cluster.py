@@ -22,7 +22,7 @@ ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'temp
 
 from ray.cluster_utils import Cluster  # noqa: E402
 
-from posebop.engine import RayEngine  # noqa: E402
+from posecore.engine import RayEngine  # noqa: E402
 from synth.config import load_config  # noqa: E402
 from synth.generate import TMP_PREFIX, generate_dataset  # noqa: E402
 

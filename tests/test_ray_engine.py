@@ -24,7 +24,7 @@ import pytest
 ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'temporal-pose[ray]'); make install "
                                         "installs it")
 
-from posebop.engine import PROBE_PREFIX, RayEngine, TaskFailed  # noqa: E402
+from posecore.engine import PROBE_PREFIX, RayEngine, TaskFailed  # noqa: E402
 from synth.config import load_config  # noqa: E402
 from synth.generate import TMP_PREFIX, generate_dataset  # noqa: E402
 

@@ -21,7 +21,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("posebop", "poseeval", "poserender", "synth", "tracker", "poseestimate", "pandaloop")
+PACKAGES = ("posecore", "posebop", "poseview", "poseeval", "poserender", "synth", "tracker", "poseestimate",
+            "pandaloop")
 # What a clean checkout would not hand to the build (caches, local data, earlier builds).
 _NOT_SOURCE = {".git", ".venv", "data", "build", "dist", "__pycache__", ".pytest_cache", ".ruff_cache"}
 TINY = ["--num-scenes", "1", "--frames", "10", "--set", "name=Tiny", "--set", "scene.objects.count=[4, 4]",
@@ -99,10 +100,11 @@ def test_wheel_ships_the_packages_and_their_data_files_only(installed):
 
 def test_installed_packages_and_bundled_files_come_from_the_wheel_not_the_checkout(installed, tmp_path):
     _, bin_dir = installed
-    code = ("import json, synth, tracker, posebop, poseeval, poserender; "
+    code = ("import json, synth, tracker, posecore, posebop, poseview, poseeval, poserender; "
             "from synth.bundled import CONFIGS_DIR; from synth.measure.profile import PROFILES_DIR; "
             "from synth.objects.library import default_models_dir; from tracker.config import PRESETS_DIR; "
-            "print(json.dumps([m.__file__ for m in (synth, tracker, posebop, poseeval, poserender)] + "
+            "mods = (synth, tracker, posecore, posebop, poseview, poseeval, poserender); "
+            "print(json.dumps([m.__file__ for m in mods] + "
             "[str(p) for p in (CONFIGS_DIR, PROFILES_DIR, default_models_dir(), PRESETS_DIR)]))")
     paths = [Path(p) for p in json.loads(_run(bin_dir, tmp_path, "python", "-c", code))]
     venv_dir = bin_dir.parent

@@ -12,7 +12,7 @@ import math
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from posebop.geometry import so3_log_batch
+from posecore.geometry import so3_log_batch
 
 GATED = np.inf
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.cli import (
+from posecore.cli import (
     ArgumentParser,
     add_common_options,
     add_engine_options,
@@ -20,7 +20,7 @@ from posebop.cli import (
     progress_bar,
     run_cli,
 )
-from posebop.errors import UserError
+from posecore.errors import UserError
 from tracker.config import ConfigError, load_config, preset_description, preset_names
 
 # Numeric options and their meaningful ranges, checked before any command runs: (lo, hi, lo excluded).
@@ -166,8 +166,8 @@ def _cmd_fit_covariance(args: argparse.Namespace) -> int:
 
 
 def _cmd_viz(args: argparse.Namespace) -> int:
-    from posebop.view import open_scene_view, read_scene_estimates
-    from tracker.viz import write_scene_overlays
+    from poseview.overlays import write_scene_overlays
+    from poseview.recording import open_scene_view, read_scene_estimates
 
     # the same checks as 'tracker view': rows of another dataset are refused, skipped rows counted
     scene = open_scene_view(None, args.dataset, args.scene, args.split, args.fps)
@@ -251,7 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, default=30.0, help="frame rate of the MP4 (default 30)")
     p.add_argument("--split", default="test", help="dataset split folder (default test)")
     p.set_defaults(func=_cmd_viz)
-    from posebop.view import add_view_options
+    from poseview.recording import add_view_options
 
     p = sub.add_parser("view", help="log a scene with estimates, tracker output and states to a rerun recording")
     p.add_argument("dataset", type=Path, help="BOP dataset root")

@@ -1,4 +1,4 @@
-"""Tracker configuration: frozen config models (``posebop.config``), loaded and validated in one place (presets +
+"""Tracker configuration: frozen config models (``posecore.config``), loaded and validated in one place (presets +
 user YAML), with their bounds and choices.
 
 Units: metres, radians, seconds. Noise densities are variances per unit time as named in each field. Every
@@ -13,10 +13,10 @@ from typing import Literal
 
 from pydantic import Field
 
-from posebop.config import Bool, Float, Int, Str, config_model, load_model
-from posebop.config import merge as _merge
-from posebop.errors import ConfigError
-from posebop.resources import first_comment_line, package_path
+from posecore.config import Bool, Float, Int, Str, config_model, load_model
+from posecore.config import merge as _merge
+from posecore.errors import ConfigError
+from posecore.resources import first_comment_line, package_path
 
 PRESETS_DIR = package_path("tracker", "presets")
 
@@ -210,7 +210,7 @@ def load_preset(name: str) -> TrackerConfig:
 def config_changes(cfg: TrackerConfig, base: TrackerConfig | None = None) -> dict:
     """What ``cfg`` changes from ``base`` (default: the defaults), as nested plain data ({section: {key: value}}):
     a preset or tuned config file holds only this, so a changed default reaches it."""
-    from posebop.config import to_dict
+    from posecore.config import to_dict
 
     new, old = to_dict(cfg), to_dict(base if base is not None else TrackerConfig())
     out: dict = {}
@@ -232,7 +232,7 @@ def config_yaml(cfg: TrackerConfig, header: list[str] | tuple[str, ...] = (), fu
 
     import yaml
 
-    from posebop.config import to_dict
+    from posecore.config import to_dict
 
     data = to_dict(cfg) if full else config_changes(cfg)
     data.pop("name", None)

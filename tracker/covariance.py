@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from posebop.config import load_yaml, validate
-from posebop.geometry import adjoint, invert
+from posecore.config import load_yaml, validate
+from posecore.geometry import adjoint, invert
 from tracker.config import ConfigError, CovarianceConfig
 
 

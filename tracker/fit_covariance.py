@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from posebop.geometry import ray_frame, so3_log
 from posebop.layout import DatasetLayout
 from posebop.scene import read_scene_gt
+from posecore.geometry import ray_frame, so3_log
 from tracker.config import CovarianceConfig
 from tracker.covariance import save_covariance_yaml
 from tracker.measurements import read_measurements

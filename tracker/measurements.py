@@ -26,14 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.cli import check_number
 from posebop.errors import BopFormatError
 from posebop.formats.sidecar import read_sidecar, sidecar_path
-from posebop.geometry import invert
 from posebop.layout import DatasetLayout, missing_files_error
 from posebop.models import model_path, read_models_info, read_ply
 from posebop.results import Estimate, read_results, summarize_problems, unknown_id_problem
 from posebop.scene import foreign_camera_path, read_camera_json, read_scene_camera
+from posecore.cli import check_number
+from posecore.geometry import invert
 from tracker.types import Detection
 
 log = logging.getLogger("tracker")

@@ -15,13 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop import engine as engines
-from posebop.cli import check_output_path
 from posebop.formats.tracks import SceneTracks, TrackRecord, TracksWriter
-from posebop.geometry import invert
 from posebop.layout import DatasetLayout
 from posebop.models import read_models_info
 from posebop.results import Estimate, write_results
+from posecore import engine as engines
+from posecore.cli import check_output_path
+from posecore.geometry import invert
 from tracker.config import TrackerConfig
 from tracker.measurements import Frame, PixelCounter, load_detections, read_measurements, scene_frames
 from tracker.tracker import Tracker

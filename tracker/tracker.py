@@ -18,7 +18,7 @@ from typing import Any
 import gtsam
 import numpy as np
 
-from posebop.geometry import rotation_error
+from posecore.geometry import rotation_error
 from tracker.association import assign, gated_costs
 from tracker.config import TrackerConfig
 from tracker.covariance import (

@@ -1,4 +1,4 @@
-"""``tracker view``: a dataset scene in rerun (posebop.view) with the per-frame estimates (red meshes, labels
+"""``tracker view``: a dataset scene in rerun (poseview.recording) with the per-frame estimates (red meshes, labels
 with scores), the tracker output (green meshes) and the tracker's states from its HDF5 (1-sigma position
 ellipsoids from the stored covariance, green when valid, grey when not, labelled with the track id)."""
 
@@ -13,7 +13,7 @@ from posebop.errors import BopFormatError
 from posebop.layout import DatasetLayout
 from posebop.results import Estimate
 from posebop.scene import foreign_camera_path
-from posebop.view import (
+from poseview.recording import (
     ESTIMATE_COLOR,
     TRACKED_COLOR,
     WORLD,

@@ -9,15 +9,15 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.engine import Engine, LocalEngine
-from posebop.errors import ConfigError
 from posebop.formats.scene_extra import read_scene_extra
 from posebop.formats.sidecar import Sidecar, SidecarFrames, sidecar_path, write_sidecar
-from posebop.geometry import invert
 from posebop.layout import DatasetLayout
 from posebop.models import read_models_info
 from posebop.results import Estimate, write_results
 from posebop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info
+from posecore.engine import Engine, LocalEngine
+from posecore.errors import ConfigError
+from posecore.geometry import invert
 from synth.measure.profile import Profile
 from synth.measure.simulator import ERROR_NAMES, FrameInput, SceneSimulator, SimDetection
 
@@ -157,7 +157,7 @@ def measure_dataset(dataset: Path, profile: Profile, out_dir: Path, seed: int = 
     ``out_dir/{method}_{dataset}-{split}.csv`` (BOP results, t in mm, ``time`` = simulated seconds per image)
     and its sidecar ``*.sidecar.json``. Deterministic: the same seed gives the same bytes, whatever ``workers``
     (processes, one scene each) or ``engine`` (default: ``workers`` local processes; a Ray engine's workers read
-    the dataset, so they must see it: :meth:`posebop.engine.Engine.check_shared`).
+    the dataset, so they must see it: :meth:`posecore.engine.Engine.check_shared`).
 
     ConfigError (the CLI's exit 2) for a folder that is not a BOP dataset with ground truth."""
     from tqdm import tqdm

@@ -30,11 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.errors import BopFormatError, UserError
-from posebop.geometry import invert, so3_log
+from posebop.errors import BopFormatError
 from posebop.layout import DatasetLayout, missing_files_error
 from posebop.results import Estimate, parse_results_name, read_results, summarize_problems
 from posebop.scene import read_scene_camera, read_scene_gt, read_scene_gt_info
+from posecore.errors import UserError
+from posecore.geometry import invert, so3_log
 
 AXES = ("x", "y", "z", "rot", "rotvec")
 REFERENCE_AXES = ("x", "y", "z", "rot")  # the axes the real CosyPose figures exist for

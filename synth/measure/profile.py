@@ -1,5 +1,5 @@
 """Estimator profiles: the parameters of the simulated per-frame pose estimator, as frozen config models loaded
-from YAML with :mod:`posebop.config` (unknown keys, wrong types and out-of-range values name the file and key).
+from YAML with :mod:`posecore.config` (unknown keys, wrong types and out-of-range values name the file and key).
 
 Units: metres, radians, seconds, pixels, degrees where a key ends in ``_deg``. ``sigma(n_px) = a * exp(-b *
 n_px)`` (a in m or rad, b per pixel), or a power law (``form: power``).
@@ -12,9 +12,9 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from posebop.config import Float, FloatIn, Int, Str, config_model, load_model, to_dict
-from posebop.errors import ConfigError
-from posebop.resources import package_path
+from posecore.config import Float, FloatIn, Int, Str, config_model, load_model, to_dict
+from posecore.errors import ConfigError
+from posecore.resources import package_path
 
 PROFILES_DIR = package_path("synth", "profiles")
 
@@ -182,7 +182,7 @@ class TemporalModel:
     still sets how often they occur). Detection stays an AR(1) process over frames in both.
 
     ``view_deg`` (frame processes only): the change of the object's orientation relative to the line of sight
-    (frame C', see ``posebop.geometry.ray_frame``) over which the frame processes decorrelate by ``1/e``: per frame the
+    (frame C', see ``posecore.geometry.ray_frame``) over which the frame processes decorrelate by ``1/e``: per frame the
     AR(1) coefficients are multiplied by ``d = exp(-dtheta / view_deg)`` (``dtheta`` the view change since the
     previous frame), and the probability that a gross-error / wrong-label stretch goes on is ``(1 - 1 /
     mean_frames) * d`` (entry rates follow, so the stationary fractions stay). ``0`` turns this off. With

@@ -47,8 +47,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from posebop.geometry import ray_frame, relative_rotation_angle
 from posebop.models import ModelInfo
+from posecore.geometry import ray_frame, relative_rotation_angle
 from synth.measure.profile import GrossMode, GrossModel, Profile, SigmaModel, SizeModel
 from synth.measure.viewfield import RandomViewField, view_rotation
 

@@ -3,8 +3,8 @@
 A real per-frame estimator is a deterministic function of the image: seen again from (nearly) the same view, an
 object gets (nearly) the same error. :class:`RandomViewField` models that as a Gaussian random field on SO(3),
 drawn once per object instance and evaluated at each frame's view ``R_vo`` (the object's orientation in frame C',
-whose z axis is the ray from the camera to the object, ``posebop.geometry.ray_frame``; it holds the viewing direction in
-the object frame and the in-plane rotation about the ray, and nothing about the distance or the image position).
+whose z axis is the ray from the camera to the object, ``posecore.geometry.ray_frame``; it holds the viewing direction
+in the object frame and the in-plane rotation about the ray, and nothing about the distance or the image position).
 
 Kernel: the view is embedded as the three C' axes expressed in the object frame (the rows of ``R_vo``), the
 viewing direction scaled by ``1 / l_d`` and the two in-plane axes by ``1 / l_r``; the field has a Matern kernel
@@ -99,7 +99,7 @@ class RandomViewField:
 def view_rotation(T_co: np.ndarray) -> np.ndarray:
     """``R_vo``: the object's orientation in frame C' (the view the estimator sees, up to distance and image
     position)."""
-    from posebop.geometry import ray_frame
+    from posecore.geometry import ray_frame
 
     T_co = np.asarray(T_co, float)
     return ray_frame(T_co[:3, 3]).T @ T_co[:3, :3]

@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.errors import UserError
 from posebop.formats.sidecar import read_sidecar, sidecar_path
 from posebop.layout import DatasetLayout, missing_files_error
 from posebop.results import Estimate, read_results
 from posebop.scene import read_scene_gt, read_scene_gt_info
+from posecore.errors import UserError
 
 WRONG_MM = 50.0
 WRONG_DEG = 30.0

@@ -63,7 +63,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from posebop.geometry import (
+from posecore.geometry import (
     pose_from_pq_wxyz,
     quat_conj_wxyz,
     quat_exp_wxyz,

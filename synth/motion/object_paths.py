@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from posebop.geometry import (
+from posecore.geometry import (
     matrix_to_quat_wxyz,
     pose_from_pq_wxyz,
     quat_conj_wxyz,

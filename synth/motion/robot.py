@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from posebop.geometry import se3_exp
+from posecore.geometry import se3_exp
 from synth.config import RobotConfig
 
 N_ARM = 7

@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from posebop.geometry import convex_hull_points
 from posebop.layout import MODELS_INFO
 from posebop.models import ModelInfo, ply_bytes, write_models_info
+from posecore.geometry import convex_hull_points
 from synth.objects.catalog import HOPE_OBJECTS, HopeObject, by_id
 from synth.objects.library import default_assets_dir
 from synth.objects.shapes import build_mesh, vertex_normals

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.models import model_path, read_ply
-from posebop.resources import package_path
+from posecore.resources import package_path
 from synth.objects.catalog import HOPE_OBJECTS
 
 DEFAULT_RGBA: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)

@@ -19,8 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from posebop.errors import BopFormatError, UserError
+from posebop.errors import BopFormatError
 from posebop.results import read_results
+from posecore.errors import UserError
 from tests.synth.conftest import tiny_config
 from tracker.cli import main
 
@@ -253,7 +254,7 @@ def test_synth_cli_reports_user_errors_the_same_way(tiny_bop, tmp_path, capsys):
 
 
 def test_every_user_error_type_is_one_type():
-    from posebop.errors import ConfigError
+    from posecore.errors import ConfigError
     from poseeval.dataset import DatasetError
     from synth.measure.profile import ConfigError as ProfileConfigError
     from tracker.config import ConfigError as TrackerConfigError

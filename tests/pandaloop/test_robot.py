@@ -14,7 +14,7 @@ from pandaloop.cli import main
 from pandaloop.config import ControllerConfig, OccluderConfig, OcclusionPhase, RobotRunConfig, load_run_config
 from pandaloop.loop import build_scenario, run_variant
 from pandaloop.perception import PoseBuffer
-from posebop.errors import ConfigError
+from posecore.errors import ConfigError
 
 
 def tiny_config(duration: float = 0.5, **kw) -> RobotRunConfig:

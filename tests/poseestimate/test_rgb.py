@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from posebop.geometry import relative_rotation_angle
 from posebop.images import read_mask, read_rgb
 from posebop.models import read_models_info, write_models_info
 from posebop.results import read_results
 from posebop.scene import read_camera_json, read_scene_gt
+from posecore.geometry import relative_rotation_angle
 from poseestimate.cli import main as estimate_main
 from poseestimate.templates import TemplateSettings, build_templates, load_templates, save_templates
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from posebop.errors import UserError
+from posecore.errors import UserError
 from research.authors_oracle import (
     AuthorsOutputs,
     authors_valid,
@@ -91,8 +91,8 @@ def test_project_outputs_give_the_trackers_rule_and_a_confirmation_count(tmp_pat
 
 def test_true_camera_input_replaces_only_the_camera_poses(tmp_path):
     from posebop.formats.sidecar import read_sidecar, sidecar_path
-    from posebop.geometry import invert
     from posebop.scene import read_scene_camera
+    from posecore.geometry import invert
 
     root, (csv,) = _tiny(tmp_path)
     out = true_camera_detections(root, csv, tmp_path / "tc")

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from posebop.errors import UserError
+from posecore.errors import UserError
 from research.experiments import (
     MARK,
     ExperimentSetup,
@@ -90,7 +90,7 @@ def test_tuned_config_yaml_reads_back_float_for_float(tmp_path):
 def test_presets_hold_their_changes_and_show_resolved(capsys):
     import yaml
 
-    from posebop.config import to_dict
+    from posecore.config import to_dict
     from tracker.cli import main
     from tracker.config import TrackerConfig, config_changes
     from tracker.config import merge as merge_config

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from posebop.video import write_mp4
+from poseview.video import write_mp4
 from research.report import build_report, main, markdown_html
 
 RESULTS = Path(__file__).resolve().parents[2] / "results"

@@ -61,7 +61,7 @@ def test_rethresholding_refuses_output_options_it_cannot_apply():
 
     import pytest
 
-    from posebop.errors import UserError
+    from posecore.errors import UserError
     from research.experiments import TrackOutputs
     from tracker.config import load_preset
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from posebop.geometry import (
+from posecore.geometry import (
     matrix_to_quat_wxyz,
     quat_conj_wxyz,
     quat_from_rotvec_wxyz,
@@ -180,7 +180,7 @@ def test_start_acceleration_is_realised_and_end_acceleration_reported(rollout_ca
 
 
 def test_left_jacobian_rate_matches_finite_differences():
-    from posebop.geometry import so3_left_jacobian, so3_left_jacobian_rate
+    from posecore.geometry import so3_left_jacobian, so3_left_jacobian_rate
 
     rng = np.random.default_rng(4)
     for scale in (2.5, 1.0, 0.05, 5e-3):

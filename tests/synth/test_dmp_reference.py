@@ -19,7 +19,7 @@ import pytest
 reference = pytest.importorskip(
     "movement_primitives.dmp", reason="movement_primitives (test-only dependency in requirements.lock) not installed")
 
-from posebop.geometry import quat_to_matrix_wxyz, random_quat_wxyz, rotation_angle  # noqa: E402
+from posecore.geometry import quat_to_matrix_wxyz, random_quat_wxyz, rotation_angle  # noqa: E402
 from synth.motion.dmp import CartesianDMP  # noqa: E402
 
 SCALE, LIFT = 0.25, np.array([0.0, 0.0, 0.55])  # the authors' unit space -> world

@@ -6,8 +6,8 @@ import shutil
 import numpy as np
 import pytest
 
-from posebop.errors import ConfigError
-from posebop.geometry import ray_frame
+from posecore.errors import ConfigError
+from posecore.geometry import ray_frame
 from synth.cli import main as synth_main
 from synth.measure import load_profile, measure_dataset
 from synth.measure.profile import Profile

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from posebop.errors import ConfigError
-from posebop.geometry import ray_frame
 from posebop.models import ModelInfo
+from posecore.errors import ConfigError
+from posecore.geometry import ray_frame
 from synth.measure import load_profile, measure_dataset
 from synth.measure.profile import ViewField
 from synth.measure.simulator import OK, FrameInput, SceneSimulator, sigma, student_t_scores

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from posebop.geometry import matrix_to_quat_wxyz, quat_conj_wxyz, quat_mul_wxyz, quat_to_rotvec_wxyz, rotation_angle
+from posecore.geometry import matrix_to_quat_wxyz, quat_conj_wxyz, quat_mul_wxyz, quat_to_rotvec_wxyz, rotation_angle
 from synth.config import DmpConfig
 from synth.motion.object_paths import (
     dmp_object_path,

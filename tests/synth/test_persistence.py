@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from posebop.geometry import invert
 from posebop.results import Estimate, write_results
 from posebop.scene import CameraFrame, CameraIntrinsics, GtPose, write_camera_json, write_scene_camera, write_scene_gt
+from posecore.geometry import invert
 from synth.cli import main as synth_main
 from synth.measure.persistence import LAGS, VIEW_BINS, one_over_e_crossing, persistence_report, rotation_median
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from posebop.geometry import rotation_angle
+from posecore.geometry import rotation_angle
 
 pin = pytest.importorskip("pinocchio")
 robot = pytest.importorskip("synth.motion.robot")

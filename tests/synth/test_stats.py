@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from posebop.errors import BopFormatError, ConfigError
+from posebop.errors import BopFormatError
+from posecore.errors import ConfigError
 from synth.cli import main as synth_main
 from synth.generate import generate_dataset
 from synth.stats import PAPER_REFERENCE, STATISTICS, motion_stats

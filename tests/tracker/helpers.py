@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from posebop.geometry import se3_exp
+from posecore.geometry import se3_exp
 from tracker.config import CovarianceConfig
 from tracker.covariance import measurement_cov
 from tracker.types import Detection

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from posebop.geometry import se3_exp
+from posecore.geometry import se3_exp
 from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import MotionConfig, load_preset
 from tracker.covariance import measurement_cov, world_measurement_cov

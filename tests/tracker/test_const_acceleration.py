@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from posebop.geometry import se3_exp
+from posecore.geometry import se3_exp
 from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import load_preset
 from tracker.graph import SmootherGraph, make_graph

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from posebop.geometry import se3_exp
+from posecore.geometry import se3_exp
 from tracker.config import CovarianceConfig
 from tracker.covariance import (
     camera_cov,

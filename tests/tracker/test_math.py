@@ -6,7 +6,7 @@ import gtsam
 import numpy as np
 import pytest
 
-from posebop.geometry import se3_exp
+from posecore.geometry import se3_exp
 from tracker.association import assign, gated_costs
 from tracker.config import ConfigError, CovarianceConfig, MotionConfig
 from tracker.covariance import (

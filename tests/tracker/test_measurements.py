@@ -4,9 +4,9 @@ import logging
 
 import numpy as np
 
-from posebop.geometry import invert
 from posebop.results import Estimate, read_results, write_results
 from posebop.scene import read_scene_camera
+from posecore.geometry import invert
 from tests.tracker.test_offline import make_dataset
 from tracker.cli import main
 from tracker.measurements import read_measurements, sidecar_path

@@ -6,7 +6,7 @@ import math
 import gtsam
 import numpy as np
 
-from posebop.geometry import se3_exp
+from posecore.geometry import se3_exp
 from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import load_preset
 from tracker.graph import SmootherGraph, V, X, make_graph

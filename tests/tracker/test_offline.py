@@ -4,11 +4,11 @@ import h5py
 import numpy as np
 import trimesh
 
-from posebop.geometry import invert, se3_exp
 from posebop.layout import DatasetLayout
 from posebop.models import ModelInfo, write_models_info
 from posebop.results import Estimate, read_results, write_results
 from posebop.scene import CameraFrame, CameraIntrinsics, GtPose, write_camera_json, write_scene_camera, write_scene_gt
+from posecore.geometry import invert, se3_exp
 from tests.tracker.helpers import noisy
 from tracker.cli import main
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from posebop.geometry import se3_exp, se3_exp_batch
+from posecore.geometry import se3_exp, se3_exp_batch
 from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import MotionConfig, TrackerConfig, load_preset
 from tracker.motion_models import MOTION_MODELS

@@ -7,7 +7,7 @@ import threading
 import numpy as np
 import pytest
 
-from posebop.geometry import se3_exp
+from posecore.geometry import se3_exp
 from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import load_preset
 from tracker.tracker import Tracker

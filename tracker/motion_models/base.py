@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, ClassVar
 import gtsam
 import numpy as np
 
-from posebop.geometry import se3_exp_batch
+from posecore.geometry import se3_exp_batch
 
 if TYPE_CHECKING:
     from tracker.config import MotionConfig

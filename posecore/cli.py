@@ -23,7 +23,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TextIO
 
-from posebop.errors import UserError
+from posecore.errors import UserError
 
 EXIT_OK = 0
 EXIT_PROBLEMS = 1
@@ -49,7 +49,7 @@ def package_version() -> str:
     try:
         return importlib.metadata.version(DISTRIBUTION)
     except importlib.metadata.PackageNotFoundError:
-        from posebop import __version__
+        from posecore import __version__
 
         return __version__
 
@@ -333,17 +333,17 @@ ADDRESS_HELP = ("with --engine ray: the Ray cluster to use (auto: the one 'ray s
 
 def add_engine_options(parser: argparse.ArgumentParser) -> None:
     """``--engine local|ray`` and ``--address ADDR``, the same on every command that fans out per-scene work
-    (posebop.engine)."""
-    from posebop.engine import ENGINES
+    (posecore.engine)."""
+    from posecore.engine import ENGINES
 
     parser.add_argument("--engine", choices=ENGINES, default="local", help=ENGINE_HELP)
     parser.add_argument("--address", default=None, metavar="ADDR", help=ADDRESS_HELP)
 
 
 def engine_from_args(args: argparse.Namespace, workers: int | None = None):
-    """The :class:`posebop.engine.Engine` of ``--engine/--address`` with ``workers`` (default ``args.workers``,
+    """The :class:`posecore.engine.Engine` of ``--engine/--address`` with ``workers`` (default ``args.workers``,
     else 1); use it as a context manager so that a Ray instance it started is stopped."""
-    from posebop.engine import make_engine
+    from posecore.engine import make_engine
 
     if workers is None:
         workers = getattr(args, "workers", None) or 1

@@ -1,4 +1,4 @@
-"""The one config base (posebop.config) on the real config models: strict scalars, merge semantics,
+"""The one config base (posecore.config) on the real config models: strict scalars, merge semantics,
 re-validation on replace, and one-line messages that name the key."""
 
 import dataclasses
@@ -6,8 +6,8 @@ import dataclasses
 import pytest
 from pydantic import ValidationError
 
-from posebop.config import merge, validate
-from posebop.errors import ConfigError, UserError
+from posecore.config import merge, validate
+from posecore.errors import ConfigError, UserError
 from synth.config import DatasetConfig, DmpConfig
 from tracker.config import TrackerConfig, load_config, load_preset
 

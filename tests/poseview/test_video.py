@@ -8,7 +8,7 @@ import av
 import numpy as np
 import pytest
 
-from posebop.video import Mp4Writer, write_mp4
+from poseview.video import Mp4Writer, write_mp4
 
 
 def _frames(n: int, height: int, width: int) -> list[np.ndarray]:

@@ -1,7 +1,7 @@
 """The one configuration base of the project: validated, frozen config models (pydantic v2 dataclasses), YAML
 loading that refuses duplicated keys and names the line of a syntax error, ``key.path=value`` overrides, merging
 a mapping over a config, and the translation of a pydantic ``ValidationError`` into one line
-``SOURCE: key.path: problem`` (a :class:`~posebop.errors.ConfigError`).
+``SOURCE: key.path: problem`` (a :class:`~posecore.errors.ConfigError`).
 
 A config model is declared as::
 
@@ -33,7 +33,7 @@ from pydantic import ConfigDict, Field, Strict, TypeAdapter, ValidationError
 from pydantic.dataclasses import dataclass as _pydantic_dataclass
 from typing_extensions import dataclass_transform  # typing has it from Python 3.11 only
 
-from posebop.errors import ConfigError
+from posecore.errors import ConfigError
 
 T = TypeVar("T")
 

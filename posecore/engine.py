@@ -28,7 +28,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from posebop.errors import UserError
+from posecore.errors import UserError
 
 __all__ = ["ENGINES", "Engine", "LocalEngine", "RayEngine", "TaskFailed", "as_engine", "make_engine", "report",
            "thread_env"]
@@ -42,7 +42,7 @@ MAX_RETRIES = 3
 # the driver's would see another folder under the same path.
 _PROBE_REROOT_ENV = "POSEBOP_ENGINE_PROBE_REROOT"
 
-log = logging.getLogger("posebop.engine")
+log = logging.getLogger("posecore.engine")
 
 # What report() calls inside a task: set by the engine that runs it (None: nobody listens).
 _REPORTER: Callable[[int], None] | None = None

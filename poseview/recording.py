@@ -20,13 +20,14 @@ from typing import Any
 
 import numpy as np
 
-from posebop.errors import BopFormatError, UserError
+from posebop.errors import BopFormatError
 from posebop.images import read_mask
 from posebop.layout import DatasetLayout
-from posebop.lazy import lazy_module
 from posebop.models import PlyMesh, model_path, read_ply
 from posebop.results import Estimate, ReadReport, read_results, summarize_problems, unknown_id_problem
 from posebop.scene import CameraFrame, foreign_camera_path, read_camera_json, read_scene_camera, read_scene_gt
+from posecore.errors import UserError
+from posecore.lazy import lazy_module
 
 cv2 = lazy_module("cv2")  # imported on first use (its import sets LD_LIBRARY_PATH)
 
@@ -172,7 +173,7 @@ def read_scene_estimates(path: Path, view: SceneView) -> list[Estimate]:
     does."""
     estimates, report = read_results(Path(path), strict=False)
     if report.skipped:
-        logging.getLogger("posebop").warning("%s: skipped %d of %d rows:\n  %s", path, report.skipped,
+        logging.getLogger("poseview").warning("%s: skipped %d of %d rows:\n  %s", path, report.skipped,
                                              len(estimates) + report.skipped,
                                              "\n  ".join(summarize_problems(report.problems)))
     _check_sidecar(Path(path), len(estimates) + report.skipped, view)
@@ -344,7 +345,7 @@ def add_view_options(p: argparse.ArgumentParser) -> None:
 
 def check_view_output(out: Path | None, spawn: bool) -> None:
     """UserError unless an output is given (``--out FILE.rrd`` or ``--spawn``) and ``--out`` can be written."""
-    from posebop.cli import check_output_path
+    from posecore.cli import check_output_path
 
     if out is None and not spawn:
         raise UserError("give --out FILE.rrd or --spawn (or both)")

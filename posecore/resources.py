@@ -11,7 +11,7 @@ from __future__ import annotations
 from importlib.resources import files
 from pathlib import Path
 
-from posebop.errors import UserError
+from posecore.errors import UserError
 
 
 def package_path(package: str, *parts: str) -> Path:

@@ -20,7 +20,7 @@ they are faster where a hot loop calls them (``se3_exp_batch``: the 1 kHz batche
 the association gate), or the generated datasets' bytes depend on their exact rounding (the quaternion
 kernels, ``so3_exp``, the left Jacobian and ``se3_exp``, used by the DMP object paths and the robot camera
 paths: scipy's versions differ in the last bits, which would change every ground-truth pose written). Each is
-tested against scipy or pinocchio to 1e-12 (tests/posebop/test_geometry.py). MuJoCo-bound quaternions use
+tested against scipy or pinocchio to 1e-12 (tests/posecore/test_geometry.py). MuJoCo-bound quaternions use
 MuJoCo's own conversion (``poserender.camera.rotation_to_quat_wxyz``), so that a body's pose is what MuJoCo
 itself computes from a matrix. This module imports neither gtsam nor MuJoCo.
 """

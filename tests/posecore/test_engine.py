@@ -2,8 +2,8 @@
 
 import pytest
 
-from posebop import engine as engines
-from posebop.errors import UserError
+from posecore import engine as engines
+from posecore.errors import UserError
 
 
 def _square_and_report(x: int) -> int:

@@ -12,14 +12,14 @@ from pathlib import Path
 
 import numpy as np
 
-from posebop.geometry import relative_rotation_angle
 from posebop.images import read_rgb
 from posebop.layout import DatasetLayout
-from posebop.lazy import lazy_module
 from posebop.models import PlyMesh, model_path, read_ply
 from posebop.results import Estimate
 from posebop.scene import read_scene_camera, read_scene_gt
-from posebop.video import Mp4Writer
+from posecore.geometry import relative_rotation_angle
+from posecore.lazy import lazy_module
+from poseview.video import Mp4Writer
 
 cv2 = lazy_module("cv2")  # imported on first use (its import sets LD_LIBRARY_PATH)
 
@@ -173,7 +173,7 @@ def _track_outlines(h5: Path, scene_id: int) -> dict[int, list[tuple[int, int, n
     """im_id -> [(track id, obj id, T_co, score, output)] from a tracker's HDF5 (T_co through the camera pose the
     tracker used at that image)."""
     from posebop.formats.tracks import read_tracks
-    from posebop.geometry import invert
+    from posecore.geometry import invert
 
     tracks = read_tracks(h5)
     if scene_id not in tracks.scenes:

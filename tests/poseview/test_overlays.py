@@ -11,7 +11,14 @@ from posebop.layout import DatasetLayout
 from posebop.models import model_path, read_ply
 from posebop.results import Estimate
 from posebop.scene import read_camera_json, read_scene_gt
-from tracker.viz import AngleSeries, angle_series, plot_angle_series, plot_pr_curves, silhouette, write_scene_overlays
+from poseview.overlays import (
+    AngleSeries,
+    angle_series,
+    plot_angle_series,
+    plot_pr_curves,
+    silhouette,
+    write_scene_overlays,
+)
 
 
 def _tiny(tmp_path: Path) -> Path:
@@ -71,7 +78,7 @@ def test_overlay_frames_carry_labels_and_a_frame_stamp(tmp_path):
     label (name and score) above it; an estimate far from every GT object is dashed and says so; a track held
     but not output is grey and says so."""
     from posebop.images import read_rgb
-    from tracker.viz import GREEN, INVALID, RED, TEXT_BG, font_scale, frame_outlines, object_name
+    from poseview.overlays import GREEN, INVALID, RED, TEXT_BG, font_scale, frame_outlines, object_name
 
     root = _tiny(tmp_path)
     lay = DatasetLayout(root)

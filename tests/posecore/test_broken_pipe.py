@@ -26,7 +26,7 @@ PROGRAMS = {"synth": "synth.cli", "tracker": "tracker.cli", "estimate": "poseest
 
 DRIVER = textwrap.dedent("""
     import importlib, io, json, os, sys
-    from posebop.cli import walk_actions  # noqa: F401  (imports the shared CLI first)
+    from posecore.cli import walk_actions  # noqa: F401  (imports the shared CLI first)
     programs, data_commands, report = json.loads(sys.argv[1]), json.loads(sys.argv[2]), sys.argv[3]
     r, w = os.pipe()
     os.close(r)  # the reader is gone before the first byte

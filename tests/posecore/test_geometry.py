@@ -1,4 +1,4 @@
-"""posebop.geometry: every hand-written kernel against scipy or pinocchio (1e-12), conventions, checks, hulls."""
+"""posecore.geometry: every hand-written kernel against scipy or pinocchio (1e-12), conventions, checks, hulls."""
 
 import math
 
@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from posebop import geometry as g
+from posecore import geometry as g
 
 TOL = 1e-12
 # The written-out closed forms of J_l and V (``(1 - cos th) / th^2``, ``(th - sin th) / th^3``) cancel between their

@@ -1,4 +1,4 @@
-"""The conventions every command line shares (posebop.cli): the scene-list syntax, one-line usage errors with exit
+"""The conventions every command line shares (posecore.cli): the scene-list syntax, one-line usage errors with exit
 2, -q/-v/--version, help text on every option without markup, progress bars, exit codes in --help and 130 on
 Ctrl-C. Each is checked on all four command lines: synth, tracker, python -m poseeval, python -m research."""
 
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from posebop.cli import (
+from posecore.cli import (
     EXIT_CODES_HELP,
     package_version,
     parse_scene_list,
@@ -135,8 +135,8 @@ def test_version_falls_back_to_the_source_tree_outside_an_installation():
     # a clean interpreter that cannot see the installed metadata (-I: no site-packages, no PYTHONPATH)
     code = (f"import sys; sys.path.insert(0, {str(ROOT)!r}); import importlib.metadata as m; "
             "m.version = lambda name: (_ for _ in ()).throw(m.PackageNotFoundError(name)); "
-            "from posebop.cli import package_version; import posebop; "
-            "print(package_version() == posebop.__version__ != '')")
+            "from posecore.cli import package_version; import posecore; "
+            "print(package_version() == posecore.__version__ != '')")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.stdout.strip() == "True", proc.stderr
 
