@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from posebop.geometry import invert, rotation_angle, so3_exp, so3_log
+from posecore.geometry import invert, rotation_angle, so3_exp, so3_log
 
 if TYPE_CHECKING:  # the config imports the strategies, which use this module
     from pandaloop.config import JumpLimiterConfig
