@@ -203,6 +203,11 @@ class RobotRunConfig:
                                         "translation block, m) beyond which its extrapolation stops and the "
                                         "reference is held there: the predicted covariance, not a fixed time, "
                                         "says when the motion model is no longer to be trusted")
+    tracker_switch_stale_s: Float = Field(0.6, gt=0.0, le=600.0, description="a followed track still valid "
+                                          "but unmeasured for longer than this (s, from its last image) is left "
+                                          "for a valid confirmed track of the label measured since (the "
+                                          "estimates went there); 600: never. Chosen on training seeds "
+                                          "(results/robot_training.md)")
     reference_blend_s: Float = Field(0.2, ge=0.0, le=10.0, description="tracker and per_frame_limited: a new "
                                      "estimate's correction of the reference is spread over this long (a smooth "
                                      "blend from the old reference to the new one, zero velocity at both ends) "

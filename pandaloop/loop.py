@@ -207,13 +207,13 @@ def estimator_profile(cfg: RobotRunConfig):
     return load_profile(cfg.estimator.profile, [f"detection.correlation={rho:.6g}"])
 
 
-def select_track(tracks, obj_id: int, followed: int | None, t: float = 0.0):
+def select_track(tracks, obj_id: int, followed: int | None, t: float = 0.0, stale_s: float = math.inf):
     """The reference track of label ``obj_id`` among ``tracks`` (``TrackState``s) by
     :func:`pandaloop.reference.select_index`'s rule; None when the label has none."""
     label = [tr for tr in tracks if tr.obj_id == obj_id]
     ids = [tr.track_id for tr in label]
     i = select_index([tr.valid for tr in label], [tr.score for tr in label], [tr.n_meas for tr in label],
-                     [tr.t_last for tr in label], ids.index(followed) if followed in ids else None)
+                     [tr.t_last for tr in label], ids.index(followed) if followed in ids else None, t, stale_s)
     return None if i is None else label[i]
 
 

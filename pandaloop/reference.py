@@ -130,17 +130,24 @@ class JumpLimiter:
 
 
 def select_index(valid: list[bool], score: list[float], n_meas: list[int], t_last: list[float],
-                 mine: int | None) -> int | None:
+                 mine: int | None, t: float = 0.0, stale_s: float = math.inf) -> int | None:
     """The reference track among one label's tracks (lists over them; ``mine``: the followed one's index or
     None): the followed one while it is valid; else the valid one with the highest score (the most confident);
     with none valid, the most recently measured confirmed track (two measurements or more) measured after the
     followed one (after an occlusion the estimates that started a new track are the newest evidence of where
     the object is, the followed track only its extrapolation; one unconfirmed estimate, often a flip, does not
     take over); else the followed one; else the newest track; else None. Sticking to a valid followed track
-    keeps a second track of the label (e.g. of flipped estimates) from taking the robot over."""
-    if mine is not None and valid[mine]:
-        return mine
+    keeps a second track of the label (e.g. of flipped estimates) from taking the robot over, except when the
+    followed track has gone unmeasured for more than ``stale_s`` (at time ``t``) while a valid confirmed track of
+    the label was measured since: the estimates now go to that one, and the followed one is only a stale
+    average of where the object was."""
     n = len(valid)
+    if mine is not None and valid[mine]:
+        if t - t_last[mine] > stale_s:
+            fresher = [i for i in range(n) if valid[i] and n_meas[i] >= 2 and t_last[i] > t_last[mine]]
+            if fresher:
+                return max(fresher, key=lambda i: (t_last[i], score[i]))
+        return mine
     ok = [i for i in range(n) if valid[i]]
     if ok:
         return max(ok, key=lambda i: score[i])
@@ -174,10 +181,11 @@ class TrackerReference:
     tracks at one instant, only where two tracks or more are confident at once. The result is the same as
     ``predict_tracks`` at each tick (``tests/pandaloop``)."""
 
-    def __init__(self, config, radius: Mapping[int, float], dt: float, horizon: int):
+    def __init__(self, config, radius: Mapping[int, float], dt: float, horizon: int, stale_s: float = math.inf):
         from tracker.motion_models import motion_model
 
         self.config, self.radius, self.dt, self.horizon = config, radius, float(dt), int(horizon)
+        self.stale_s = float(stale_s)
         self.model = motion_model(config.motion)
         self.n = 0
 
@@ -217,13 +225,17 @@ class TrackerReference:
         self.t_last = snap.t.tolist()  # a track's state is that of its last measurement
         self.n_meas = snap.n_meas.tolist()
         self.suppress = cfg.method != "passthrough" and cfg.output.suppress
+        # validity (filled when a tick first needs its column) and scores per column, as lists: what a tick's
+        # choice reads
+        self.valid_cols: list[list[bool] | None] = [None] * m
+        self.score_cols = self.score.T.tolist()
 
     def index(self, t: float) -> int:
         """Column of time ``t`` in the table; -1 when past its horizon (reload from the same snapshot)."""
         k = int(round(t / self.dt)) - self.k0
         return k if 0 <= k < self.horizon else -1
 
-    def valid_at(self, k: int) -> np.ndarray:
+    def _valid(self, k: int) -> np.ndarray:
         """Validity of every track at column ``k``: confident minus same-label suppression."""
         conf = self.conf[:, k]
         if not self.suppress or int(conf.sum()) < 2:
@@ -244,9 +256,11 @@ class TrackerReference:
         if k < 0:
             self.load(self.snap, t)
             k = 0
-        valid = self.valid_at(k).tolist()
+        valid = self.valid_cols[k]
+        if valid is None:
+            valid = self.valid_cols[k] = self._valid(k).tolist()
         mine = self.ids.index(followed) if followed in self.ids else None
-        i = select_index(valid, self.score[:, k].tolist(), self.n_meas, self.t_last, mine)
+        i = select_index(valid, self.score_cols[k], self.n_meas, self.t_last, mine, t, self.stale_s)
         if i is None:
             return None
         return Chosen(i, self.ids[i], valid[i], self.t_last[i], self.T[i, k], float(self.sigma_t[i, k]))

@@ -126,7 +126,8 @@ class TrackerFollow(ReferenceStrategy):
         radius = {int(k): float(v.bounding_sphere_radius) for k, v in sc.infos.items()}
         # one table per update, long enough for the next one (a missed one reloads the table)
         period = 1.0 / cfg.estimator.rate_hz
-        self.table = TrackerReference(self.tracker.config, radius, dt, int(round(1.5 * period / dt)) + 1)
+        self.table = TrackerReference(self.tracker.config, radius, dt, int(round(1.5 * period / dt)) + 1,
+                                      cfg.tracker_switch_stale_s)
         self.blend = Blend(cfg.reference_blend_s)
         self.inline: list[tuple] = []  # inline: the updates to make when the worker's state would be taken
         self.sync_at: float | None = None  # when the state of the newest update is taken

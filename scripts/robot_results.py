@@ -33,8 +33,9 @@ TRACKER_SET = "output.tau_t=3e-4, output.tau_r=0.02, tracks.max_unseen_s=2.5"
 
 
 def _candidate(preset: str, *sets: str) -> list[str]:
+    # stages 1-3 keep a valid followed track however long it goes unmeasured (stage 4 chooses that)
     return [f"tracker_preset={preset}", f"tracker_set=[{', '.join((TRACKER_SET, *sets))}]",
-            "tracker_hold_sigma_t=0.15"]
+            "tracker_hold_sigma_t=0.15", "tracker_switch_stale_s=600"]
 
 
 CV, CP = "const-velocity-recall", "const-pose-recall"
@@ -51,8 +52,16 @@ CANDIDATES: dict[str, list[str]] = {
         CP, "motion.pose_noise_t=1e-2", "motion.pose_noise_r=1e-1"),
     "const pose (walk 3e-2 m^2/s, 3e-1 rad^2/s), hold 0.15 m": _candidate(
         CP, "motion.pose_noise_t=3e-2", "motion.pose_noise_r=3e-1"),
+    # a faster walk follows the box with less lag but its covariance grows past the output thresholds between
+    # two 5 Hz updates: thresholds loosened with it
+    "const pose (walk 1e-2 m^2/s, 1e-1 rad^2/s, thresholds x10), hold 0.15 m": _candidate(
+        CP, "motion.pose_noise_t=1e-2", "motion.pose_noise_r=1e-1", "output.tau_t=3e-3", "output.tau_r=0.2"),
+    "const pose (walk 3e-2 m^2/s, 3e-1 rad^2/s, thresholds x30), hold 0.15 m": _candidate(
+        CP, "motion.pose_noise_t=3e-2", "motion.pose_noise_r=3e-1", "output.tau_t=1e-2", "output.tau_r=0.6"),
+    "cv (preset noise, thresholds x10), hold 0.15 m": _candidate(CV, "output.tau_t=3e-3", "output.tau_r=0.2"),
 }
 HOLDS = (0.08, 0.15, 0.3)  # stage 2: the hold bound for the stage-1 winner
+SWITCHES = (0.6, 1.0)  # stage 4: leave a followed track unmeasured this long (tracker_switch_stale_s; default never)
 BLENDS = (0.1, 0.4)  # stage 3: a longer blend of each update (reference_blend_s; default 0.2 s) for the stage-2 winner
 
 
@@ -234,12 +243,17 @@ def train(args: argparse.Namespace, seeds: list[int]) -> list[str]:
     known = {**CANDIDATES, **stage2}
     stage3 = {f"{second}, blend {b} s": known[second] + [f"reference_blend_s={b}"] for b in BLENDS}
     run_all(stage3)
-    final = choose({n: results[n] for n in [second] + list(stage3)})
-    sets = {**known, **stage3}[final]
+    third = choose({n: results[n] for n in [second] + list(stage3)})
+    known = {**known, **stage3}
+    stage4 = {f"{third}, leave a stale followed track after {w} s": known[third] + [f"tracker_switch_stale_s={w}"]
+              for w in SWITCHES}
+    run_all(stage4)
+    final = choose({n: results[n] for n in [third] + list(stage4)})
+    sets = {**known, **stage4}[final]
     lines.append(f"Seeds {seeds}; stage 1 (motion model / noise, hold 0.15 m) chose **{first}**; stage 2 "
                  f"(hold bound {HOLDS}; skipped for constant pose) chose **{second}**; stage 3 (update blend "
-                 f"0.2 s or {BLENDS} s) chose "
-                 f"**{final}**: `{' '.join(sets)}`.\n\n"
+                 f"0.2 s or {BLENDS} s) chose **{third}**; stage 4 (a followed track left when unmeasured "
+                 f"for {SWITCHES} s while another is measured, or never) chose **{final}**: `{' '.join(sets)}`.\n\n"
                  f"Rule ({choose.__doc__.split(':', 1)[1].strip()})\n")
     lines.append(median_table({"per_frame": list(base.values())} | results))
     lines.append("\nRows: per-frame, then each candidate's tracker run (median [25 %, 75 %] over the seeds).\n")

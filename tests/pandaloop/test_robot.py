@@ -282,3 +282,15 @@ def test_distractors_that_do_not_fit_on_the_table_are_refused_not_overlapped():
     cfg = replace(tiny_config(), distractors=("Ketchup", "Popcorn", "Mustard") * 10)
     with pytest.raises(ConfigError, match="distractors: no free place on the table"):
         build_scenario(cfg)
+
+
+def test_a_stale_followed_track_is_left_for_the_track_the_estimates_now_go_to():
+    from pandaloop.reference import select_index
+
+    # followed track 0 still valid (held through misses) but last measured at 10.0; track 1 measured at 11.0
+    args = ([True, True], [0.9, 0.5], [30, 5], [10.0, 11.0], 0)
+    assert select_index(*args, t=11.2) == 0  # by default a valid followed track is kept
+    assert select_index(*args, t=10.5, stale_s=0.6) == 0  # not stale yet
+    assert select_index(*args, t=11.2, stale_s=0.6) == 1  # stale, and the other one is measured
+    assert select_index([True, True], [0.9, 0.5], [30, 1], [10.0, 11.0], 0, t=11.2, stale_s=0.6) == 0  # unconfirmed
+    assert select_index([True, False], [0.9, 0.5], [30, 5], [10.0, 11.0], 0, t=11.2, stale_s=0.6) == 0  # not valid
