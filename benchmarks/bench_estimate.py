@@ -36,7 +36,7 @@ def main() -> None:
     from posebop.scene import read_camera_json, read_scene_camera
     from poseestimate.rgb import RgbEstimator, RgbSettings
     from poseestimate.templates import load_templates
-    from synth.objects.library import load_models
+    from poserender.library import load_models
 
     layout = DatasetLayout(args.dataset)
     cam = read_camera_json(layout.camera_json)

@@ -64,7 +64,7 @@ def _rot(rng, scale=None):
 
 
 def make_dataset(root: Path, n_scenes: int, n_frames: int, n_obj: int, width: int, height: int) -> list[Estimate]:
-    from poseeval.depth_render import ModelDepthRenderer, RenderMesh
+    from poserender.alone import ModelDepthRenderer, RenderMesh
 
     rng = np.random.default_rng(0)
     models = hope_like_models(n_obj)

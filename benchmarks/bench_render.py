@@ -21,11 +21,11 @@ from poserender.backend import select_backend  # noqa: E402
 BACKEND = select_backend()
 
 from poserender.renderer import OffscreenRenderer  # noqa: E402
+from poserender.scene import BuiltScene, SceneSpec  # noqa: E402
 from synth.bundled import bundled_config  # noqa: E402
 from synth.config import load_config  # noqa: E402
 from synth.generate import generate_dataset, intrinsics_matrix, load_scene_models, render_scene  # noqa: E402
 from synth.plan import plan_scene  # noqa: E402
-from synth.scene import BuiltScene, SceneSpec  # noqa: E402
 
 
 def _pipeline_fps(cfg, models, frames: int) -> float:

@@ -31,7 +31,7 @@ OVERRIDES = ["output.tau_t=3e-4", "output.tau_r=0.02", "tracks.max_unseen_s=2.5"
 def snapshot(n_extra: int, seed: int = 0):
     """A snapshot of label LABEL: one moving box track plus ``n_extra`` other tracks of the label."""
     from posebop.models import read_models_info
-    from synth.objects.library import default_models_dir
+    from poserender.library import default_models_dir
 
     infos = read_models_info(default_models_dir() / "models_info.json")
     cfg = load_config(preset="const-velocity-recall", overrides=OVERRIDES)

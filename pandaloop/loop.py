@@ -38,6 +38,7 @@ from pandaloop.perception import PoseBuffer, cover_at, intrinsics, phase_of, pro
 from pandaloop.reference import Blend, JumpLimiter, TrackerReference, limit_rate, select_index
 from posecore.errors import ConfigError, UserError
 from posecore.geometry import invert, se3_exp
+from poserender.placement import PlacementError, free_spot
 from synth.config import RobotConfig
 from synth.motion.camera_paths import look_at
 from synth.motion.object_paths import ObjectPath, dmp_object_path
@@ -54,7 +55,7 @@ class LoopStopped(UserError):
 
 def resolve_label(text: str, key: str) -> int:
     """HOPE obj_id of a label given as a name or an id; ConfigError naming ``key`` otherwise."""
-    from synth.objects.catalog import by_id, by_name
+    from poserender.catalog import by_id, by_name
 
     try:
         return by_id(int(text)).obj_id if str(text).strip().isdigit() else by_name(text).obj_id
@@ -94,8 +95,8 @@ def build_scenario(cfg: RobotRunConfig, source: str = "<config>") -> Scenario:
     along the path (checked every second), a target outside the camera's view at the desired relative pose (so
     for the whole run) raise ConfigError."""
     from posebop.models import read_models_info
-    from synth.objects.catalog import by_id
-    from synth.objects.library import default_models_dir, load_models
+    from poserender.catalog import by_id
+    from poserender.library import default_models_dir, load_models
 
     target_id = resolve_label(cfg.target.label, f"{source}: target.label")
     distractor_ids = [resolve_label(d, f"{source}: distractors") for d in cfg.distractors]
@@ -140,10 +141,10 @@ def build_scenario(cfg: RobotRunConfig, source: str = "<config>") -> Scenario:
     statics: list[np.ndarray] = []
     for oid in distractor_ids:
         hope = by_id(oid)
-        for _ in range(200):  # rejection sampling for a few cm of space between the resting objects
-            xy = s_place.uniform(lo[:2] - 0.1, hi[:2] + 0.1)
-            if all(np.linalg.norm(xy - T[:2, 3]) > 0.13 for T in statics):
-                break
+        try:  # a few cm of space between the resting objects
+            xy = free_spot(s_place, lo[:2] - 0.1, hi[:2] + 0.1, [T[:2, 3] for T in statics], 0.13)
+        except PlacementError as exc:
+            raise ConfigError(f"{source}: distractors: {exc}") from None
         yaw = s_place.uniform(-math.pi, math.pi)
         T = np.eye(4)
         T[:3, :3] = [[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]]
@@ -238,8 +239,8 @@ def run_variant(sc: Scenario, variant: str, on_frame: Callable[[int, np.ndarray,
     import mujoco
 
     from poserender.renderer import OffscreenRenderer
+    from poserender.scene import BoxSpec, BuiltScene, SceneSpec
     from synth.measure.simulator import SceneSimulator
-    from synth.scene import BoxSpec, BuiltScene, SceneSpec
     from tracker.types import Detection
 
     cfg = sc.cfg

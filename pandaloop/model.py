@@ -6,7 +6,7 @@ the physics share. The MuJoCo physics model is generated from that reduced model
 placements, the z-axis hinges, the masses, centres of mass and inertia tensors and the joint limits are pinocchio's
 (so both agree on kinematics and dynamics to round-off), plus the reflected motor inertia (``armature``) and
 viscous friction the URDF lacks. It has no geometry (contacts are off: the loop never touches anything). The
-render model (``synth.scene.BuiltScene``) gets the links as mocap bodies with the collision STL meshes (MuJoCo
+render model (``poserender.scene.BuiltScene``) gets the links as mocap bodies with the collision STL meshes (MuJoCo
 cannot read the visual DAE meshes), posed from the physics state at each rendered frame, and a fixed external
 camera.
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pandaloop.config import OccluderConfig, OcclusionPhase
+from posecore.geometry import pinhole_matrix
 
 
 class PoseBuffer:
@@ -102,7 +103,7 @@ class Intrinsics:
 def intrinsics(width: int, height: int, fov_y_deg: float) -> Intrinsics:
     """Square pixels, principal point at the image centre."""
     f = 0.5 * height / math.tan(math.radians(fov_y_deg) / 2.0)
-    return Intrinsics(np.array([[f, 0.0, width / 2.0], [0.0, f, height / 2.0], [0.0, 0.0, 1.0]]), width, height)
+    return Intrinsics(pinhole_matrix(f, f, width / 2.0, height / 2.0), width, height)
 
 
 def project(K: np.ndarray, p_c: np.ndarray) -> np.ndarray:

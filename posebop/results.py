@@ -61,6 +61,12 @@ class ReadReport:
 _NAME_RE = re.compile(r"^(?P<method>[^_]+)_(?P<dataset>[^_-]+)-(?P<split>[^_]+)\.csv$")
 
 
+def results_name(method: str, dataset: str, split: str) -> str:
+    """``{method}_{dataset}-{split}.csv`` with '_' and '-' removed from method and dataset (BOP convention)."""
+    clean = [str(x).replace("_", "").replace("-", "") for x in (method, dataset)]
+    return f"{clean[0]}_{clean[1]}-{split}.csv"
+
+
 def parse_results_name(path: Path) -> tuple[str, str, str]:
     """``(method, dataset, split)`` from ``{method}_{dataset}-{split}.csv``; BopFormatError if it does not fit."""
     m = _NAME_RE.match(Path(path).name)

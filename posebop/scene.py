@@ -12,6 +12,7 @@ import numpy as np
 from posebop.errors import BopFormatError
 from posebop.jsonio import read_json, write_json
 from posebop.poses import pose_from_bop, pose_to_bop
+from posecore.geometry import pinhole_matrix
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,7 @@ class CameraIntrinsics:
 
     @property
     def K(self) -> np.ndarray:
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+        return pinhole_matrix(self.fx, self.fy, self.cx, self.cy)
 
 
 def _int_keys(data: Mapping, path: Path) -> dict[int, object]:

@@ -443,6 +443,12 @@ def pq_wxyz_from_pose(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # Point sets
 
 
+def pinhole_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
+    """The 3x3 pinhole intrinsics ``K`` (pixels) of focal lengths ``fx``, ``fy`` and principal point ``cx``, ``cy``
+    (OpenCV convention: ``u = fx X/Z + cx``, pixel centres at integer coordinates)."""
+    return np.array([[float(fx), 0.0, float(cx)], [0.0, float(fy), float(cy)], [0.0, 0.0, 1.0]])
+
+
 def convex_hull_points(points: np.ndarray) -> np.ndarray:
     """The vertices (k, 3) of the convex hull of ``points`` (n, 3), in input units; all the points when they
     span no volume (flat, collinear or fewer than 4), where Qhull has no 3-D hull to give."""
@@ -453,3 +459,13 @@ def convex_hull_points(points: np.ndarray) -> np.ndarray:
         return P[ConvexHull(P).vertices]
     except QhullError:
         return P
+
+
+def diameter(points: np.ndarray) -> float:
+    """Exact largest distance between two of the points (same units), via their convex hull."""
+    P = convex_hull_points(points)  # all points for flat sets: brute force on those
+    best = 0.0
+    for i in range(0, len(P), 512):
+        d2 = ((P[i : i + 512, None, :] - P[None, :, :]) ** 2).sum(-1)
+        best = max(best, float(d2.max()))
+    return math.sqrt(best)

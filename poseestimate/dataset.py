@@ -25,7 +25,7 @@ from posebop.errors import BopFormatError
 from posebop.formats.scene_extra import read_scene_extra
 from posebop.formats.sidecar import Sidecar, SidecarFrames, sidecar_path, write_sidecar
 from posebop.layout import DatasetLayout
-from posebop.results import Estimate, write_results
+from posebop.results import Estimate, results_name, write_results
 from posebop.scene import read_camera_json, read_scene_camera
 from posecore.engine import Engine, LocalEngine, report, thread_env
 from posecore.errors import UserError
@@ -44,13 +44,6 @@ from poseestimate.templates import (
 
 METHODS = ("sift",)
 PART_VERSION = 1
-
-
-def results_name(method: str, dataset: str, split: str) -> str:
-    """``{method}_{dataset}-{split}.csv`` (BOP's convention), as ``synth measure`` names its output."""
-    from synth.measure.dataset import results_name as _name
-
-    return _name(method, dataset, split)
 
 
 def resolve_templates(models_dir: Path, templates: Path | None = None, rebuild: bool = False,
@@ -111,7 +104,7 @@ def _run_scene(job: _Job) -> Path:
     """One scene: estimates of every image, written to the job's part file (JSON, atomically)."""
     from posebop.images import read_rgb
     from poseestimate.rgb import RgbEstimator
-    from synth.objects.library import load_models
+    from poserender.library import load_models
 
     layout, sid = job.layout, job.scene_id
     ids, cams, _ = _scene_frames(layout, sid)

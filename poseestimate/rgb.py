@@ -86,7 +86,7 @@ def project(K: np.ndarray, T_co: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 class RgbEstimator:
     """Holds what every frame reuses: the FLANN index of all template descriptors, the model hulls, a SIFT
-    detector and (for the refinement) a :class:`poseestimate.render.ModelScene` at the dataset's camera."""
+    detector and (for the refinement) a :class:`poserender.alone.ModelScene` at the dataset's camera."""
 
     def __init__(self, templates: TemplateSet, models: dict[int, Any], K: np.ndarray, width: int, height: int,
                  settings: RgbSettings | None = None) -> None:
@@ -114,7 +114,7 @@ class RgbEstimator:
         self._flag = {"epnp": cv2.SOLVEPNP_EPNP, "sqpnp": cv2.SOLVEPNP_SQPNP}[settings.pnp]
         self.scene = None
         if settings.refine_iters > 0:
-            from poseestimate.render import ModelScene
+            from poserender.alone import ModelScene
 
             self.scene = ModelScene(models, self.K, self.width, self.height)
 

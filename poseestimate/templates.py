@@ -201,8 +201,8 @@ def features_with_points(sift, rgb: np.ndarray, depth: np.ndarray, K: np.ndarray
 def build_templates(models_dir: Path, settings: TemplateSettings | None = None,
                     progress: Callable[[int, int], None] | None = None) -> TemplateSet:
     """Render every model at ``settings.views`` poses and collect their SIFT features with model points."""
-    from poseestimate.render import ModelScene
-    from synth.objects.library import load_models
+    from poserender.alone import ModelScene
+    from poserender.library import load_models
 
     models_dir = Path(models_dir)
     settings = settings or TemplateSettings()

@@ -4,5 +4,5 @@ Faithful to bop_toolkit's BOP19 protocol (``eval_bop19_pose.py``): errors of the
 target, greedy matching by score with strict thresholds, recall per threshold and its mean (AR). Precision uses
 the same errors and thresholds (see :mod:`poseeval.scoring` for which estimates count as submitted).
 
-Nothing here imports MuJoCo at import time: only :mod:`poseeval.depth_render` does, lazily, for VSD.
+Nothing here imports MuJoCo at import time: only :mod:`poserender.alone` does, lazily, for VSD.
 """

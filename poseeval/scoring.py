@@ -243,7 +243,7 @@ class ScoringCache:
         """``(key, renderer)``: one depth renderer per dataset and image size, holding every object."""
         key = (*self._models_key(ds), width, height)
         if key not in self._renderers:
-            from poseeval.depth_render import ModelDepthRenderer, RenderMesh
+            from poserender.alone import ModelDepthRenderer, RenderMesh
 
             self._renderers[key] = ModelDepthRenderer(
                 {o: RenderMesh(m.vertices_m, m.faces) for o, m in self.models(ds).items()}, width, height)

@@ -1,5 +1,9 @@
-"""MuJoCo off-screen rendering with an exact pinhole camera, shared by the generator and the VSD metric.
+"""The MuJoCo scene room, shared by the generator, the estimator, the evaluator and the closed loop, so that none
+of them imports another's internals: the model library (``catalog``: the HOPE objects; ``library``: a BOP models
+folder as ``ObjectModel`` records in metres), the one scene builder (``scene``), off-screen rendering with an
+exact pinhole camera (``renderer``, ``camera``), an object rendered alone at a pose (``alone``) and placement on
+the table (``placement``).
 
-Import :func:`poserender.backend.select_backend` (or any module here) before ``mujoco``: the GL backend must be
-chosen through ``MUJOCO_GL`` before MuJoCo loads.
+MuJoCo is imported on first use, after the GL backend is chosen (``poserender.backend``): importing any module
+here starts no subprocess and leaves ``os.environ`` alone.
 """

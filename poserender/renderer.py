@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from posecore.geometry import pinhole_matrix
 from poserender.backend import mujoco
 
 GROUP_TARGET = 0  # objects that are ground-truth targets
@@ -75,7 +76,7 @@ class OffscreenRenderer:
     @property
     def K(self) -> np.ndarray:
         """The main camera's pinhole matrix as compiled into the model."""
-        return np.array([[self._fx, 0, self._cx], [0, self._fy, self._cy], [0, 0, 1.0]])
+        return pinhole_matrix(self._fx, self._fy, self._cx, self._cy)
 
     def close(self) -> None:
         self._con.free()

@@ -101,7 +101,7 @@ def draw_label(rgb: np.ndarray, text: str, x: int, y: int, color: tuple[int, int
 def object_name(obj_id: int) -> str:
     """The HOPE object's name of a BOP id (``GranolaBars``), else ``obj 9``: a label, never a key."""
     try:
-        from synth.objects.catalog import by_id
+        from poserender.catalog import by_id
 
         return by_id(int(obj_id)).name
     except (ImportError, KeyError, ValueError, IndexError):

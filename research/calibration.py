@@ -22,9 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from posebop.jsonio import write_json
+from posebop.results import results_name
 from posecore.cli import ArgumentParser, add_common_options, check_output_path, run_cli
 from research.real_streams import convert_stream
-from synth.measure.dataset import measure_dataset, results_name
+from synth.measure.dataset import measure_dataset
 from synth.measure.profile import load_profile
 from synth.measure.wrong_outputs import wrong_report
 

@@ -39,7 +39,7 @@ from posebop.scene import (
 )
 from posecore import engine as engines
 from posecore.errors import ConfigError
-from posecore.geometry import invert, so3_log
+from posecore.geometry import invert, pinhole_matrix, so3_log
 from synth.config import DatasetConfig, config_from_dict, config_to_dict
 from synth.plan import ScenePlan, plan_scene, resolve_object_ids, scene_seed
 
@@ -55,7 +55,7 @@ UINT16_MAX = 65535
 
 def intrinsics_matrix(cfg: DatasetConfig) -> np.ndarray:
     i = cfg.scene.camera.intrinsics
-    return np.array([[i.fx, 0.0, i.cx], [0.0, i.fy, i.cy], [0.0, 0.0, 1.0]])
+    return pinhole_matrix(i.fx, i.fy, i.cx, i.cy)
 
 
 def body_twists(T: np.ndarray, dt: float) -> np.ndarray:
@@ -93,8 +93,8 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                  on_frame: Callable[[int], None] | None = None, io_threads: int = 2) -> None:
     """Render every frame of ``plan`` and write the scene's BOP files into ``scene_dir``."""
     from poserender.renderer import OffscreenRenderer
+    from poserender.scene import BuiltScene, SceneSpec
     from synth.groundtruth import instance_ground_truth, ray_norms
-    from synth.scene import BuiltScene, SceneSpec
 
     sc = cfg.scene
     intr = sc.camera.intrinsics
@@ -194,7 +194,7 @@ _MODELS: dict = {}
 
 def load_scene_models(cfg: DatasetConfig) -> dict:
     """The models folder's models plus the config's user meshes, keyed by obj_id."""
-    from synth.objects.library import load_models
+    from poserender.library import load_models
     from synth.objects.user_meshes import load_user_mesh
 
     models = load_models(cfg.models_dir)
@@ -240,7 +240,7 @@ def check_scene_inputs(cfg: DatasetConfig) -> dict:
     """Everything about ``cfg`` that can fail before a file is written: models and user meshes, object ids,
     the symmetry annotation, the depth range of ``render.depth_scale``, trajectory files (scene 0 is planned).
     Returns the models (obj_id -> model); raises ConfigError."""
-    from synth.objects.library import default_models_dir
+    from poserender.library import default_models_dir
 
     try:
         models = load_scene_models(cfg)
@@ -325,7 +325,7 @@ def config_fingerprint(cfg: DatasetConfig) -> dict:
     """What determines a dataset's scene files: ``config``, the resolved configuration without
     ``RESUME_SAFE_KEYS``, and ``content``, the sha256 of every file it names (path key -> digest; the bundled
     models when ``models_dir`` is null), so that a moved file still matches and an edited one does not."""
-    from synth.objects.library import default_models_dir
+    from poserender.library import default_models_dir
 
     nested = _without_safe_keys(config_to_dict(cfg))
     content = {}
@@ -522,7 +522,7 @@ def generate_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, overwrite:
     ``out`` (checked first: :meth:`posecore.engine.Engine.check_shared`). The bytes do not depend on it."""
     from tqdm import tqdm
 
-    from synth.objects.library import default_models_dir
+    from poserender.library import default_models_dir
 
     t0 = time.perf_counter()
     out = Path(out)

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from poserender.scene import BoxSpec, LightSpec
 from synth.config import DatasetConfig
-from synth.scene import BoxSpec, LightSpec
 
 STREAMS = ("objects", "camera", "blur", "occluders", "appearance", "measurement")
 
@@ -122,7 +122,7 @@ def _object_poses(cfg: DatasetConfig, models: dict, rng: np.random.Generator, po
     n = int(rng.integers(oc.count[0], oc.count[1] + 1))
     ids = [int(pool[k]) for k in rng.integers(len(pool), size=n)]
     if oc.motion == "static":
-        from synth.placement import place_on_table
+        from poserender.placement import place_on_table
 
         poses = np.stack(place_on_table([models[i] for i in ids], rng, oc.spacing, oc.gap))
         return (ids, np.broadcast_to(poses[None], (len(times), n, 4, 4)).copy(),
@@ -221,7 +221,7 @@ def _occluders(cfg: DatasetConfig, rng: np.random.Generator, times: np.ndarray):
 
 def _appearance(cfg: DatasetConfig, rng: np.random.Generator):
     """(lights or None for the defaults, table texture or None, background gradient or None)."""
-    from synth.scene import random_table_texture
+    from poserender.scene import random_table_texture
 
     lc, tc = cfg.scene.lighting, cfg.scene.textures
     lights = None

@@ -145,7 +145,7 @@ def test_a_bad_asset_fails_the_run_with_the_scene_and_the_workers_message(cluste
     import numpy as np
     import trimesh
 
-    from synth.objects.library import default_models_dir
+    from poserender.library import default_models_dir
 
     models = tmp_path / "models"
     shutil.copytree(default_models_dir(), models)

@@ -102,7 +102,7 @@ def test_installed_packages_and_bundled_files_come_from_the_wheel_not_the_checko
     _, bin_dir = installed
     code = ("import json, synth, tracker, posecore, posebop, poseview, poseeval, poserender; "
             "from synth.bundled import CONFIGS_DIR; from synth.measure.profile import PROFILES_DIR; "
-            "from synth.objects.library import default_models_dir; from tracker.config import PRESETS_DIR; "
+            "from poserender.library import default_models_dir; from tracker.config import PRESETS_DIR; "
             "mods = (synth, tracker, posecore, posebop, poseview, poseeval, poserender); "
             "print(json.dumps([m.__file__ for m in mods] + "
             "[str(p) for p in (CONFIGS_DIR, PROFILES_DIR, default_models_dir(), PRESETS_DIR)]))")

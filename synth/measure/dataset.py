@@ -13,7 +13,7 @@ from posebop.formats.scene_extra import read_scene_extra
 from posebop.formats.sidecar import Sidecar, SidecarFrames, sidecar_path, write_sidecar
 from posebop.layout import DatasetLayout
 from posebop.models import read_models_info
-from posebop.results import Estimate, write_results
+from posebop.results import Estimate, results_name, write_results
 from posebop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info
 from posecore.engine import Engine, LocalEngine
 from posecore.errors import ConfigError
@@ -21,13 +21,7 @@ from posecore.geometry import invert
 from synth.measure.profile import Profile
 from synth.measure.simulator import ERROR_NAMES, FrameInput, SceneSimulator, SimDetection
 
-__all__ = ["MeasureReport", "SceneData", "load_scene", "measure_dataset", "results_name", "sidecar_path"]
-
-
-def results_name(method: str, dataset: str, split: str) -> str:
-    """``{method}_{dataset}-{split}.csv`` with '_' and '-' removed from method and dataset (BOP convention)."""
-    clean = [str(x).replace("_", "").replace("-", "") for x in (method, dataset)]
-    return f"{clean[0]}_{clean[1]}-{split}.csv"
+__all__ = ["MeasureReport", "SceneData", "load_scene", "measure_dataset", "sidecar_path"]
 
 
 @dataclass

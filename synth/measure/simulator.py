@@ -108,7 +108,7 @@ def object_shape(obj_id: int, info: ModelInfo | None) -> ObjectShape:
     """Shape class of an object: the HOPE catalog's kind when ``obj_id`` is a HOPE id whose catalog size matches
     ``info`` (within 5 %), else inferred from the bounding box: two sizes within 10 % make a solid of revolution
     about the third axis, otherwise a box."""
-    from synth.objects.catalog import HOPE_OBJECTS, REVOLUTION_KINDS
+    from poserender.catalog import HOPE_OBJECTS, REVOLUTION_KINDS
 
     size = None if info is None else np.asarray(info.bbox_size, float)
     if 1 <= obj_id <= len(HOPE_OBJECTS):

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import io
-import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
@@ -24,9 +23,9 @@ from PIL import Image
 
 from posebop.layout import MODELS_INFO
 from posebop.models import ModelInfo, ply_bytes, write_models_info
-from posecore.geometry import convex_hull_points
-from synth.objects.catalog import HOPE_OBJECTS, HopeObject, by_id
-from synth.objects.library import default_assets_dir
+from posecore.geometry import diameter
+from poserender.catalog import HOPE_OBJECTS, HopeObject, by_id
+from poserender.library import default_assets_dir
 from synth.objects.shapes import build_mesh, vertex_normals
 from synth.objects.textures import make_texture
 
@@ -61,16 +60,6 @@ def png_bytes(image: np.ndarray) -> bytes:
         buf, format="PNG", optimize=False, compress_level=9
     )
     return buf.getvalue()
-
-
-def diameter(points: np.ndarray) -> float:
-    """Exact largest distance between two of the points (same units), via their convex hull."""
-    P = convex_hull_points(points)  # all points for flat sets: brute force on those
-    best = 0.0
-    for i in range(0, len(P), 512):
-        d2 = ((P[i : i + 512, None, :] - P[None, :, :]) ** 2).sum(-1)
-        best = max(best, float(d2.max()))
-    return math.sqrt(best)
 
 
 def _rot(axis: str) -> np.ndarray:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synth.objects.catalog import HopeObject
+from poserender.catalog import HopeObject
 
 TEX_SIZE = 512
 _INSET = 1.5 / TEX_SIZE  # keep UVs 1.5 texels inside their cell so bilinear filtering does not bleed

@@ -20,7 +20,7 @@ import re
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont, features
 
-from synth.objects.catalog import HopeObject
+from poserender.catalog import HopeObject
 from synth.objects.shapes import BOX_CELLS, REV_CELLS, TEX_SIZE, carton_levels, cell_pixels, side_layout
 
 RGB = tuple[int, int, int]

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from posebop.models import ModelInfo, model_path, read_models_info, write_models_info, write_ply
+from posecore.geometry import diameter
+from poserender.library import ObjectModel
 from synth.config import UserMeshConfig
-from synth.objects.build import diameter
-from synth.objects.library import ObjectModel
 
 
 def load_user_mesh(cfg: UserMeshConfig) -> ObjectModel:

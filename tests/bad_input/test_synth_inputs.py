@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from poserender.library import default_models_dir
 from synth.cli import main as synth_main
-from synth.objects.library import default_models_dir
 from tests.synth.conftest import TINY
 
 

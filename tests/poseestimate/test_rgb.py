@@ -57,7 +57,7 @@ def templates(tiny, tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def estimator(tiny, templates):
     from poseestimate.rgb import RgbEstimator
-    from synth.objects.library import load_models
+    from poserender.library import load_models
 
     cam = read_camera_json(tiny / "camera.json")
     est = RgbEstimator(load_templates(templates), load_models(tiny / "models", CANDIDATES), cam.K, cam.width,

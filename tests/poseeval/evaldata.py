@@ -70,7 +70,7 @@ def make_dataset(root: Path, n_scenes: int = 2, n_images: int = 3, width: int = 
     """Write a BOP dataset under ``root``; returns ``{"gt": {scene: {im: [GtPose]}}, "K": K, "infos": ...}``.
     Objects sit side by side at ~0.45 m so that they never occlude each other much. ``scene_objs`` overrides
     ``obj_ids`` per scene."""
-    from poseeval.depth_render import ModelDepthRenderer, RenderMesh
+    from poserender.alone import ModelDepthRenderer, RenderMesh
 
     root = Path(root)
     rng = np.random.default_rng(seed)

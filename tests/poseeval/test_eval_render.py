@@ -34,7 +34,7 @@ def raycast_depth(verts_c, faces, K, W, H):
 
 @pytest.fixture(scope="module")
 def renderer():
-    from poseeval.depth_render import ModelDepthRenderer, RenderMesh
+    from poserender.alone import ModelDepthRenderer, RenderMesh
 
     box = trimesh.creation.box([0.1, 0.06, 0.04])
     off = np.asarray(box.vertices) + [0.012, 0.006, -0.003]  # origin away from the centre of mass

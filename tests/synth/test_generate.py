@@ -11,9 +11,9 @@ import pytest
 from posebop.layout import DatasetLayout
 from posebop.models import model_path, read_ply
 from posebop.scene import read_scene_gt, write_scene_gt
+from poserender.placement import _obb, obb_overlap
 from synth.cli import main as synth_main
 from synth.generate import generate_dataset
-from synth.placement import _obb, obb_overlap
 from synth.validate import validate_dataset
 from tests.synth.conftest import tiny_config
 

@@ -78,8 +78,8 @@ def test_mask_visib_inside_mask_and_visib_fract_matches_masks(tiny_dataset):
 
 def test_truncated_unoccluded_object_has_visib_fract_below_one(tmp_path):
     """One object alone, half outside the image: px_count_all counts the outside part (3x canvas)."""
+    from poserender.library import load_models
     from synth.generate import plan_scene, render_scene
-    from synth.objects.library import load_models
     from tests.synth.conftest import tiny_config
 
     cfg = tiny_config("scene.objects.ids=[1]", "scene.objects.count=[1, 1]", "scene.frames=1")

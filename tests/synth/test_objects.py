@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from synth.objects import build, catalog, library, shapes, textures
-from synth.objects.catalog import HOPE_OBJECTS, by_id, by_name
-from synth.objects.library import ObjectModel, default_models_dir, load_models
+from poserender import catalog, library
+from poserender.catalog import HOPE_OBJECTS, by_id, by_name
+from poserender.library import ObjectModel, default_models_dir, load_models
+from synth.objects import build, shapes, textures
 
 EXPECTED_NAMES = [
     "AlphabetSoup",
@@ -320,7 +321,7 @@ def test_default_models_dir_is_inside_the_synth_package() -> None:
     d = default_models_dir()
     assert d == Path(synth.__file__).parent / "assets" / "hope" / "models"
     assert (d / "models_info.json").is_file()
-    assert build.default_assets_dir() == d.parent
+    assert library.default_assets_dir() == d.parent
 
 
 def test_mujoco_spec_takes_model_arrays_and_texture(models: dict[int, ObjectModel]) -> None:

@@ -1,6 +1,7 @@
-"""Scene description -> MuJoCo model, built in code with MjSpec: a textured table, the objects (mocap bodies,
-so any pose can be set per frame), lights, and the camera (a mocap body whose frame is the OpenCV camera
-frame) with an exact pinhole K."""
+"""The one MuJoCo scene builder: scene description -> MuJoCo model, built in code with MjSpec: a textured table,
+the objects (mocap bodies, so any pose can be set per frame), lights, and the camera (a mocap body whose frame is
+the OpenCV camera frame) with an exact pinhole K. Every off-screen scene of the project starts from
+:func:`offscreen_spec`."""
 
 from __future__ import annotations
 
@@ -11,10 +12,27 @@ import numpy as np
 
 from poserender.backend import mujoco
 from poserender.camera import R_CV_MJ, configure_camera, rotation_to_quat_wxyz
+from poserender.library import ObjectModel
 from poserender.renderer import GROUP_SCENERY, GROUP_TARGET
-from synth.objects.library import ObjectModel
 
 TABLE_HALF = (0.6, 0.6, 0.02)  # m; the table top is the plane z = 0
+ZNEAR, ZFAR = 0.005, 20.0  # m, the clip planes of the dataset scenes
+
+
+def offscreen_spec(name: str, buffer_w: int, buffer_h: int, znear: float = ZNEAR, zfar: float = ZFAR
+                   ) -> mujoco.MjSpec:
+    """An empty MjSpec set up for exact off-screen renders, the one place of these settings: a
+    ``buffer_w`` x ``buffer_h`` off-screen buffer, no multisampling (a resolved multisample depth sits a
+    fraction of a pixel off the pixel centre) and clip planes ``znear`` / ``zfar`` in metres (extent 1)."""
+    s = mujoco.MjSpec()
+    s.modelname = name
+    s.visual.global_.offwidth = int(buffer_w)
+    s.visual.global_.offheight = int(buffer_h)
+    s.visual.quality.offsamples = 0
+    s.stat.extent = 1.0
+    s.visual.map.znear = float(znear)
+    s.visual.map.zfar = float(zfar)
+    return s
 
 
 @dataclass(frozen=True)
@@ -101,15 +119,8 @@ class BuiltScene:
 
     def __init__(self, spec: SceneSpec) -> None:
         self.spec = spec
-        s = mujoco.MjSpec()
-        s.modelname = "synth_scene"
         buf = max(spec.width, spec.height, 640)
-        s.visual.global_.offwidth = buf
-        s.visual.global_.offheight = buf
-        s.visual.map.znear = 0.005
-        s.visual.quality.offsamples = 0  # no MSAA: resolved multisample depth is offset by a sub-pixel
-        s.visual.map.zfar = 20.0
-        s.stat.extent = 1.0
+        s = offscreen_spec("synth_scene", buf, buf)
         s.visual.headlight.ambient = [spec.ambient] * 3
         s.visual.headlight.diffuse = [0.25] * 3
         s.visual.headlight.specular = [0.0] * 3

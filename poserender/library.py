@@ -17,8 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from posebop.models import model_path, read_ply
+from posecore.geometry import diameter
 from posecore.resources import package_path
-from synth.objects.catalog import HOPE_OBJECTS
+from poserender.catalog import HOPE_OBJECTS
 
 DEFAULT_RGBA: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
 _PLY_NAME = re.compile(r"^obj_(\d{6})\.ply$")
@@ -89,12 +90,6 @@ def _read_texture(path: Path) -> np.ndarray:
         raise ValueError(f"{path}: cannot read the texture image ({exc})") from exc
 
 
-def _diameter_m(vertices: np.ndarray) -> float:
-    from synth.objects.build import diameter
-
-    return diameter(vertices)
-
-
 def load_models(
     models_dir: Path | str | None = None,
     obj_ids: Iterable[int] | None = None,
@@ -129,7 +124,7 @@ def load_models(
         else:
             rgba = DEFAULT_RGBA
         entry = info.get(obj_id, {})
-        diam = float(entry["diameter"]) / 1000.0 if "diameter" in entry else _diameter_m(mesh.vertices)
+        diam = float(entry["diameter"]) / 1000.0 if "diameter" in entry else diameter(mesh.vertices)
         if names is not None and obj_id in names:
             name = names[obj_id]
         else:

@@ -1,4 +1,13 @@
-"""Model depth rendering with MuJoCo for VSD: one model per dataset holding every object, one pose per render.
+"""One object rendered alone at a pose ``T_co``, the camera at the origin: one scene per models folder holding
+every object, the others parked out of view.
+
+:class:`ModelScene` renders RGB and depth of the dataset scenes' own scene (``poserender.scene``, no table, a
+plain background): the estimator's template views and its render-and-compare step, which look like the dataset's
+images because they come out of the same renderer. :class:`ModelDepthRenderer` renders depth only, cropped, for
+VSD: the rest of this text is about it. (The generator's masks render an instance alone inside its own scene:
+``OffscreenRenderer.render_alone_depth``.)
+
+Model depth rendering with MuJoCo for VSD: one model per dataset holding every object, one pose per render.
 
 The camera sits at the world origin with the OpenCV orientation, so an object's world pose is its ``T_co``.
 Each object is a mocap body with a mesh geom at the body origin (MuJoCo re-centres a mesh at its inertial frame
@@ -23,6 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from posecore.geometry import convex_hull_points
+from poserender.library import ObjectModel
+from poserender.renderer import OffscreenRenderer
+from poserender.scene import ZFAR, BuiltScene, SceneSpec, offscreen_spec
 
 Window = tuple[int, int, int, int]  # (u0, v0, width, height) in pixels of the full image
 _HIDDEN_GROUP = 5  # geom group of the objects not being rendered (disabled in the scene options)
@@ -44,7 +56,7 @@ class ModelDepthRenderer:
     """
 
     def __init__(self, meshes: Mapping[int, RenderMesh], width: int, height: int, znear: float = 0.01,
-                 zfar: float = 20.0) -> None:
+                 zfar: float = ZFAR) -> None:
         from poserender.backend import select_backend
 
         select_backend()
@@ -54,14 +66,7 @@ class ModelDepthRenderer:
 
         self._mj = mujoco
         self.width, self.height = int(width), int(height)
-        spec = mujoco.MjSpec()
-        spec.modelname = "vsd_depth"
-        spec.visual.global_.offwidth = self.width
-        spec.visual.global_.offheight = self.height
-        spec.visual.quality.offsamples = 0  # no multisampling: one depth sample at each pixel centre, fast reads
-        spec.stat.extent = 1.0
-        spec.visual.map.znear = float(znear)
-        spec.visual.map.zfar = float(zfar)
+        spec = offscreen_spec("vsd_depth", self.width, self.height, znear, zfar)
         spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
         self._ids: dict[int, int] = {}
         self._hull: dict[int, np.ndarray] = {}
@@ -203,3 +208,35 @@ class ModelDepthRenderer:
             self._ctx.free()
             self._gl.free()
             self._gl = None
+
+
+_SKY_M = 8.0
+_AWAY = np.eye(4)
+_AWAY[:3, 3] = [0.0, 0.0, -50.0]  # where the objects not rendered wait (behind the camera)
+
+
+class ModelScene:
+    """Render object ``obj_id`` alone at ``T_co`` (camera at the origin): RGB (H, W, 3) uint8 and depth (H, W) m."""
+
+    def __init__(self, models: Mapping[int, ObjectModel], K: np.ndarray, width: int, height: int,
+                 background: tuple[float, float, float] = (0.45, 0.45, 0.45)) -> None:
+        self.ids = sorted(models)
+        self._slot = {oid: i for i, oid in enumerate(self.ids)}
+        # a uniform skybox: a plain background, neither black (SIFT finds corners on a black/object border the
+        # same way) nor the table (which would teach the templates the table's texture)
+        spec = SceneSpec(objects=[models[i] for i in self.ids], K=np.asarray(K, float), width=int(width),
+                         height=int(height), table=False, background=(background, background))
+        self.scene = BuiltScene(spec)
+        self.renderer = OffscreenRenderer(self.scene.model, int(width), int(height))
+        self.width, self.height = int(width), int(height)
+
+    def render(self, obj_id: int, T_co: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        poses = [_AWAY] * len(self.ids)
+        poses[self._slot[obj_id]] = np.asarray(T_co, float)
+        self.scene.set_poses(np.eye(4), poses)
+        rgb, depth = self.renderer.render_rgbd(self.scene.data)
+        depth[depth > _SKY_M] = 0.0  # the skybox writes depth (~13 m) where nothing else is drawn
+        return rgb, depth
+
+    def close(self) -> None:
+        self.renderer.close()

@@ -1,4 +1,6 @@
-"""Static placement: objects resting on the table (z = 0) on natural faces, random yaw, no interpenetration."""
+"""Placing objects on the table: resting on z = 0 on natural faces, random yaw, no interpenetration
+(:func:`place_on_table`, the generator's static scenes), or at a free spot a given distance from the others
+(:func:`free_spot`, the closed loop's distractors). Both raise :class:`PlacementError` when they cannot."""
 
 from __future__ import annotations
 
@@ -6,7 +8,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from synth.objects.library import ObjectModel
+from posecore.errors import UserError
+from poserender.library import ObjectModel
+
+
+class PlacementError(UserError):
+    """No placement satisfies the constraints (too many or too large objects for the space given)."""
 
 
 def _rot_z(yaw: float) -> np.ndarray:
@@ -42,7 +49,7 @@ def obb_overlap(a: tuple, b: tuple, gap: float = 0.0) -> bool:
 def rest_rotations(model: ObjectModel) -> list[np.ndarray]:
     """Natural resting orientations ``R_wo``: the catalog's for HOPE stand-ins, upright otherwise."""
     try:
-        from synth.objects.catalog import by_id
+        from poserender.catalog import by_id
 
         entry = by_id(model.obj_id)
         if entry.name.lower() == model.name.lower():
@@ -80,6 +87,19 @@ def place_on_table(models: Sequence[ObjectModel], rng: np.random.Generator, spac
                 placed[i] = T
                 break
         else:  # pragma: no cover - the square grows without bound, so this needs absurd inputs
-            raise RuntimeError("could not place objects without overlap")
+            raise PlacementError(f"could not place object {model.name} without overlap in {max_tries * 10} draws")
     poses = [placed[i] for i in range(len(models))]
     return poses
+
+
+def free_spot(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray, taken: Sequence[np.ndarray],
+              min_dist: float, tries: int = 200) -> np.ndarray:
+    """A point drawn uniformly in the box ``[lo, hi)`` more than ``min_dist`` from every point of ``taken``
+    (rejection sampling, at most ``tries`` draws); PlacementError when none of the draws is free."""
+    for _ in range(tries):
+        xy = rng.uniform(lo, hi)
+        if all(np.linalg.norm(xy - p) > min_dist for p in taken):
+            return xy
+    raise PlacementError(f"no spot in [{', '.join(f'{v:g}' for v in lo)}] x [{', '.join(f'{v:g}' for v in hi)}] "
+                         f"is {min_dist:g} m from the {len(taken)} placed objects after {tries} draws: widen the "
+                         "area or place fewer objects")
