@@ -8,6 +8,10 @@ from pathlib import Path
 
 from posebop.errors import BopFormatError
 
+# The frame rate of a dataset's images when nothing records their times (a sidecar, scene_extra.h5): t = im_id / fps;
+# the paper's datasets are 30 fps.
+DEFAULT_FPS = 30.0
+
 SCENE_FILES = ("scene_gt.json", "scene_camera.json", "scene_gt_info.json")
 IMAGE_FOLDERS = ("rgb", "depth", "mask", "mask_visib")
 MODELS_INFO = "models_info.json"

@@ -24,7 +24,7 @@ import numpy as np
 from posebop.errors import BopFormatError
 from posebop.formats.scene_extra import read_scene_extra
 from posebop.formats.sidecar import Sidecar, SidecarFrames, sidecar_path, write_sidecar
-from posebop.layout import DatasetLayout
+from posebop.layout import DEFAULT_FPS, DatasetLayout
 from posebop.results import Estimate, results_name, write_results
 from posebop.scene import read_camera_json, read_scene_camera
 from posecore.engine import Engine, LocalEngine, report, thread_env
@@ -84,11 +84,11 @@ class _Job:
 
 def _scene_frames(layout: DatasetLayout, sid: int) -> tuple[list[int], dict, SidecarFrames]:
     """Image ids, per-image cameras and the sidecar's frame record (measured camera and timestamps from
-    ``scene_extra.h5`` when there is one, else ``scene_camera.json``'s camera and ``im_id / 30`` s)."""
+    ``scene_extra.h5`` when there is one, else ``scene_camera.json``'s camera and ``im_id / DEFAULT_FPS`` s)."""
     cams = read_scene_camera(layout.scene_file(sid, "scene_camera.json"))
     ids = sorted(cams)
     T_wc = np.array([np.eye(4) if cams[k].T_cw is None else invert(cams[k].T_cw) for k in ids]).reshape(-1, 4, 4)
-    t = np.array(ids, dtype=np.float64) / 30.0
+    t = np.array(ids, dtype=np.float64) / DEFAULT_FPS
     h5 = layout.scene_h5(sid)
     if h5.is_file():
         extra = read_scene_extra(h5)

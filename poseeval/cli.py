@@ -19,7 +19,7 @@ from posecore.cli import (
     progress_bar,
 )
 from posecore.errors import UserError
-from poseeval.metrics import METRICS
+from poseeval.metrics import METRICS, headline_metrics
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -36,7 +36,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--visib-min", type=float, default=0.05,
                    help="GT instances with visib_fract below this are not targets (default 0.05, the paper; "
                         "BOP uses 0.1); ignored with --targets bop19")
-    p.add_argument("--metrics", default=",".join(METRICS), help=f"comma-separated subset of {','.join(METRICS)}")
+    p.add_argument("--metrics", default=",".join(headline_metrics()),
+                   help=f"comma-separated subset of {','.join(METRICS)} (default: {','.join(headline_metrics())}; "
+                   "AR is their mean)")
     p.add_argument("--targets", choices=("all", "bop19"), default="all",
                    help="all: every visible GT instance in every frame (default); bop19: test_targets_bop19.json")
     # one token only: the results files are positional and may follow the option

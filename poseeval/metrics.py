@@ -1,5 +1,9 @@
 """The pose-error metrics, one entry each in :data:`METRICS` (a new metric: one class here and one line there).
 
+The headline AR (the mean over metrics) is over the metrics a run asks for (``--metrics``,
+``EvalSettings.metrics``); by default the metrics marked ``headline``, BOP19's VSD, MSSD and MSPD, so a metric
+added to the registry is computed and joins AR only when asked for.
+
 A metric gives its thresholds (the correctness thresholds recall and precision average over), whether it needs
 the scene depth (and a depth renderer), and the errors of one estimate against the valid GT instances of its
 (image, object), computed as bop_toolkit does (millimetres, its shortcuts). The per-image state it reads (scene
@@ -32,6 +36,7 @@ class Metric:
     name: ClassVar[str]
     label: ClassVar[str]
     needs_depth: ClassVar[bool] = False
+    headline: ClassVar[bool] = False  # evaluated (and in AR) by default; otherwise only when asked for
 
     def thresholds(self) -> tuple[np.ndarray, np.ndarray | None]:
         """``(thresholds (n_c,), index of the error column per threshold or None)``: an estimate is correct at
@@ -49,7 +54,7 @@ class VSD(Metric):
     """Visible surface discrepancy (delta 15 mm, tau 0.05..0.5 x diameter, thresholds 0.05..0.5: 100
     combinations, tau-major); error 1 when the projected bounding spheres do not overlap."""
 
-    name, label, needs_depth = "vsd", "VSD", True
+    name, label, needs_depth, headline = "vsd", "VSD", True, True
 
     def thresholds(self):
         n_t, n_th = len(E.VSD_TAUS), len(E.VSD_THRESHOLDS)
@@ -83,7 +88,7 @@ class MSSD(Metric):
     """Maximum symmetry-aware surface distance / diameter (thresholds 0.05..0.5); inf when the centres are a
     diameter or more apart."""
 
-    name, label = "mssd", "MSSD"
+    name, label, headline = "mssd", "MSSD", True
 
     def thresholds(self):
         return E.MSSD_THRESHOLDS.copy(), None
@@ -103,7 +108,7 @@ class MSSD(Metric):
 class MSPD(Metric):
     """Maximum symmetry-aware projection distance (px, thresholds 5..50 x width / 640)."""
 
-    name, label = "mspd", "MSPD"
+    name, label, headline = "mspd", "MSPD", True
 
     def thresholds(self):
         return E.MSPD_THRESHOLDS.copy(), None
@@ -117,6 +122,11 @@ class MSPD(Metric):
 
 
 METRICS: dict[str, Metric] = {m.name: m for m in (VSD(), MSSD(), MSPD())}
+
+
+def headline_metrics() -> tuple[str, ...]:
+    """The metrics evaluated, and averaged into AR, when a run names none: the registered ``headline`` ones."""
+    return tuple(name for name, m in METRICS.items() if m.headline)
 
 
 def metric(name: str) -> Metric:

@@ -48,9 +48,9 @@ from poseeval import errors as E
 from poseeval.dataset import EvalDataset, EvalModel
 from poseeval.matching import match_greedy, top_estimates, valid_gt_mask
 from poseeval.metrics import METRICS as METRIC_REGISTRY
-from poseeval.metrics import metric, mm
+from poseeval.metrics import headline_metrics, metric, mm
 
-METRICS = tuple(METRIC_REGISTRY)  # every registered metric, the default
+METRICS = headline_metrics()  # the default: the headline metrics (a registered one joins only when asked for)
 
 log = logging.getLogger("poseeval")
 
@@ -79,7 +79,7 @@ class EvalSettings:
         check_number("visib_min", self.visib_min, 0.0, 1.0)
         check_number("workers", self.workers, 1)
         if not self.metrics:  # AR would be the mean of nothing (nan)
-            raise ValueError(f"no metric given; choose from {', '.join(METRICS)}")
+            raise ValueError(f"no metric given; choose from {', '.join(METRIC_REGISTRY)}")
         for m in self.metrics:
             metric_thresholds(m)
         if self.targets not in ("all", "bop19"):

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.images import read_rgb
-from posebop.layout import DatasetLayout
+from posebop.layout import DEFAULT_FPS, DatasetLayout
 from posebop.models import PlyMesh, model_path, read_ply
 from posebop.results import Estimate
 from posebop.scene import read_scene_camera, read_scene_gt
@@ -230,7 +230,7 @@ def draw_legend(rgb: np.ndarray, with_states: bool) -> list[tuple[int, int, int,
 
 def write_scene_overlays(dataset: Path, scene_id: int, per_frame: Sequence[Estimate], tracked: Sequence[Estimate],
                          out_dir: Path, split: str = "test", every: int = 1, video: bool = True,
-                         fps: float = 30.0, legend: bool = True, h5: Path | None = None,
+                         fps: float = DEFAULT_FPS, legend: bool = True, h5: Path | None = None,
                          progress: Callable[[int, int], None] | None = None) -> list[Path]:
     """Overlay PNGs of one scene (every ``every``-th frame) and an H.264 MP4 of all overlaid frames (written
     atomically: no partial video after an error); ``progress(frames done, frames)`` after each frame. Each outline
@@ -297,7 +297,7 @@ class AngleSeries:
 
 
 def angle_series(dataset: Path, scene_id: int, gt_id: int, estimates: Sequence[Estimate], label: str,
-                 fps: float = 30.0, split: str = "test", gate_m: float = 0.1) -> AngleSeries:
+                 fps: float = DEFAULT_FPS, split: str = "test", gate_m: float = 0.1) -> AngleSeries:
     """The paper's figure 1: for GT instance ``gt_id``, the world-frame rotation of each estimate of its label
     within ``gate_m`` of it, compared with the instance's world rotation in the first frame."""
     layout = DatasetLayout(Path(dataset), split)

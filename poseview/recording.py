@@ -22,7 +22,7 @@ import numpy as np
 
 from posebop.errors import BopFormatError
 from posebop.images import read_mask
-from posebop.layout import DatasetLayout
+from posebop.layout import DEFAULT_FPS, DatasetLayout
 from posebop.models import PlyMesh, model_path, read_ply
 from posebop.results import Estimate, ReadReport, read_results, summarize_problems, unknown_id_problem
 from posebop.scene import CameraFrame, foreign_camera_path, read_camera_json, read_scene_camera, read_scene_gt
@@ -217,7 +217,7 @@ def _log_static_scene(view: SceneView) -> None:
             static=True)
 
 
-def open_scene_view(rec: Any, dataset: Path, scene_id: int, split: str = "test", fps: float = 30.0) -> SceneView:
+def open_scene_view(rec: Any, dataset: Path, scene_id: int, split: str = "test", fps: float = DEFAULT_FPS) -> SceneView:
     """The :class:`SceneView` of one scene (cameras, world poses of the camera, timestamps); BopFormatError for
     an unknown scene or a missing file."""
     from posebop.models import read_models_info
@@ -392,7 +392,7 @@ def recording(app: str, out: Path | None, spawn: bool = False) -> Iterator[Any]:
 
 
 def write_scene_view(dataset: Path, scene_id: int, out: Path | None, split: str = "test", downscale: int = 1,
-                     spawn: bool = False, fps: float = 30.0,
+                     spawn: bool = False, fps: float = DEFAULT_FPS,
                      progress: Callable[[int, int], None] | None = None) -> int:
     """``synth view``: log one dataset scene to ``out`` (.rrd) and/or a spawned viewer; the frames logged."""
     check_view_output(out, spawn)

@@ -15,7 +15,9 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
+from posebop.layout import DEFAULT_FPS
 from posecore.config import Bool, Float, FloatIn, Int, IntIn, Str, config_model, load_model, to_dict, validate
+from synth.motion.cameras import KINDS as CAMERA_KINDS
 
 ObjectRef = Int | Str
 Vec3 = tuple[Float, Float, Float]
@@ -94,7 +96,7 @@ class CameraPathConfig:
     ``robot``: a camera on a Panda's flange (``robot``). ``file``: OpenCV camera poses ``T_wc`` (frames, 4, 4,
     metres) from an .npz/.h5 file (key ``T_wc``)."""
 
-    kind: Literal["hemisphere", "robot", "file"] = "hemisphere"
+    kind: Literal[tuple(CAMERA_KINDS)] = "hemisphere"  # the registered kinds (synth.motion.cameras)
     radius: Float = Field(0.5, ge=0.05, le=10.0)
     target: Vec3 = Field((0.0, 0.0, 0.0), description="world point looked at (the table top is z = 0)")
     elevation_deg: tuple[FloatIn(5.0, 85.0), FloatIn(5.0, 85.0)] = Field((25.0, 75.0), description="[min, max]")
@@ -287,7 +289,7 @@ class SceneConfig:
     """One scene: its length, objects, camera and appearance."""
 
     frames: Int = Field(351, ge=1, le=100000)
-    fps: Float = Field(30.0, ge=0.1, le=1000.0)
+    fps: Float = Field(DEFAULT_FPS, ge=0.1, le=1000.0)
     objects: ObjectsConfig = Field(default_factory=ObjectsConfig)
     camera: CameraConfig = Field(default_factory=CameraConfig)
     render: RenderConfig = Field(default_factory=RenderConfig)

@@ -216,24 +216,24 @@ def required_depth_range(cfg: DatasetConfig, models: dict) -> tuple[float, str] 
     hemisphere path unless a crowded table grows the square."""
     sc = cfg.scene
     oc, tc = sc.objects, sc.camera.trajectory
-    if oc.motion == "file" or tc.kind == "file":
+    if oc.motion == "file":
         return None
-    pool = resolve_object_ids(cfg, list(models), {i: m.name for i, m in models.items()})
-    size = max(models[i].diameter for i in pool)
-    if oc.motion == "static":
-        half = max(oc.count[1] * oc.spacing, 0.05) / 2 + size
-        lo, hi = np.array([-half, -half, 0.0]), np.array([half, half, size])
-        region = "the placement square"
-    else:
-        lo = np.asarray(oc.workspace[0], float) - oc.dmp.margin - size
-        hi = np.asarray(oc.workspace[1], float) + oc.dmp.margin + size
-        region = "the workspace"
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    if tc.kind == "hemisphere":
-        reach = float(np.linalg.norm(corners - np.asarray(tc.target, float), axis=1).max())
-        return tc.radius + reach, f"camera radius {tc.radius:g} m + {reach:.2f} m to the far corner of {region}"
-    reach = float(np.linalg.norm(corners - np.asarray(tc.robot.camera_position, float), axis=1).max())
-    return reach, f"{reach:.2f} m from the robot camera position to the far corner of {region}"
+    from synth.motion.cameras import camera_kind
+
+    def region() -> tuple[np.ndarray, str]:
+        pool = resolve_object_ids(cfg, list(models), {i: m.name for i, m in models.items()})
+        size = max(models[i].diameter for i in pool)
+        if oc.motion == "static":
+            half = max(oc.count[1] * oc.spacing, 0.05) / 2 + size
+            lo, hi = np.array([-half, -half, 0.0]), np.array([half, half, size])
+            name = "the placement square"
+        else:
+            lo = np.asarray(oc.workspace[0], float) - oc.dmp.margin - size
+            hi = np.asarray(oc.workspace[1], float) + oc.dmp.margin + size
+            name = "the workspace"
+        return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]), name
+
+    return camera_kind(tc.kind).depth_reach(tc, region)
 
 
 def check_scene_inputs(cfg: DatasetConfig) -> dict:

@@ -88,7 +88,7 @@ def resolve_object_ids(cfg: DatasetConfig, available: list[int], names: dict[int
     return out + [i for i in mesh_ids if i not in out]
 
 
-def _read_array_file(path: Path, key: str) -> np.ndarray:
+def read_array_file(path: Path, key: str) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: trajectory file not found")
@@ -112,8 +112,8 @@ def _object_poses(cfg: DatasetConfig, models: dict, rng: np.random.Generator, po
     """(obj_ids, T_wo at frame times (F, n, 4, 4), T_wo at sub-frame times (S_total, n, 4, 4))."""
     oc = cfg.scene.objects
     if oc.motion == "file":
-        T = _read_array_file(oc.trajectory_file, "T_wo")
-        ids = [int(i) for i in _read_array_file(oc.trajectory_file, "obj_ids")]
+        T = read_array_file(oc.trajectory_file, "T_wo")
+        ids = [int(i) for i in read_array_file(oc.trajectory_file, "obj_ids")]
         if T.ndim != 4 or T.shape[1:] != (len(ids), 4, 4) or len(T) < len(times):
             raise ValueError(f"{oc.trajectory_file}: T_wo must be (frames >= {len(times)}, {len(ids)}, 4, 4)")
         T = T[:len(times)].astype(np.float64)
@@ -143,38 +143,26 @@ def _object_poses(cfg: DatasetConfig, models: dict, rng: np.random.Generator, po
 
 def _camera_poses(cfg: DatasetConfig, rng: np.random.Generator, rng_meas: np.random.Generator,
                   times: np.ndarray, sub_times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
-    """(T_wc at frames, measured T_wc at frames, T_wc at sub-frame times, extra arrays for the HDF5)."""
+    """(T_wc at frames, measured T_wc at frames, T_wc at sub-frame times, extra arrays for the HDF5), from the
+    trajectory kind's module (``synth.motion.cameras``)."""
+    from synth.motion.cameras import camera_kind
+
     tc = cfg.scene.camera.trajectory
-    extra: dict = {}
-    if tc.kind == "robot":
-        from synth.motion.robot import random_robot_camera
+    m = camera_kind(tc.kind).motion(tc, cfg.scene.fps, times, sub_times, rng, rng_meas)
+    T = m.T_wc
+    sub = m.sub
+    if sub is None:
+        sub = interpolate_poses(times, T, sub_times) if len(sub_times) else np.zeros((0, 4, 4))
+    measured = m.measured
+    if measured is None:
+        noise = tc.measured_noise
+        if noise.sigma_t > 0 or noise.sigma_r_deg > 0:
+            from synth.motion.robot import noisy_pose
 
-        robot = random_robot_camera(rng, tc.robot)
-        T = robot.true_poses(times)
-        measured = robot.measured_poses(times, rng_meas)
-        extra["robot_joints"] = robot.joints.at(times)
-        extra["T_flange_cam"] = robot.T_fc
-        extra["T_flange_cam_measured"] = robot.T_fc_measured
-        return T, measured, robot.true_poses(sub_times) if len(sub_times) else np.zeros((0, 4, 4)), extra
-    if tc.kind == "file":
-        T = _read_array_file(tc.file, "T_wc").astype(np.float64)
-        if T.ndim != 3 or T.shape[1:] != (4, 4) or len(T) < len(times):
-            raise ValueError(f"{tc.file}: T_wc must be (frames >= {len(times)}, 4, 4)")
-        T = T[:len(times)]
-    else:
-        from synth.motion.camera_paths import hemisphere_key_walk, hemisphere_walk
-
-        walk = hemisphere_key_walk if tc.key_interval_s > 0 else hemisphere_walk
-        T = walk(tc, len(times), cfg.scene.fps, rng)
-    sub = interpolate_poses(times, T, sub_times) if len(sub_times) else np.zeros((0, 4, 4))
-    noise = tc.measured_noise
-    if noise.sigma_t > 0 or noise.sigma_r_deg > 0:
-        from synth.motion.robot import noisy_pose
-
-        measured = noisy_pose(T, rng_meas, noise.sigma_t, np.radians(noise.sigma_r_deg))
-    else:
-        measured = T.copy()
-    return T, measured, sub, extra
+            measured = noisy_pose(T, rng_meas, noise.sigma_t, np.radians(noise.sigma_r_deg))
+        else:
+            measured = T.copy()
+    return T, measured, sub, m.extra
 
 
 # --- blur, occluders, appearance -------------------------------------------------------------------------------

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from posebop.layout import DEFAULT_FPS
 from posecore.cli import (
     ArgumentParser,
     add_common_options,
@@ -21,7 +22,7 @@ from posecore.cli import (
     run_cli,
 )
 from posecore.errors import UserError
-from tracker.config import ConfigError, load_config, preset_description, preset_names
+from tracker.config import MATCH_GATE_M, ConfigError, load_config, preset_description, preset_names
 
 # Numeric options and their meaningful ranges, checked before any command runs: (lo, hi, lo excluded).
 _OPTION_RANGES = {
@@ -58,8 +59,8 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                                                   "config's values go over the preset's")
     p.add_argument("--config", type=Path, default=None,
                    help="tracker config YAML (e.g. results/tuned/*.yaml), over the preset or the defaults")
-    p.add_argument("--fps", type=float, default=30.0,
-                   help="frame rate when the estimates have no sidecar: t = im_id / fps (default 30)")
+    p.add_argument("--fps", type=float, default=DEFAULT_FPS,
+                   help=f"frame rate when the estimates have no sidecar: t = im_id / fps (default {DEFAULT_FPS:g})")
     p.add_argument("--split", default="test", help="dataset split folder (default test)")
     add_scenes_option(p, what="scenes to track")
 
@@ -227,10 +228,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", choices=("covariance", "config"), default="covariance",
                    help="covariance: the constants as flat keys (default); config: under 'covariance:', a "
                         "tracker config for 'tracker run --config'")
-    p.add_argument("--gate", type=float, default=0.15, help="match gate on the translation distance (m)")
+    p.add_argument("--gate", type=float, default=MATCH_GATE_M, help="match gate on the translation distance (m)")
     p.add_argument("--trim", type=float, default=3.0, help="inliers: |error| < trim * sigma(n_px)")
-    p.add_argument("--fps", type=float, default=30.0,
-                   help="frame rate when the estimates have no sidecar: t = im_id / fps (default 30)")
+    p.add_argument("--fps", type=float, default=DEFAULT_FPS,
+                   help=f"frame rate when the estimates have no sidecar: t = im_id / fps (default {DEFAULT_FPS:g})")
     p.add_argument("--split", default="test", help="dataset split folder (default test)")
     add_scenes_option(p, what="scenes to fit on")
     p.set_defaults(func=_cmd_fit_covariance)
@@ -248,7 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="output folder for the PNGs and the MP4")
     p.add_argument("--every", type=int, default=30, help="save every n-th overlay as PNG (default 30)")
     p.add_argument("--no-video", action="store_true", help="no MP4 of all the frames")
-    p.add_argument("--fps", type=float, default=30.0, help="frame rate of the MP4 (default 30)")
+    p.add_argument("--fps", type=float, default=DEFAULT_FPS, help=f"frame rate of the MP4 (default {DEFAULT_FPS:g})")
     p.add_argument("--split", default="test", help="dataset split folder (default test)")
     p.set_defaults(func=_cmd_viz)
     from poseview.recording import add_view_options

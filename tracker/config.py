@@ -24,6 +24,10 @@ PRESETS_DIR = package_path("tracker", "presets")
 MotionModelName = Literal["constant_pose", "constant_velocity", "constant_acceleration"]
 
 
+# m: a detection matches the GT instance of its label nearer than this (tracker fit-covariance's matching)
+MATCH_GATE_M = 0.15
+
+
 @config_model
 class CovarianceConfig:
     """Measurement covariance model of the paper: sigma(n_px) = a * exp(-b * n_px).

@@ -25,10 +25,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from posebop.layout import DatasetLayout
+from posebop.layout import DEFAULT_FPS, DatasetLayout
 from posebop.scene import read_scene_gt
 from posecore.geometry import ray_frame, so3_log
-from tracker.config import CovarianceConfig
+from tracker.config import MATCH_GATE_M, CovarianceConfig
 from tracker.covariance import save_covariance_yaml
 from tracker.measurements import read_measurements
 
@@ -131,8 +131,8 @@ class MatchedErrors:
     unmatched: int = 0
 
 
-def matched_errors(dataset: Path, detections: Path, split: str = "test", gate_t: float = 0.15,
-                   scene_ids: Sequence[int] | None = None, fps: float = 30.0) -> MatchedErrors:
+def matched_errors(dataset: Path, detections: Path, split: str = "test", gate_t: float = MATCH_GATE_M,
+                   scene_ids: Sequence[int] | None = None, fps: float = DEFAULT_FPS) -> MatchedErrors:
     """Match every detection to the nearest same-label GT instance of its image (translation distance <
     ``gate_t`` m) and return its errors (see the module docstring)."""
     layout = DatasetLayout(Path(dataset), split)

@@ -28,7 +28,7 @@ import numpy as np
 
 from posebop.errors import BopFormatError
 from posebop.formats.sidecar import read_sidecar, sidecar_path
-from posebop.layout import DatasetLayout, missing_files_error
+from posebop.layout import DEFAULT_FPS, DatasetLayout, missing_files_error
 from posebop.models import model_path, read_models_info, read_ply
 from posebop.results import Estimate, read_results, summarize_problems, unknown_id_problem
 from posebop.scene import foreign_camera_path, read_camera_json, read_scene_camera
@@ -162,7 +162,7 @@ def _check_sidecar_frames(path: Path, side, cams: Mapping[int, Mapping]) -> None
                                  f"{made_for}? Remove it to derive n_px, t and T_wc from this dataset")
 
 
-def read_measurements(dataset: Path, detections: Path, split: str = "test", fps: float = 30.0,
+def read_measurements(dataset: Path, detections: Path, split: str = "test", fps: float = DEFAULT_FPS,
                       scene_ids: Sequence[int] | None = None, pixels: PixelCounter | None = None,
                       use_sidecar: bool = True) -> tuple[dict[int, list[Frame]], MeasurementReport]:
     """Frames per scene (every image of ``scene_camera.json``, in image order) of ``dataset`` with the estimates

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.formats.tracks import SceneTracks, TrackRecord, TracksWriter
-from posebop.layout import DatasetLayout
+from posebop.layout import DEFAULT_FPS, DatasetLayout
 from posebop.models import read_models_info
 from posebop.results import Estimate, write_results
 from posecore import engine as engines
@@ -112,7 +112,7 @@ def _track_scene(job: tuple) -> _SceneRun:
     return _SceneRun(tracks, rows, times, dict(tracker.stats))
 
 
-def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out_csv: Path, fps: float = 30.0,
+def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out_csv: Path, fps: float = DEFAULT_FPS,
                 split: str = "test", scene_ids: list[int] | None = None, h5_path: Path | None = None,
                 progress: Callable[[int, int], None] | None = None,
                 engine: engines.Engine | None = None) -> RunSummary:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import BopFormatError
-from posebop.layout import DatasetLayout
+from posebop.layout import DEFAULT_FPS, DatasetLayout
 from posebop.results import Estimate
 from posebop.scene import foreign_camera_path
 from poseview.recording import (
@@ -114,7 +114,7 @@ def _log_tracks(view: SceneView, states: dict[int, list], im_id: int) -> None:
 
 def write_tracker_view(dataset: Path, scene_id: int, out: Path | None, estimates: Path | None = None,
                        tracked: Path | None = None, h5: Path | None = None, split: str = "test",
-                       downscale: int = 1, spawn: bool = False, fps: float = 30.0,
+                       downscale: int = 1, spawn: bool = False, fps: float = DEFAULT_FPS,
                        progress: Callable[[int, int], None] | None = None) -> int:
     """Log one scene with the estimates (``estimates`` CSV), the tracker output (``tracked`` CSV) and its states
     (``h5``; default: the HDF5 next to ``tracked`` when there is one) to ``out`` (.rrd) and/or a spawned

@@ -26,6 +26,20 @@ KNOWN_VERSIONS = (1,)
 UNITS = "n_px: visible pixels; bbox: [x, y, w, h] px; t: s; T_wc: camera in world, row-major 4x4, m"
 
 
+@dataclass(frozen=True)
+class Column:
+    """A per-row column of the sidecar: ``width`` values per row (None: one), stored as float64 (``as_float``) or
+    as the writer's dtype holds them (``as_float`` False: integer boxes stay integers)."""
+
+    width: int | None = None
+    as_float: bool = True
+
+
+# The per-row columns, the one place they are declared (a new column: one line here and a field of Sidecar with
+# the same name); n_px is required, the others optional. The order is the order in the file.
+COLUMNS: dict[str, Column] = {"n_px": Column(), "bbox": Column(4, as_float=False), "t": Column()}
+
+
 def sidecar_path(csv_path: Path | str) -> Path:
     """Where the sidecar of a results CSV lives: same folder, ``{stem}.sidecar.json``."""
     csv_path = Path(csv_path)
@@ -65,11 +79,12 @@ def write_sidecar(path: Path, sidecar: Sidecar) -> None:
     """Write ``sidecar`` (atomically: a temporary file renamed into place). Arrays are written as their dtype
     holds them (integer boxes stay integers), so the same data always gives the same bytes."""
     path = Path(path)
-    columns: dict[str, list] = {"n_px": np.asarray(sidecar.n_px, dtype=np.float64).tolist()}
-    if sidecar.bbox is not None:
-        columns["bbox"] = np.asarray(sidecar.bbox).reshape(-1, 4).tolist()
-    if sidecar.t is not None:
-        columns["t"] = np.asarray(sidecar.t, dtype=np.float64).tolist()
+    columns: dict[str, list] = {}
+    for name, col in COLUMNS.items():
+        value = getattr(sidecar, name)
+        if value is not None:
+            arr = np.asarray(value, dtype=np.float64 if col.as_float else None)
+            columns[name] = (arr.reshape(-1, col.width) if col.width else arr).tolist()
     data: dict[str, Any] = {"format": SIDECAR_FORMAT, "version": SIDECAR_VERSION}
     if sidecar.csv is not None:
         data["csv"] = sidecar.csv
@@ -115,13 +130,14 @@ def read_sidecar(path: Path, n_rows: int | None = None) -> Sidecar:
     cols = data.get("columns") or {}
     if not isinstance(cols, dict) or "n_px" not in cols:
         raise BopFormatError(f"{path}: 'columns.n_px' is missing")
-    n_px = _column(path, cols, "n_px").astype(np.float64)
-    n = len(n_px)
+    values = {}
+    for name, col in COLUMNS.items():
+        arr = _column(path, cols, name, col.width)
+        values[name] = arr.astype(np.float64) if arr is not None and col.as_float else arr
+    n = len(values["n_px"])
     if n_rows is not None and n != n_rows:
         raise BopFormatError(f"{path}: {n} rows in the sidecar but {n_rows} data lines in the CSV")
-    bbox, t = _column(path, cols, "bbox", 4), _column(path, cols, "t")
-    t = None if t is None else t.astype(np.float64)
-    for name, arr in (("bbox", bbox), ("t", t)):
+    for name, arr in values.items():
         if arr is not None and len(arr) != n:
             raise BopFormatError(f"{path}: 'columns.{name}' has {len(arr)} entries, 'columns.n_px' {n}")
     frames = {}
@@ -138,4 +154,5 @@ def read_sidecar(path: Path, n_rows: int | None = None) -> Sidecar:
             raise BopFormatError(f"{path}: frames of scene {sid}: im_id, t and T_wc differ in length")
         frames[scene_id] = SidecarFrames(im, ts, T)
     sim = data.get("sim")
-    return Sidecar(n_px, bbox, t, frames, data.get("csv"), sim if isinstance(sim, dict) else None, version)
+    return Sidecar(**values, frames=frames, csv=data.get("csv"), sim=sim if isinstance(sim, dict) else None,
+                   version=version)

@@ -49,3 +49,14 @@ def test_a_new_metric_is_one_registry_entry(tmp_path, monkeypatch):
     assert s["AR_centre"] == pytest.approx((n - 1) / n) and s["precision_centre"] == pytest.approx((n - 1) / n)
     assert s["AR_centre"] == pytest.approx(s["AR_mssd"])  # the same one estimate wrong for both
     assert "AR centre" in summary_table([res]) and "precision centre" in summary_table([res])
+
+
+def test_a_registered_metric_joins_the_headline_ar_only_when_asked_for(tmp_path, monkeypatch):
+    root = tmp_path / "ds"
+    data = make_dataset(root, n_scenes=1, n_images=1)
+    monkeypatch.setitem(M.METRICS, "centre", CentreDistance())
+    assert M.headline_metrics() == ("vsd", "mssd", "mspd")
+    ests = gt_estimates(data["gt"])
+    (default,) = evaluate(root, [("m", ests)], EvalSettings(metrics=M.headline_metrics()))
+    (asked,) = evaluate(root, [("m", ests)], EvalSettings(metrics=(*M.headline_metrics(), "centre")))
+    assert "AR_centre" not in default.summary() and "AR_centre" in asked.summary()
