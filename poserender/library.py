@@ -1,6 +1,6 @@
 """Object models for rendering: load a BOP ``models/`` folder (PLY in mm) into metres.
 
-Works with the bundled HOPE stand-ins (``synth/assets/hope/models``, see ``build.py``) and with any real BOP
+Works with the bundled HOPE stand-ins (``assets/hope/models``, see ``synth/objects/build.py``) and with any real BOP
 models folder, e.g. the official HOPE models: ascii or binary PLY with per-vertex texture coordinates and a
 ``comment TextureFile`` header line, per-face ``texcoord`` lists, per-vertex colours, or no colour at all.
 Vertices keep their file order (PLY parsed by trimesh without processing; nothing is merged).
@@ -49,13 +49,17 @@ class ObjectModel:
 
 
 def default_assets_dir() -> Path:
-    """The bundled HOPE stand-ins, ``synth/assets/hope`` inside the installed package (``synth build-assets``
-    writes them)."""
-    return package_path("synth", "assets", "hope")
+    """The bundled HOPE stand-ins (``synth build-assets`` writes them): the checkout's top-level ``assets/hope``,
+    which the wheel maps into this package at build time (``poserender/assets/hope``, found through
+    ``importlib.resources``)."""
+    installed = package_path("poserender", "assets", "hope")
+    if installed.is_dir():
+        return installed
+    return Path(__file__).resolve().parent.parent / "assets" / "hope"  # a checkout (or an editable install)
 
 
 def default_models_dir() -> Path:
-    """The BOP models folder of the bundled HOPE stand-ins (``synth/assets/hope/models``)."""
+    """The BOP models folder of the bundled HOPE stand-ins (``assets/hope/models``)."""
     return default_assets_dir() / "models"
 
 

@@ -204,7 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_configs)
 
     b = sub.add_parser("build-assets", help="rebuild the bundled HOPE stand-in models (deterministic)")
-    b.add_argument("--out", help="output folder (default: the bundled synth/assets/hope)")
+    b.add_argument("--out", help="output folder (default: the bundled assets/hope)")
     b.set_defaults(func=cmd_build_assets)
 
     m = sub.add_parser("measure", help="simulate a per-frame pose estimator (BOP results CSV + sidecar)")

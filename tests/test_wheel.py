@@ -96,6 +96,10 @@ def test_wheel_ships_the_packages_and_their_data_files_only(installed):
         for path in (ROOT / package).rglob("*"):
             if path.is_file() and "__pycache__" not in path.parts:
                 assert path.relative_to(ROOT).as_posix() in names, path
+    assets = [p for p in (ROOT / "assets").rglob("*") if p.is_file()]
+    assert assets  # the top-level HOPE stand-ins, mapped into poserender/assets/ at build time
+    for path in assets:
+        assert f"poserender/{path.relative_to(ROOT).as_posix()}" in names, path
 
 
 def test_installed_packages_and_bundled_files_come_from_the_wheel_not_the_checkout(installed, tmp_path):

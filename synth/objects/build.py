@@ -1,7 +1,7 @@
 """Write the HOPE stand-in assets: a BOP ``models/`` folder (PLY in mm + textures + models_info.json) and
 MuJoCo-loadable OBJ copies (metres). Deterministic: a rebuild gives the same bytes.
 
-Layout under ``out_dir`` (default ``synth/assets/hope`` inside the package, what the wheel ships)::
+Layout under ``out_dir`` (default the bundled ``assets/hope``, which the wheel ships inside ``poserender``)::
 
     models/obj_{id:06d}.ply            binary PLY, mm: x y z nx ny nz texture_u texture_v, with a
                                        ``comment TextureFile obj_{id:06d}.png`` header line (as official BOP)
@@ -150,7 +150,7 @@ def build_assets(
 def main(argv: Sequence[str] | None = None) -> int:
     """``synth build-assets``: (re)generate the bundled HOPE stand-in models."""
     parser = argparse.ArgumentParser(prog="synth build-assets", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=None, help="output folder (default: the bundled synth/assets/hope)")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default: the bundled assets/hope)")
     parser.add_argument(
         "--with-symmetries", action="store_true", help="list the geometric symmetries in models_info.json too"
     )

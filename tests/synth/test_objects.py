@@ -210,10 +210,10 @@ def test_build_is_byte_identical_on_rebuild(built: Path, tmp_path: Path) -> None
 
 
 def test_bundled_assets_are_up_to_date(built: Path) -> None:
-    """The committed synth/assets/hope geometry equals a fresh build (textures depend on the Pillow version)."""
+    """The committed assets/hope geometry equals a fresh build (textures depend on the Pillow version)."""
     bundled = default_models_dir()
     if not bundled.is_dir():
-        pytest.skip("synth/assets/hope not generated")
+        pytest.skip("assets/hope not generated")
     for name in ["models_info.json", build.GEOMETRIC_INFO_NAME] + [f"obj_{i:06d}.ply" for i in range(1, 29)]:
         assert (bundled / name).read_bytes() == (built / "models" / name).read_bytes(), name
     assert len(load_models(obj_ids=[3])[3].vertices) == len(shapes.build_mesh(by_id(3))[0])
@@ -315,11 +315,11 @@ def test_load_models_errors_name_the_path(tmp_path: Path) -> None:
         load_models(tmp_path)
 
 
-def test_default_models_dir_is_inside_the_synth_package() -> None:
-    import synth
+def test_default_models_dir_is_the_checkouts_top_level_assets() -> None:
+    import poserender
 
     d = default_models_dir()
-    assert d == Path(synth.__file__).parent / "assets" / "hope" / "models"
+    assert d == Path(poserender.__file__).resolve().parents[1] / "assets" / "hope" / "models"
     assert (d / "models_info.json").is_file()
     assert library.default_assets_dir() == d.parent
 
