@@ -349,6 +349,25 @@ class ImageEval:
         return row if col is None else row[:, col]
 
 
+def _group_estimates(files: list[EstimateSet], images: list[int]
+                     ) -> tuple[list[dict[int, dict[int, list[int]]]], list[SceneTally]]:
+    """Each file's estimates grouped image -> object -> row indices, and its empty SceneTally with the count of
+    its estimates on images not evaluated."""
+    grouped = []
+    for f in files:
+        g: dict[int, dict[int, list[int]]] = {}
+        for i, (im, ob) in enumerate(zip(f.im_id.tolist(), f.obj_id.tolist(), strict=True)):
+            g.setdefault(im, {}).setdefault(ob, []).append(i)
+        grouped.append(g)
+    out = [SceneTally({}, dict.fromkeys(("evaluated", "beyond_top", "ignored", "submitted", "not_evaluated"), 0))
+           for _ in files]
+    image_set = set(images)
+    for fi in range(len(files)):
+        out[fi].counts["not_evaluated"] = int(sum(len(ix) for im, d in grouped[fi].items() if im not in image_set
+                                                  for ix in d.values()))
+    return grouped, out
+
+
 def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[EstimateSet],
                    settings: EvalSettings, cache: ScoringCache | None = None) -> list[SceneTally]:
     """Tallies of each results file (``files``, estimates of this scene) for one scene; ``cache``: models,
@@ -368,19 +387,7 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
     images = sorted(scene.gt) if settings.targets == "all" else sorted(i for i in inst_by_im if i in scene.gt)
     ren_key, ren = cache.renderer(ds, width, height) if any(metric(m).needs_depth for m in metrics) else ((), None)
 
-    # Estimates grouped per file -> image -> object -> indices.
-    grouped = []
-    for f in files:
-        g: dict[int, dict[int, list[int]]] = {}
-        for i, (im, ob) in enumerate(zip(f.im_id.tolist(), f.obj_id.tolist(), strict=True)):
-            g.setdefault(im, {}).setdefault(ob, []).append(i)
-        grouped.append(g)
-    out = [SceneTally({}, dict.fromkeys(("evaluated", "beyond_top", "ignored", "submitted", "not_evaluated"), 0))
-           for _ in files]
-    image_set = set(images)
-    for fi in range(len(files)):
-        out[fi].counts["not_evaluated"] = int(sum(len(ix) for im, d in grouped[fi].items() if im not in image_set
-                                                  for ix in d.values()))
+    grouped, out = _group_estimates(files, images)
 
     def tally(fi: int, obj_id: int) -> Tally:
         tl = out[fi].tallies

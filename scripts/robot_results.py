@@ -177,6 +177,73 @@ def usable_seeds(args: argparse.Namespace, skipped: list[str]) -> list[int]:
     return out
 
 
+def _train(args: argparse.Namespace, seeds: list[int], lines: list[str]) -> None:
+    """The tracker settings chosen among CANDIDATES in three stages on ``seeds``; its lines appended."""
+    results: dict[str, list[dict]] = {}
+    base: dict[int, dict] = {}
+    stage1 = dict(CANDIDATES)
+
+    def run_all(cands: dict[str, list[str]]) -> None:
+        for seed in seeds:
+            if seed not in base:
+                s = run_seed(args.config, seed, args.out / f"seed{seed}-per_frame", args.set, ["per_frame"],
+                             args.duration)
+                base[seed] = figures(s["variants"]["per_frame"])
+            for i, (name, sets) in enumerate(cands.items()):
+                tag = "".join(c if c.isalnum() else "_" for c in name)[:60]
+                s = run_seed(args.config, seed, args.out / f"seed{seed}-{tag}", args.set + sets, ["tracker"],
+                             args.duration)
+                results.setdefault(name, []).append(figures(s["variants"]["tracker"]))
+                print(f"seed {seed} candidate {i + 1}/{len(cands)} {name}: whole-run hand err "
+                      f"{results[name][-1]['all_t']:.1f} mm", file=sys.stderr, flush=True)
+
+    run_all(stage1)
+    first = choose({n: results[n] for n in stage1})
+    stage2 = {}
+    # a constant-pose track does not extrapolate: its hold bound changes nothing, stage 2 is skipped
+    for h in HOLDS if not first.startswith("const pose") else ():
+        name = first.replace("hold 0.15 m", f"hold {h} m")
+        if name not in results:
+            stage2[name] = [s.replace("tracker_hold_sigma_t=0.15", f"tracker_hold_sigma_t={h}")
+                            for s in CANDIDATES[first]]
+    run_all(stage2)
+    pool = {n: results[n] for n in [first] + list(stage2)}
+    second = choose(pool)
+    known = {**CANDIDATES, **stage2}
+    stage3 = {f"{second}, blend {b} s": known[second] + [f"reference_blend_s={b}"] for b in BLENDS}
+    run_all(stage3)
+    final = choose({n: results[n] for n in [second] + list(stage3)})
+    sets = {**known, **stage3}[final]
+    lines.append(f"Seeds {seeds}; stage 1 (motion model / noise, hold 0.15 m) chose **{first}**; stage 2 "
+                 f"(hold bound {HOLDS}; skipped for constant pose) chose **{second}**; stage 3 (update blend "
+                 f"0.2 s or {BLENDS} s) chose "
+                 f"**{final}**: `{' '.join(sets)}`.\n\n"
+                 f"Rule ({choose.__doc__.split(':', 1)[1].strip()})\n")
+    lines.append(median_table({"per_frame": list(base.values())} | results))
+    lines.append("\nRows: per-frame, then each candidate's tracker run (median [25 %, 75 %] over the seeds).\n")
+
+
+def _evaluate(args: argparse.Namespace, seeds: list[int], lines: list[str]) -> None:
+    """Every variant run on ``seeds``: the median table and the per-seed one appended."""
+    rows: dict[str, list[dict]] = {}
+    per_seed: dict[int, dict[str, dict]] = {}
+    for seed in seeds:
+        s = run_seed(args.config, seed, args.out / f"seed{seed}", args.set, None, args.duration)
+        per_seed[seed] = {n: figures(m) for n, m in s["variants"].items()}
+        for n, f in per_seed[seed].items():
+            rows.setdefault(n, []).append(f)
+        print(f"seed {seed} done (load average {os.getloadavg()[0]:.1f})", file=sys.stderr, flush=True)
+    lines.append(f"Seeds {seeds}: median [25 %, 75 %] over the seeds.\n")
+    lines.append(median_table(rows))
+    lines.append("\nPer seed:\n")
+    lines.append(seed_table(per_seed))
+    if args.figures:
+        args.figures.mkdir(parents=True, exist_ok=True)
+        first = args.out / f"seed{seeds[0]}"
+        for name in ("errors.png", "control.png", "jumps.png"):
+            shutil.copy(first / name, args.figures / f"seed{seeds[0]}_{name}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", required=True, help="candidate seeds, in order")
@@ -194,67 +261,7 @@ def main() -> int:
     seeds = usable_seeds(args, skipped)
     lines = [f"Command: `PYTHONPATH=. LP_NUM_THREADS=1 .venv/bin/python scripts/robot_results.py "
              f"{' '.join(sys.argv[1:])}`\n"]
-    if args.train:
-        results: dict[str, list[dict]] = {}
-        base: dict[int, dict] = {}
-        stage1 = dict(CANDIDATES)
-
-        def run_all(cands: dict[str, list[str]]) -> None:
-            for seed in seeds:
-                if seed not in base:
-                    s = run_seed(args.config, seed, args.out / f"seed{seed}-per_frame", args.set, ["per_frame"],
-                                 args.duration)
-                    base[seed] = figures(s["variants"]["per_frame"])
-                for i, (name, sets) in enumerate(cands.items()):
-                    tag = "".join(c if c.isalnum() else "_" for c in name)[:60]
-                    s = run_seed(args.config, seed, args.out / f"seed{seed}-{tag}", args.set + sets, ["tracker"],
-                                 args.duration)
-                    results.setdefault(name, []).append(figures(s["variants"]["tracker"]))
-                    print(f"seed {seed} candidate {i + 1}/{len(cands)} {name}: whole-run hand err "
-                          f"{results[name][-1]['all_t']:.1f} mm", file=sys.stderr, flush=True)
-
-        run_all(stage1)
-        first = choose({n: results[n] for n in stage1})
-        stage2 = {}
-        # a constant-pose track does not extrapolate: its hold bound changes nothing, stage 2 is skipped
-        for h in HOLDS if not first.startswith("const pose") else ():
-            name = first.replace("hold 0.15 m", f"hold {h} m")
-            if name not in results:
-                stage2[name] = [s.replace("tracker_hold_sigma_t=0.15", f"tracker_hold_sigma_t={h}")
-                                for s in CANDIDATES[first]]
-        run_all(stage2)
-        pool = {n: results[n] for n in [first] + list(stage2)}
-        second = choose(pool)
-        known = {**CANDIDATES, **stage2}
-        stage3 = {f"{second}, blend {b} s": known[second] + [f"reference_blend_s={b}"] for b in BLENDS}
-        run_all(stage3)
-        final = choose({n: results[n] for n in [second] + list(stage3)})
-        sets = {**known, **stage3}[final]
-        lines.append(f"Seeds {seeds}; stage 1 (motion model / noise, hold 0.15 m) chose **{first}**; stage 2 "
-                     f"(hold bound {HOLDS}; skipped for constant pose) chose **{second}**; stage 3 (update blend "
-                     f"0.2 s or {BLENDS} s) chose "
-                     f"**{final}**: `{' '.join(sets)}`.\n\n"
-                     f"Rule ({choose.__doc__.split(':', 1)[1].strip()})\n")
-        lines.append(median_table({"per_frame": list(base.values())} | results))
-        lines.append("\nRows: per-frame, then each candidate's tracker run (median [25 %, 75 %] over the seeds).\n")
-    else:
-        rows: dict[str, list[dict]] = {}
-        per_seed: dict[int, dict[str, dict]] = {}
-        for seed in seeds:
-            s = run_seed(args.config, seed, args.out / f"seed{seed}", args.set, None, args.duration)
-            per_seed[seed] = {n: figures(m) for n, m in s["variants"].items()}
-            for n, f in per_seed[seed].items():
-                rows.setdefault(n, []).append(f)
-            print(f"seed {seed} done (load average {os.getloadavg()[0]:.1f})", file=sys.stderr, flush=True)
-        lines.append(f"Seeds {seeds}: median [25 %, 75 %] over the seeds.\n")
-        lines.append(median_table(rows))
-        lines.append("\nPer seed:\n")
-        lines.append(seed_table(per_seed))
-        if args.figures:
-            args.figures.mkdir(parents=True, exist_ok=True)
-            first = args.out / f"seed{seeds[0]}"
-            for name in ("errors.png", "control.png", "jumps.png"):
-                shutil.copy(first / name, args.figures / f"seed{seeds[0]}_{name}")
+    (_train if args.train else _evaluate)(args, seeds, lines)
     if skipped:
         lines.append("\nSkipped (the scenario of that seed is out of the Panda's reach): " + "; ".join(skipped) + "\n")
     args.table.parent.mkdir(parents=True, exist_ok=True)

@@ -168,13 +168,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from synth.measure.persistence import REFERENCE_CHOICES as REFERENCE_CHOICES_ERRORS
-    from synth.stats import REFERENCE_CHOICES
-
-    p = ArgumentParser(prog="synth", description=DESCRIPTION)
-    sub = p.add_subparsers(dest="command", required=True)
-
+def _add_generate(sub: argparse._SubParsersAction) -> None:
     g = sub.add_parser("generate", help="render a dataset described by a YAML config")
     g.add_argument("config", help="YAML file (see docs/config.md), or the name of a bundled config "
                                   "(see 'synth configs'), e.g. synth_hope_static")
@@ -192,6 +186,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_engine_options(g)
     g.set_defaults(func=cmd_generate)
 
+
+def _add_validate(sub: argparse._SubParsersAction) -> None:
     v = sub.add_parser("validate", help="check a BOP dataset's files and their consistency")
     v.add_argument("dataset", help="BOP dataset folder")
     v.add_argument("--split", default="test", help="dataset split folder (default test)")
@@ -200,13 +196,19 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--workers", type=int, default=1, help="processes, one scene each (default 1)")
     v.set_defaults(func=cmd_validate)
 
+
+def _add_configs(sub: argparse._SubParsersAction) -> None:
     c = sub.add_parser("configs", help="list the bundled dataset configs (usable by name in 'synth generate')")
     c.set_defaults(func=cmd_configs)
 
+
+def _add_build_assets(sub: argparse._SubParsersAction) -> None:
     b = sub.add_parser("build-assets", help="rebuild the bundled HOPE stand-in models (deterministic)")
     b.add_argument("--out", help="output folder (default: the bundled assets/hope)")
     b.set_defaults(func=cmd_build_assets)
 
+
+def _add_measure(sub: argparse._SubParsersAction) -> None:
     m = sub.add_parser("measure", help="simulate a per-frame pose estimator (BOP results CSV + sidecar)")
     m.add_argument("dataset", help="BOP dataset with ground truth (scene_gt.json, scene_gt_info.json)")
     m.add_argument("--profile", default="cosypose", help="bundled profile name or a YAML file (default cosypose)")
@@ -218,6 +220,10 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--workers", type=int, default=1, help="processes, one scene each (same bytes for any number)")
     add_engine_options(m)
     m.set_defaults(func=cmd_measure)
+
+
+def _add_measure_report(sub: argparse._SubParsersAction) -> None:
+    from synth.measure.persistence import REFERENCE_CHOICES as REFERENCE_CHOICES_ERRORS
 
     r = sub.add_parser("measure-report", help="how a per-frame estimator's errors persist over frames and views "
                        "(any results CSV against the dataset's GT), beside real CosyPose's")
@@ -233,6 +239,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="also write everything (figures, fine curve, intervals, real figures) to this JSON")
     r.set_defaults(func=cmd_measure_report)
 
+
+def _add_wrong_report(sub: argparse._SubParsersAction) -> None:
     w = sub.add_parser("wrong-report", help="where a per-frame estimator's wrong outputs fall (by visible pixel "
                        "count, visible fraction and kind) and how long they last, beside real CosyPose's")
     w.add_argument("csv", help="BOP results CSV with its sidecar (pixel counts; camera poses for --reference median)")
@@ -247,6 +255,10 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--out", help="also write the figures to this JSON file")
     w.set_defaults(func=cmd_wrong_report)
 
+
+def _add_stats(sub: argparse._SubParsersAction) -> None:
+    from synth.stats import REFERENCE_CHOICES
+
     st = sub.add_parser("stats", help="motion statistics of a dataset (speeds, accelerations) next to the paper's")
     st.add_argument("dataset", help="dataset folder written by 'synth generate' (reads each scene_extra.h5)")
     st.add_argument("--split", default="test", help="dataset split folder (default test)")
@@ -256,6 +268,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="paper-generator numbers to compare with (default auto: dynamic when objects move)")
     st.set_defaults(func=cmd_stats)
 
+
+def _add_view(sub: argparse._SubParsersAction) -> None:
     vw = sub.add_parser("view", help="log a scene to a rerun recording (.rrd): camera, images, masks, GT meshes")
     from poseview.recording import add_view_options
 
@@ -263,6 +277,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_view_options(vw)
     vw.set_defaults(func=cmd_view)
 
+
+def build_parser() -> argparse.ArgumentParser:
+    p = ArgumentParser(prog="synth", description=DESCRIPTION)
+    sub = p.add_subparsers(dest="command", required=True)
+    for add in (_add_generate, _add_validate, _add_configs, _add_build_assets, _add_measure, _add_measure_report,
+                _add_wrong_report, _add_stats, _add_view):  # the subcommands, in --help order
+        add(sub)
     add_common_options(p)
     return p
 

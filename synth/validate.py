@@ -24,7 +24,7 @@ from posebop.formats.scene_extra import read_scene_extra
 from posebop.images import read_depth, read_mask, read_rgb
 from posebop.layout import SCENE_FILES, DatasetLayout
 from posebop.models import model_path, read_models_info, read_ply
-from posebop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info, read_targets
+from posebop.scene import GtInfo, read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info, read_targets
 from posecore.geometry import invert
 
 # A visible point may lie up to bop_toolkit's visibility delta (15 mm) behind the surface that is seen (e.g. where
@@ -260,6 +260,38 @@ def _check_centre_in_mask(report: ValidationReport, where: str, T_co: np.ndarray
                    f"(columns {cols[0]}-{cols[-1]}, rows {rows[0]}-{rows[-1]})")
 
 
+def _check_mask_counts(report: ValidationReport, where: str, inf: GtInfo, mask: np.ndarray, visib: np.ndarray,
+                      no_depth: np.ndarray, has_depth: np.ndarray) -> None:
+    """The masks of one instance against its gt_info record and the image's depth: containment, pixel counts,
+    boxes, visible fraction, visible pixels without depth."""
+    if np.any(visib & ~mask):
+        report.add(f"{where}: mask_visib has pixels outside mask")
+    if int(visib.sum()) != inf.px_count_visib:
+        report.add(f"{where}: px_count_visib {inf.px_count_visib} but mask_visib has {visib.sum()}")
+    if int(mask.sum()) > inf.px_count_all:
+        report.add(f"{where}: px_count_all {inf.px_count_all} is below the in-image mask {mask.sum()}")
+    _check_boxes(report, where, inf, mask, visib)
+    expect = inf.px_count_visib / inf.px_count_all if inf.px_count_all else 0.0
+    if abs(inf.visib_fract - expect) > 1e-6:
+        report.add(f"{where}: visib_fract {inf.visib_fract} != px_count_visib / px_count_all")
+    lost = visib & no_depth
+    if lost.any():
+        edge = silhouette_edge(mask)
+        ties = lost & edge
+        # a tie of the two renders on the edge (see silhouette_edge), a pixel here and there: a depth lost
+        # all along the edge (an eroded depth image) is still named
+        if np.count_nonzero(ties) <= max(EDGE_TIES_MIN, EDGE_TIES_FRACTION * np.count_nonzero(edge)):
+            lost &= ~edge
+    visible_without_depth = int(np.count_nonzero(lost))
+    valid = int(np.count_nonzero(mask & has_depth))
+    if visible_without_depth:  # a visible object is a surface: 0 (none) there is a lost or blank depth
+        report.add(f"{where}: {visible_without_depth} of {int(visib.sum())} mask_visib pixels have no "
+                   "depth (0)")
+    elif valid != inf.px_count_valid:
+        report.add(f"{where}: px_count_valid {inf.px_count_valid} but the mask has {valid} pixels with "
+                   "depth")
+
+
 def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: dict, geometry: bool,
                     every: int) -> ValidationReport:
     """All checks of one scene, in a report of its own (scenes run in parallel)."""
@@ -316,32 +348,7 @@ def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: di
             if mask.shape != depth.shape or visib.shape != depth.shape:
                 report.add(f"{where}: mask size differs from the image")
                 continue
-            if np.any(visib & ~mask):
-                report.add(f"{where}: mask_visib has pixels outside mask")
-            if int(visib.sum()) != inf.px_count_visib:
-                report.add(f"{where}: px_count_visib {inf.px_count_visib} but mask_visib has {visib.sum()}")
-            if int(mask.sum()) > inf.px_count_all:
-                report.add(f"{where}: px_count_all {inf.px_count_all} is below the in-image mask {mask.sum()}")
-            _check_boxes(report, where, inf, mask, visib)
-            expect = inf.px_count_visib / inf.px_count_all if inf.px_count_all else 0.0
-            if abs(inf.visib_fract - expect) > 1e-6:
-                report.add(f"{where}: visib_fract {inf.visib_fract} != px_count_visib / px_count_all")
-            lost = visib & no_depth
-            if lost.any():
-                edge = silhouette_edge(mask)
-                ties = lost & edge
-                # a tie of the two renders on the edge (see silhouette_edge), a pixel here and there: a depth lost
-                # all along the edge (an eroded depth image) is still named
-                if np.count_nonzero(ties) <= max(EDGE_TIES_MIN, EDGE_TIES_FRACTION * np.count_nonzero(edge)):
-                    lost &= ~edge
-            visible_without_depth = int(np.count_nonzero(lost))
-            valid = int(np.count_nonzero(mask & has_depth))
-            if visible_without_depth:  # a visible object is a surface: 0 (none) there is a lost or blank depth
-                report.add(f"{where}: {visible_without_depth} of {int(visib.sum())} mask_visib pixels have no "
-                           "depth (0)")
-            elif valid != inf.px_count_valid:
-                report.add(f"{where}: px_count_valid {inf.px_count_valid} but the mask has {valid} pixels with "
-                           "depth")
+            _check_mask_counts(report, where, inf, mask, visib, no_depth, has_depth)
             if geometry:
                 _check_centre_in_mask(report, where, inst.T_co, cam.K, mask)
             if check_geometry and inst.obj_id in verts:

@@ -228,6 +228,14 @@ def read_measurements(dataset: Path, detections: Path, split: str = "test", fps:
         if problems:
             log.warning("%s: skipped %d of %d rows:\n  %s", f, len(problems), file_rows[f],
                         "\n  ".join(summarize_problems(problems)))
+    out = _assemble_frames(scenes, cams, side_frames, per_image, pixels, fps)
+    return out, report
+
+
+def _assemble_frames(scenes: Sequence[int], cams: dict, side_frames: dict[int, dict[int, tuple[float, np.ndarray]]],
+                     per_image: dict, pixels: PixelCounter, fps: float) -> dict[int, list[Frame]]:
+    """Every image of each scene as a Frame: its time and camera from the sidecar when it has them, else
+    ``im_id / fps`` and ``scene_camera.json``; its detections with the sidecar's pixel counts or ``pixels``."""
     out: dict[int, list[Frame]] = {}
     for sid in scenes:
         sf = side_frames.get(sid, {})
@@ -244,7 +252,7 @@ def read_measurements(dataset: Path, detections: Path, split: str = "test", fps:
             frames.append(Frame(sid, im_id, float(t), T_wc, dets, tuple(r for _, _, r, _ in items),
                                 tuple(fi for _, _, _, fi in items)))
         out[sid] = frames
-    return out, report
+    return out
 
 
 def _nothing_usable(detections: Path, report: MeasurementReport, scenes: Sequence[int]) -> str:

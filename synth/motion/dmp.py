@@ -277,29 +277,9 @@ class CartesianDMP:
         else:
             wd_end = wd_raw
 
-        # sample
-        if times is None:
-            ts = sgrid * T
-            Ps, Qs, Vs, Os = P, Q, V, Om
-        else:
-            ts = np.clip(np.asarray(times, float), 0.0, T)
-            u = ts / h
-            i = np.minimum(np.floor(u).astype(int), n - 1)
-            fr = (u - i)[:, None]
-            Ps = P[i] * (1 - fr) + P[i + 1] * fr
-            Vs = V[i] * (1 - fr) + V[i + 1] * fr
-            Os = Om[i] * (1 - fr) + Om[i + 1] * fr
-            Qs = quat_normalize(Q[i] * (1 - fr) + Q[i + 1] * fr)
+        ts, Ps, Qs, Vs, Os = _sample(P, Q, V, Om, sgrid, T, times)
         if terminal_correction:
-            s = ts / T
-            c, dc = _quintic(s, dp, dv * T)
-            Ps = Ps + c
-            Vs = Vs + dc / T
-            r, dr = _quintic(s, r_T, dr_dot * T)
-            dr = dr / T
-            Qs = quat_normalize(quat_mul_wxyz(quat_from_rotvec_wxyz(r), Qs))
-            R_c = quat_to_matrix_wxyz(quat_from_rotvec_wxyz(r))
-            Os = so3_left_jacobian_apply(r, dr) + np.einsum("nij,nj->ni", R_c, Os)
+            Ps, Qs, Vs, Os = _corrected(ts / T, T, Ps, Qs, Vs, Os, dp, dv, r_T, dr_dot)
         return DmpRollout(ts, Ps, Qs, Vs, Os, residual, a_end, wd_end)
 
     def _integrate(self, y, q, z, eta, gm, gqm, zg, etag, f_p, f_o, hs):
@@ -357,3 +337,37 @@ class CartesianDMP:
         out = np.array(rows)
         acc_p, acc_o = np.array([ap0, ap1, ap2]), np.array([ao0, ao1, ao2])
         return out[:, :3], out[:, 3:7], out[:, 7:10], out[:, 10:13], acc_p, acc_o
+
+
+def _sample(P: np.ndarray, Q: np.ndarray, V: np.ndarray, Om: np.ndarray, sgrid: np.ndarray, T: float,
+            times: np.ndarray | None) -> tuple[np.ndarray, ...]:
+    """The integrated states at ``times`` (s, clipped to ``[0, T]``; None: the grid ``sgrid * T`` itself),
+    linear between grid points (quaternions renormalised): ``(ts, P, Q, V, Om)``."""
+    if times is None:
+        return sgrid * T, P, Q, V, Om
+    n = len(sgrid) - 1
+    h = T / n
+    ts = np.clip(np.asarray(times, float), 0.0, T)
+    u = ts / h
+    i = np.minimum(np.floor(u).astype(int), n - 1)
+    fr = (u - i)[:, None]
+    Ps = P[i] * (1 - fr) + P[i + 1] * fr
+    Vs = V[i] * (1 - fr) + V[i + 1] * fr
+    Os = Om[i] * (1 - fr) + Om[i + 1] * fr
+    Qs = quat_normalize(Q[i] * (1 - fr) + Q[i + 1] * fr)
+    return ts, Ps, Qs, Vs, Os
+
+
+def _corrected(s: np.ndarray, T: float, Ps: np.ndarray, Qs: np.ndarray, Vs: np.ndarray, Os: np.ndarray,
+               dp: np.ndarray, dv: np.ndarray, r_T: np.ndarray, dr_dot: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The samples at phases ``s`` with the quintic terminal correction that removes the end residuals
+    (position ``dp``, velocity ``dv``, rotation ``r_T`` and its rate ``dr_dot``): ``(P, Q, V, Om)``."""
+    c, dc = _quintic(s, dp, dv * T)
+    Ps = Ps + c
+    Vs = Vs + dc / T
+    r, dr = _quintic(s, r_T, dr_dot * T)
+    dr = dr / T
+    Qs = quat_normalize(quat_mul_wxyz(quat_from_rotvec_wxyz(r), Qs))
+    R_c = quat_to_matrix_wxyz(quat_from_rotvec_wxyz(r))
+    Os = so3_left_jacobian_apply(r, dr) + np.einsum("nij,nj->ni", R_c, Os)
+    return Ps, Qs, Vs, Os

@@ -283,6 +283,81 @@ def _panel_size(width_m: float, height_m: float) -> tuple[int, int]:
     return max(16, int(round(width_m * s))), max(16, int(round(height_m * s)))
 
 
+def _side_panel(img: Image.Image, face: str, top: int, obj: HopeObject, pal: tuple[RGB, RGB, RGB, RGB],
+                rng: np.random.Generator) -> None:
+    """Draw face ``+x``, ``-x``, ``+z`` or ``-z`` of a box or carton below row ``top``."""
+    base, sec, acc, ink = pal
+    W, H = img.size
+    d = ImageDraw.Draw(img)
+    if face == "+x":
+        d.rectangle((0, top, W, top + (H - top) // 5), fill=sec)
+        _paste_text(
+            img,
+            obj.name,
+            (int(0.1 * W), top + (H - top) // 5 + 4, int(0.9 * W), H - 4),
+            ink,
+            rotate=90,
+            max_lines=1,
+        )
+        r = max(3, W // 5)
+        d.ellipse(
+            (W // 2 - r, top + (H - top) // 10 - r // 2, W // 2 + r, top + (H - top) // 10 + r // 2),
+            fill=acc,
+        )
+    elif face == "-x":
+        d.rectangle((0, top, W, H), fill=_shade(sec, 1.2))
+        for i in range(4):
+            y = top + int((H - top) * (0.15 + 0.2 * i))
+            d.rectangle((0, y, W, y + max(2, (H - top) // (25 + 10 * i))), fill=acc if i % 2 else base)
+        _paste_text(
+            img,
+            ["Best", "before", f"{(obj.obj_id * 7) % 28 + 1:02d}/26"],
+            (int(0.15 * W), top + int(0.72 * (H - top)), int(0.85 * W), H - 4),
+            BLACK,
+        )
+    elif face == "+z":
+        d.rectangle((0, 0, W, H // 3), fill=sec)
+        _paste_text(img, obj.name, (4, H // 3 + 2, int(0.8 * W), H - 2), ink, max_lines=1)
+        d.polygon(
+            [(int(0.85 * W), int(0.2 * H)), (int(0.95 * W), int(0.5 * H)), (int(0.9 * W), int(0.5 * H))],
+            fill=acc,
+        )
+    else:  # bottom
+        d.rectangle((0, 0, W, H), fill=_shade(sec, 1.1))
+        _paste_text(
+            img,
+            [f"LOT {obj.obj_id:02d}{int(rng.integers(1000, 9999))}"],
+            (int(0.05 * W), int(0.2 * H), int(0.6 * W), int(0.8 * H)),
+            BLACK,
+        )
+        d.rectangle((int(0.7 * W), int(0.25 * H), int(0.92 * W), int(0.75 * H)), outline=acc, width=2)
+
+
+def _gable(img: Image.Image, face: str, top: int, obj: HopeObject, pal: tuple[RGB, RGB, RGB, RGB]) -> None:
+    """A carton's gable above row ``top``: coloured roof, the name on front and back, a spout ring on the front."""
+    base, sec, acc, ink = pal
+    W, H = img.size
+    d = ImageDraw.Draw(img)
+    d.rectangle((0, 0, W, top), fill=sec)
+    d.rectangle((0, top - max(2, top // 8), W, top), fill=acc)
+    if face in ("-y", "+y"):
+        _paste_text(
+            img,
+            obj.name,
+            (int(0.05 * W), int(0.2 * top), int(0.6 * W), int(0.8 * top)),
+            base,
+            max_lines=1,
+        )
+    if face == "-y":
+        r = max(3, top // 4)
+        d.ellipse(
+            (int(0.78 * W) - r, top // 2 - r, int(0.78 * W) + r, top // 2 + r),
+            fill=WHITE,
+            outline=acc,
+            width=max(1, r // 4),
+        )
+
+
 def _box_faces(
     obj: HopeObject, pal: tuple[RGB, RGB, RGB, RGB], rng: np.random.Generator
 ) -> dict[str, Image.Image]:
@@ -305,72 +380,14 @@ def _box_faces(
         W, H = _panel_size(wm, hm)
         img = Image.new("RGB", (W, H), base)
         top = int(round(roof_frac * H))
-        d = ImageDraw.Draw(img)
         if face == "-y":
             _front_panel(img, (0, top, W, H), obj, pal)
         elif face == "+y":
             _back_panel(img, (0, top, W, H), obj, pal, rng)
-        elif face == "+x":
-            d.rectangle((0, top, W, top + (H - top) // 5), fill=sec)
-            _paste_text(
-                img,
-                obj.name,
-                (int(0.1 * W), top + (H - top) // 5 + 4, int(0.9 * W), H - 4),
-                ink,
-                rotate=90,
-                max_lines=1,
-            )
-            r = max(3, W // 5)
-            d.ellipse(
-                (W // 2 - r, top + (H - top) // 10 - r // 2, W // 2 + r, top + (H - top) // 10 + r // 2),
-                fill=acc,
-            )
-        elif face == "-x":
-            d.rectangle((0, top, W, H), fill=_shade(sec, 1.2))
-            for i in range(4):
-                y = top + int((H - top) * (0.15 + 0.2 * i))
-                d.rectangle((0, y, W, y + max(2, (H - top) // (25 + 10 * i))), fill=acc if i % 2 else base)
-            _paste_text(
-                img,
-                ["Best", "before", f"{(obj.obj_id * 7) % 28 + 1:02d}/26"],
-                (int(0.15 * W), top + int(0.72 * (H - top)), int(0.85 * W), H - 4),
-                BLACK,
-            )
-        elif face == "+z":
-            d.rectangle((0, 0, W, H // 3), fill=sec)
-            _paste_text(img, obj.name, (4, H // 3 + 2, int(0.8 * W), H - 2), ink, max_lines=1)
-            d.polygon(
-                [(int(0.85 * W), int(0.2 * H)), (int(0.95 * W), int(0.5 * H)), (int(0.9 * W), int(0.5 * H))],
-                fill=acc,
-            )
-        else:  # bottom
-            d.rectangle((0, 0, W, H), fill=_shade(sec, 1.1))
-            _paste_text(
-                img,
-                [f"LOT {obj.obj_id:02d}{int(rng.integers(1000, 9999))}"],
-                (int(0.05 * W), int(0.2 * H), int(0.6 * W), int(0.8 * H)),
-                BLACK,
-            )
-            d.rectangle((int(0.7 * W), int(0.25 * H), int(0.92 * W), int(0.75 * H)), outline=acc, width=2)
+        else:
+            _side_panel(img, face, top, obj, pal, rng)
         if top > 0:  # carton gable: coloured roof with a spout ring on the front
-            d.rectangle((0, 0, W, top), fill=sec)
-            d.rectangle((0, top - max(2, top // 8), W, top), fill=acc)
-            if face in ("-y", "+y"):
-                _paste_text(
-                    img,
-                    obj.name,
-                    (int(0.05 * W), int(0.2 * top), int(0.6 * W), int(0.8 * top)),
-                    base,
-                    max_lines=1,
-                )
-            if face == "-y":
-                r = max(3, top // 4)
-                d.ellipse(
-                    (int(0.78 * W) - r, top // 2 - r, int(0.78 * W) + r, top // 2 + r),
-                    fill=WHITE,
-                    outline=acc,
-                    width=max(1, r // 4),
-                )
+            _gable(img, face, top, obj, pal)
         faces[face] = img
     return faces
 
@@ -423,6 +440,33 @@ def _rev_band(obj: HopeObject, pal: tuple[RGB, RGB, RGB, RGB], rng: np.random.Ge
     return img
 
 
+def _can_cap(img: Image.Image, which: str, obj: HopeObject, rng: np.random.Generator) -> None:
+    """A can's metal lid (rings; a pull tab and rivet on top, a printed code below) on the square ``img``."""
+    S = img.size[0]
+    c = S // 2
+    d = ImageDraw.Draw(img)
+    for i, f in enumerate((0.98, 0.9, 0.78, 0.55)):
+        r = int(f * c)
+        d.ellipse(
+            (c - r, c - r, c + r, c + r),
+            fill=METAL if i % 2 == 0 else _shade(METAL, 1.15),
+            outline=METAL_DARK,
+            width=max(1, S // 120),
+        )
+    if which == "top":  # pull tab towards -y (the front), a rivet at the centre
+        d.rounded_rectangle(
+            (c - S // 10, c, c + S // 10, c + int(0.38 * S)), radius=S // 20, fill=METAL_DARK
+        )
+        d.ellipse((c - S // 40, c - S // 40, c + S // 40, c + S // 40), fill=_shade(METAL, 0.6))
+    else:
+        _paste_text(
+            img,
+            [f"{obj.obj_id:02d}{int(rng.integers(100, 999))}", "BEST BY"],
+            (c - int(0.35 * S), c - int(0.2 * S), c + int(0.35 * S), c + int(0.2 * S)),
+            METAL_DARK,
+        )
+
+
 def _rev_cap(
     obj: HopeObject, which: str, pal: tuple[RGB, RGB, RGB, RGB], rng: np.random.Generator
 ) -> Image.Image:
@@ -434,28 +478,8 @@ def _rev_cap(
     c = S // 2
     img = Image.new("RGB", (S, S), METAL)
     d = ImageDraw.Draw(img)
-    metal = obj.kind in ("can", "short_can")
-    if metal:
-        for i, f in enumerate((0.98, 0.9, 0.78, 0.55)):
-            r = int(f * c)
-            d.ellipse(
-                (c - r, c - r, c + r, c + r),
-                fill=METAL if i % 2 == 0 else _shade(METAL, 1.15),
-                outline=METAL_DARK,
-                width=max(1, S // 120),
-            )
-        if which == "top":  # pull tab towards -y (the front), a rivet at the centre
-            d.rounded_rectangle(
-                (c - S // 10, c, c + S // 10, c + int(0.38 * S)), radius=S // 20, fill=METAL_DARK
-            )
-            d.ellipse((c - S // 40, c - S // 40, c + S // 40, c + S // 40), fill=_shade(METAL, 0.6))
-        else:
-            _paste_text(
-                img,
-                [f"{obj.obj_id:02d}{int(rng.integers(100, 999))}", "BEST BY"],
-                (c - int(0.35 * S), c - int(0.2 * S), c + int(0.35 * S), c + int(0.2 * S)),
-                METAL_DARK,
-            )
+    if obj.kind in ("can", "short_can"):
+        _can_cap(img, which, obj, rng)
     elif obj.kind == "bottle":
         col = sec if which == "top" else _shade(base, 0.8)
         d.ellipse((0, 0, S - 1, S - 1), fill=col)
