@@ -100,6 +100,5 @@ def free_spot(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray, taken: S
         xy = rng.uniform(lo, hi)
         if all(np.linalg.norm(xy - p) > min_dist for p in taken):
             return xy
-    raise PlacementError(f"no spot in [{', '.join(f'{v:g}' for v in lo)}] x [{', '.join(f'{v:g}' for v in hi)}] "
-                         f"is {min_dist:g} m from the {len(taken)} placed objects after {tries} draws: widen the "
-                         "area or place fewer objects")
+    raise PlacementError(f"no point of [{', '.join(f'{v:g}' for v in lo)}] x [{', '.join(f'{v:g}' for v in hi)}] "
+                         f"is {min_dist:g} m from the {len(taken)} placed ones in {tries} draws")
