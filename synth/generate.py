@@ -39,7 +39,7 @@ from posebop.scene import (
 )
 from posecore import engine as engines
 from posecore.errors import ConfigError
-from posecore.geometry import invert, so3_log
+from posecore.geometry import invert, pinhole_matrix, so3_log
 from synth.config import DatasetConfig, config_from_dict, config_to_dict
 from synth.plan import ScenePlan, plan_scene, resolve_object_ids, scene_seed
 
@@ -55,7 +55,7 @@ UINT16_MAX = 65535
 
 def intrinsics_matrix(cfg: DatasetConfig) -> np.ndarray:
     i = cfg.scene.camera.intrinsics
-    return np.array([[i.fx, 0.0, i.cx], [0.0, i.fy, i.cy], [0.0, 0.0, 1.0]])
+    return pinhole_matrix(i.fx, i.fy, i.cx, i.cy)
 
 
 def body_twists(T: np.ndarray, dt: float) -> np.ndarray:
@@ -93,8 +93,8 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                  on_frame: Callable[[int], None] | None = None, io_threads: int = 2) -> None:
     """Render every frame of ``plan`` and write the scene's BOP files into ``scene_dir``."""
     from poserender.renderer import OffscreenRenderer
+    from poserender.scene import BuiltScene, SceneSpec
     from synth.groundtruth import instance_ground_truth, ray_norms
-    from synth.scene import BuiltScene, SceneSpec
 
     sc = cfg.scene
     intr = sc.camera.intrinsics
@@ -194,7 +194,7 @@ _MODELS: dict = {}
 
 def load_scene_models(cfg: DatasetConfig) -> dict:
     """The models folder's models plus the config's user meshes, keyed by obj_id."""
-    from synth.objects.library import load_models
+    from poserender.library import load_models
     from synth.objects.user_meshes import load_user_mesh
 
     models = load_models(cfg.models_dir)
@@ -216,31 +216,31 @@ def required_depth_range(cfg: DatasetConfig, models: dict) -> tuple[float, str] 
     hemisphere path unless a crowded table grows the square."""
     sc = cfg.scene
     oc, tc = sc.objects, sc.camera.trajectory
-    if oc.motion == "file" or tc.kind == "file":
+    if oc.motion == "file":
         return None
-    pool = resolve_object_ids(cfg, list(models), {i: m.name for i, m in models.items()})
-    size = max(models[i].diameter for i in pool)
-    if oc.motion == "static":
-        half = max(oc.count[1] * oc.spacing, 0.05) / 2 + size
-        lo, hi = np.array([-half, -half, 0.0]), np.array([half, half, size])
-        region = "the placement square"
-    else:
-        lo = np.asarray(oc.workspace[0], float) - oc.dmp.margin - size
-        hi = np.asarray(oc.workspace[1], float) + oc.dmp.margin + size
-        region = "the workspace"
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    if tc.kind == "hemisphere":
-        reach = float(np.linalg.norm(corners - np.asarray(tc.target, float), axis=1).max())
-        return tc.radius + reach, f"camera radius {tc.radius:g} m + {reach:.2f} m to the far corner of {region}"
-    reach = float(np.linalg.norm(corners - np.asarray(tc.robot.camera_position, float), axis=1).max())
-    return reach, f"{reach:.2f} m from the robot camera position to the far corner of {region}"
+    from synth.motion.cameras import camera_kind
+
+    def region() -> tuple[np.ndarray, str]:
+        pool = resolve_object_ids(cfg, list(models), {i: m.name for i, m in models.items()})
+        size = max(models[i].diameter for i in pool)
+        if oc.motion == "static":
+            half = max(oc.count[1] * oc.spacing, 0.05) / 2 + size
+            lo, hi = np.array([-half, -half, 0.0]), np.array([half, half, size])
+            name = "the placement square"
+        else:
+            lo = np.asarray(oc.workspace[0], float) - oc.dmp.margin - size
+            hi = np.asarray(oc.workspace[1], float) + oc.dmp.margin + size
+            name = "the workspace"
+        return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]), name
+
+    return camera_kind(tc.kind).depth_reach(tc, region)
 
 
 def check_scene_inputs(cfg: DatasetConfig) -> dict:
     """Everything about ``cfg`` that can fail before a file is written: models and user meshes, object ids,
     the symmetry annotation, the depth range of ``render.depth_scale``, trajectory files (scene 0 is planned).
     Returns the models (obj_id -> model); raises ConfigError."""
-    from synth.objects.library import default_models_dir
+    from poserender.library import default_models_dir
 
     try:
         models = load_scene_models(cfg)
@@ -325,7 +325,7 @@ def config_fingerprint(cfg: DatasetConfig) -> dict:
     """What determines a dataset's scene files: ``config``, the resolved configuration without
     ``RESUME_SAFE_KEYS``, and ``content``, the sha256 of every file it names (path key -> digest; the bundled
     models when ``models_dir`` is null), so that a moved file still matches and an edited one does not."""
-    from synth.objects.library import default_models_dir
+    from poserender.library import default_models_dir
 
     nested = _without_safe_keys(config_to_dict(cfg))
     content = {}
@@ -522,7 +522,7 @@ def generate_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, overwrite:
     ``out`` (checked first: :meth:`posecore.engine.Engine.check_shared`). The bytes do not depend on it."""
     from tqdm import tqdm
 
-    from synth.objects.library import default_models_dir
+    from poserender.library import default_models_dir
 
     t0 = time.perf_counter()
     out = Path(out)

@@ -1,7 +1,7 @@
 """Write the HOPE stand-in assets: a BOP ``models/`` folder (PLY in mm + textures + models_info.json) and
 MuJoCo-loadable OBJ copies (metres). Deterministic: a rebuild gives the same bytes.
 
-Layout under ``out_dir`` (default ``synth/assets/hope`` inside the package, what the wheel ships)::
+Layout under ``out_dir`` (default the bundled ``assets/hope``, which the wheel ships inside ``poserender``)::
 
     models/obj_{id:06d}.ply            binary PLY, mm: x y z nx ny nz texture_u texture_v, with a
                                        ``comment TextureFile obj_{id:06d}.png`` header line (as official BOP)
@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import io
-import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
@@ -24,9 +23,9 @@ from PIL import Image
 
 from posebop.layout import MODELS_INFO
 from posebop.models import ModelInfo, ply_bytes, write_models_info
-from posecore.geometry import convex_hull_points
-from synth.objects.catalog import HOPE_OBJECTS, HopeObject, by_id
-from synth.objects.library import default_assets_dir
+from posecore.geometry import diameter
+from poserender.catalog import HOPE_OBJECTS, HopeObject, by_id
+from poserender.library import default_assets_dir
 from synth.objects.shapes import build_mesh, vertex_normals
 from synth.objects.textures import make_texture
 
@@ -61,16 +60,6 @@ def png_bytes(image: np.ndarray) -> bytes:
         buf, format="PNG", optimize=False, compress_level=9
     )
     return buf.getvalue()
-
-
-def diameter(points: np.ndarray) -> float:
-    """Exact largest distance between two of the points (same units), via their convex hull."""
-    P = convex_hull_points(points)  # all points for flat sets: brute force on those
-    best = 0.0
-    for i in range(0, len(P), 512):
-        d2 = ((P[i : i + 512, None, :] - P[None, :, :]) ** 2).sum(-1)
-        best = max(best, float(d2.max()))
-    return math.sqrt(best)
 
 
 def _rot(axis: str) -> np.ndarray:
@@ -161,7 +150,7 @@ def build_assets(
 def main(argv: Sequence[str] | None = None) -> int:
     """``synth build-assets``: (re)generate the bundled HOPE stand-in models."""
     parser = argparse.ArgumentParser(prog="synth build-assets", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=None, help="output folder (default: the bundled synth/assets/hope)")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default: the bundled assets/hope)")
     parser.add_argument(
         "--with-symmetries", action="store_true", help="list the geometric symmetries in models_info.json too"
     )
