@@ -39,6 +39,7 @@ keep their linearisation point), so that a relinearisation step re-eliminates th
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -49,6 +50,7 @@ from tracker.config import TrackerConfig
 from tracker.motion_models import MotionState, cov_name, motion_model
 from tracker.motion_models.base import POSE_SYMBOL
 
+_NO_INDICES: list[int] = []  # no factor removed by an update
 _NEVER = 1 << 30  # iSAM2's own relinearisation period: never (relinearisation is forced per track, see add())
 
 
@@ -167,22 +169,19 @@ class SmootherGraph(_Base):
     def _update(self, graph, values, t: float, relinearize: bool) -> None:
         keys = self._keys(self.k)
         try:
-            params = gtsam.ISAM2UpdateParams()
             # the newest state last in the elimination order: it is the root clique (its marginal is cheap), and
             # older states stay below it in time order, so the one leaving the window is a leaf
             groups = gtsam.KeyGroupMap()
             for key in keys:
                 groups.insert2(key, 1)
-            params.constrainedKeys = groups
-            params.force_relinearize = relinearize
-            if relinearize:
-                params.noRelinKeys = self._settled_keys()
             isam = self.isam
-            isam.update(graph, values, params)
+            # update's keyword overload builds the same ISAM2UpdateParams in C++ (fewer Python calls)
+            isam.update(graph, values, _NO_INDICES, groups, self._settled_keys() if relinearize else None, None,
+                        relinearize)
             pose = isam.calculateEstimatePose3(keys[0])
             T = pose.matrix()
             if len(keys) > 1:
-                derivs = [np.asarray(isam.calculateEstimateVector(key), dtype=np.float64) for key in keys[1:]]
+                derivs = [isam.calculateEstimateVector(key) for key in keys[1:]]  # float64 arrays
                 joint = isam.jointMarginalCovariance(keys).fullMatrix()  # one query, on the root clique
                 cov = joint[:6, :6]
                 blocks = [joint[6 * i:6 * i + 6, 6 * i:6 * i + 6] for i in range(1, len(keys))]
@@ -191,7 +190,8 @@ class SmootherGraph(_Base):
                 cov = np.asarray(isam.marginalCovariance(keys[0]))
         except (RuntimeError, ValueError) as exc:  # IndeterminantLinearSystem, ValuesKeyDoesNotExist, bad noise
             raise GraphError(str(exc)) from exc
-        if not (np.isfinite(T).all() and np.isfinite(cov).all()):
+        # a finite sum means finite entries; only a NaN/inf (or an overflowing sum) takes the exact check
+        if not math.isfinite(T.sum() + cov.sum()) and not (np.isfinite(T).all() and np.isfinite(cov).all()):
             raise GraphError("non-finite estimate")
         self.n_states += 1
         self._pose = pose

@@ -12,7 +12,8 @@ import logging
 import math
 import threading
 from collections import Counter
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from types import MappingProxyType
 from typing import Any
 
 import gtsam
@@ -37,6 +38,12 @@ from tracker.types import Detection, TrackState
 log = logging.getLogger("tracker")
 
 _LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def _stacked(items: list, shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
+    a = np.array(items, dtype=dtype).reshape(shape)
+    a.setflags(write=False)
+    return a
 
 
 def _readonly(a: np.ndarray | None) -> np.ndarray | None:
@@ -65,6 +72,42 @@ def clean_pose(T: object, tol: float = 1e-3) -> np.ndarray | None:
     out[:3, :3] = gtsam.Rot3.ClosestTo(R).matrix()  # nearest rotation (SVD, in C++)
     out[:3, 3] = T[:3, 3]
     return out
+
+
+_EYE3 = np.eye(3)
+
+
+def clean_poses(Ts: Sequence[object], tol: float = 1e-3) -> list[np.ndarray | None]:
+    """:func:`clean_pose` of each of ``Ts``, equal to it entry for entry (the same checks and the same nearest
+    rotation), with the checks of a frame's detections stacked into a few array operations."""
+    n = len(Ts)
+    try:
+        A = np.array(Ts, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        A = None
+    if A is None or A.shape != (n, 4, 4):  # not all 4x4 numbers: one at a time
+        return [clean_pose(T, tol) for T in Ts]
+    finite = np.isfinite(A).all(axis=(1, 2))
+    if not finite.all():
+        A = np.where(finite[:, None, None], A, np.eye(4))  # rejected anyway; keeps the checks free of inf
+    R = A[:, :3, :3]
+    # rotation_error, stacked (the same operations element by element)
+    det = (R[:, 0, 0] * (R[:, 1, 1] * R[:, 2, 2] - R[:, 1, 2] * R[:, 2, 1])
+           - R[:, 0, 1] * (R[:, 1, 0] * R[:, 2, 2] - R[:, 1, 2] * R[:, 2, 0])
+           + R[:, 0, 2] * (R[:, 1, 0] * R[:, 2, 1] - R[:, 1, 1] * R[:, 2, 0]))
+    err = np.maximum(np.abs(np.swapaxes(R, 1, 2) @ R - _EYE3).max(axis=(1, 2)), np.abs(det - 1.0))
+    ok = (finite & ~(np.abs(A[:, 3] - _LAST_ROW).max(axis=1) > tol) & ~(err > tol)).tolist()
+    out = np.zeros((n, 4, 4))
+    out[:, 3, 3] = 1.0
+    out[:, :3, 3] = A[:, :3, 3]
+    res: list[np.ndarray | None] = []
+    for i in range(n):
+        if ok[i]:
+            out[i, :3, :3] = gtsam.Rot3.ClosestTo(R[i]).matrix()
+            res.append(out[i])
+        else:
+            res.append(None)
+    return res
 
 
 _Snap = TrackSnapshot  # the old private name
@@ -142,18 +185,22 @@ class Tracker:
         return self._snapshot
 
     # ----------------------------------------------------------------- validation
-    def _valid_detections(self, detections: Iterable[Any]) -> list[tuple[Detection, np.ndarray, float]]:
-        """The usable detections as (Detection, clean T_co, n_px); every other one is counted (never raises:
+    def _valid_detections(self, detections: Sequence[Any]) -> list[tuple[int, np.ndarray, float, float]]:
+        """The usable detections as (obj_id, clean T_co, n_px, score); every other one is counted (never raises:
         any object may come in, see ``tracker.inputs``)."""
+        self.stats["detections"] += len(detections)
+        # the fields first, then every pose checked at once; the checks below keep their order per detection
+        fields = [type(d) is Detection or all(hasattr(d, f) for f in _DETECTION_FIELDS) for d in detections]
+        poses = iter(clean_poses([d.T_co for d, ok in zip(detections, fields, strict=True) if ok]))
         out = []
         max_range = self.config.tracks.max_range
-        for d in detections:
-            self.stats["detections"] += 1
-            missing = [f for f in _DETECTION_FIELDS if not hasattr(d, f)]
-            if missing:
+        for d, has_fields in zip(detections, fields, strict=True):
+            if not has_fields:
+                missing = [f for f in _DETECTION_FIELDS if not hasattr(d, f)]
                 self._count("rejected_detection_missing_field",
                             msg=f"{type(d).__name__} without {', '.join(missing)}")
                 continue
+            T_co = next(poses)
             try:
                 obj_id = int(d.obj_id)
                 integral = not isinstance(d.obj_id, (str, bytes)) and obj_id == d.obj_id  # not 1.5, not "1"
@@ -165,7 +212,6 @@ class Tracker:
             if self._radius is not None and obj_id not in self._radius:
                 self._count("rejected_detection_unknown_id", msg=f"obj_id {obj_id}")
                 continue
-            T_co = clean_pose(d.T_co)
             if T_co is None:
                 self._count("rejected_detection_bad_pose", msg="NaN/inf or not a rigid transform")
                 continue
@@ -193,11 +239,11 @@ class Tracker:
             if not math.isfinite(n_px) or n_px < 0:
                 self._count("repaired_detection_bad_n_px", msg="n_px not a finite number >= 0, using 0")
                 n_px = 0.0
-            out.append((Detection(obj_id, T_co, n_px, score), T_co, n_px))
+            out.append((obj_id, T_co, n_px, score))
         cap = self.config.tracks.max_detections_per_frame
         if len(out) > cap:
             self._count("dropped_detections_over_cap", len(out) - cap, msg=f"more than {cap} in one frame")
-            out.sort(key=lambda x: -x[0].score)
+            out.sort(key=lambda x: -x[3])
             out = out[:cap]
         return out
 
@@ -239,18 +285,18 @@ class Tracker:
 
     def _passthrough(self, t: float, T_wc: np.ndarray, dets) -> None:
         snaps = []
-        for d, T_co, n_px in dets:
+        for obj_id, T_co, n_px, score in dets:
             cov = world_measurement_cov(T_co, measurement_cov(T_co, n_px, self.config.covariance), self._cam_cov)
-            snaps.append(TrackSnapshot(self._next_id, d.obj_id, t, _readonly(T_wc @ T_co), _readonly(cov), {}, 1,
-                                       d.score))
+            snaps.append(TrackSnapshot(self._next_id, obj_id, t, _readonly(T_wc @ T_co), _readonly(cov), {}, 1,
+                                       score))
             self._next_id += 1
         self._snapshot = SnapshotBatch.of(snaps, self._fields)
 
     def _associate_and_update(self, t: float, T_wc: np.ndarray, dets) -> None:
         cfg = self.config
         by_label: dict[int, list[int]] = {}
-        for i, (d, _, _) in enumerate(dets):
-            by_label.setdefault(d.obj_id, []).append(i)
+        for i, d in enumerate(dets):
+            by_label.setdefault(d[0], []).append(i)
         tracks_by_label: dict[int, list[_Track]] = {}
         for tr in self._tracks.values():
             tracks_by_label.setdefault(tr.obj_id, []).append(tr)
@@ -318,12 +364,18 @@ class Tracker:
             self.stats["tracks_dropped"] += 1
 
     def _publish(self) -> None:
-        snaps = []
-        for tr in self._tracks.values():
-            e = tr.graph.estimate
-            snaps.append(TrackSnapshot(tr.track_id, tr.obj_id, e.t, _readonly(e.T_wo), _readonly(e.cov),
-                                       {k: _readonly(v) for k, v in e.motion.items()}, tr.n_meas))
-        self._snapshot = SnapshotBatch.of(snaps, self._fields)  # atomic publication
+        # the tracks' estimates stacked straight into a SnapshotBatch (what SnapshotBatch.of makes of their
+        # TrackSnapshot records, without building them)
+        tracks = list(self._tracks.values())
+        ests = [tr.graph.estimate for tr in tracks]
+        n = len(ests)
+        motion = {name: _stacked([e.motion[name] for e in ests], (n, *shape)) for name, shape in self._fields}
+        self._snapshot = SnapshotBatch(  # atomic publication
+            _stacked([tr.track_id for tr in tracks], (n,), np.int64),
+            _stacked([tr.obj_id for tr in tracks], (n,), np.int64),
+            _stacked([e.t for e in ests], (n,)), _stacked([e.T_wo for e in ests], (n, 4, 4)),
+            _stacked([e.cov for e in ests], (n, 6, 6)), MappingProxyType(motion), _stacked([math.nan] * n, (n,)),
+            _stacked([False] * n, (n,), bool), _stacked([tr.n_meas for tr in tracks], (n,), np.int64))
 
     # ----------------------------------------------------------------- predict
     def predict(self, t: float) -> list[TrackState]:

@@ -65,8 +65,14 @@ class ConstantVelocity(MotionModel):
         m = self.cfg
         return (np.array([m.init_velocity_sigma_r] * 3 + [m.init_velocity_sigma_t] * 3),)
 
+    def __init__(self, cfg: MotionConfig):
+        super().__init__(cfg)
+        self._psd = wnoa_psd(cfg)  # per config (frozen): the update path needs it for every factor
+        self._psd.setflags(write=False)
+
     def motion_factors(self, keys_prev, keys, dt, ref_cov):
-        psd, floored = conditioned_wnoa_psd(self.cfg, dt, ref_cov)
+        # = conditioned_wnoa_psd(self.cfg, dt, ref_cov), with the intensity computed once
+        psd, floored = floor_blocks(self._psd, ref_cov, max(dt, self.cfg.min_dt) ** 3 / 12.0, MAX_MOTION_STIFFNESS)
         factor = gtsam.WnoaMotionFactorPose3(gtsam.StateData(keys_prev[0], keys_prev[1], 0.0),
                                              gtsam.StateData(keys[0], keys[1], dt), psd)
         return [factor], floored
@@ -76,4 +82,4 @@ class ConstantVelocity(MotionModel):
 
     def growth(self, dt):
         dt = np.asarray(dt, dtype=np.float64)
-        return (dt * dt,), wnoa_psd(self.cfg) * (dt**3 / 3.0)[..., None]
+        return (dt * dt,), self._psd * (dt**3 / 3.0)[..., None]
