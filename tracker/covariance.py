@@ -33,6 +33,18 @@ def ray_direction(t_co: np.ndarray) -> np.ndarray:
     return np.asarray(t_co, dtype=np.float64) / n
 
 
+def ray_directions(t_co: np.ndarray) -> np.ndarray:
+    """:func:`ray_direction` of n centres (n, 3) at once, equal to it row for row (numpy's 3-vector norm is the
+    same along an axis as alone)."""
+    t_co = np.asarray(t_co, dtype=np.float64).reshape(-1, 3)
+    norm = np.linalg.norm(t_co, axis=1)
+    bad = ~np.isfinite(norm) | (norm < 1e-9)
+    if bad.any():
+        t_co = np.where(bad[:, None], np.array([0.0, 0.0, 1.0]), t_co)
+        norm = np.where(bad, 1.0, norm)
+    return t_co / norm[:, None]
+
+
 def translation_cov_camera(t_co: np.ndarray, sigma_xy: float, sigma_z: float) -> np.ndarray:
     """R_cc' diag(s_xy^2, s_xy^2, s_z^2) R_cc'^T in the camera frame (m^2).
 
@@ -77,18 +89,24 @@ def measurement_covs(T_co: np.ndarray, n_px: np.ndarray, cfg: CovarianceConfig) 
     n = len(T_co)
     if not cfg.pixel_dependent:
         n_px = [cfg.constant_n_px] * n
-    sig = np.empty((n, 3))
-    for i, npx in enumerate(np.asarray(n_px, dtype=np.float64).tolist()):
-        s_xy = max(sigma_of_pixels(cfg.xy_a, cfg.xy_b, npx), cfg.min_sigma_t)
-        s_z = max(sigma_of_pixels(cfg.z_a, cfg.z_b, npx), cfg.min_sigma_t)
-        s_r = max(sigma_of_pixels(cfg.rot_a, cfg.rot_b, npx), cfg.min_sigma_r)
-        if cfg.translation == "isotropic":
+    sig = []
+    exp, isfinite = math.exp, math.isfinite
+    xy_a, xy_b, z_a, z_b, rot_a, rot_b = cfg.xy_a, cfg.xy_b, cfg.z_a, cfg.z_b, cfg.rot_a, cfg.rot_b
+    min_t, min_r, isotropic = cfg.min_sigma_t, cfg.min_sigma_r, cfg.translation == "isotropic"
+    for npx in np.asarray(n_px, dtype=np.float64).tolist():
+        if not isfinite(npx) or npx < 0:  # sigma_of_pixels, inlined (the same arithmetic)
+            npx = 0.0
+        s_xy = max(xy_a * exp(-xy_b * npx), min_t)
+        s_z = max(z_a * exp(-z_b * npx), min_t)
+        s_r = max(rot_a * exp(-rot_b * npx), min_r)
+        if isotropic:
             s_xy = s_z = math.sqrt((2.0 * s_xy**2 + s_z**2) / 3.0)
-        sig[i] = (s_xy**2, s_z**2, s_r**2)
+        sig.append((s_xy**2, s_z**2, s_r**2))
+    sig = np.array(sig, dtype=np.float64).reshape(n, 3)
     if cfg.frame == "camera":
         axis = np.broadcast_to(np.array([0.0, 0.0, 1.0]), (n, 3))
     else:
-        axis = np.array([ray_direction(T[:3, 3]) for T in T_co]).reshape(n, 3)
+        axis = ray_directions(T_co[:, :3, 3])
     u = (np.swapaxes(T_co[:, :3, :3], 1, 2) @ axis[:, :, None])[:, :, 0]
     cov = np.zeros((n, 6, 6))
     cov[:, 0, 0] = cov[:, 1, 1] = cov[:, 2, 2] = sig[:, 2]

@@ -47,7 +47,7 @@ import gtsam
 import numpy as np
 
 from tracker.config import TrackerConfig
-from tracker.motion_models import MotionState, cov_name, motion_model
+from tracker.motion_models import MotionState, motion_model
 from tracker.motion_models.base import POSE_SYMBOL
 
 _NO_INDICES: list[int] = []  # no factor removed by an update
@@ -96,8 +96,8 @@ class GraphEstimate:
 def _motion_state(model, derivs, covs) -> dict[str, np.ndarray]:
     """Snapshot fields from the estimated derivatives and their marginal covariances."""
     out = {}
-    for name, d, c in zip(model.derivatives, derivs, covs, strict=True):
-        out[name], out[cov_name(name)] = d, c
+    for (name, cov_field), d, c in zip(model.field_pairs, derivs, covs, strict=True):
+        out[name], out[cov_field] = d, c
     return out
 
 
@@ -110,12 +110,12 @@ class _Base:
         self.estimate: GraphEstimate | None = None
         self.n_floored = 0  # motion factors whose noise the conditioning floor raised (see motion.py)
 
-    def _motion_factors(self, k: int, dt: float, ref_cov: np.ndarray) -> list:
+    def _motion_factors(self, k: int, dt: float, ref_cov: np.ndarray, keys: tuple[int, ...] | None = None) -> list:
         """Factors linking state k-1 to state k, ``dt`` seconds later (floored at ``min_dt``). ``ref_cov``
         (6x6): the covariance of the weakest state the factor links, for the conditioning floor of
         ``motion.MAX_MOTION_STIFFNESS`` (so that a tiny dt cannot make a stiff constraint)."""
         dt = max(dt, self.cfg.motion.min_dt)
-        factors, floored = self.model.motion_factors(self.model.keys(k - 1), self.model.keys(k), dt, ref_cov)
+        factors, floored = self.model.motion_factors(self.model.keys(k - 1), keys or self.model.keys(k), dt, ref_cov)
         self.n_floored += floored
         return factors
 
@@ -166,8 +166,8 @@ class SmootherGraph(_Base):
             raise GraphError(str(exc)) from exc
         self._update(graph, values, t, relinearize=False)
 
-    def _update(self, graph, values, t: float, relinearize: bool) -> None:
-        keys = self._keys(self.k)
+    def _update(self, graph, values, t: float, relinearize: bool, keys: tuple[int, ...] | None = None) -> None:
+        keys = keys or self._keys(self.k)
         try:
             # the newest state last in the elimination order: it is the root clique (its marginal is cheap), and
             # older states stay below it in time order, so the one leaving the window is a leaf
@@ -236,24 +236,25 @@ class SmootherGraph(_Base):
             self._start(est.t, est.T_wo, est.cov, est.motion)
         dt = t - est.t
         k = self.k + 1
+        keys = self._keys(k)
         try:
             graph = gtsam.NonlinearFactorGraph()
             values = gtsam.Values()
             # reference: the previous state's marginal (with time-ordered elimination it is what the new
             # factor is eliminated against; it only tightens as measurements accumulate)
-            for f in self._motion_factors(k, dt, est.cov):
+            for f in self._motion_factors(k, dt, est.cov, keys):
                 graph.add(f)
-            graph.add(gtsam.PriorFactorPose3(X(k), gtsam.Pose3(T_wo), _gaussian(cov)))
+            graph.add(gtsam.PriorFactorPose3(keys[0], gtsam.Pose3(T_wo), _gaussian(cov)))
             T0, d0 = self._initial_guess(dt)
-            values.insert(X(k), T0)
-            for key, value in zip(self._keys(k)[1:], d0, strict=True):
+            values.insert(j=keys[0], pose3=T0)  # by keyword: pybind skips the other overloads' conversions
+            for key, value in zip(keys[1:], d0, strict=True):
                 values.insert(key, value)
         except (RuntimeError, ValueError) as exc:
             raise GraphError(str(exc)) from exc
         self.k = k
         self.window.append(k)
         skip = max(1, self.cfg.graph.relinearize_skip)
-        self._update(graph, values, t, relinearize=(k + self.phase) % skip == 0)
+        self._update(graph, values, t, relinearize=(k + self.phase) % skip == 0, keys=keys)
         return self.estimate
 
 

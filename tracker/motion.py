@@ -25,10 +25,11 @@ def floor_blocks(var: np.ndarray, ref_cov: np.ndarray, scale: float, max_stiffne
     eigenvalues are computed only when the floor might bind (a few microseconds otherwise)."""
     ref = np.asarray(ref_cov, dtype=np.float64)
     diag = ref.diagonal().tolist()
+    var_list = var.tolist()
     out = var
     bound = False
     for i in (0, 3):
-        have = min(var[i:i + 3].tolist()) * scale
+        have = min(var_list[i:i + 3]) * scale
         if (diag[i] + diag[i + 1] + diag[i + 2]) <= have * max_stiffness:  # lambda_max <= trace: cannot bind
             continue
         need = float(np.linalg.eigvalsh(ref[i:i + 3, i:i + 3])[-1]) / max_stiffness

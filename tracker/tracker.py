@@ -304,7 +304,7 @@ class Tracker:
         if not dets:
             return
         # every detection's world pose and covariance at once (stacked; equal to the per-detection functions)
-        T_co_all = np.stack([d[1] for d in dets])
+        T_co_all = np.array([d[1] for d in dets])  # (n, 4, 4), as np.stack
         T_meas_all = T_wc @ T_co_all
         covs_all = world_measurement_covs(
             T_co_all, measurement_covs(T_co_all, np.array([d[2] for d in dets]), cfg.covariance), self._cam_cov)
@@ -314,8 +314,8 @@ class Tracker:
             tracks = tracks_by_label.get(obj_id, [])
             pairs: list[tuple[int, int]] = []
             if tracks:
-                T_pred = np.stack([self._motion.extrapolate_pose(tr.graph.estimate.T_wo, tr.graph.estimate.motion,
-                                                                 t - tr.t_last) for tr in tracks])
+                ests = [tr.graph.estimate for tr in tracks]
+                T_pred = np.array([self._motion.extrapolate_pose(e.T_wo, e.motion, t - e.t) for e in ests])
                 info = np.linalg.inv(covs)
                 cost = gated_costs(T_pred, T_meas, info, cfg.association.gate_t, gate_r)
                 pairs = assign(cost, cfg.association.assignment)

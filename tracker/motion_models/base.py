@@ -47,6 +47,7 @@ class MotionModel(ABC):
         self.cfg = cfg
         # gtsam.Symbol(c, k) is the key (ord(c) << 56) | k: computed here, the update path asks for keys often
         self._key_bases = tuple(ord(c) << 56 for c in POSE_SYMBOL + self.symbols)
+        self.field_pairs = tuple((d, cov_name(d)) for d in self.derivatives)  # (derivative, its covariance field)
 
     # ----------------------------------------------------------------- state layout
     @classmethod
@@ -56,7 +57,7 @@ class MotionModel(ABC):
 
     def keys(self, k: int) -> tuple[int, ...]:
         """GTSAM keys of state ``k``: the pose first, then the derivatives."""
-        return tuple(base | k for base in self._key_bases)
+        return tuple([base | k for base in self._key_bases])
 
     def init_sigmas(self) -> tuple[np.ndarray, ...]:
         """(6,) prior sigmas ``[omega; v]`` of each derivative of a new track (its mean is zero)."""
@@ -113,7 +114,7 @@ class MotionModel(ABC):
         """4x4 pose ``dt`` seconds after ``T_wo`` (unchanged for ``dt <= 0``)."""
         if dt <= 0.0 or not self.derivatives:
             return T_wo
-        xi = self.increment(tuple(np.asarray(d, dtype=np.float64) for d in self.derivatives_of(state)), dt)
+        xi = self.increment([np.asarray(state[d], dtype=np.float64) for d in self.derivatives], dt)
         return T_wo @ gtsam.Pose3.Expmap(xi).matrix()  # = se3_exp, in C++
 
     def extrapolate_derivatives(self, derivs: Sequence[np.ndarray], dt: float) -> tuple[np.ndarray, ...]:
