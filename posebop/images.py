@@ -31,6 +31,17 @@ def write_png(path: Path, image: np.ndarray, kind: str = "image") -> None:
         raise OSError(f"{path}: could not write PNG")
 
 
+def encode_png(image: np.ndarray, kind: str = "image") -> bytes:
+    """The bytes :func:`write_png` writes for ``image`` (the same encoder and settings), to write or reuse."""
+    img = image
+    if img.ndim == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".png", img, _png_params(kind))
+    if not ok:
+        raise OSError("could not encode PNG")
+    return buf.tobytes()
+
+
 def _read(path: Path, flags: int) -> np.ndarray:
     path = Path(path)
     if not path.is_file():

@@ -36,6 +36,9 @@ class OffscreenRenderer:
     attached at the same pose. Depth is planar z in metres, 0 where nothing was hit.
     """
 
+    # object-alone depth rendered with flat colours (MuJoCo's segmentation mode): the same depth, faster
+    flat_alone_depth: bool = True
+
     def __init__(self, model: mujoco.MjModel, width: int, height: int, main_cam: str = "main",
                  crop_cam: str = "crop", shadows: bool = False) -> None:
         self.model = model
@@ -124,8 +127,12 @@ class OffscreenRenderer:
         groups[geom_ids] = GROUP_TARGET
         self._set_groups((GROUP_TARGET,))
         # a skybox writes depth (~13 m) wherever nothing else is drawn: it would join the object's silhouette
-        skybox = self._scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX]
-        self._scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+        flags = self._scn.flags
+        skybox, segment = flags[mujoco.mjtRndFlag.mjRND_SKYBOX], flags[mujoco.mjtRndFlag.mjRND_SEGMENT]
+        flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+        # only depth is read: flat colours without lighting or textures rasterise the same triangles (the same
+        # depth, tested) at about half the cost in a software rasteriser
+        flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = int(self.flat_alone_depth)
         out = np.zeros((window.h, window.w))
         try:
             for v in range(0, window.h, self.buf_h):
@@ -135,7 +142,8 @@ class OffscreenRenderer:
                     out[v:v + th, u:u + tw] = self._draw(data, self.crop_id, tw, th, rgb=False)[1]
         finally:
             groups[:] = self._geom_group
-            self._scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = skybox
+            flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = skybox
+            flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segment
         return out
 
     def _set_crop(self, u0: int, v0: int, w: int, h: int) -> None:

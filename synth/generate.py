@@ -24,7 +24,7 @@ from posebop import engine as engines
 from posebop.errors import ConfigError
 from posebop.formats.scene_extra import SceneExtra, write_scene_extra
 from posebop.geometry import invert, so3_log
-from posebop.images import depth_to_png, write_png
+from posebop.images import depth_to_png, encode_png, write_png
 from posebop.layout import IMAGE_FOLDERS, MODELS_INFO, DatasetLayout, SceneLayout, scene_dir_name
 from posebop.scene import (
     CameraFrame,
@@ -115,6 +115,7 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
     cams: dict[int, CameraFrame] = {}
     infos: dict[int, list[GtInfo]] = {}
     pending = []
+    blank = encode_png(np.zeros((H, W), np.uint8), "mask")  # the PNG of every empty mask
     try:
         with ThreadPoolExecutor(max_workers=io_threads) as pool:
             for k in range(sc.frames):
@@ -138,7 +139,7 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                 for i, obj in enumerate(objs):
                     T_co = T_cw @ plan.T_wo[k, i]
                     g = instance_ground_truth(renderer, built.data, built.object_geoms[i], obj.vertices, T_co,
-                                              depth_q, K, scene_dist)
+                                              depth_q, K, scene_dist, rays)
                     if saturated is not None and (g.mask & saturated).any():
                         raise ConfigError(
                             f"scene {plan.scene_id} frame {k}: {int((g.mask & saturated).sum())} pixels of object "
@@ -146,10 +147,8 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                             f"stores with scene.render.depth_scale {scale}; raise scene.render.depth_scale")
                     frame_gt.append(GtPose(obj.obj_id, T_co))
                     frame_info.append(g.info)
-                    pending.append(pool.submit(write_png, files.mask(k, i),
-                                               g.mask.astype(np.uint8) * 255, "mask"))
-                    pending.append(pool.submit(write_png, files.mask_visib(k, i),
-                                               g.mask_visib.astype(np.uint8) * 255, "mask"))
+                    pending.append(pool.submit(_write_masks, files.mask(k, i), files.mask_visib(k, i), g.mask,
+                                               g.mask_visib, blank))
                 gt[k], infos[k] = frame_gt, frame_info
                 cams[k] = CameraFrame(K, scale, T_cw)
                 if len(pending) > 400:  # keep memory bounded and surface write errors early
@@ -166,6 +165,18 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
     write_scene_camera(files.scene_camera, cams)
     write_scene_gt_info(files.scene_gt_info, infos)
     _write_h5(files.scene_extra, cfg, plan)
+
+
+def _write_masks(mask_path: Path, visib_path: Path, mask: np.ndarray, visib: np.ndarray, blank: bytes) -> None:
+    """An instance's two 0/255 mask PNGs (in an I/O thread). The same pixels give the same bytes, so an empty
+    mask is the scene's ``blank`` PNG and an unoccluded instance's masks are encoded once."""
+    data = blank if not mask.any() else encode_png(mask.view(np.uint8) * 255, "mask")
+    if np.array_equal(mask, visib):
+        data_visib = data
+    else:
+        data_visib = blank if not visib.any() else encode_png(visib.view(np.uint8) * 255, "mask")
+    mask_path.write_bytes(data)
+    visib_path.write_bytes(data_visib)
 
 
 def _boxes_at(plan: ScenePlan, k: int, T_wb: np.ndarray | None = None) -> list[np.ndarray | None]:

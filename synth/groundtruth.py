@@ -71,12 +71,15 @@ def projection_window(vertices_c: np.ndarray, K: np.ndarray, width: int, height:
 
 def instance_ground_truth(renderer: OffscreenRenderer, data, geom_ids: np.ndarray, vertices_o: np.ndarray,
                           T_co: np.ndarray, scene_depth: np.ndarray, K: np.ndarray,
-                          scene_dist: np.ndarray | None = None) -> InstanceGt:
+                          scene_dist: np.ndarray | None = None, rays: np.ndarray | None = None) -> InstanceGt:
     """Masks and gt_info of one instance. ``scene_depth`` (H, W, metres, 0 = none) is the stored depth;
-    ``scene_dist`` (optional) its distance image, to share across instances."""
+    ``scene_dist`` (optional) its distance image and ``rays`` (optional) ``ray_norms(K, W, H)``, to share
+    across instances."""
     H, W = scene_depth.shape
+    if rays is None:
+        rays = ray_norms(K, W, H)
     if scene_dist is None:
-        scene_dist = scene_depth * ray_norms(K, W, H)
+        scene_dist = scene_depth * rays
     vertices_c = vertices_o @ T_co[:3, :3].T + T_co[:3, 3]
     window = projection_window(vertices_c, K, W, H)
     mask = np.zeros((H, W), bool)
@@ -94,7 +97,7 @@ def instance_ground_truth(renderer: OffscreenRenderer, data, geom_ids: np.ndarra
     bbox_visib = empty
     if iu1 > iu0 and iv1 > iv0:
         sub = depth_large[iv0 - window.v0:iv1 - window.v0, iu0 - window.u0:iu1 - window.u0]
-        dist_gt = sub * ray_norms(K, iu1 - iu0, iv1 - iv0, iu0, iv0)
+        dist_gt = sub * rays[iv0:iv1, iu0:iu1]  # = ray_norms of the crop (the same integer pixel coordinates)
         dist_sc = scene_dist[iv0:iv1, iu0:iu1]
         m = dist_gt > 0
         vis = m & ((dist_gt - dist_sc <= VISIB_DELTA) | (dist_sc == 0))

@@ -92,3 +92,45 @@ def test_window_render_is_an_exact_crop_of_the_full_render():
     assert np.abs(ref - crop).max() < 1e-4
     assert np.array_equal(wide[H:2 * H, W:2 * W] > 0, full > 0)
     assert (wide > 0).sum() == (full > 0).sum()  # the blob is fully inside the image
+
+
+def test_flat_object_alone_depth_equals_the_shaded_one():
+    # object-alone renders use MuJoCo's segmentation mode (no lighting, no textures): the depth must be the
+    # shaded render's to the last bit, on textured HOPE meshes seen from a moving camera
+    from poserender.backend import select_backend
+
+    select_backend()
+    from synth.bundled import bundled_config
+    from synth.config import load_config
+    from synth.generate import intrinsics_matrix, load_scene_models
+    from synth.groundtruth import projection_window
+    from synth.plan import plan_scene
+    from synth.scene import BuiltScene, SceneSpec
+
+    cfg = load_config(bundled_config("synth_hope_static"), ["scene.objects.count=[6, 6]", "scene.frames=4"])
+    models = load_scene_models(cfg)
+    plan = plan_scene(cfg, 0, models)
+    Kd, (w, h) = intrinsics_matrix(cfg), (cfg.scene.camera.intrinsics.width, cfg.scene.camera.intrinsics.height)
+    objs = [models[i] for i in plan.obj_ids]
+    built = BuiltScene(SceneSpec(objects=objs, K=Kd, width=w, height=h, table_texture=plan.table_texture,
+                                 background=plan.background))
+    r = OffscreenRenderer(built.model, w, h)
+    compared = 0
+    try:
+        for k in range(cfg.scene.frames):
+            built.set_poses(plan.T_wc[k], list(plan.T_wo[k]), [])
+            T_cw = np.linalg.inv(plan.T_wc[k])
+            for i, obj in enumerate(objs):
+                T_co = T_cw @ plan.T_wo[k, i]
+                win = projection_window(obj.vertices @ T_co[:3, :3].T + T_co[:3, 3], Kd, w, h)
+                if win is None or win.w == 0:
+                    continue
+                r.flat_alone_depth = True
+                flat = r.render_alone_depth(built.data, built.object_geoms[i], win)
+                r.flat_alone_depth = False
+                shaded = r.render_alone_depth(built.data, built.object_geoms[i], win)
+                assert np.array_equal(flat, shaded)
+                compared += int((flat > 0).any())
+    finally:
+        r.close()
+    assert compared >= 12
