@@ -191,7 +191,11 @@ class Tracker:
         self.stats["detections"] += len(detections)
         # the fields first, then every pose checked at once; the checks below keep their order per detection
         fields = [type(d) is Detection or all(hasattr(d, f) for f in _DETECTION_FIELDS) for d in detections]
-        poses = iter(clean_poses([d.T_co for d, ok in zip(detections, fields, strict=True) if ok]))
+        cleaned = clean_poses([d.T_co for d, ok in zip(detections, fields, strict=True) if ok])
+        good = [p for p in cleaned if p is not None]
+        # numpy's norm of a 3-vector is the same along an axis as alone: every distance in one call
+        dists = iter(np.linalg.norm(np.array(good)[:, :3, 3], axis=1).tolist() if good else [])
+        poses = iter(cleaned)
         out = []
         max_range = self.config.tracks.max_range
         for d, has_fields in zip(detections, fields, strict=True):
@@ -201,6 +205,7 @@ class Tracker:
                             msg=f"{type(d).__name__} without {', '.join(missing)}")
                 continue
             T_co = next(poses)
+            dist = next(dists) if T_co is not None else math.nan
             try:
                 obj_id = int(d.obj_id)
                 integral = not isinstance(d.obj_id, (str, bytes)) and obj_id == d.obj_id  # not 1.5, not "1"
@@ -218,7 +223,6 @@ class Tracker:
             if T_co[2, 3] <= 0.0:
                 self._count("rejected_detection_behind_camera")
                 continue
-            dist = float(np.linalg.norm(T_co[:3, 3]))
             if dist > max_range:
                 # far beyond any estimator's range: the camera's rotation noise times the range would swamp
                 # the measurement and condition the graph badly
