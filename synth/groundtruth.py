@@ -45,8 +45,12 @@ def ray_norms(K: np.ndarray, width: int, height: int, u0: int = 0, v0: int = 0) 
     return np.sqrt(1.0 + x[None, :] ** 2 + y[:, None] ** 2)
 
 
-def _bbox(xs: np.ndarray, ys: np.ndarray) -> tuple[int, int, int, int]:
-    return int(xs.min()), int(ys.min()), int(xs.max() - xs.min()), int(ys.max() - ys.min())
+def _mask_bbox(mask: np.ndarray, u0: int, v0: int) -> tuple[int, int, int, int]:
+    """``(x_min, y_min, x_max - x_min, y_max - y_min)`` of the pixels of a non-empty ``mask`` whose corner is pixel
+    (u0, v0), from its occupied columns and rows."""
+    cols = np.flatnonzero(mask.any(axis=0))
+    rows = np.flatnonzero(mask.any(axis=1))
+    return int(cols[0]) + u0, int(rows[0]) + v0, int(cols[-1] - cols[0]), int(rows[-1] - rows[0])
 
 
 def projection_window(vertices_c: np.ndarray, K: np.ndarray, width: int, height: int, pad: int = 2) -> Window | None:
@@ -106,11 +110,9 @@ def instance_ground_truth(renderer: OffscreenRenderer, data, geom_ids: np.ndarra
         px_valid = int(np.count_nonzero(dist_sc[m] > 0))
         px_visib = int(vis.sum())
         if px_visib:
-            ys, xs = np.nonzero(vis)
-            bbox_visib = _bbox(xs + iu0, ys + iv0)
+            bbox_visib = _mask_bbox(vis, iu0, iv0)
     bbox_obj = empty
     if px_visib:  # as calc_gt_info.py: an instance with no visible pixel gets no box, its silhouette's neither
-        ys, xs = np.nonzero(sil_large)
-        bbox_obj = _bbox(xs + window.u0, ys + window.v0)
+        bbox_obj = _mask_bbox(sil_large, window.u0, window.v0)
     fract = px_visib / px_all if px_all else 0.0
     return InstanceGt(mask, visib, GtInfo(bbox_obj, bbox_visib, px_all, px_valid, px_visib, float(fract)))
