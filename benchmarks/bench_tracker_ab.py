@@ -32,7 +32,7 @@ ROOT = HERE.parent
 
 def make_stream(preset: str, n_obj: int, n_frames: int, seed: int = 0) -> dict[str, np.ndarray]:
     """bench_tracker.py's stream: (frames, n_obj, 4, 4) measured T_co and the frame times."""
-    from posebop.geometry import se3_exp
+    from posecore.geometry import se3_exp
     from tracker.config import load_preset
     from tracker.covariance import measurement_cov
 

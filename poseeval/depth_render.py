@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from posebop.geometry import convex_hull_points
+from posecore.geometry import convex_hull_points
 
 Window = tuple[int, int, int, int]  # (u0, v0, width, height) in pixels of the full image
 _HIDDEN_GROUP = 5  # geom group of the objects not being rendered (disabled in the scene options)
@@ -45,11 +45,7 @@ class ModelDepthRenderer:
 
     def __init__(self, meshes: Mapping[int, RenderMesh], width: int, height: int, znear: float = 0.01,
                  zfar: float = 20.0) -> None:
-        from poserender.backend import select_backend
-
-        select_backend()
-        import mujoco
-
+        from poserender.backend import mujoco
         from poserender.camera import mj_camera_pose, rotation_to_quat_wxyz
 
         self._mj = mujoco
