@@ -65,9 +65,14 @@ def depth_to_png(depth_m: np.ndarray, depth_scale: float) -> np.ndarray:
     """uint16 depth image from metres; 0 where there is no surface (depth <= 0 or not finite)."""
     d = np.asarray(depth_m, dtype=np.float64)
     valid = np.isfinite(d) & (d > 0)
-    out = np.zeros(d.shape, dtype=np.uint16)
-    out[valid] = np.clip(np.round(d[valid] * 1000.0 / depth_scale), 0, 65535).astype(np.uint16)
-    return out
+    # every pixel through the same operations, the others zeroed before the cast (no masked gather and scatter)
+    with np.errstate(invalid="ignore", over="ignore"):
+        x = d * 1000.0
+        x /= depth_scale
+        np.round(x, out=x)
+        np.clip(x, 0, 65535, out=x)
+    x[~valid] = 0.0
+    return x.astype(np.uint16)
 
 
 def read_depth(path: Path, depth_scale: float) -> np.ndarray:
