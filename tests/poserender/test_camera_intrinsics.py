@@ -100,12 +100,12 @@ def test_flat_object_alone_depth_equals_the_shaded_one():
     from poserender.backend import select_backend
 
     select_backend()
+    from poserender.scene import BuiltScene, SceneSpec
     from synth.bundled import bundled_config
     from synth.config import load_config
     from synth.generate import intrinsics_matrix, load_scene_models
     from synth.groundtruth import projection_window
     from synth.plan import plan_scene
-    from synth.scene import BuiltScene, SceneSpec
 
     cfg = load_config(bundled_config("synth_hope_static"), ["scene.objects.count=[6, 6]", "scene.frames=4"])
     models = load_scene_models(cfg)
