@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from posecore.geometry import pinhole_matrix
 from poserender.backend import mujoco
 
 GROUP_TARGET = 0  # objects that are ground-truth targets
@@ -35,6 +36,9 @@ class OffscreenRenderer:
     Both cameras must be OpenCV-convention cameras configured with :func:`poserender.camera.configure_camera` and
     attached at the same pose. Depth is planar z in metres, 0 where nothing was hit.
     """
+
+    # object-alone depth rendered with flat colours (MuJoCo's segmentation mode): the same depth, faster
+    flat_alone_depth: bool = True
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int, main_cam: str = "main",
                  crop_cam: str = "crop", shadows: bool = False) -> None:
@@ -75,7 +79,7 @@ class OffscreenRenderer:
     @property
     def K(self) -> np.ndarray:
         """The main camera's pinhole matrix as compiled into the model."""
-        return np.array([[self._fx, 0, self._cx], [0, self._fy, self._cy], [0, 0, 1.0]])
+        return pinhole_matrix(self._fx, self._fy, self._cx, self._cy)
 
     def close(self) -> None:
         self._con.free()
@@ -124,8 +128,12 @@ class OffscreenRenderer:
         groups[geom_ids] = GROUP_TARGET
         self._set_groups((GROUP_TARGET,))
         # a skybox writes depth (~13 m) wherever nothing else is drawn: it would join the object's silhouette
-        skybox = self._scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX]
-        self._scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+        flags = self._scn.flags
+        skybox, segment = flags[mujoco.mjtRndFlag.mjRND_SKYBOX], flags[mujoco.mjtRndFlag.mjRND_SEGMENT]
+        flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+        # only depth is read: flat colours without lighting or textures rasterise the same triangles (the same
+        # depth, tested) at about half the cost in a software rasteriser
+        flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = int(self.flat_alone_depth)
         out = np.zeros((window.h, window.w))
         try:
             for v in range(0, window.h, self.buf_h):
@@ -135,7 +143,8 @@ class OffscreenRenderer:
                     out[v:v + th, u:u + tw] = self._draw(data, self.crop_id, tw, th, rgb=False)[1]
         finally:
             groups[:] = self._geom_group
-            self._scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = skybox
+            flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = skybox
+            flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segment
         return out
 
     def _set_crop(self, u0: int, v0: int, w: int, h: int) -> None:

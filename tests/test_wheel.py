@@ -96,13 +96,17 @@ def test_wheel_ships_the_packages_and_their_data_files_only(installed):
         for path in (ROOT / package).rglob("*"):
             if path.is_file() and "__pycache__" not in path.parts:
                 assert path.relative_to(ROOT).as_posix() in names, path
+    assets = [p for p in (ROOT / "assets").rglob("*") if p.is_file()]
+    assert assets  # the top-level HOPE stand-ins, mapped into poserender/assets/ at build time
+    for path in assets:
+        assert f"poserender/{path.relative_to(ROOT).as_posix()}" in names, path
 
 
 def test_installed_packages_and_bundled_files_come_from_the_wheel_not_the_checkout(installed, tmp_path):
     _, bin_dir = installed
     code = ("import json, synth, tracker, posecore, posebop, poseview, poseeval, poserender; "
             "from synth.bundled import CONFIGS_DIR; from synth.measure.profile import PROFILES_DIR; "
-            "from synth.objects.library import default_models_dir; from tracker.config import PRESETS_DIR; "
+            "from poserender.library import default_models_dir; from tracker.config import PRESETS_DIR; "
             "mods = (synth, tracker, posecore, posebop, poseview, poseeval, poserender); "
             "print(json.dumps([m.__file__ for m in mods] + "
             "[str(p) for p in (CONFIGS_DIR, PROFILES_DIR, default_models_dir(), PRESETS_DIR)]))")

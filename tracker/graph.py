@@ -39,6 +39,7 @@ keep their linearisation point), so that a relinearisation step re-eliminates th
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -46,9 +47,10 @@ import gtsam
 import numpy as np
 
 from tracker.config import TrackerConfig
-from tracker.motion_models import MotionState, cov_name, motion_model
+from tracker.motion_models import MotionState, motion_model
 from tracker.motion_models.base import POSE_SYMBOL
 
+_NO_INDICES: list[int] = []  # no factor removed by an update
 _NEVER = 1 << 30  # iSAM2's own relinearisation period: never (relinearisation is forced per track, see add())
 
 
@@ -94,8 +96,8 @@ class GraphEstimate:
 def _motion_state(model, derivs, covs) -> dict[str, np.ndarray]:
     """Snapshot fields from the estimated derivatives and their marginal covariances."""
     out = {}
-    for name, d, c in zip(model.derivatives, derivs, covs, strict=True):
-        out[name], out[cov_name(name)] = d, c
+    for (name, cov_field), d, c in zip(model.field_pairs, derivs, covs, strict=True):
+        out[name], out[cov_field] = d, c
     return out
 
 
@@ -108,12 +110,12 @@ class _Base:
         self.estimate: GraphEstimate | None = None
         self.n_floored = 0  # motion factors whose noise the conditioning floor raised (see motion.py)
 
-    def _motion_factors(self, k: int, dt: float, ref_cov: np.ndarray) -> list:
+    def _motion_factors(self, k: int, dt: float, ref_cov: np.ndarray, keys: tuple[int, ...] | None = None) -> list:
         """Factors linking state k-1 to state k, ``dt`` seconds later (floored at ``min_dt``). ``ref_cov``
         (6x6): the covariance of the weakest state the factor links, for the conditioning floor of
         ``motion.MAX_MOTION_STIFFNESS`` (so that a tiny dt cannot make a stiff constraint)."""
         dt = max(dt, self.cfg.motion.min_dt)
-        factors, floored = self.model.motion_factors(self.model.keys(k - 1), self.model.keys(k), dt, ref_cov)
+        factors, floored = self.model.motion_factors(self.model.keys(k - 1), keys or self.model.keys(k), dt, ref_cov)
         self.n_floored += floored
         return factors
 
@@ -164,25 +166,22 @@ class SmootherGraph(_Base):
             raise GraphError(str(exc)) from exc
         self._update(graph, values, t, relinearize=False)
 
-    def _update(self, graph, values, t: float, relinearize: bool) -> None:
-        keys = self._keys(self.k)
+    def _update(self, graph, values, t: float, relinearize: bool, keys: tuple[int, ...] | None = None) -> None:
+        keys = keys or self._keys(self.k)
         try:
-            params = gtsam.ISAM2UpdateParams()
             # the newest state last in the elimination order: it is the root clique (its marginal is cheap), and
             # older states stay below it in time order, so the one leaving the window is a leaf
             groups = gtsam.KeyGroupMap()
             for key in keys:
                 groups.insert2(key, 1)
-            params.constrainedKeys = groups
-            params.force_relinearize = relinearize
-            if relinearize:
-                params.noRelinKeys = self._settled_keys()
             isam = self.isam
-            isam.update(graph, values, params)
+            # update's keyword overload builds the same ISAM2UpdateParams in C++ (fewer Python calls)
+            isam.update(graph, values, _NO_INDICES, groups, self._settled_keys() if relinearize else None, None,
+                        relinearize)
             pose = isam.calculateEstimatePose3(keys[0])
             T = pose.matrix()
             if len(keys) > 1:
-                derivs = [np.asarray(isam.calculateEstimateVector(key), dtype=np.float64) for key in keys[1:]]
+                derivs = [isam.calculateEstimateVector(key) for key in keys[1:]]  # float64 arrays
                 joint = isam.jointMarginalCovariance(keys).fullMatrix()  # one query, on the root clique
                 cov = joint[:6, :6]
                 blocks = [joint[6 * i:6 * i + 6, 6 * i:6 * i + 6] for i in range(1, len(keys))]
@@ -191,7 +190,8 @@ class SmootherGraph(_Base):
                 cov = np.asarray(isam.marginalCovariance(keys[0]))
         except (RuntimeError, ValueError) as exc:  # IndeterminantLinearSystem, ValuesKeyDoesNotExist, bad noise
             raise GraphError(str(exc)) from exc
-        if not (np.isfinite(T).all() and np.isfinite(cov).all()):
+        # a finite sum means finite entries; only a NaN/inf (or an overflowing sum) takes the exact check
+        if not math.isfinite(T.sum() + cov.sum()) and not (np.isfinite(T).all() and np.isfinite(cov).all()):
             raise GraphError("non-finite estimate")
         self.n_states += 1
         self._pose = pose
@@ -236,24 +236,25 @@ class SmootherGraph(_Base):
             self._start(est.t, est.T_wo, est.cov, est.motion)
         dt = t - est.t
         k = self.k + 1
+        keys = self._keys(k)
         try:
             graph = gtsam.NonlinearFactorGraph()
             values = gtsam.Values()
             # reference: the previous state's marginal (with time-ordered elimination it is what the new
             # factor is eliminated against; it only tightens as measurements accumulate)
-            for f in self._motion_factors(k, dt, est.cov):
+            for f in self._motion_factors(k, dt, est.cov, keys):
                 graph.add(f)
-            graph.add(gtsam.PriorFactorPose3(X(k), gtsam.Pose3(T_wo), _gaussian(cov)))
+            graph.add(gtsam.PriorFactorPose3(keys[0], gtsam.Pose3(T_wo), _gaussian(cov)))
             T0, d0 = self._initial_guess(dt)
-            values.insert(X(k), T0)
-            for key, value in zip(self._keys(k)[1:], d0, strict=True):
+            values.insert(j=keys[0], pose3=T0)  # by keyword: pybind skips the other overloads' conversions
+            for key, value in zip(keys[1:], d0, strict=True):
                 values.insert(key, value)
         except (RuntimeError, ValueError) as exc:
             raise GraphError(str(exc)) from exc
         self.k = k
         self.window.append(k)
         skip = max(1, self.cfg.graph.relinearize_skip)
-        self._update(graph, values, t, relinearize=(k + self.phase) % skip == 0)
+        self._update(graph, values, t, relinearize=(k + self.phase) % skip == 0, keys=keys)
         return self.estimate
 
 

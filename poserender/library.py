@@ -1,6 +1,6 @@
 """Object models for rendering: load a BOP ``models/`` folder (PLY in mm) into metres.
 
-Works with the bundled HOPE stand-ins (``synth/assets/hope/models``, see ``build.py``) and with any real BOP
+Works with the bundled HOPE stand-ins (``assets/hope/models``, see ``synth/objects/build.py``) and with any real BOP
 models folder, e.g. the official HOPE models: ascii or binary PLY with per-vertex texture coordinates and a
 ``comment TextureFile`` header line, per-face ``texcoord`` lists, per-vertex colours, or no colour at all.
 Vertices keep their file order (PLY parsed by trimesh without processing; nothing is merged).
@@ -17,8 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from posebop.models import model_path, read_ply
+from posecore.geometry import diameter
 from posecore.resources import package_path
-from synth.objects.catalog import HOPE_OBJECTS
+from poserender.catalog import HOPE_OBJECTS
 
 DEFAULT_RGBA: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
 _PLY_NAME = re.compile(r"^obj_(\d{6})\.ply$")
@@ -48,13 +49,17 @@ class ObjectModel:
 
 
 def default_assets_dir() -> Path:
-    """The bundled HOPE stand-ins, ``synth/assets/hope`` inside the installed package (``synth build-assets``
-    writes them)."""
-    return package_path("synth", "assets", "hope")
+    """The bundled HOPE stand-ins (``synth build-assets`` writes them): the checkout's top-level ``assets/hope``,
+    which the wheel maps into this package at build time (``poserender/assets/hope``, found through
+    ``importlib.resources``)."""
+    installed = package_path("poserender", "assets", "hope")
+    if installed.is_dir():
+        return installed
+    return Path(__file__).resolve().parent.parent / "assets" / "hope"  # a checkout (or an editable install)
 
 
 def default_models_dir() -> Path:
-    """The BOP models folder of the bundled HOPE stand-ins (``synth/assets/hope/models``)."""
+    """The BOP models folder of the bundled HOPE stand-ins (``assets/hope/models``)."""
     return default_assets_dir() / "models"
 
 
@@ -87,12 +92,6 @@ def _read_texture(path: Path) -> np.ndarray:
             return np.asarray(im.convert("RGB"), dtype=np.uint8).copy()
     except Exception as exc:
         raise ValueError(f"{path}: cannot read the texture image ({exc})") from exc
-
-
-def _diameter_m(vertices: np.ndarray) -> float:
-    from synth.objects.build import diameter
-
-    return diameter(vertices)
 
 
 def load_models(
@@ -129,7 +128,7 @@ def load_models(
         else:
             rgba = DEFAULT_RGBA
         entry = info.get(obj_id, {})
-        diam = float(entry["diameter"]) / 1000.0 if "diameter" in entry else _diameter_m(mesh.vertices)
+        diam = float(entry["diameter"]) / 1000.0 if "diameter" in entry else diameter(mesh.vertices)
         if names is not None and obj_id in names:
             name = names[obj_id]
         else:
