@@ -26,7 +26,7 @@ import numpy as np
 def births(run: Path, gate_t: float = 0.1, gate_deg: float = 10.0, established: int = 5) -> tuple[Counter, list]:
     """(counts of each kind of track birth, rotation angles (deg) of the births outside the rotation gate only)."""
     from posebop.formats.tracks import iter_scenes
-    from posebop.geometry import relative_rotation_angle
+    from posecore.geometry import relative_rotation_angle
 
     kinds: Counter = Counter()
     angles: list[float] = []
