@@ -156,3 +156,20 @@ def test_best_candidate_is_chosen_on_the_ablation_by_the_precision_rule():
     for model in ("const-pose", "const-velocity"):
         got = ablation_rows(model)
         assert got[0]["tracker"] == "authors" and all("preset" in r for r in got if r["tracker"] == "project")
+
+
+def test_front_diagnostics_count_every_track_birth_and_split_the_false_share(tmp_path):
+    from posebop.formats.tracks import iter_scenes
+    from research.front_diagnostics import births, credit
+    from tracker.offline import run_dataset
+
+    root, (csv,) = _tiny(tmp_path)
+    run_dataset(root, csv, load_preset("const-velocity-recall"), tmp_path / "cv_Exp-test.csv")
+    kinds, angles = births(tmp_path / "cv_Exp-test.h5")
+    n_tracks = sum(len(s.tracks) for s in iter_scenes(tmp_path / "cv_Exp-test.h5"))
+    assert sum(kinds.values()) == n_tracks > 0 and all(a > 10.0 for a in angles)
+    (row,) = credit(root, [0, 1], [csv])
+    for m in ("mssd", "mspd"):
+        v = row[m]
+        # the false share of the metric is the wrong outputs plus the partial credit of the matched ones
+        assert v["wrong"] + v["partial"] == pytest.approx(1.0 - v["matched"] * v["credit"])
