@@ -580,13 +580,14 @@ def markdown(results: Sequence[dict], ablations: Sequence[dict], commands: Seque
              "precision at recall >= per-frame - 0.10, ..., + 0.14 in steps of 0.02); the front gap tables read "
              f"the front of the shipped presets and the candidate together ('{ALL}').", "",
              "Commands:", "", "```", *commands, "```", ""]
+    chosen = {a["dataset"]: "chosen on the tuning scenes (ablation below)" for a in ablations}
     for r in results:
         pf = r["per_frame"]
         lines += [f"## {r['dataset']} ({r['model']}), held-out scenes {r['scenes']}", "",
                   f"![fronts](figures/authors_oracle_{r['dataset']}.png)", "",
                   f"Estimates: `{r.get('estimates', r['detections'])}`. Per-frame: recall {pf['recall']:.3f}, "
                   f"precision {pf['precision']:.3f}."
-                  + (f" Candidate chosen on the tuning scenes (ablation below): "
+                  + (f" Candidate {chosen.get(r['dataset'], '(no ablation on this dataset; a fixed choice)')}: "
                      f"{'; '.join(c['label'] for c in r['candidates'])}." if r.get("candidates") else ""), "",
                   "| front | precision at per-frame recall | recall at per-frame precision |", "|---|---|---|"]
         for k, v in r["fronts"].items():
@@ -693,12 +694,13 @@ def _run(args) -> int:
         results.append(compare(runner, held))
         write_outputs(out, results, ablations, command)
     for i, (runner, with_ablation) in enumerate(runners):
-        if not with_ablation:
-            continue
         tune, held = split_scenes(runner.inputs.dataset, args.tune_scenes)
-        print(f"{runner.inputs.name}: ablation on tuning scenes {tune}")
-        ablations.append(ablation(runner, tune))
-        best = best_candidate(ablations[-1])  # the best project candidate there also gets a held-out front
+        if with_ablation:
+            print(f"{runner.inputs.name}: ablation on tuning scenes {tune}")
+            ablations.append(ablation(runner, tune))
+            best = best_candidate(ablations[-1])  # the best project candidate there also gets a held-out front
+        else:  # no ablation here: the recall preset with confirmation counts pooled, a choice made elsewhere
+            best = oracle_ablation.pooled_row(runner.inputs.model, PROJECT_PRESETS)
         if best is not None:
             print(f"{runner.inputs.name}: held-out scenes {held}, with the candidate {best['label']}")
             results[i] = compare(runner, held, [best])
