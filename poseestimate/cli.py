@@ -1,7 +1,7 @@
 """``estimate``: per-frame 6D pose estimates computed from a dataset's rendered RGB images, with no network weights.
 
     estimate build-templates MODELS_DIR [--templates PATH]     # SIFT template views of every model (cached)
-    estimate run DATASET --method sift --out DIR               # BOP results CSV + sidecar, as 'synth measure'
+    estimate run DATASET --method sift|rgbd --out DIR          # BOP results CSV + sidecar, as 'synth measure'
 """
 
 from __future__ import annotations
@@ -69,8 +69,10 @@ def build_parser() -> ArgumentParser:
     b.set_defaults(func=cmd_build_templates)
     r = sub.add_parser("run", help="estimate poses in every image of a dataset -> BOP results CSV + sidecar")
     r.add_argument("dataset", help="BOP dataset folder (camera.json, models/, SPLIT/SCENE/rgb + scene_camera.json)")
-    r.add_argument("--method", choices=("sift",), default="sift",
-                   help="sift: SIFT template matching + PnP-RANSAC + render-and-compare refinement (RGB only)")
+    r.add_argument("--method", choices=("sift", "rgbd"), default="sift",
+                   help="sift: SIFT template matching + PnP-RANSAC + render-and-compare refinement (RGB only); "
+                        "rgbd: sift's poses refined by ICP on the depth images and checked against them, plus "
+                        "depth-based hypotheses for the objects the features miss (needs depth/ and depth_scale)")
     r.add_argument("--out", required=True, help="output folder for METHOD_DATASET-SPLIT.csv and its sidecar")
     r.add_argument("--templates", help=_TEMPLATES_HELP)
     r.add_argument("--rebuild-templates", action="store_true", help="rebuild the template set first")

@@ -4,8 +4,9 @@ per row from the estimate's own silhouette, frame timestamps and measured camera
 ``tracker eval``, ``synth measure-report`` and the viewers read it unchanged.
 
 Needs no ground truth: only ``camera.json``, ``models/``, and per scene ``scene_camera.json`` (K per image) and
-``rgb/``. Scenes run in parallel (one process each); every finished scene is kept in a part file next to the
-output, so an interrupted run resumes where it stopped and gives the same files.
+``rgb/`` (``--method rgbd``: also ``depth/`` and ``depth_scale``). Scenes run in parallel (one process each);
+every finished scene is kept in a part file next to the output, so an interrupted run resumes where it stopped
+and gives the same files.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from posebop.layout import DatasetLayout
 from posebop.results import Estimate, write_results
 from posebop.scene import read_camera_json, read_scene_camera
 from poseestimate.rgb import RgbSettings
+from poseestimate.rgbd import RgbdSettings
 from poseestimate.templates import (
     TemplateSet,
     TemplateSettings,
@@ -41,7 +43,7 @@ from poseestimate.templates import (
     save_templates,
 )
 
-METHODS = ("sift",)
+METHODS = ("sift", "rgbd")
 PART_VERSION = 1
 
 
@@ -84,8 +86,9 @@ class _Job:
     layout: DatasetLayout
     scene_id: int
     templates: Path
-    settings: RgbSettings
+    settings: RgbSettings | RgbdSettings
     part: Path
+    method: str = "sift"
 
 
 def _scene_frames(layout: DatasetLayout, sid: int) -> tuple[list[int], dict, SidecarFrames]:
@@ -108,8 +111,9 @@ def _scene_frames(layout: DatasetLayout, sid: int) -> tuple[list[int], dict, Sid
 
 def _run_scene(job: _Job) -> Path:
     """One scene: estimates of every image, written to the job's part file (JSON, atomically)."""
-    from posebop.images import read_rgb
+    from posebop.images import read_depth, read_rgb
     from poseestimate.rgb import RgbEstimator
+    from poseestimate.rgbd import RgbdEstimator
     from synth.objects.library import load_models
 
     layout, sid = job.layout, job.scene_id
@@ -117,7 +121,9 @@ def _run_scene(job: _Job) -> Path:
     tpl: TemplateSet = load_templates(job.templates)
     models = load_models(layout.models_dir, [int(i) for i in tpl.obj_ids])
     cam = read_camera_json(layout.camera_json)
-    est = RgbEstimator(tpl, models, cams[ids[0]].K, cam.width, cam.height, job.settings)
+    rgbd = job.method == "rgbd"
+    est = (RgbdEstimator if rgbd else RgbEstimator)(tpl, models, cams[ids[0]].K, cam.width, cam.height,
+                                                    job.settings)
     rows, times = [], {}
     try:
         for im in ids:
@@ -125,8 +131,10 @@ def _run_scene(job: _Job) -> Path:
                 raise BopFormatError(f"{layout.scene_file(sid, 'scene_camera.json')}: image {im}: cam_K differs "
                                      "from the scene's first image; the RGB method takes one camera per scene")
             rgb = read_rgb(layout.scene_file(sid, f"rgb/{im:06d}.png"))
+            depth = (read_depth(layout.scene_file(sid, f"depth/{im:06d}.png"), cams[im].depth_scale)
+                     if rgbd else None)
             t0 = time.perf_counter()
-            dets = est.estimate(rgb)
+            dets = est.estimate(rgb, depth) if rgbd else est.estimate(rgb)
             dt = round(time.perf_counter() - t0, 4)
             times[str(im)] = dt
             report(1)  # a frame done: the driver's progress moves per frame, not per scene
@@ -143,11 +151,35 @@ def _run_scene(job: _Job) -> Path:
 
 def _part_key(job: _Job) -> str:
     """What a part file was computed with: a part of other settings or templates is not reused."""
-    return json.dumps({"templates": read_template_meta(job.templates)["fingerprint"],
+    return json.dumps({"templates": read_template_meta(job.templates)["fingerprint"], "method": job.method,
                        "settings": asdict(job.settings)}, sort_keys=True)
 
 
-def _check_dataset(layout: DatasetLayout, scene_ids: Sequence[int] | None) -> list[int]:
+def _check_depth(layout: DatasetLayout, sid: int, cams: dict, ims: list[int], size: tuple[int, int]) -> None:
+    """The RGB-D method's input: a depth image per RGB image, at the camera's size, whose depth scale gives
+    distances a camera sees (checked on the scene's first image); BopFormatError naming the file otherwise."""
+    from posebop.images import read_depth
+
+    absent = [im for im in ims if not layout.scene_file(sid, f"depth/{im:06d}.png").is_file()]
+    if absent:
+        raise BopFormatError(f"{layout.scene_file(sid, 'depth')}: {len(absent)} of {len(ims)} depth images missing "
+                             f"(first: {absent[0]:06d}.png); --method rgbd needs the depth images")
+    cam_file = layout.scene_file(sid, "scene_camera.json")
+    bad = [im for im in ims if not (np.isfinite(cams[im].depth_scale) and cams[im].depth_scale > 0)]
+    if bad:
+        raise BopFormatError(f"{cam_file}: image {bad[0]}: depth_scale {cams[bad[0]].depth_scale} must be > 0")
+    path = layout.scene_file(sid, f"depth/{ims[0]:06d}.png")
+    d = read_depth(path, cams[ims[0]].depth_scale)
+    if d.shape != (size[1], size[0]):
+        raise BopFormatError(f"{path}: depth image {d.shape[1]} x {d.shape[0]}, the camera's is {size[0]} x {size[1]}")
+    z = d[d > 0]
+    if len(z) == 0 or not (0.02 <= float(np.median(z)) <= 20.0):
+        med = f"{float(np.median(z)):.4g} m" if len(z) else "no valid pixel"
+        raise BopFormatError(f"{cam_file}: image {ims[0]}: depth_scale {cams[ims[0]].depth_scale} does not fit "
+                             f"{path.name} (median depth {med}; expected 0.02-20 m)")
+
+
+def _check_dataset(layout: DatasetLayout, scene_ids: Sequence[int] | None, method: str = "sift") -> list[int]:
     root = layout.root
     if not layout.camera_json.is_file() or not (layout.models_dir / "models_info.json").is_file():
         raise BopFormatError(f"{root}: not a BOP dataset (needs camera.json and models/models_info.json)")
@@ -156,11 +188,15 @@ def _check_dataset(layout: DatasetLayout, scene_ids: Sequence[int] | None) -> li
         cam_file = layout.scene_file(sid, "scene_camera.json")
         if not cam_file.is_file():
             raise BopFormatError(f"{cam_file}: missing (the camera K of every image)")
-        ims = sorted(read_scene_camera(cam_file))
+        cams = read_scene_camera(cam_file)
+        ims = sorted(cams)
         absent = [im for im in ims if not layout.scene_file(sid, f"rgb/{im:06d}.png").is_file()]
         if absent:
             raise BopFormatError(f"{layout.scene_file(sid, 'rgb')}: {len(absent)} of {len(ims)} RGB images missing "
                                  f"(first: {absent[0]:06d}.png); the RGB method estimates from the RGB images")
+        if method == "rgbd" and ims:
+            cam = read_camera_json(layout.camera_json)
+            _check_depth(layout, sid, cams, ims, (cam.width, cam.height))
     return ids
 
 
@@ -182,7 +218,8 @@ class EstimateReport:
 
 def estimate_dataset(dataset: Path, out_dir: Path, method: str = "sift", templates: Path | None = None,
                      rebuild_templates: bool = False, split: str = "test", scene_ids: Sequence[int] | None = None,
-                     dataset_name: str | None = None, workers: int = 1, settings: RgbSettings | None = None,
+                     dataset_name: str | None = None, workers: int = 1,
+                     settings: RgbSettings | RgbdSettings | None = None,
                      template_settings: TemplateSettings | None = None,
                      progress: Callable[[int, int], None] | None = None,
                      engine: Engine | None = None) -> EstimateReport:
@@ -191,12 +228,12 @@ def estimate_dataset(dataset: Path, out_dir: Path, method: str = "sift", templat
     ``workers`` local processes; see :mod:`posebop.engine`); ``progress(frames done, frames)`` after each image
     (a resumed scene counts as done at the start). UserError (exit 2) for a folder that is not a BOP dataset,
     missing RGB images, untextured models or a template set of other models."""
-    settings = settings or RgbSettings()
     if method not in METHODS:
         raise UserError(f"--method {method}: unknown (choose from {', '.join(METHODS)})")
+    settings = settings or (RgbdSettings() if method == "rgbd" else RgbSettings())
     dataset = Path(dataset)
     layout = DatasetLayout(dataset, split)
-    ids = _check_dataset(layout, scene_ids)
+    ids = _check_dataset(layout, scene_ids, method)
     tpl_path = resolve_templates(layout.models_dir, templates, rebuild_templates, template_settings)
     name = dataset_name or dataset.resolve().name
     out_dir = Path(out_dir)
@@ -204,7 +241,7 @@ def estimate_dataset(dataset: Path, out_dir: Path, method: str = "sift", templat
     csv_path = out_dir / results_name(method, name, split)
     parts_dir = out_dir / f".{csv_path.stem}.parts"
     parts_dir.mkdir(exist_ok=True)
-    jobs = [_Job(layout, sid, tpl_path, settings, parts_dir / f"{sid:06d}.json") for sid in ids]
+    jobs = [_Job(layout, sid, tpl_path, settings, parts_dir / f"{sid:06d}.json", method) for sid in ids]
     key = _part_key(jobs[0])
     todo, resumed = [], 0
     for j in jobs:

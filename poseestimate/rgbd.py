@@ -1,0 +1,306 @@
+"""The RGB-D method (``--method rgbd``): the RGB method's poses checked and refined against the observed depth, and
+depth-based hypotheses for the objects the features miss.
+
+Per frame:
+
+1. The RGB method's estimates (:mod:`poseestimate.rgb`).
+2. Each is refined by point-to-plane ICP (:mod:`poseestimate.icp`) of the model's visible points (the render's
+   depth at the pose, back-projected) against the observed points, then checked: where its render is drawn, the
+   observed depth must agree (support) and must not lie behind the rendered surface (a see-through: the object
+   cannot be there). Poses that fail are dropped.
+3. Depth segments left unexplained: valid depth pixels off the dominant plane (the table, by RANSAC), outside the
+   kept estimates' renders, split at depth edges into connected segments. For each segment the models not found
+   yet whose size fits are ranked by colour (hue-saturation histograms); for the best few, a fixed set of
+   orientations is scored coarsely (the model's camera-facing surface samples, centred on the segment: distance
+   to the segment's points and colour difference), the best few are refined by ICP against the segment, and the
+   winner is rendered and checked as in step 2 (plus: the render must cover most of the segment).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from poseestimate.icp import SurfaceSamples, icp_point_to_plane, normal_map, point_map, sample_surface
+from poseestimate.rgb import FrameEstimate, RgbEstimator, RgbSettings
+from poseestimate.templates import TemplateSet, look_at_T_co, sphere_directions
+
+
+@dataclass(frozen=True)
+class RgbdSettings:
+    """Parameters of the RGB-D method (defaults: what results/estimator.md was measured with)."""
+
+    rgb: RgbSettings = field(default_factory=RgbSettings)
+    icp_points: int = 500  # model points per ICP
+    tau_m: float = 0.01  # depth agreement: |observed - rendered| below this (m) is support
+    tau_rel: float = 0.01  # ... plus this share of the distance (the sensor's noise grows with it)
+    min_support: float = 0.5  # share of the render's pixels (with observed depth) that must agree
+    max_see_through: float = 0.15  # share of them where the observed surface lies behind the rendered one
+    plane_m: float = 0.008  # RANSAC: table-plane inlier distance
+    plane_min_frac: float = 0.15  # the dominant plane is the table when it holds this share of the depth pixels
+    edge_rel: float = 0.02  # neighbours further apart in depth than this share of the distance: a depth edge
+    min_segment_px: int = 250  # smaller unexplained segments are left alone
+    max_segments: int = 6  # per frame, the largest first
+    hyp_models: int = 3  # models tried per segment (the best by colour)
+    hyp_directions: int = 60  # orientations: view directions x in-plane turns
+    hyp_rolls: int = 8
+    hyp_icp: int = 6  # coarse orientations refined by ICP per model
+    hyp_render: int = 2  # refined ones rendered and checked per model
+    min_cover: float = 0.5  # a hypothesis' render must cover this share of its segment
+    hyp_score: float = 0.5  # depth hypotheses' score = this x support (below the RGB method's verified ones)
+
+
+def _rotations(n_dir: int, n_roll: int) -> np.ndarray:
+    """(n_dir * n_roll, 3, 3) object orientations in the camera: Fibonacci view directions x in-plane turns."""
+    out = []
+    for d in sphere_directions(n_dir):
+        R0 = look_at_T_co(d, 1.0)[:3, :3]
+        for k in range(n_roll):
+            a = 2 * np.pi * k / n_roll
+            c, s = np.cos(a), np.sin(a)
+            out.append(np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ R0)
+    return np.array(out)
+
+
+def _hs_hist(rgb_px: np.ndarray) -> np.ndarray:
+    """Normalised hue-saturation histogram (8 x 4) of (n, 3) uint8 RGB pixels; value-only pixels (grey, white,
+    black) in 2 more bins, so labels and lids count too."""
+    import cv2
+
+    hsv = cv2.cvtColor(rgb_px.reshape(-1, 1, 3).astype(np.uint8), cv2.COLOR_RGB2HSV).reshape(-1, 3).astype(int)
+    grey = hsv[:, 1] < 50
+    h = np.zeros(34)
+    hb = np.minimum(hsv[~grey, 0] * 8 // 180, 7) * 4 + np.minimum((hsv[~grey, 1] - 50) * 4 // 206, 3)
+    np.add.at(h, hb, 1)
+    h[32] = np.sum(grey & (hsv[:, 2] < 128))
+    h[33] = np.sum(grey & (hsv[:, 2] >= 128))
+    return h / max(h.sum(), 1)
+
+
+class RgbdEstimator:
+    """The RGB method plus what the depth stage reuses: model surface samples, colour histograms, the
+    orientation set and the RGB method's renderer."""
+
+    def __init__(self, templates: TemplateSet, models: dict[int, Any], K: np.ndarray, width: int, height: int,
+                 settings: RgbdSettings | None = None) -> None:
+        self.s = settings = settings or RgbdSettings()
+        rgb_settings = settings.rgb
+        self.rgb = RgbEstimator(templates, models, K, width, height, rgb_settings)
+        if self.rgb.scene is None:  # the depth stage renders: the renderer exists even without refinement
+            from poseestimate.render import ModelScene
+
+            self.rgb.scene = ModelScene(models, self.rgb.K, width, height)
+        self.K = self.rgb.K
+        self.width, self.height = int(width), int(height)
+        self.diameter = self.rgb.diameter
+        self.samples: dict[int, SurfaceSamples] = {oid: sample_surface(m, 1500, seed=oid) for oid, m in models.items()}
+        self.hist = {oid: _hs_hist(s.colors) for oid, s in self.samples.items()}
+        self.rot = _rotations(settings.hyp_directions, settings.hyp_rolls)
+        self._rng_seed = 0
+
+    def close(self) -> None:
+        self.rgb.close()
+
+    # ---- the render at a pose and its agreement with the observed depth --------------------------------------
+    def _render(self, obj_id: int, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.rgb.scene.render(obj_id, T)
+
+    def _agreement(self, ren: np.ndarray, obs: np.ndarray) -> tuple[float, float, int]:
+        """(support, see-through, pixels): shares of the render's pixels with observed depth where it agrees and
+        where the observed surface lies behind the rendered one."""
+        m = (ren > 0) & (obs > 0)
+        n = int(m.sum())
+        if n == 0:
+            return 0.0, 1.0, 0
+        r, o = ren[m], obs[m]
+        tau = self.s.tau_m + self.s.tau_rel * r
+        return float(np.mean(np.abs(o - r) < tau)), float(np.mean(o > r + tau)), n
+
+    def _visible_points(self, T: np.ndarray, ren: np.ndarray) -> np.ndarray:
+        """Model-frame points of the render's pixels (at most ``icp_points``, evenly strided)."""
+        vs, us = np.nonzero(ren > 0)
+        step = max(1, len(us) // self.s.icp_points)
+        vs, us = vs[::step], us[::step]
+        z = ren[vs, us]
+        p = np.column_stack([(us - self.K[0, 2]) / self.K[0, 0] * z, (vs - self.K[1, 2]) / self.K[1, 1] * z, z])
+        return (p - T[:3, 3]) @ T[:3, :3]
+
+    # ---- one frame ------------------------------------------------------------------------------------------
+    def estimate(self, rgb: np.ndarray, depth: np.ndarray) -> list[FrameEstimate]:
+        """Detections in one RGB image (H, W, 3 uint8) with its depth (H, W, m; 0 = no measurement)."""
+        from scipy.spatial import cKDTree
+
+        P = point_map(depth, self.K)
+        N = normal_map(P)
+        valid = (depth > 0) & (np.linalg.norm(N, axis=2) > 0)
+        tgt_all, tgt_n_all = P[valid], N[valid]
+        tree = cKDTree(tgt_all) if len(tgt_all) else None
+        kept: list[FrameEstimate] = []
+        explained = np.zeros(depth.shape, bool)
+        for e in self.rgb.estimate(rgb):
+            if tree is None:
+                break
+            res = self._refine_checked(e.obj_id, e.T_co, depth, tree, tgt_all, tgt_n_all)
+            if res is None:
+                continue
+            T, ren, support = res
+            kept.append(FrameEstimate(e.obj_id, T, e.score, e.inliers))
+            explained |= ren > 0
+        kept = self.rgb._suppress(kept)
+        kept += self._depth_hypotheses(rgb, depth, P, N, valid, explained, {e.obj_id for e in kept})
+        kept = self.rgb._suppress(kept)
+        self.rgb._visibility(kept)
+        return kept
+
+    def _refine_checked(self, obj_id: int, T: np.ndarray, depth: np.ndarray, tree, tgt: np.ndarray,
+                        tgt_n: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """ICP from ``T`` (twice, re-rendering the visible points), then the depth check: ``(T, render depth,
+        support)`` or None when the pose disagrees with the observed depth."""
+        for _ in range(2):
+            ren = self._render(obj_id, T)[1]
+            if not (ren > 0).any():
+                return None
+            src = self._visible_points(T, ren)
+            r = icp_point_to_plane(src, T, tree, tgt, tgt_n)
+            # ICP that moves a pose far was led by another surface: keep the pose it started from
+            if np.isfinite(r.rmse) and np.linalg.norm(r.T[:3, 3] - T[:3, 3]) < 0.3 * self.diameter[obj_id]:
+                T = r.T
+        ren = self._render(obj_id, T)[1]
+        support, see, n = self._agreement(ren, depth)
+        if n < 20 or support < self.s.min_support or see > self.s.max_see_through:
+            return None
+        return T, ren, support
+
+    # ---- depth hypotheses -----------------------------------------------------------------------------------
+    def _table_plane(self, P: np.ndarray, valid: np.ndarray) -> np.ndarray:
+        """Pixels on the dominant plane (RANSAC, seeded), when it is large enough to be the table."""
+        pts = P[valid]
+        out = np.zeros(valid.shape, bool)
+        if len(pts) < 100:
+            return out
+        rng = np.random.default_rng(self._rng_seed)
+        sub = pts[rng.choice(len(pts), size=min(3000, len(pts)), replace=False)]
+        best, best_n = None, 0
+        for _ in range(150):
+            a, b, c = sub[rng.choice(len(sub), 3, replace=False)]
+            n = np.cross(b - a, c - a)
+            nn = np.linalg.norm(n)
+            if nn < 1e-9:
+                continue
+            n /= nn
+            k = int(np.sum(np.abs((sub - a) @ n) < self.s.plane_m))
+            if k > best_n:
+                best, best_n = (n, a), k
+        if best is None or best_n < self.s.plane_min_frac * len(sub):
+            return out
+        n, a = best
+        out[valid] = np.abs((pts - a) @ n) < self.s.plane_m
+        return out
+
+    def _segments(self, depth: np.ndarray, free: np.ndarray) -> list[np.ndarray]:
+        """Connected segments (pixel masks) of ``free``, split at depth edges, largest first."""
+        import cv2
+
+        z = depth
+        edge = np.zeros(z.shape, bool)
+        dzx = np.abs(np.diff(z, axis=1)) > self.s.edge_rel * np.maximum(z[:, 1:], z[:, :-1])
+        dzy = np.abs(np.diff(z, axis=0)) > self.s.edge_rel * np.maximum(z[1:], z[:-1])
+        edge[:, 1:] |= dzx
+        edge[:, :-1] |= dzx
+        edge[1:] |= dzy
+        edge[:-1] |= dzy
+        m = (free & ~edge).astype(np.uint8)
+        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=4)
+        order = [i for i in np.argsort(-stats[:, cv2.CC_STAT_AREA]) if i != 0
+                 and stats[i, cv2.CC_STAT_AREA] >= self.s.min_segment_px]
+        return [lab == i for i in order[:self.s.max_segments]]
+
+    def _depth_hypotheses(self, rgb: np.ndarray, depth: np.ndarray, P: np.ndarray, N: np.ndarray,
+                          valid: np.ndarray, explained: np.ndarray, found: set[int]) -> list[FrameEstimate]:
+        import cv2
+
+        explained = cv2.dilate(explained.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
+        free = valid & ~explained & ~self._table_plane(P, valid)
+        out: list[FrameEstimate] = []
+        found = set(found)
+        for seg in self._segments(depth, free):
+            h = self._hypothesis(rgb, depth, P, N, seg, found)
+            if h is not None:
+                out.append(h)
+                found.add(h.obj_id)
+        return out
+
+    def _hypothesis(self, rgb: np.ndarray, depth: np.ndarray, P: np.ndarray, N: np.ndarray, seg: np.ndarray,
+                    found: set[int]) -> FrameEstimate | None:
+        """The best model and pose for one unexplained segment, or None."""
+        from scipy.spatial import cKDTree
+
+        q, qn, qc = P[seg], N[seg], rgb[seg]
+        ext = float(np.linalg.norm(np.percentile(q, 98, axis=0) - np.percentile(q, 2, axis=0)))
+        cands = [oid for oid in self.samples if oid not in found and ext < 1.2 * self.diameter[oid]]
+        if not cands:
+            return None
+        hq = _hs_hist(qc)
+        cands.sort(key=lambda o: (-np.sum(np.sqrt(hq * self.hist[o])), o))
+        tree = cKDTree(q)
+        c = q.mean(axis=0)
+        best: tuple[float, int, np.ndarray, float] | None = None
+        for oid in cands[:self.s.hyp_models]:
+            for T in self._coarse(oid, q, qc, tree, c):
+                r = icp_point_to_plane(self._camera_facing(oid, T), T, tree, q, qn,
+                                       gates=(0.04, 0.02, 0.01, 0.006, 0.004, 0.004, 0.004))
+                if not np.isfinite(r.rmse):
+                    continue
+                ren_rgb, ren = self._render(oid, r.T)
+                support, see, n = self._agreement(ren, depth)
+                cover = float(np.mean(ren[seg] > 0))
+                if n < 20 or support < self.s.min_support or see > self.s.max_see_through or cover < self.s.min_cover:
+                    continue
+                m = ren > 0
+                col = float(np.mean(np.abs(ren_rgb[m].astype(float) - rgb[m].astype(float)))) / 255.0
+                fit = support * cover * (1.0 - col)
+                if best is None or fit > best[0]:
+                    best = (fit, oid, r.T, support)
+        if best is None:
+            return None
+        return FrameEstimate(best[1], best[2], float(self.s.hyp_score * best[3]), 0)
+
+    def _camera_facing(self, oid: int, T: np.ndarray) -> np.ndarray:
+        """The surface samples facing the camera at pose ``T`` (at most ``icp_points``; the objects are near
+        convex, so facing is nearly visible)."""
+        s = self.samples[oid]
+        ray = (s.pts @ T[:3, :3].T + T[:3, 3])
+        facing = np.sum((s.normals @ T[:3, :3].T) * ray, axis=1) < 0
+        p = s.pts[facing]
+        return p[::max(1, len(p) // self.s.icp_points)]
+
+    def _coarse(self, oid: int, q: np.ndarray, qc: np.ndarray, tree, c: np.ndarray) -> list[np.ndarray]:
+        """The ``hyp_icp`` best of the orientation set for model ``oid`` centred on the segment: distance of its
+        camera-facing samples to the segment's points (capped) plus their colour difference."""
+        s = self.samples[oid]
+        R = self.rot  # (k, 3, 3)
+        view = c / np.linalg.norm(c)
+        nc = np.einsum("kij,nj->kni", R, s.normals)  # normals in the camera, (k, n, 3)
+        facing = nc @ view < 0
+        sub = np.arange(0, len(s.pts), 6)
+        pc = np.einsum("kij,nj->kni", R, s.pts[sub])
+        f = facing[:, sub]
+        cnt = np.maximum(f.sum(axis=1), 1)
+        mean = np.sum(pc * f[..., None], axis=1) / cnt[:, None]
+        # the visible surface's centroid on the segment's centroid
+        pts = pc - mean[:, None, :] + c
+        d, j = tree.query(pts.reshape(-1, 3), distance_upper_bound=0.03)
+        d = np.where(np.isfinite(d), d, 0.03).reshape(len(R), -1)
+        j = np.minimum(j, len(q) - 1).reshape(len(R), -1)
+        dcol = np.abs(qc[j].astype(float) - s.colors[sub][None].astype(float)).mean(axis=2) / 255.0
+        cost = np.sum((d / 0.03 + dcol) * f, axis=1) / cnt
+        out = []
+        for k in np.argsort(cost, kind="stable")[:self.s.hyp_icp]:
+            T = np.eye(4)
+            T[:3, :3] = R[k]
+            T[:3, 3] = c - mean[k]
+            out.append(T)
+        return out
