@@ -47,7 +47,7 @@ class RgbdSettings:
     hyp_directions: int = 60  # orientations: view directions x in-plane turns
     hyp_rolls: int = 8
     hyp_icp: int = 6  # coarse orientations refined by ICP per model
-    hyp_render: int = 2  # refined ones rendered and checked per model
+    hyp_render: int = 3  # the best refined ones (of all models tried) rendered and checked
     min_cover: float = 0.5  # a hypothesis' render must cover this share of its segment
     hyp_score: float = 0.5  # depth hypotheses' score = this x support (below the RGB method's verified ones)
 
@@ -99,6 +99,7 @@ class RgbdEstimator:
         self.hist = {oid: _hs_hist(s.colors) for oid, s in self.samples.items()}
         self.rot = _rotations(settings.hyp_directions, settings.hyp_rolls)
         self._rng_seed = 0
+        self._rot_cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def close(self) -> None:
         self.rgb.close()
@@ -246,24 +247,27 @@ class RgbdEstimator:
         hq = _hs_hist(qc)
         cands.sort(key=lambda o: (-np.sum(np.sqrt(hq * self.hist[o])), o))
         tree = cKDTree(q)
-        c = q.mean(axis=0)
         best: tuple[float, int, np.ndarray, float] | None = None
+        refined = []
         for oid in cands[:self.s.hyp_models]:
-            for T in self._coarse(oid, q, qc, tree, c):
+            for T in self._coarse(oid, q, depth, rgb, seg):
                 r = icp_point_to_plane(self._camera_facing(oid, T), T, tree, q, qn,
                                        gates=(0.04, 0.02, 0.01, 0.006, 0.004, 0.004, 0.004))
-                if not np.isfinite(r.rmse):
-                    continue
-                ren_rgb, ren = self._render(oid, r.T)
-                support, see, n = self._agreement(ren, depth)
-                cover = float(np.mean(ren[seg] > 0))
-                if n < 20 or support < self.s.min_support or see > self.s.max_see_through or cover < self.s.min_cover:
-                    continue
-                m = ren > 0
-                col = float(np.mean(np.abs(ren_rgb[m].astype(float) - rgb[m].astype(float)))) / 255.0
-                fit = support * cover * (1.0 - col)
-                if best is None or fit > best[0]:
-                    best = (fit, oid, r.T, support)
+                if np.isfinite(r.rmse):
+                    refined.append((self._pose_cost(oid, r.T, depth, rgb, seg), oid, r.T))
+        refined.sort(key=lambda x: (x[0], x[1]))
+        best: tuple[float, int, np.ndarray, float] | None = None
+        for _cost, oid, T in refined[:self.s.hyp_render]:
+            ren_rgb, ren = self._render(oid, T)
+            support, see, n = self._agreement(ren, depth)
+            cover = float(np.mean(ren[seg] > 0))
+            if n < 20 or support < self.s.min_support or see > self.s.max_see_through or cover < self.s.min_cover:
+                continue
+            m = ren > 0
+            col = float(np.mean(np.abs(ren_rgb[m].astype(float) - rgb[m].astype(float)))) / 255.0
+            fit = support * cover * (1.0 - col)
+            if best is None or fit > best[0]:
+                best = (fit, oid, T, support)
         if best is None:
             return None
         return FrameEstimate(best[1], best[2], float(self.s.hyp_score * best[3]), 0)
@@ -277,30 +281,64 @@ class RgbdEstimator:
         p = s.pts[facing]
         return p[::max(1, len(p) // self.s.icp_points)]
 
-    def _coarse(self, oid: int, q: np.ndarray, qc: np.ndarray, tree, c: np.ndarray) -> list[np.ndarray]:
-        """The ``hyp_icp`` best of the orientation set for model ``oid`` centred on the segment: distance of its
-        camera-facing samples to the segment's points (capped) plus their colour difference."""
-        s = self.samples[oid]
-        R = self.rot  # (k, 3, 3)
+    def _rotated(self, oid: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The model's coarse samples (every 10th) turned by every orientation of the set: points and normals
+        (k, n, 3) float32 and colours (n, 3), computed once per model."""
+        if oid not in self._rot_cache:
+            s = self.samples[oid]
+            sub = np.arange(0, len(s.pts), 10)
+            R = self.rot.astype(np.float32)
+            self._rot_cache[oid] = (np.einsum("kij,nj->kni", R, s.pts[sub].astype(np.float32)),
+                                    np.einsum("kij,nj->kni", R, s.normals[sub].astype(np.float32)),
+                                    s.colors[sub].astype(np.float32))
+        return self._rot_cache[oid]
+
+    def _proj_cost(self, pc: np.ndarray, nc: np.ndarray, col: np.ndarray, t: np.ndarray, view: np.ndarray,
+                   depth: np.ndarray, rgb: np.ndarray, seg: np.ndarray) -> np.ndarray:
+        """Cost per pose (k) of camera-frame samples ``pc + t`` (k, n, 3): over the camera-facing ones, the
+        projected depth difference (capped at 3 cm, also where the pixel is off the segment) plus the colour
+        difference; a projective look-up, no nearest-neighbour search."""
+        facing = nc @ view.astype(np.float32) < 0
+        p = pc + t[:, None, :].astype(np.float32)
+        z = np.maximum(p[..., 2], 1e-3)
+        u = np.rint(p[..., 0] / z * self.K[0, 0] + self.K[0, 2]).astype(np.int32)
+        v = np.rint(p[..., 1] / z * self.K[1, 1] + self.K[1, 2]).astype(np.int32)
+        inside = (u >= 0) & (u < self.width) & (v >= 0) & (v < self.height)
+        u, v = np.clip(u, 0, self.width - 1), np.clip(v, 0, self.height - 1)
+        on = inside & seg[v, u]
+        dz = np.where(on, np.minimum(np.abs(depth[v, u] - z), 0.03), 0.03) / 0.03
+        dcol = np.abs(rgb[v, u].astype(np.float32) - col[None]).mean(axis=2) / 255.0
+        cost = dz + np.where(on, dcol, 1.0)
+        cnt = np.maximum(facing.sum(axis=1), 1)
+        return np.sum(cost * facing, axis=1) / cnt
+
+    def _coarse(self, oid: int, q: np.ndarray, depth: np.ndarray, rgb: np.ndarray, seg: np.ndarray
+                ) -> list[np.ndarray]:
+        """The ``hyp_icp`` best of the orientation set for model ``oid``, each with its camera-facing surface's
+        centroid on the segment's centroid (by :meth:`_proj_cost`)."""
+        pc, nc, col = self._rotated(oid)
+        c = q.mean(axis=0)
         view = c / np.linalg.norm(c)
-        nc = np.einsum("kij,nj->kni", R, s.normals)  # normals in the camera, (k, n, 3)
-        facing = nc @ view < 0
-        sub = np.arange(0, len(s.pts), 6)
-        pc = np.einsum("kij,nj->kni", R, s.pts[sub])
-        f = facing[:, sub]
-        cnt = np.maximum(f.sum(axis=1), 1)
-        mean = np.sum(pc * f[..., None], axis=1) / cnt[:, None]
-        # the visible surface's centroid on the segment's centroid
-        pts = pc - mean[:, None, :] + c
-        d, j = tree.query(pts.reshape(-1, 3), distance_upper_bound=0.03)
-        d = np.where(np.isfinite(d), d, 0.03).reshape(len(R), -1)
-        j = np.minimum(j, len(q) - 1).reshape(len(R), -1)
-        dcol = np.abs(qc[j].astype(float) - s.colors[sub][None].astype(float)).mean(axis=2) / 255.0
-        cost = np.sum((d / 0.03 + dcol) * f, axis=1) / cnt
+        facing = nc @ view.astype(np.float32) < 0
+        cnt = np.maximum(facing.sum(axis=1), 1)
+        mean = np.sum(pc * facing[..., None], axis=1) / cnt[:, None]
+        t = c - mean
+        cost = self._proj_cost(pc, nc, col, t, view, depth, rgb, seg)
         out = []
         for k in np.argsort(cost, kind="stable")[:self.s.hyp_icp]:
             T = np.eye(4)
-            T[:3, :3] = R[k]
-            T[:3, 3] = c - mean[k]
+            T[:3, :3] = self.rot[k]
+            T[:3, 3] = t[k]
             out.append(T)
         return out
+
+    def _pose_cost(self, oid: int, T: np.ndarray, depth: np.ndarray, rgb: np.ndarray, seg: np.ndarray) -> float:
+        """:meth:`_proj_cost` of one pose (all coarse samples)."""
+        s = self.samples[oid]
+        sub = np.arange(0, len(s.pts), 10)
+        R = T[:3, :3]
+        pc = (s.pts[sub] @ R.T)[None].astype(np.float32)
+        nc = (s.normals[sub] @ R.T)[None].astype(np.float32)
+        view = T[:3, 3] / np.linalg.norm(T[:3, 3])
+        return float(self._proj_cost(pc, nc, s.colors[sub].astype(np.float32), T[None, :3, 3], view, depth, rgb,
+                                     seg)[0])
