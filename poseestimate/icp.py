@@ -117,8 +117,13 @@ def icp_point_to_plane(src: np.ndarray, T: np.ndarray, tree, tgt: np.ndarray, tg
         pi, q, n = p[inl], tgt[j[inl]], tgt_n[j[inl]]
         A = np.hstack([np.cross(pi, n), n])
         b = np.sum((q - pi) * n, axis=1)
-        H = A.T @ A + 1e-9 * np.eye(6)
+        H = A.T @ A
+        # damped: a can or a flat face leaves directions unconstrained (turning about the axis, sliding in the
+        # plane), where an undamped step is arbitrary; those stay where the initial pose put them
+        H += np.diag(1e-3 * np.maximum(np.diag(H), 1e-9 * len(b))) + 1e-3 * np.trace(H) / 6 * np.eye(6)
         x = np.linalg.solve(H, A.T @ b)
+        x[:3] *= min(1.0, 0.3 / max(float(np.linalg.norm(x[:3])), 1e-12))
+        x[3:] *= min(1.0, gate / max(float(np.linalg.norm(x[3:])), 1e-12))
         T = _exp_se3(x) @ T
         r = b - A @ x
     rmse = float(np.sqrt(np.mean(r ** 2))) if len(r) else float("inf")

@@ -23,9 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from poseestimate.icp import SurfaceSamples, icp_point_to_plane, normal_map, point_map, sample_surface
+from poseestimate.hypotheses import HypothesisSearch
+from poseestimate.icp import icp_point_to_plane, normal_map, point_map
 from poseestimate.rgb import FrameEstimate, RgbEstimator, RgbSettings
-from poseestimate.templates import TemplateSet, look_at_T_co, sphere_directions
+from poseestimate.templates import TemplateSet
 
 
 @dataclass(frozen=True)
@@ -42,41 +43,14 @@ class RgbdSettings:
     plane_min_frac: float = 0.15  # the dominant plane is the table when it holds this share of the depth pixels
     edge_rel: float = 0.02  # neighbours further apart in depth than this share of the distance: a depth edge
     min_segment_px: int = 250  # smaller unexplained segments are left alone
-    max_segments: int = 6  # per frame, the largest first
+    max_segments: int = 8  # per frame, the largest first
     hyp_models: int = 3  # models tried per segment (the best by colour)
     hyp_directions: int = 60  # orientations: view directions x in-plane turns
     hyp_rolls: int = 8
-    hyp_icp: int = 6  # coarse orientations refined by ICP per model
-    hyp_render: int = 3  # the best refined ones (of all models tried) rendered and checked
+    hyp_icp: int = 4  # coarse orientations refined by ICP per model
+    hyp_render: int = 3  # of their 24 principal-axis turns each, the best by texture refined again
     min_cover: float = 0.5  # a hypothesis' render must cover this share of its segment
     hyp_score: float = 0.5  # depth hypotheses' score = this x support (below the RGB method's verified ones)
-
-
-def _rotations(n_dir: int, n_roll: int) -> np.ndarray:
-    """(n_dir * n_roll, 3, 3) object orientations in the camera: Fibonacci view directions x in-plane turns."""
-    out = []
-    for d in sphere_directions(n_dir):
-        R0 = look_at_T_co(d, 1.0)[:3, :3]
-        for k in range(n_roll):
-            a = 2 * np.pi * k / n_roll
-            c, s = np.cos(a), np.sin(a)
-            out.append(np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ R0)
-    return np.array(out)
-
-
-def _hs_hist(rgb_px: np.ndarray) -> np.ndarray:
-    """Normalised hue-saturation histogram (8 x 4) of (n, 3) uint8 RGB pixels; value-only pixels (grey, white,
-    black) in 2 more bins, so labels and lids count too."""
-    import cv2
-
-    hsv = cv2.cvtColor(rgb_px.reshape(-1, 1, 3).astype(np.uint8), cv2.COLOR_RGB2HSV).reshape(-1, 3).astype(int)
-    grey = hsv[:, 1] < 50
-    h = np.zeros(34)
-    hb = np.minimum(hsv[~grey, 0] * 8 // 180, 7) * 4 + np.minimum((hsv[~grey, 1] - 50) * 4 // 206, 3)
-    np.add.at(h, hb, 1)
-    h[32] = np.sum(grey & (hsv[:, 2] < 128))
-    h[33] = np.sum(grey & (hsv[:, 2] >= 128))
-    return h / max(h.sum(), 1)
 
 
 class RgbdEstimator:
@@ -95,11 +69,8 @@ class RgbdEstimator:
         self.K = self.rgb.K
         self.width, self.height = int(width), int(height)
         self.diameter = self.rgb.diameter
-        self.samples: dict[int, SurfaceSamples] = {oid: sample_surface(m, 1500, seed=oid) for oid, m in models.items()}
-        self.hist = {oid: _hs_hist(s.colors) for oid, s in self.samples.items()}
-        self.rot = _rotations(settings.hyp_directions, settings.hyp_rolls)
+        self.search = HypothesisSearch(models, self.K, self.width, self.height, settings)
         self._rng_seed = 0
-        self._rot_cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def close(self) -> None:
         self.rgb.close()
@@ -169,10 +140,15 @@ class RgbdEstimator:
             if np.isfinite(r.rmse) and np.linalg.norm(r.T[:3, 3] - T[:3, 3]) < 0.3 * self.diameter[obj_id]:
                 T = r.T
         ren = self._render(obj_id, T)[1]
+        support = self._check(ren, depth)
+        return None if support is None else (T, ren, support)
+
+    def _check(self, ren: np.ndarray, depth: np.ndarray) -> float | None:
+        """The depth check of a render: its support, or None when it fails."""
         support, see, n = self._agreement(ren, depth)
         if n < 20 or support < self.s.min_support or see > self.s.max_see_through:
             return None
-        return T, ren, support
+        return support
 
     # ---- depth hypotheses -----------------------------------------------------------------------------------
     def _table_plane(self, P: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -228,117 +204,8 @@ class RgbdEstimator:
         out: list[FrameEstimate] = []
         found = set(found)
         for seg in self._segments(depth, free):
-            h = self._hypothesis(rgb, depth, P, N, seg, found)
+            h = self.search.best(rgb, depth, P, N, seg, found, self._render, self._check)
             if h is not None:
                 out.append(h)
                 found.add(h.obj_id)
         return out
-
-    def _hypothesis(self, rgb: np.ndarray, depth: np.ndarray, P: np.ndarray, N: np.ndarray, seg: np.ndarray,
-                    found: set[int]) -> FrameEstimate | None:
-        """The best model and pose for one unexplained segment, or None."""
-        from scipy.spatial import cKDTree
-
-        q, qn, qc = P[seg], N[seg], rgb[seg]
-        ext = float(np.linalg.norm(np.percentile(q, 98, axis=0) - np.percentile(q, 2, axis=0)))
-        cands = [oid for oid in self.samples if oid not in found and ext < 1.2 * self.diameter[oid]]
-        if not cands:
-            return None
-        hq = _hs_hist(qc)
-        cands.sort(key=lambda o: (-np.sum(np.sqrt(hq * self.hist[o])), o))
-        tree = cKDTree(q)
-        best: tuple[float, int, np.ndarray, float] | None = None
-        refined = []
-        for oid in cands[:self.s.hyp_models]:
-            for T in self._coarse(oid, q, depth, rgb, seg):
-                r = icp_point_to_plane(self._camera_facing(oid, T), T, tree, q, qn,
-                                       gates=(0.04, 0.02, 0.01, 0.006, 0.004, 0.004, 0.004))
-                if np.isfinite(r.rmse):
-                    refined.append((self._pose_cost(oid, r.T, depth, rgb, seg), oid, r.T))
-        refined.sort(key=lambda x: (x[0], x[1]))
-        best: tuple[float, int, np.ndarray, float] | None = None
-        for _cost, oid, T in refined[:self.s.hyp_render]:
-            ren_rgb, ren = self._render(oid, T)
-            support, see, n = self._agreement(ren, depth)
-            cover = float(np.mean(ren[seg] > 0))
-            if n < 20 or support < self.s.min_support or see > self.s.max_see_through or cover < self.s.min_cover:
-                continue
-            m = ren > 0
-            col = float(np.mean(np.abs(ren_rgb[m].astype(float) - rgb[m].astype(float)))) / 255.0
-            fit = support * cover * (1.0 - col)
-            if best is None or fit > best[0]:
-                best = (fit, oid, T, support)
-        if best is None:
-            return None
-        return FrameEstimate(best[1], best[2], float(self.s.hyp_score * best[3]), 0)
-
-    def _camera_facing(self, oid: int, T: np.ndarray) -> np.ndarray:
-        """The surface samples facing the camera at pose ``T`` (at most ``icp_points``; the objects are near
-        convex, so facing is nearly visible)."""
-        s = self.samples[oid]
-        ray = (s.pts @ T[:3, :3].T + T[:3, 3])
-        facing = np.sum((s.normals @ T[:3, :3].T) * ray, axis=1) < 0
-        p = s.pts[facing]
-        return p[::max(1, len(p) // self.s.icp_points)]
-
-    def _rotated(self, oid: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The model's coarse samples (every 10th) turned by every orientation of the set: points and normals
-        (k, n, 3) float32 and colours (n, 3), computed once per model."""
-        if oid not in self._rot_cache:
-            s = self.samples[oid]
-            sub = np.arange(0, len(s.pts), 10)
-            R = self.rot.astype(np.float32)
-            self._rot_cache[oid] = (np.einsum("kij,nj->kni", R, s.pts[sub].astype(np.float32)),
-                                    np.einsum("kij,nj->kni", R, s.normals[sub].astype(np.float32)),
-                                    s.colors[sub].astype(np.float32))
-        return self._rot_cache[oid]
-
-    def _proj_cost(self, pc: np.ndarray, nc: np.ndarray, col: np.ndarray, t: np.ndarray, view: np.ndarray,
-                   depth: np.ndarray, rgb: np.ndarray, seg: np.ndarray) -> np.ndarray:
-        """Cost per pose (k) of camera-frame samples ``pc + t`` (k, n, 3): over the camera-facing ones, the
-        projected depth difference (capped at 3 cm, also where the pixel is off the segment) plus the colour
-        difference; a projective look-up, no nearest-neighbour search."""
-        facing = nc @ view.astype(np.float32) < 0
-        p = pc + t[:, None, :].astype(np.float32)
-        z = np.maximum(p[..., 2], 1e-3)
-        u = np.rint(p[..., 0] / z * self.K[0, 0] + self.K[0, 2]).astype(np.int32)
-        v = np.rint(p[..., 1] / z * self.K[1, 1] + self.K[1, 2]).astype(np.int32)
-        inside = (u >= 0) & (u < self.width) & (v >= 0) & (v < self.height)
-        u, v = np.clip(u, 0, self.width - 1), np.clip(v, 0, self.height - 1)
-        on = inside & seg[v, u]
-        dz = np.where(on, np.minimum(np.abs(depth[v, u] - z), 0.03), 0.03) / 0.03
-        dcol = np.abs(rgb[v, u].astype(np.float32) - col[None]).mean(axis=2) / 255.0
-        cost = dz + np.where(on, dcol, 1.0)
-        cnt = np.maximum(facing.sum(axis=1), 1)
-        return np.sum(cost * facing, axis=1) / cnt
-
-    def _coarse(self, oid: int, q: np.ndarray, depth: np.ndarray, rgb: np.ndarray, seg: np.ndarray
-                ) -> list[np.ndarray]:
-        """The ``hyp_icp`` best of the orientation set for model ``oid``, each with its camera-facing surface's
-        centroid on the segment's centroid (by :meth:`_proj_cost`)."""
-        pc, nc, col = self._rotated(oid)
-        c = q.mean(axis=0)
-        view = c / np.linalg.norm(c)
-        facing = nc @ view.astype(np.float32) < 0
-        cnt = np.maximum(facing.sum(axis=1), 1)
-        mean = np.sum(pc * facing[..., None], axis=1) / cnt[:, None]
-        t = c - mean
-        cost = self._proj_cost(pc, nc, col, t, view, depth, rgb, seg)
-        out = []
-        for k in np.argsort(cost, kind="stable")[:self.s.hyp_icp]:
-            T = np.eye(4)
-            T[:3, :3] = self.rot[k]
-            T[:3, 3] = t[k]
-            out.append(T)
-        return out
-
-    def _pose_cost(self, oid: int, T: np.ndarray, depth: np.ndarray, rgb: np.ndarray, seg: np.ndarray) -> float:
-        """:meth:`_proj_cost` of one pose (all coarse samples)."""
-        s = self.samples[oid]
-        sub = np.arange(0, len(s.pts), 10)
-        R = T[:3, :3]
-        pc = (s.pts[sub] @ R.T)[None].astype(np.float32)
-        nc = (s.normals[sub] @ R.T)[None].astype(np.float32)
-        view = T[:3, 3] / np.linalg.norm(T[:3, 3])
-        return float(self._proj_cost(pc, nc, s.colors[sub].astype(np.float32), T[None, :3, 3], view, depth, rgb,
-                                     seg)[0])
