@@ -27,7 +27,7 @@ from poseestimate.rgb import FrameEstimate
 from poseestimate.templates import look_at_T_co, sphere_directions
 
 _CAP_M = 0.03  # depth differences are capped here (an occluded or missing sample costs as much as a far one)
-_GATES = (0.04, 0.02, 0.01, 0.006, 0.004, 0.004, 0.004)
+_GATES = (0.04, 0.02, 0.01, 0.006, 0.004)
 
 
 def orientation_set(n_dir: int, n_roll: int) -> np.ndarray:
@@ -116,16 +116,16 @@ class HypothesisSearch:
         """Cost per pose (k, 4, 4), all surface samples: capped depth difference of the camera-facing ones plus
         (1 - NCC) / 2 of their texture grey against the image grey where they land on the segment."""
         s = self.samples[oid]
-        R, t = Ts[:, :3, :3], Ts[:, :3, 3]
-        p = np.einsum("kij,nj->kni", R, s.pts) + t[:, None, :]
-        n = np.einsum("kij,nj->kni", R, s.normals)
+        Rt = Ts[:, :3, :3].transpose(0, 2, 1)
+        p = s.pts[::2] @ Rt + Ts[:, None, :3, 3]  # (k, n, 3) by batched matmul (einsum is several times slower)
+        n = s.normals[::2] @ Rt
         facing = np.sum(n * p, axis=2) < 0
         u, v, z, inside = self._project(p)
         on = inside & seg[v, u] & facing
         dz = np.where(on, np.minimum(np.abs(depth[v, u] - z), _CAP_M), _CAP_M) / _CAP_M
         cnt = np.maximum(facing.sum(axis=1), 1)
         geo = np.sum(dz * facing, axis=1) / cnt
-        a = np.broadcast_to(s.colors.astype(np.float32).mean(axis=1), on.shape)
+        a = np.broadcast_to(s.colors[::2].astype(np.float32).mean(axis=1), on.shape)
         b = grey[v, u]
         w = on.astype(np.float32)
         m = np.maximum(w.sum(axis=1), 1)[:, None]
@@ -141,9 +141,8 @@ class HypothesisSearch:
         if oid not in self._rot_cache:
             s = self.samples[oid]
             sub = np.arange(0, len(s.pts), 10)
-            R = self.rot.astype(np.float32)
-            self._rot_cache[oid] = (np.einsum("kij,nj->kni", R, s.pts[sub].astype(np.float32)),
-                                    np.einsum("kij,nj->kni", R, s.normals[sub].astype(np.float32)),
+            Rt = self.rot.astype(np.float32).transpose(0, 2, 1)
+            self._rot_cache[oid] = (s.pts[sub].astype(np.float32) @ Rt, s.normals[sub].astype(np.float32) @ Rt,
                                     s.colors[sub].astype(np.float32))
         return self._rot_cache[oid]
 
@@ -171,7 +170,7 @@ class HypothesisSearch:
         ray = s.pts @ T[:3, :3].T + T[:3, 3]
         facing = np.sum((s.normals @ T[:3, :3].T) * ray, axis=1) < 0
         p = s.pts[facing]
-        return p[::max(1, len(p) // self.s.icp_points)]
+        return p[::max(1, len(p) // self.s.hyp_icp_points)]
 
     def _variants(self, oid: int, T: np.ndarray) -> np.ndarray:
         """``T`` turned by the 24 rotations of the model's principal-axis frame about the samples' centroid."""
@@ -230,6 +229,8 @@ class HypothesisSearch:
         grey = rgb.astype(np.float32).mean(axis=2)
         best: tuple[float, int, np.ndarray, float] | None = None
         for oid in cands[:self.s.hyp_models]:
+            if sim[oid] < self.s.hyp_sim_frac * sim[cands[0]]:  # a far worse colour match is not worth a search
+                break
             res = self._search_model(oid, c, tree, q, qn, depth, rgb, grey, seg)
             if res is None:
                 continue
@@ -242,6 +243,6 @@ class HypothesisSearch:
             fit = support * cover * sim[oid] * max(1.0 - tex, 0.0)
             if best is None or fit > best[0]:
                 best = (fit, oid, T, support)
-        if best is None:
+        if best is None or best[0] < self.s.min_fit:
             return None
-        return FrameEstimate(best[1], best[2], float(self.s.hyp_score * best[3]), 0)
+        return FrameEstimate(best[1], best[2], float(self.s.hyp_score * best[0]), 0)

@@ -45,12 +45,15 @@ class RgbdSettings:
     min_segment_px: int = 250  # smaller unexplained segments are left alone
     max_segments: int = 8  # per frame, the largest first
     hyp_models: int = 3  # models tried per segment (the best by colour)
+    hyp_sim_frac: float = 0.75  # ... those whose colour similarity is at least this share of the best one's
+    hyp_icp_points: int = 250  # model points per ICP of a hypothesis
     hyp_directions: int = 60  # orientations: view directions x in-plane turns
     hyp_rolls: int = 8
     hyp_icp: int = 4  # coarse orientations refined by ICP per model
     hyp_render: int = 3  # of their 24 principal-axis turns each, the best by texture refined again
     min_cover: float = 0.5  # a hypothesis' render must cover this share of its segment
-    hyp_score: float = 0.5  # depth hypotheses' score = this x support (below the RGB method's verified ones)
+    min_fit: float = 0.2  # a hypothesis fitting worse is dropped (chosen on tuning scenes 0-2)
+    hyp_score: float = 0.5  # depth hypotheses: score = this x their fit (below the RGB method's verified ones)
 
 
 class RgbdEstimator:
