@@ -27,7 +27,7 @@ from poseestimate.rgb import FrameEstimate
 from poseestimate.templates import look_at_T_co, sphere_directions
 
 _CAP_M = 0.03  # depth differences are capped here (an occluded or missing sample costs as much as a far one)
-_GATES = (0.04, 0.02, 0.01, 0.006, 0.004)
+_GATES = (0.04, 0.03, 0.02, 0.012, 0.008, 0.005, 0.004)
 
 
 def orientation_set(n_dir: int, n_roll: int) -> np.ndarray:
@@ -121,10 +121,15 @@ class HypothesisSearch:
         n = s.normals[::2] @ Rt
         facing = np.sum(n * p, axis=2) < 0
         u, v, z, inside = self._project(p)
-        on = inside & seg[v, u] & facing
-        dz = np.where(on, np.minimum(np.abs(depth[v, u] - z), _CAP_M), _CAP_M) / _CAP_M
+        obs = depth[v, u]
+        # against the whole depth image: a sample hidden by a nearer surface is neutral, one where the depth sees
+        # a farther surface (or nothing) costs the cap, as a sample off the object would
+        hidden = inside & (obs > 0) & (obs < z - _CAP_M)
+        dz = np.where(inside & (obs > 0), np.minimum(np.abs(obs - z), _CAP_M), _CAP_M) / _CAP_M
+        dz = np.where(hidden, 0.5, dz)
         cnt = np.maximum(facing.sum(axis=1), 1)
         geo = np.sum(dz * facing, axis=1) / cnt
+        on = inside & facing & (np.abs(obs - z) < 0.01)
         a = np.broadcast_to(s.colors[::2].astype(np.float32).mean(axis=1), on.shape)
         b = grey[v, u]
         w = on.astype(np.float32)
@@ -159,16 +164,23 @@ class HypothesisSearch:
         for k in np.argsort(cost, kind="stable")[:self.s.hyp_icp]:
             T = np.eye(4)
             T[:3, :3] = self.rot[k]
-            T[:3, 3] = t[k]
+            # the visible part of the segment is not the model's whole camera-facing side: slide along the
+            # viewing ray until the samples' median depth matches the observed one
+            u, v, z, inside = self._project(pc[k] + t[k])
+            ok = facing[k] & inside & seg[v, u]
+            shift = float(np.median(depth[v[ok], u[ok]] - z[ok])) if ok.sum() >= 5 else 0.0
+            T[:3, 3] = t[k] + view * shift / max(float(view[2]), 1e-3)
             out.append(T)
         return out
 
-    def _camera_facing(self, oid: int, T: np.ndarray) -> np.ndarray:
-        """The surface samples facing the camera at pose ``T`` (at most ``icp_points``; the objects are near
-        convex, so facing is nearly visible)."""
+    def _camera_facing(self, oid: int, T: np.ndarray, seg: np.ndarray) -> np.ndarray:
+        """The surface samples facing the camera at pose ``T`` that land on the segment (at most
+        ``hyp_icp_points``; the objects are near convex, so facing is nearly visible): the others have no
+        counterpart among the segment's points and would pull the pose towards wrong ones."""
         s = self.samples[oid]
         ray = s.pts @ T[:3, :3].T + T[:3, 3]
-        facing = np.sum((s.normals @ T[:3, :3].T) * ray, axis=1) < 0
+        u, v, _, inside = self._project(ray)
+        facing = (np.sum((s.normals @ T[:3, :3].T) * ray, axis=1) < 0) & inside & seg[v, u]
         p = s.pts[facing]
         return p[::max(1, len(p) // self.s.hyp_icp_points)]
 
@@ -182,8 +194,12 @@ class HypothesisSearch:
             out[i, :3, 3] = T[:3, :3] @ (c - Rg @ c) + T[:3, 3]
         return out
 
-    def _icp(self, oid: int, T: np.ndarray, tree, q: np.ndarray, qn: np.ndarray) -> np.ndarray | None:
-        r = icp_point_to_plane(self._camera_facing(oid, T), T, tree, q, qn, gates=_GATES)
+    def _icp(self, oid: int, T: np.ndarray, tree, q: np.ndarray, qn: np.ndarray, seg: np.ndarray
+             ) -> np.ndarray | None:
+        src = self._camera_facing(oid, T, seg)
+        if len(src) < 10:
+            return None
+        r = icp_point_to_plane(src, T, tree, q, qn, gates=_GATES)
         return r.T if np.isfinite(r.rmse) else None
 
     def _search_model(self, oid: int, c: np.ndarray, tree, q: np.ndarray, qn: np.ndarray, depth: np.ndarray,
@@ -191,7 +207,7 @@ class HypothesisSearch:
         """The best pose of model ``oid`` for the segment and its texture cost."""
         cands = []
         for T in self._coarse(oid, c, depth, rgb, seg):
-            T1 = self._icp(oid, T, tree, q, qn)
+            T1 = self._icp(oid, T, tree, q, qn, seg)
             if T1 is not None:
                 cands.append(self._variants(oid, T1))
         if not cands:
@@ -200,7 +216,7 @@ class HypothesisSearch:
         cost = self._texture_cost(oid, Ts, depth, grey, seg)
         best = None
         for k in np.argsort(cost, kind="stable")[:self.s.hyp_render]:
-            T2 = self._icp(oid, Ts[k], tree, q, qn)
+            T2 = self._icp(oid, Ts[k], tree, q, qn, seg)
             if T2 is None:
                 continue
             c2 = float(self._texture_cost(oid, T2[None], depth, grey, seg)[0])

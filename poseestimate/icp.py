@@ -115,7 +115,10 @@ def icp_point_to_plane(src: np.ndarray, T: np.ndarray, tree, tgt: np.ndarray, tg
         if inl.sum() < 6:
             return IcpResult(T, float("inf"), float(inl.mean()) if len(inl) else 0.0, int(inl.sum()))
         pi, q, n = p[inl], tgt[j[inl]], tgt_n[j[inl]]
-        A = np.hstack([np.cross(pi, n), n])
+        # rotation about the points' centroid, not the camera: damping and step caps then act on the object's
+        # turn alone (about the camera, a small turn is also a large shift)
+        c = pi.mean(axis=0)
+        A = np.hstack([np.cross(pi - c, n), n])
         b = np.sum((q - pi) * n, axis=1)
         H = A.T @ A
         # damped: a can or a flat face leaves directions unconstrained (turning about the axis, sliding in the
@@ -124,7 +127,9 @@ def icp_point_to_plane(src: np.ndarray, T: np.ndarray, tree, tgt: np.ndarray, tg
         x = np.linalg.solve(H, A.T @ b)
         x[:3] *= min(1.0, 0.3 / max(float(np.linalg.norm(x[:3])), 1e-12))
         x[3:] *= min(1.0, gate / max(float(np.linalg.norm(x[3:])), 1e-12))
-        T = _exp_se3(x) @ T
-        r = b - A @ x
+        D = _exp_se3(x)
+        D[:3, 3] += c - D[:3, :3] @ c
+        T = D @ T
+        r = b - A @ x  # the point-to-plane residual (what rmse reports)
     rmse = float(np.sqrt(np.mean(r ** 2))) if len(r) else float("inf")
     return IcpResult(T, rmse, float(inl.mean()), int(inl.sum()))
