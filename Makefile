@@ -4,7 +4,7 @@ SEED ?=
 WORKERS ?= 2
 DATA ?= data
 
-.PHONY: install test test-perf test-all demo datasets static dynamic measurements experiments authors-oracle bench lint \
+.PHONY: install test test-perf test-all demo datasets datasets-noisy static dynamic measurements experiments authors-oracle bench lint \
 	assets clean docs
 
 install:
@@ -36,6 +36,13 @@ dynamic: install
 	LP_NUM_THREADS=1 $(PY) -m synth generate synth_hope_dynamic --out $(DATA)/SynthHOPEDynamic \
 		$(if $(SEED),--seed $(SEED)) --workers $(WORKERS)
 	$(PY) -m synth validate $(DATA)/SynthHOPEDynamic --workers $(WORKERS)
+
+# The same datasets through an imperfect camera (scene.sensor: RGB and RealSense-like depth noise)
+datasets-noisy: install
+	@for d in static dynamic; do n=$$(echo $$d | sed 's/^./\U&/'); \
+		LP_NUM_THREADS=1 $(PY) -m synth generate synth_hope_$${d}_noisy --out $(DATA)/SynthHOPE$${n}Noisy \
+			$(if $(SEED),--seed $(SEED)) --workers $(WORKERS) || exit $$?; \
+		$(PY) -m synth validate $(DATA)/SynthHOPE$${n}Noisy --workers $(WORKERS) || exit $$?; done
 
 MEAS := $(DATA)/measurements
 

@@ -283,6 +283,33 @@ class RenderConfig:
 
 
 @config_model
+class SensorConfig:
+    """An imperfect camera (``synth.camera_noise``), off by default (the paper's datasets: a perfect camera).
+    RGB: per-frame exposure gain (log-normal, ``exposure_jitter`` std of its log) and white balance (per-channel,
+    ``white_balance_jitter``), then shot noise (variance ``shot_noise`` x signal, 8-bit units) and read noise.
+    Depth like an active-stereo RealSense D435: disparity ``focal_px x baseline_m / z`` with noise
+    ``disparity_sigma_px`` (depth sigma ~ z^2: ~4 mm at 1 m with the defaults) quantised to
+    ``disparity_step_px``; holes near depth edges (jumps over ``edge_rel`` of the distance, ``edge_px`` wide,
+    each pixel with ``edge_hole_prob``) and on dark surfaces (grey below ``dark_level``, ``dark_hole_prob``).
+    Drawn per frame from the dataset seed, scene and frame."""
+
+    enabled: Bool = False
+    exposure_jitter: Float = Field(0.15, ge=0.0, le=2.0)
+    white_balance_jitter: Float = Field(0.05, ge=0.0, le=1.0)
+    shot_noise: Float = Field(0.25, ge=0.0, le=50.0, description="variance per unit of signal (8-bit units)")
+    read_noise: Float = Field(1.5, ge=0.0, le=50.0, description="std, 8-bit units")
+    focal_px: Float = Field(385.0, ge=1.0, le=1e5, description="the depth camera's focal length, px")
+    baseline_m: Float = Field(0.05, ge=0.001, le=1.0, description="stereo baseline, m")
+    disparity_sigma_px: Float = Field(0.08, ge=0.0, le=5.0)
+    disparity_step_px: Float = Field(0.03125, ge=0.0, le=1.0, description="1/32 px; 0: not quantised")
+    edge_rel: Float = Field(0.03, ge=0.0, le=1.0)
+    edge_px: Int = Field(2, ge=0, le=20)
+    edge_hole_prob: Float = Field(0.6, ge=0.0, le=1.0)
+    dark_level: Float = Field(25.0, ge=0.0, le=255.0, description="grey level (0-255) of the clean render")
+    dark_hole_prob: Float = Field(0.7, ge=0.0, le=1.0)
+
+
+@config_model
 class SceneConfig:
     """One scene: its length, objects, camera and appearance."""
 
@@ -295,6 +322,7 @@ class SceneConfig:
     occluders: OccluderConfig = Field(default_factory=OccluderConfig)
     lighting: LightingConfig = Field(default_factory=LightingConfig)
     textures: TexturesConfig = Field(default_factory=TexturesConfig)
+    sensor: SensorConfig = Field(default_factory=SensorConfig)
 
     @model_validator(mode="after")
     def _occluders_appear(self) -> SceneConfig:
@@ -360,5 +388,9 @@ def resolve_paths(cfg: DatasetConfig, base: Path) -> DatasetConfig:
 
 
 def config_to_dict(cfg: DatasetConfig) -> dict:
-    """Plain data of a dataset config (as dataset_config.yaml and the fingerprint store it)."""
-    return to_dict(cfg)
+    """Plain data of a dataset config (as dataset_config.yaml and the fingerprint store it). A perfect camera
+    (``scene.sensor`` at its defaults) is left out, so datasets without one keep their files byte for byte."""
+    d = to_dict(cfg)
+    if cfg.scene.sensor == SensorConfig():
+        d["scene"].pop("sensor", None)
+    return d

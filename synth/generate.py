@@ -130,6 +130,8 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                 saturated = saturated if saturated.any() else None
                 depth_png = depth_to_png(depth, scale)
                 depth_q = depth_png.astype(np.float64) * (scale / 1000.0)
+                if sc.sensor.enabled:  # what the camera records; the ground truth stays the true geometry's
+                    rgb, depth_png = _sensor(cfg, plan.scene_id, k, rgb, depth, scale)
                 scene_dist = depth_q * rays
                 T_cw = invert(T_wc)
                 frame_gt, frame_info = [], []
@@ -174,6 +176,17 @@ def _boxes_at(plan: ScenePlan, k: int, T_wb: np.ndarray | None = None) -> list[n
         return []
     poses = plan.T_wb[k] if T_wb is None else T_wb
     return [poses[j] if plan.box_present[k, j] else None for j in range(len(plan.boxes))]
+
+
+def _sensor(cfg: DatasetConfig, scene_id: int, k: int, rgb: np.ndarray, depth: np.ndarray, scale: float
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Frame ``k`` as the imperfect camera of ``scene.sensor`` records it: noisy RGB and depth PNG."""
+    from synth.camera_noise import frame_rng, noisy_depth, noisy_rgb
+
+    rng = frame_rng(cfg.seed, scene_id, k)
+    sensor = cfg.scene.sensor
+    noisy_d = noisy_depth(np.where(np.isfinite(depth), depth, 0.0), rgb, sensor, rng)
+    return noisy_rgb(rgb, sensor, rng), depth_to_png(noisy_d, scale)
 
 
 def _blurred_rgb(built, renderer, plan: ScenePlan, k: int) -> np.ndarray:

@@ -15,7 +15,7 @@ from synth.config import load_config
 def test_bundled_configs_live_inside_the_synth_package():
     assert CONFIGS_DIR == Path(synth.__file__).parent / "configs"
     assert config_names() == ["custom_scene", "demo_dynamic", "demo_static", "synth_hope_dynamic",
-                              "synth_hope_static"]
+                              "synth_hope_dynamic_noisy", "synth_hope_static", "synth_hope_static_noisy"]
 
 
 @pytest.mark.parametrize("name", config_names())
