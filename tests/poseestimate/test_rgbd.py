@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from posebop.geometry import relative_rotation_angle
+from posecore.geometry import relative_rotation_angle
 from posebop.images import read_depth, read_rgb
 from posebop.results import read_results
 from posebop.scene import read_camera_json, read_scene_camera, read_scene_gt
