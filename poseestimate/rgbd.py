@@ -9,11 +9,9 @@ Per frame:
    observed depth must agree (support) and must not lie behind the rendered surface (a see-through: the object
    cannot be there). Poses that fail are dropped.
 3. Depth segments left unexplained: valid depth pixels off the dominant plane (the table, by RANSAC), outside the
-   kept estimates' renders, split at depth edges into connected segments. For each segment the models not found
-   yet whose size fits are ranked by colour (hue-saturation histograms); for the best few, a fixed set of
-   orientations is scored coarsely (the model's camera-facing surface samples, centred on the segment: distance
-   to the segment's points and colour difference), the best few are refined by ICP against the segment, and the
-   winner is rendered and checked as in step 2 (plus: the render must cover most of the segment).
+   kept estimates' renders, split at depth edges into connected segments; each gets the best depth hypothesis
+   of :mod:`poseestimate.hypotheses` (model by colour, orientation search, ICP, texture, the depth check of
+   step 2), kept when it fits well enough (``min_fit``).
 """
 
 from __future__ import annotations
@@ -57,8 +55,8 @@ class RgbdSettings:
 
 
 class RgbdEstimator:
-    """The RGB method plus what the depth stage reuses: model surface samples, colour histograms, the
-    orientation set and the RGB method's renderer."""
+    """The RGB method plus what the depth stage reuses: the hypothesis search (model samples, colour
+    histograms, orientations) and the RGB method's renderer."""
 
     def __init__(self, templates: TemplateSet, models: dict[int, Any], K: np.ndarray, width: int, height: int,
                  settings: RgbdSettings | None = None) -> None:
@@ -73,7 +71,7 @@ class RgbdEstimator:
         self.width, self.height = int(width), int(height)
         self.diameter = self.rgb.diameter
         self.search = HypothesisSearch(models, self.K, self.width, self.height, settings)
-        self._rng_seed = 0
+        self._rng_seed = 0  # the table plane's RANSAC: every frame draws the same way, so runs repeat exactly
 
     def close(self) -> None:
         self.rgb.close()
@@ -120,7 +118,7 @@ class RgbdEstimator:
             res = self._refine_checked(e.obj_id, e.T_co, depth, tree, tgt_all, tgt_n_all)
             if res is None:
                 continue
-            T, ren, support = res
+            T, ren, _ = res
             kept.append(FrameEstimate(e.obj_id, T, e.score, e.inliers))
             explained |= ren > 0
         kept = self.rgb._suppress(kept)

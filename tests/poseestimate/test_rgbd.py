@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from posecore.geometry import relative_rotation_angle
 from posebop.images import read_depth, read_rgb
 from posebop.results import read_results
 from posebop.scene import read_camera_json, read_scene_camera, read_scene_gt
+from posecore.geometry import relative_rotation_angle
 from poseestimate.cli import main as estimate_main
 from poseestimate.icp import icp_point_to_plane, normal_map, point_map
 from poseestimate.templates import TemplateSettings, build_templates, load_templates, save_templates
