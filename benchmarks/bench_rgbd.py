@@ -32,7 +32,7 @@ def main() -> None:
     from poseestimate.rgb import RgbEstimator
     from poseestimate.rgbd import RgbdEstimator
     from poseestimate.templates import load_templates
-    from synth.objects.library import load_models
+    from poserender.library import load_models
 
     layout = DatasetLayout(args.dataset)
     cam = read_camera_json(layout.camera_json)

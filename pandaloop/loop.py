@@ -27,6 +27,7 @@ from pandaloop.reference import limit_rate, select_index
 from pandaloop.strategies import STRATEGIES
 from posecore.errors import ConfigError, UserError
 from posecore.geometry import invert, se3_exp
+from poserender.placement import PlacementError, free_spot
 from synth.config import RobotConfig
 from synth.motion.camera_paths import look_at
 from synth.motion.object_paths import ObjectPath, dmp_object_path
@@ -43,7 +44,7 @@ class LoopStopped(UserError):
 
 def resolve_label(text: str, key: str) -> int:
     """HOPE obj_id of a label given as a name or an id; ConfigError naming ``key`` otherwise."""
-    from synth.objects.catalog import by_id, by_name
+    from poserender.catalog import by_id, by_name
 
     try:
         return by_id(int(text)).obj_id if str(text).strip().isdigit() else by_name(text).obj_id
@@ -83,8 +84,8 @@ def build_scenario(cfg: RobotRunConfig, source: str = "<config>") -> Scenario:
     along the path (checked every second), a target outside the camera's view at the desired relative pose (so
     for the whole run) raise ConfigError."""
     from posebop.models import read_models_info
-    from synth.objects.catalog import by_id
-    from synth.objects.library import default_models_dir, load_models
+    from poserender.catalog import by_id
+    from poserender.library import default_models_dir, load_models
 
     target_id = resolve_label(cfg.target.label, f"{source}: target.label")
     distractor_ids = [resolve_label(d, f"{source}: distractors") for d in cfg.distractors]
@@ -129,13 +130,11 @@ def build_scenario(cfg: RobotRunConfig, source: str = "<config>") -> Scenario:
     statics: list[np.ndarray] = []
     for oid in distractor_ids:
         hope = by_id(oid)
-        for _ in range(200):  # rejection sampling for a few cm of space between the resting objects
-            xy = s_place.uniform(lo[:2] - 0.1, hi[:2] + 0.1)
-            if all(np.linalg.norm(xy - T[:2, 3]) > 0.13 for T in statics):
-                break
-        else:
-            raise ConfigError(f"{source}: distractors: no free place on the table for {hope.name} in 200 tries "
-                              "(fewer distractors, or a larger target.workspace)")
+        try:  # a few cm of space between the resting objects
+            xy = free_spot(s_place, lo[:2] - 0.1, hi[:2] + 0.1, [T[:2, 3] for T in statics], 0.13)
+        except PlacementError as exc:
+            raise ConfigError(f"{source}: distractors: no free place on the table for {hope.name} ({exc}): fewer "
+                              "distractors, or a larger target.workspace") from None
         yaw = s_place.uniform(-math.pi, math.pi)
         T = np.eye(4)
         T[:3, :3] = [[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]]
@@ -207,13 +206,13 @@ def estimator_profile(cfg: RobotRunConfig):
     return load_profile(cfg.estimator.profile, [f"detection.correlation={rho:.6g}"])
 
 
-def select_track(tracks, obj_id: int, followed: int | None, t: float = 0.0):
+def select_track(tracks, obj_id: int, followed: int | None, t: float = 0.0, stale_s: float = math.inf):
     """The reference track of label ``obj_id`` among ``tracks`` (``TrackState``s) by
     :func:`pandaloop.reference.select_index`'s rule; None when the label has none."""
     label = [tr for tr in tracks if tr.obj_id == obj_id]
     ids = [tr.track_id for tr in label]
     i = select_index([tr.valid for tr in label], [tr.score for tr in label], [tr.n_meas for tr in label],
-                     [tr.t_last for tr in label], ids.index(followed) if followed in ids else None)
+                     [tr.t_last for tr in label], ids.index(followed) if followed in ids else None, t, stale_s)
     return None if i is None else label[i]
 
 
@@ -237,8 +236,8 @@ class _Loop:
         from pandaloop.controller import ImpedanceController
         from poserender.backend import mujoco
         from poserender.renderer import OffscreenRenderer
+        from poserender.scene import BoxSpec, BuiltScene, SceneSpec
         from synth.measure.simulator import SceneSimulator
-        from synth.scene import BoxSpec, BuiltScene, SceneSpec
 
         self.sc, self.cfg, self.on_frame, self.mj = sc, sc.cfg, on_frame, mujoco
         cfg, cam, occ = sc.cfg, sc.cfg.camera, sc.cfg.occluder

@@ -64,7 +64,7 @@ class RgbdEstimator:
         rgb_settings = settings.rgb
         self.rgb = RgbEstimator(templates, models, K, width, height, rgb_settings)
         if self.rgb.scene is None:  # the depth stage renders: the renderer exists even without refinement
-            from poseestimate.render import ModelScene
+            from poserender.alone import ModelScene
 
             self.rgb.scene = ModelScene(models, self.rgb.K, width, height)
         self.K = self.rgb.K

@@ -69,3 +69,14 @@ def noisy_depth(depth: np.ndarray, rgb: np.ndarray, cfg, rng: np.random.Generato
     holes |= (grey < cfg.dark_level) & (rng.random(z.shape) < cfg.dark_hole_prob)
     out[holes] = 0.0
     return out
+
+
+def recorded_frame(cfg, scene_id: int, k: int, rgb: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Frame ``k`` of a scene as the imperfect camera of ``cfg.scene.sensor`` (``cfg``: a ``DatasetConfig``)
+    records it: the noisy RGB (uint8) and the noisy depth as a PNG array (uint16, ``scene.render.depth_scale``)."""
+    from posebop.images import depth_to_png
+
+    rng = frame_rng(cfg.seed, scene_id, k)
+    sensor = cfg.scene.sensor
+    noisy_d = noisy_depth(np.where(np.isfinite(depth), depth, 0.0), rgb, sensor, rng)
+    return noisy_rgb(rgb, sensor, rng), depth_to_png(noisy_d, cfg.scene.render.depth_scale)

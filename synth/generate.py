@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 
 from posebop.formats.scene_extra import SceneExtra, write_scene_extra
-from posebop.images import depth_to_png, write_png
+from posebop.images import depth_to_png, encode_png, write_png
 from posebop.layout import IMAGE_FOLDERS, MODELS_INFO, DatasetLayout, SceneLayout, scene_dir_name
 from posebop.scene import (
     CameraFrame,
@@ -39,7 +39,7 @@ from posebop.scene import (
 )
 from posecore import engine as engines
 from posecore.errors import ConfigError
-from posecore.geometry import invert, so3_log
+from posecore.geometry import invert, pinhole_matrix, so3_log
 from synth.config import DatasetConfig, config_from_dict, config_to_dict
 from synth.plan import ScenePlan, plan_scene, resolve_object_ids, scene_seed
 
@@ -55,7 +55,7 @@ UINT16_MAX = 65535
 
 def intrinsics_matrix(cfg: DatasetConfig) -> np.ndarray:
     i = cfg.scene.camera.intrinsics
-    return np.array([[i.fx, 0.0, i.cx], [0.0, i.fy, i.cy], [0.0, 0.0, 1.0]])
+    return pinhole_matrix(i.fx, i.fy, i.cx, i.cy)
 
 
 def body_twists(T: np.ndarray, dt: float) -> np.ndarray:
@@ -93,8 +93,8 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                  on_frame: Callable[[int], None] | None = None, io_threads: int = 2) -> None:
     """Render every frame of ``plan`` and write the scene's BOP files into ``scene_dir``."""
     from poserender.renderer import OffscreenRenderer
+    from poserender.scene import BuiltScene, SceneSpec
     from synth.groundtruth import instance_ground_truth, ray_norms
-    from synth.scene import BuiltScene, SceneSpec
 
     sc = cfg.scene
     intr = sc.camera.intrinsics
@@ -115,6 +115,7 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
     cams: dict[int, CameraFrame] = {}
     infos: dict[int, list[GtInfo]] = {}
     pending = []
+    blank = encode_png(np.zeros((H, W), np.uint8), "mask")  # the PNG of every empty mask
     try:
         with ThreadPoolExecutor(max_workers=io_threads) as pool:
             for k in range(sc.frames):
@@ -131,7 +132,9 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                 depth_png = depth_to_png(depth, scale)
                 depth_q = depth_png.astype(np.float64) * (scale / 1000.0)
                 if sc.sensor.enabled:  # what the camera records; the ground truth stays the true geometry's
-                    rgb, depth_png = _sensor(cfg, plan.scene_id, k, rgb, depth, scale)
+                    from synth.camera_noise import recorded_frame
+
+                    rgb, depth_png = recorded_frame(cfg, plan.scene_id, k, rgb, depth)
                 scene_dist = depth_q * rays
                 T_cw = invert(T_wc)
                 frame_gt, frame_info = [], []
@@ -140,7 +143,7 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                 for i, obj in enumerate(objs):
                     T_co = T_cw @ plan.T_wo[k, i]
                     g = instance_ground_truth(renderer, built.data, built.object_geoms[i], obj.vertices, T_co,
-                                              depth_q, K, scene_dist)
+                                              depth_q, K, scene_dist, rays)
                     if saturated is not None and (g.mask & saturated).any():
                         raise ConfigError(
                             f"scene {plan.scene_id} frame {k}: {int((g.mask & saturated).sum())} pixels of object "
@@ -148,10 +151,8 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                             f"stores with scene.render.depth_scale {scale}; raise scene.render.depth_scale")
                     frame_gt.append(GtPose(obj.obj_id, T_co))
                     frame_info.append(g.info)
-                    pending.append(pool.submit(write_png, files.mask(k, i),
-                                               g.mask.astype(np.uint8) * 255, "mask"))
-                    pending.append(pool.submit(write_png, files.mask_visib(k, i),
-                                               g.mask_visib.astype(np.uint8) * 255, "mask"))
+                    pending.append(pool.submit(_write_masks, files.mask(k, i), files.mask_visib(k, i), g.mask,
+                                               g.mask_visib, blank))
                 gt[k], infos[k] = frame_gt, frame_info
                 cams[k] = CameraFrame(K, scale, T_cw)
                 if len(pending) > 400:  # keep memory bounded and surface write errors early
@@ -170,23 +171,24 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
     _write_h5(files.scene_extra, cfg, plan)
 
 
+def _write_masks(mask_path: Path, visib_path: Path, mask: np.ndarray, visib: np.ndarray, blank: bytes) -> None:
+    """An instance's two 0/255 mask PNGs (in an I/O thread). The same pixels give the same bytes, so an empty
+    mask is the scene's ``blank`` PNG and an unoccluded instance's masks are encoded once."""
+    data = blank if not mask.any() else encode_png(mask.view(np.uint8) * 255, "mask")
+    if np.array_equal(mask, visib):
+        data_visib = data
+    else:
+        data_visib = blank if not visib.any() else encode_png(visib.view(np.uint8) * 255, "mask")
+    mask_path.write_bytes(data)
+    visib_path.write_bytes(data_visib)
+
+
 def _boxes_at(plan: ScenePlan, k: int, T_wb: np.ndarray | None = None) -> list[np.ndarray | None]:
     """Scenery box poses of frame k (``T_wb`` overrides the frame's poses, e.g. at a sub-frame); None = absent."""
     if not plan.boxes:
         return []
     poses = plan.T_wb[k] if T_wb is None else T_wb
     return [poses[j] if plan.box_present[k, j] else None for j in range(len(plan.boxes))]
-
-
-def _sensor(cfg: DatasetConfig, scene_id: int, k: int, rgb: np.ndarray, depth: np.ndarray, scale: float
-            ) -> tuple[np.ndarray, np.ndarray]:
-    """Frame ``k`` as the imperfect camera of ``scene.sensor`` records it: noisy RGB and depth PNG."""
-    from synth.camera_noise import frame_rng, noisy_depth, noisy_rgb
-
-    rng = frame_rng(cfg.seed, scene_id, k)
-    sensor = cfg.scene.sensor
-    noisy_d = noisy_depth(np.where(np.isfinite(depth), depth, 0.0), rgb, sensor, rng)
-    return noisy_rgb(rgb, sensor, rng), depth_to_png(noisy_d, scale)
 
 
 def _blurred_rgb(built, renderer, plan: ScenePlan, k: int) -> np.ndarray:
@@ -207,7 +209,7 @@ _MODELS: dict = {}
 
 def load_scene_models(cfg: DatasetConfig) -> dict:
     """The models folder's models plus the config's user meshes, keyed by obj_id."""
-    from synth.objects.library import load_models
+    from poserender.library import load_models
     from synth.objects.user_meshes import load_user_mesh
 
     models = load_models(cfg.models_dir)
@@ -229,31 +231,31 @@ def required_depth_range(cfg: DatasetConfig, models: dict) -> tuple[float, str] 
     hemisphere path unless a crowded table grows the square."""
     sc = cfg.scene
     oc, tc = sc.objects, sc.camera.trajectory
-    if oc.motion == "file" or tc.kind == "file":
+    if oc.motion == "file":
         return None
-    pool = resolve_object_ids(cfg, list(models), {i: m.name for i, m in models.items()})
-    size = max(models[i].diameter for i in pool)
-    if oc.motion == "static":
-        half = max(oc.count[1] * oc.spacing, 0.05) / 2 + size
-        lo, hi = np.array([-half, -half, 0.0]), np.array([half, half, size])
-        region = "the placement square"
-    else:
-        lo = np.asarray(oc.workspace[0], float) - oc.dmp.margin - size
-        hi = np.asarray(oc.workspace[1], float) + oc.dmp.margin + size
-        region = "the workspace"
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    if tc.kind == "hemisphere":
-        reach = float(np.linalg.norm(corners - np.asarray(tc.target, float), axis=1).max())
-        return tc.radius + reach, f"camera radius {tc.radius:g} m + {reach:.2f} m to the far corner of {region}"
-    reach = float(np.linalg.norm(corners - np.asarray(tc.robot.camera_position, float), axis=1).max())
-    return reach, f"{reach:.2f} m from the robot camera position to the far corner of {region}"
+    from synth.motion.cameras import camera_kind
+
+    def region() -> tuple[np.ndarray, str]:
+        pool = resolve_object_ids(cfg, list(models), {i: m.name for i, m in models.items()})
+        size = max(models[i].diameter for i in pool)
+        if oc.motion == "static":
+            half = max(oc.count[1] * oc.spacing, 0.05) / 2 + size
+            lo, hi = np.array([-half, -half, 0.0]), np.array([half, half, size])
+            name = "the placement square"
+        else:
+            lo = np.asarray(oc.workspace[0], float) - oc.dmp.margin - size
+            hi = np.asarray(oc.workspace[1], float) + oc.dmp.margin + size
+            name = "the workspace"
+        return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]), name
+
+    return camera_kind(tc.kind).depth_reach(tc, region)
 
 
 def check_scene_inputs(cfg: DatasetConfig) -> dict:
     """Everything about ``cfg`` that can fail before a file is written: models and user meshes, object ids,
     the symmetry annotation, the depth range of ``render.depth_scale``, trajectory files (scene 0 is planned).
     Returns the models (obj_id -> model); raises ConfigError."""
-    from synth.objects.library import default_models_dir
+    from poserender.library import default_models_dir
 
     try:
         models = load_scene_models(cfg)
@@ -338,7 +340,7 @@ def config_fingerprint(cfg: DatasetConfig) -> dict:
     """What determines a dataset's scene files: ``config``, the resolved configuration without
     ``RESUME_SAFE_KEYS``, and ``content``, the sha256 of every file it names (path key -> digest; the bundled
     models when ``models_dir`` is null), so that a moved file still matches and an edited one does not."""
-    from synth.objects.library import default_models_dir
+    from poserender.library import default_models_dir
 
     nested = _without_safe_keys(config_to_dict(cfg))
     content = {}
@@ -535,7 +537,7 @@ def generate_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, overwrite:
     ``out`` (checked first: :meth:`posecore.engine.Engine.check_shared`). The bytes do not depend on it."""
     from tqdm import tqdm
 
-    from synth.objects.library import default_models_dir
+    from poserender.library import default_models_dir
 
     t0 = time.perf_counter()
     out = Path(out)
