@@ -131,6 +131,10 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                 saturated = saturated if saturated.any() else None
                 depth_png = depth_to_png(depth, scale)
                 depth_q = depth_png.astype(np.float64) * (scale / 1000.0)
+                if sc.sensor.enabled:  # what the camera records; the ground truth stays the true geometry's
+                    from synth.camera_noise import recorded_frame
+
+                    rgb, depth_png = recorded_frame(cfg, plan.scene_id, k, rgb, depth)
                 scene_dist = depth_q * rays
                 T_cw = invert(T_wc)
                 frame_gt, frame_info = [], []
