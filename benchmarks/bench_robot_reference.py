@@ -34,7 +34,7 @@ def snapshot(n_extra: int, seed: int = 0):
     from poserender.library import default_models_dir
 
     infos = read_models_info(default_models_dir() / "models_info.json")
-    cfg = load_config(preset="const-velocity-recall", overrides=OVERRIDES)
+    cfg = load_config(preset="authors-const-velocity-recall", overrides=OVERRIDES)
     trk = Tracker(cfg, infos)
     rng = np.random.default_rng(seed)
     for i in range(10):

@@ -178,15 +178,18 @@ class RobotRunConfig:
     variants: tuple[Variant, ...] = Field(VARIANTS, min_length=1)
     distractors: tuple[Str, ...] = Field(("Ketchup", "Popcorn", "Mustard"), description="HOPE names (or ids) "
                                          "resting on the table under the target's workspace")
-    tracker_preset: Str = Field("const-pose-recall", description="tracker preset (tracker presets); the default "
-                                "and tracker_set's were chosen on training seeds (results/robot_training.md)")
-    tracker_set: tuple[Str, ...] = Field(("output.tau_t=3e-4", "output.tau_r=0.02", "tracks.max_unseen_s=2.5",
-                                          "motion.pose_noise_t=1e-3", "motion.pose_noise_r=1e-2"),
-                                         description="key=value overrides of the preset; the default loosens the "
-                                         "confidence thresholds tuned on 30 fps video for 5 Hz estimates arriving "
-                                         "0.15 s late, keeps an unseen track for 2.5 s (through the occlusion) and "
-                                         "lets the constant pose walk at the box's speeds (1e-3 m^2/s: ~3 cm in "
-                                         "1 s; 1e-2 rad^2/s)")
+    tracker_preset: Str = Field("authors-const-pose-recall", description="tracker preset (tracker presets): the "
+                                "paper's constant-pose values, which do not move when the dataset presets are "
+                                "tuned again; it and tracker_set were chosen on training seeds "
+                                "(results/robot_training.md)")
+    tracker_set: tuple[Str, ...] = Field(("association.gate_r_deg=20", "output.tau_t=3e-4", "output.tau_r=0.02",
+                                          "tracks.max_unseen_s=2.5", "motion.pose_noise_t=1e-3",
+                                          "motion.pose_noise_r=1e-2"),
+                                         description="key=value overrides of the preset; the default widens the "
+                                         "rotation gate to 20 deg, loosens the confidence thresholds tuned on 30 "
+                                         "fps video for 5 Hz estimates arriving 0.15 s late, keeps an unseen track "
+                                         "for 2.5 s (through the occlusion) and lets the constant pose walk at the "
+                                         "box's speeds (1e-3 m^2/s: ~3 cm in 1 s; 1e-2 rad^2/s)")
     tracker_process: Literal["inline", "worker"] = Field("inline", description="where the tracker's update runs: "
                                                           "inline (in the loop's process, when its state is "
                                                           "taken: TRACKER_UPDATE_S after the estimate's arrival) "

@@ -34,11 +34,14 @@ TRACKER_SET = "output.tau_t=3e-4, output.tau_r=0.02, tracks.max_unseen_s=2.5"
 
 def _candidate(preset: str, *sets: str) -> list[str]:
     # stages 1-3 keep a valid followed track however long it goes unmeasured (stage 4 chooses that)
-    return [f"tracker_preset={preset}", f"tracker_set=[{', '.join((TRACKER_SET, *sets))}]",
+    gate = ("association.gate_r_deg=20",) if preset == CP else ()
+    return [f"tracker_preset={preset}", f"tracker_set=[{', '.join((*gate, TRACKER_SET, *sets))}]",
             "tracker_hold_sigma_t=0.15", "tracker_switch_stale_s=600"]
 
 
-CV, CP = "const-velocity-recall", "const-pose-recall"
+# the paper's presets (fixed; the dataset presets move when they are tuned again), the constant-pose one with the
+# 20 deg rotation gate of the SynthHOPEStatic recall preset
+CV, CP = "authors-const-velocity-recall", "authors-const-pose-recall"
 CANDIDATES: dict[str, list[str]] = {
     "cv (preset noise), hold 0.15 m": _candidate(CV),
     "cv, angular noise / 10, hold 0.15 m": _candidate(CV, "motion.accel_noise_r=0.1"),
