@@ -1,4 +1,4 @@
-"""DMP object paths: acceleration kick at the waypoints and generation time (issue 11).
+"""DMP object paths: acceleration kick at the waypoints and generation time.
 
 Run: ``PYTHONPATH=. .venv/bin/python benchmarks/bench_dmp_paths.py [--seeds 10] [--segments 3]``. For each
 setting (1 s and 200/30 s segments; the paper's weights: +-500 x position_scale 0.25, rotation_scale 1.0;
