@@ -11,7 +11,7 @@ import numpy as np
 
 from posebop.formats.scene_extra import read_scene_extra
 from posebop.formats.sidecar import Sidecar, SidecarFrames, sidecar_path, write_sidecar
-from posebop.layout import DatasetLayout
+from posebop.layout import DEFAULT_FPS, DatasetLayout
 from posebop.models import read_models_info
 from posebop.results import Estimate, results_name, write_results
 from posebop.scene import read_camera_json, read_scene_camera, read_scene_gt, read_scene_gt_info
@@ -34,7 +34,7 @@ class SceneData:
     T_wc: np.ndarray
 
 
-def load_scene(layout: DatasetLayout, scene_id: int, width: int, height: int, fps: float = 30.0) -> SceneData:
+def load_scene(layout: DatasetLayout, scene_id: int, width: int, height: int, fps: float = DEFAULT_FPS) -> SceneData:
     """Read GT, visibility, cameras and ``scene_extra.h5`` (measured camera, timestamps, blur) of a scene.
 
     Without ``scene_extra.h5`` the camera pose is the true one of ``scene_camera.json``, ``t = im_id / fps`` and
