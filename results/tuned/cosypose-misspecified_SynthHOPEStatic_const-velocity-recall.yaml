@@ -3,8 +3,9 @@
 # estimates (measurement seed 0, cosyposemis_SynthHOPEStatic-test.csv), tuning scenes [0, 1, 2] (per-frame recall
 # 0.5750, precision 0.7342 there); rule recall-oriented (the highest recall with precision >= the per-frame
 # precision): met. Values: preset authors-const-velocity-recall with motion variant [accel_noise_t=0.001,
-# accel_noise_r=0.01, gate_r_deg=20] and the sweep's thresholds tau_t 0.000316 m^3, tau_r 0.00178 rad^3 (tuning
-# recall 0.7962, precision 0.7627). Scored on scenes [3, 4, 5, 6, 7, 8, 9]: results/experiments.md.
+# accel_noise_r=0.01, gate_r_deg=20] and the sweep's thresholds tau_t 0.000316 m^3, tau_r 0.00178 rad^3, output from
+# measurement 1 on (tuning recall 0.7962, precision 0.7627). Scored on scenes [3, 4, 5, 6, 7, 8, 9]:
+# results/experiments.md.
 # File: results/tuned/cosypose-misspecified_SynthHOPEStatic_const-velocity-recall.yaml
 # Use: tracker run DATASET --detections CSV --config THIS_FILE --out OUT.csv
 motion:

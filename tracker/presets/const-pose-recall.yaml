@@ -3,8 +3,8 @@
 # (measurement seed 0, cosypose_SynthHOPEStatic-test.csv), tuning scenes [0, 1, 2] (per-frame recall 0.5664,
 # precision 0.7232 there); rule recall-oriented (the highest recall with precision >= the per-frame precision): met.
 # Values: preset authors-const-pose-recall with motion variant [gate_r_deg=20] and the sweep's thresholds tau_t
-# 1e-07 m^3, tau_r 0.0133 rad^3 (tuning recall 0.8917, precision 0.7240). Scored on scenes [3, 4, 5, 6, 7, 8, 9]:
-# results/experiments.md.
+# 1e-07 m^3, tau_r 0.0133 rad^3, output from measurement 1 on (tuning recall 0.8917, precision 0.7240). Scored on
+# scenes [3, 4, 5, 6, 7, 8, 9]: results/experiments.md.
 # File: results/tuned/cosypose_SynthHOPEStatic_const-pose-recall.yaml; the shipped preset const-pose-recall is a
 # copy of it (copied by hand after a run).
 # Use: tracker run DATASET --detections CSV --config THIS_FILE --out OUT.csv

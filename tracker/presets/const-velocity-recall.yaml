@@ -2,14 +2,17 @@
 # Source: `python -m research` (make experiments) on SynthHOPEDynamic (dataset seed 1) with cosypose estimates
 # (measurement seed 0, cosypose_SynthHOPEDynamic-test.csv), tuning scenes [0, 1, 2] (per-frame recall 0.4371,
 # precision 0.6699 there); rule recall-oriented (the highest recall with precision >= the per-frame precision): met.
-# Values: preset authors-const-velocity-recall with motion variant [authors] and the sweep's thresholds tau_t
-# 7.5e-07 m^3, tau_r 0.00178 rad^3 (tuning recall 0.5158, precision 0.6709). Scored on scenes [3, 4, 5, 6, 7, 8, 9]:
-# results/experiments.md.
+# Values: preset authors-const-velocity-recall with motion variant [gate_r_deg=30] and the sweep's thresholds tau_t
+# 0.000316 m^3, tau_r 0.0133 rad^3, output from measurement 10 on (tuning recall 0.5595, precision 0.6700). Scored
+# on scenes [3, 4, 5, 6, 7, 8, 9]: results/experiments.md.
 # File: results/tuned/cosypose_SynthHOPEDynamic_const-velocity-recall.yaml; the shipped preset const-velocity-recall
 # is a copy of it (copied by hand after a run).
 # Use: tracker run DATASET --detections CSV --config THIS_FILE --out OUT.csv
 motion:
   model: constant_velocity
+association:
+  gate_r_deg: 30.0
 output:
-  tau_t: 7.5e-07
-  tau_r: 0.00178
+  tau_t: 0.000316
+  tau_r: 0.0133
+  min_meas: 10
