@@ -185,31 +185,12 @@ def collect_videos(videos_dir: Path) -> list[tuple[str, Path]]:
     return found
 
 
-def build_report(results_dir: Path, out_dir: Path, videos_dir: Path | None = None) -> Path:
-    """Write ``out_dir/index.html`` (and copy the videos into ``out_dir/videos`` when ``videos_dir`` is given);
-    the page links ``results_dir/figures`` relatively. Returns the page's path."""
-    results_dir, out_dir = Path(results_dir), Path(out_dir)
-    results, sections = _read_results(results_dir)
-    videos = collect_videos(Path(videos_dir)) if videos_dir is not None else []
-    figures = results_dir / "figures"
-    rel = Path(os.path.relpath(figures.resolve(), out_dir.resolve())).as_posix()
-    datasets = list(dict.fromkeys(r["dataset"] for r in results))
+def _table_sections(results: list[dict], sections: dict[str, str]) -> list[str]:
+    """The main table and the misspecified estimates: the section's prose around its table; the tables
+    themselves from the JSON, split by estimator."""
     main = [r for r in results if r["estimator"] == "cosypose"] or results
     others = [r for r in results if r not in main]
-
-    overlays_title = "Overlays and videos" if videos else "Overlays"
-    # the navigation names each section by its heading
-    toc = [("main", "Main table"), ("misspecified", "Misspecified estimates"), ("pr", "PR fronts"),
-           ("oracle", "Authors' tracker"),
-           ("ablation", "Covariance-model ablation"), ("calibration", "Calibration"), ("figure1", "Figure 1"),
-           ("overlays", overlays_title), ("reproduce", "Reproduce")]
-    body = ['<h1>Experiments: temporally consistent 6D pose tracking</h1>']
-    body.append("<nav>" + "".join(f'<a href="#{a}">{t}</a>' for a, t in toc) + "</nav>")
-    body.append(f'<p class="note">{UNITS_NOTE}</p>')
-    body.append(markdown_html(sections.get("", "").replace("# Experiments", "", 1)))
-
-    body.append('<section id="main"><h2>Main table</h2>')
-    # the section's prose around its table; the tables themselves from the JSON, split by estimator
+    body = ['<section id="main"><h2>Main table</h2>']
     main_lines = sections.get("Main table", "").splitlines()
     before = [ln for k, ln in enumerate(main_lines) if not any(m.startswith("|") for m in main_lines[:k + 1])]
     after = [ln for k, ln in enumerate(main_lines) if any(m.startswith("|") for m in main_lines[:k])
@@ -220,14 +201,22 @@ def build_report(results_dir: Path, out_dir: Path, videos_dir: Path | None = Non
     body.append('<section id="misspecified"><h2>Misspecified estimates</h2>')
     body.append(table_html(markdown_table(others).splitlines()) if others else "<p>No other estimator in this run.</p>")
     body.append(markdown_html("\n".join(after)) + "</section>")
+    return body
+
+
+def _figure_sections(results_dir: Path, rel: str, datasets: list[str], sections: dict[str, str],
+                     videos: list[tuple[str, Path]], overlays_title: str) -> list[str]:
+    """The sections from the PR fronts to the end: figures (linked through ``rel``), videos, the ablation,
+    calibration and reproduce text."""
+    figures = results_dir / "figures"
 
     def figs_named(pattern: str) -> list[str]:
         return [_figure(f"{rel}/{f.name}", caption(f.stem, d))
                 for d in datasets for f in sorted(figures.glob(f"{d}{pattern}"))]
 
-    body.append('<section id="pr"><h2>PR fronts</h2><p>The tuning scenes\' precision-recall fronts and the '
-                'operating points chosen on them.</p><div class="grid">'
-                + "".join(figs_named("*_pr.png")) + "</div></section>")
+    body = ['<section id="pr"><h2>PR fronts</h2><p>The tuning scenes\' precision-recall fronts and the '
+            'operating points chosen on them.</p><div class="grid">'
+            + "".join(figs_named("*_pr.png")) + "</div></section>"]
     oracle = [_figure(f"{rel}/{f.name}", f"{f.stem.removeprefix('authors_oracle_')}: the authors' tracker and this "
                       "one, fronts over their output thresholds on the held-out scenes")
               for f in sorted(figures.glob("authors_oracle_*.png"))]
@@ -253,21 +242,51 @@ def build_report(results_dir: Path, out_dir: Path, videos_dir: Path | None = Non
     body.append('<section id="reproduce"><h2>Reproduce</h2>'
                 + markdown_html(sections.get("Operating points", ""), shift=1)
                 + markdown_html(sections.get("Reproduce a row", ""), shift=0) + "</section>")
+    return body
 
-    page = ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-            '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
-            f"<title>Experiments: {html.escape(', '.join(datasets))}</title>\n<style>{_CSS}</style>\n</head>\n"
-            "<body>\n" + "\n".join(body) + "\n</body>\n</html>\n")
+
+def _write_page(out_dir: Path, page: str, videos: list[tuple[str, Path]]) -> Path:
+    """The videos copied into ``out_dir/videos``, then ``out_dir/index.html`` renamed into place (no
+    half-written page after an error)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     if videos:
         (out_dir / "videos").mkdir(exist_ok=True)
         for name, src in videos:
             shutil.copyfile(src, out_dir / "videos" / name)
     path = out_dir / "index.html"
-    tmp = path.with_name(path.name + ".tmp")  # no half-written page after an error
+    tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(page, encoding="utf-8")
     os.replace(tmp, path)
     return path
+
+
+def build_report(results_dir: Path, out_dir: Path, videos_dir: Path | None = None) -> Path:
+    """Write ``out_dir/index.html`` (and copy the videos into ``out_dir/videos`` when ``videos_dir`` is given);
+    the page links ``results_dir/figures`` relatively. Returns the page's path."""
+    results_dir, out_dir = Path(results_dir), Path(out_dir)
+    results, sections = _read_results(results_dir)
+    videos = collect_videos(Path(videos_dir)) if videos_dir is not None else []
+    rel = Path(os.path.relpath((results_dir / "figures").resolve(), out_dir.resolve())).as_posix()
+    datasets = list(dict.fromkeys(r["dataset"] for r in results))
+
+    overlays_title = "Overlays and videos" if videos else "Overlays"
+    # the navigation names each section by its heading
+    toc = [("main", "Main table"), ("misspecified", "Misspecified estimates"), ("pr", "PR fronts"),
+           ("oracle", "Authors' tracker"),
+           ("ablation", "Covariance-model ablation"), ("calibration", "Calibration"), ("figure1", "Figure 1"),
+           ("overlays", overlays_title), ("reproduce", "Reproduce")]
+    body = ['<h1>Experiments: temporally consistent 6D pose tracking</h1>']
+    body.append("<nav>" + "".join(f'<a href="#{a}">{t}</a>' for a, t in toc) + "</nav>")
+    body.append(f'<p class="note">{UNITS_NOTE}</p>')
+    body.append(markdown_html(sections.get("", "").replace("# Experiments", "", 1)))
+    body += _table_sections(results, sections)
+    body += _figure_sections(results_dir, rel, datasets, sections, videos, overlays_title)
+
+    page = ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+            '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
+            f"<title>Experiments: {html.escape(', '.join(datasets))}</title>\n<style>{_CSS}</style>\n</head>\n"
+            "<body>\n" + "\n".join(body) + "\n</body>\n</html>\n")
+    return _write_page(out_dir, page, videos)
 
 
 def build_parser() -> argparse.ArgumentParser:
