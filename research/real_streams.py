@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.formats.sidecar import Sidecar, SidecarFrames, sidecar_path, write_sidecar
+from posebop.layout import DEFAULT_FPS
 from posebop.results import Estimate, write_results
 from posecore.cli import ArgumentParser, add_common_options, check_output_path, run_cli
 from posecore.errors import UserError
@@ -59,7 +60,7 @@ def _camera_poses(path: Path) -> tuple[list[int], np.ndarray]:
     return [int(k) for k in keys], np.array(T_wc)
 
 
-def convert_stream(stream: Path, out_csv: Path, fps: float = 30.0) -> int:
+def convert_stream(stream: Path, out_csv: Path, fps: float = DEFAULT_FPS) -> int:
     """Write ``out_csv`` (a BOP results CSV named ``{method}_{dataset}-{split}.csv``) and its sidecar from the
     authors' stream folder ``stream``; returns the number of estimates."""
     stream = Path(stream)
@@ -99,7 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("stream", help="stream folder, e.g. .../robotic_experiment/ros_cosy_tracking/data or its dynamic/")
     p.add_argument("--out", required=True, help="output CSV path, named {method}_{dataset}-{split}.csv "
                                                "(e.g. out/cosypose_RealStatic-test.csv)")
-    p.add_argument("--fps", type=float, default=30.0, help="frame rate for the frame times (default 30)")
+    p.add_argument("--fps", type=float, default=DEFAULT_FPS,
+                   help=f"frame rate for the frame times (default {DEFAULT_FPS:g})")
     add_common_options(p)
     return p
 

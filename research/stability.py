@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from posebop.formats.tracks import iter_scenes
-from posebop.layout import DatasetLayout
+from posebop.layout import DEFAULT_FPS, DatasetLayout
 from posebop.results import read_results
 from posebop.scene import read_scene_camera, read_scene_gt, read_scene_gt_info
 from posecore.errors import UserError
@@ -172,7 +172,7 @@ class StabilitySettings:
     max_t: float = 0.05  # m: a valid output farther from every instance of its label is a false output
     close_t: float = 0.02  # m
     close_deg: float = 15.0
-    fps: float = 30.0
+    fps: float = DEFAULT_FPS  # the ground truth's frame rate: speeds are finite differences times fps
 
 
 def _rotation_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
