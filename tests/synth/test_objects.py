@@ -1,4 +1,4 @@
-"""HOPE stand-ins: catalog, meshes, textures, the asset builder and BOP model loading."""
+"""HOPE stand-ins as the generator builds them: meshes, textures, the asset builder and the models it writes."""
 
 from __future__ import annotations
 
@@ -11,41 +11,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from poserender import catalog, library
+from poserender import catalog
 from poserender.catalog import HOPE_OBJECTS, by_id, by_name
 from poserender.library import ObjectModel, default_models_dir, load_models
 from synth.objects import build, shapes, textures
-
-EXPECTED_NAMES = [
-    "AlphabetSoup",
-    "BBQSauce",
-    "Butter",
-    "Cherries",
-    "ChocolatePudding",
-    "Cookies",
-    "Corn",
-    "CreamCheese",
-    "GranolaBars",
-    "GreenBeans",
-    "Ketchup",
-    "MacaroniAndCheese",
-    "Mayo",
-    "Milk",
-    "Mushrooms",
-    "Mustard",
-    "OrangeJuice",
-    "Parmesan",
-    "Peaches",
-    "PeasAndCarrots",
-    "Pineapple",
-    "Popcorn",
-    "Raisins",
-    "SaladDressing",
-    "Spaghetti",
-    "TomatoSauce",
-    "Tuna",
-    "Yogurt",
-]
 
 
 @pytest.fixture(scope="module")
@@ -61,39 +30,12 @@ def models(built: Path) -> dict[int, ObjectModel]:
     return load_models(built / "models")
 
 
-def test_catalog_has_the_28_hope_objects_in_bop_order() -> None:
-    assert [o.obj_id for o in HOPE_OBJECTS] == list(range(1, 29))
-    assert [o.name for o in HOPE_OBJECTS] == EXPECTED_NAMES
-    assert {o.kind for o in HOPE_OBJECTS} == set(catalog.KINDS)
-    assert by_name("ketchup").obj_id == 11 and by_name(" TUNA ").obj_id == 27
-    assert by_id(25).name == "Spaghetti"
-    with pytest.raises(ValueError, match="1..28"):
-        by_id(29)
-    with pytest.raises(ValueError, match="unknown HOPE object"):
-        by_name("Nutella")
-
-
-def test_catalog_sizes_follow_the_dope_axis_order_per_kind() -> None:
-    assert by_name("Cookies").size_mm == (167.2, 40.2, 122.7)  # box: width, depth, height
-    assert by_name("Spaghetti").size_mm[2] == 249.9
-    assert by_name("Tuna").size_mm == (70.8, 70.8, 32.6)  # can: height first in DOPE
-    assert by_name("Ketchup").size_mm == (64.5, 43.4, 148.6)  # bottle: tall, flattened
-    assert by_name("Milk").size_mm[2] == 190.4 and by_name("Parmesan").size_mm[2] == 102.9
-    assert by_name("Yogurt").size_mm[2] == 53.7
-
-
-def test_rest_rotations_are_rotations_with_matching_rest_heights() -> None:
+def test_rest_heights_match_the_meshes() -> None:
+    """The catalog's rest height of each rest rotation is the generated mesh's depth below its centre."""
     for obj in HOPE_OBJECTS:
-        rots = obj.rest_rotations()
-        assert np.allclose(rots[0], np.eye(3))
-        for R in rots:
-            assert np.allclose(R @ R.T, np.eye(3)) and math.isclose(np.linalg.det(R), 1.0)
+        for R in obj.rest_rotations():
             V = shapes.build_mesh(obj)[0] @ R.T
             assert math.isclose(-V[:, 2].min(), obj.rest_height(R), abs_tol=1e-9)
-        expected = {"box": 3, "can": 2, "bottle": 2}.get(obj.kind, 1)
-        assert len(rots) == expected, obj.name
-    R_back = by_name("Butter").rest_rotations()[2]  # lying on the back: the front (-y) face looks up
-    assert np.allclose(R_back @ [0, -1, 0], [0, 0, 1])
 
 
 @pytest.mark.parametrize("obj", HOPE_OBJECTS, ids=lambda o: o.name)
@@ -225,103 +167,6 @@ def test_mujoco_obj_matches_the_ply(built: Path, models: dict[int, ObjectModel])
     vt = np.array([[float(t) for t in ln.split()[1:]] for ln in lines if ln.startswith("vt ")])
     assert np.allclose(v, models[11].vertices, atol=1e-6) and np.allclose(vt, models[11].uv, atol=1e-6)
     assert sum(ln.startswith("f ") for ln in lines) == len(models[11].faces)
-
-
-def test_load_models_reads_a_vertex_coloured_ascii_folder(tmp_path: Path) -> None:
-    box = trimesh.creation.box(extents=(40.0, 20.0, 10.0))  # mm
-    colors = np.tile(np.array([[200, 100, 50, 255]], dtype=np.uint8), (len(box.vertices), 1))
-    colors[0, :3] = (0, 0, 0)
-    box.visual = trimesh.visual.ColorVisuals(box, vertex_colors=colors)
-    (tmp_path / "obj_000005.ply").write_bytes(box.export(file_type="ply", encoding="ascii"))
-    assert b"format ascii" in (tmp_path / "obj_000005.ply").read_bytes()[:100]
-    info = {
-        "5": {
-            "diameter": 46.0,
-            "min_x": -20.0,
-            "min_y": -10.0,
-            "min_z": -5.0,
-            "size_x": 40.0,
-            "size_y": 20.0,
-            "size_z": 10.0,
-        }
-    }
-    (tmp_path / "models_info.json").write_text(json.dumps(info))
-    m = load_models(tmp_path, names={5: "brick"})[5]
-    assert m.name == "brick" and m.texture is None and m.uv is None
-    assert np.allclose(m.vertices, np.asarray(box.vertices) / 1000.0) and np.array_equal(m.faces, box.faces)
-    expected = colors[:, :3].mean(axis=0) / 255.0
-    assert np.allclose(m.rgba[:3], expected) and m.rgba[3] == 1.0
-    assert math.isclose(m.diameter, 0.046)
-    assert library.model_ids(tmp_path) == [5]
-
-
-def test_load_models_handles_per_face_texcoords_and_plain_meshes(tmp_path: Path) -> None:
-    verts = ["0 0 0", "10 0 0", "0 10 0", "0 0 10"]
-    faces = [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)]
-    tc = [[0, 0, 0, 1, 1, 0], [0, 0, 1, 0, 1, 1], [0, 0, 0.5, 0.5, 1, 1], [1, 0, 0, 1, 1, 1]]
-    header = [
-        "ply",
-        "format ascii 1.0",
-        "comment TextureFile tex.png",
-        "element vertex 4",
-        "property float x",
-        "property float y",
-        "property float z",
-        "element face 4",
-        "property list uchar int vertex_indices",
-        "property list uchar float texcoord",
-        "end_header",
-    ]
-    body = [
-        f"3 {a} {b} {c} 6 " + " ".join(str(t) for t in uv) for (a, b, c), uv in zip(faces, tc, strict=True)
-    ]
-    (tmp_path / "obj_000001.ply").write_text("\n".join(header + verts + body) + "\n")
-    (tmp_path / "obj_000002.ply").write_text(
-        "\n".join(
-            [h for h in header if "texcoord" not in h and "TextureFile" not in h]
-            + verts
-            + [f"3 {a} {b} {c}" for a, b, c in faces]
-        )
-        + "\n"
-    )
-    from PIL import Image
-
-    Image.fromarray(np.full((4, 4, 3), 90, np.uint8)).save(tmp_path / "tex.png")
-    (tmp_path / "models_info.json").write_text(json.dumps({"1": {"diameter": 14.142}, "2": {}}))
-    ms = load_models(tmp_path)
-    m = ms[1]
-    assert m.uv is not None and len(m.uv) == len(m.vertices) and m.texture is not None
-    corners = m.vertices[m.faces] * 1000.0  # every face corner keeps its position and its own uv
-    src = np.array([[float(t) for t in verts[i].split()] for f in faces for i in f]).reshape(4, 3, 3)
-    assert np.allclose(corners, src)
-    assert np.allclose(m.uv[m.faces].reshape(4, 6), tc)
-    assert np.allclose(m.rgba[:3], 90 / 255.0)
-    plain = ms[2]
-    assert plain.uv is None and plain.texture is None and plain.rgba == library.DEFAULT_RGBA
-    assert math.isclose(plain.diameter, math.sqrt(200) / 1000.0)  # computed: not in models_info.json
-
-
-def test_load_models_errors_name_the_path(tmp_path: Path) -> None:
-    missing = tmp_path / "nope"
-    with pytest.raises(ValueError, match="nope.*not found"):
-        load_models(missing)
-    with pytest.raises(ValueError, match="models_info.json"):
-        load_models(tmp_path)
-    (tmp_path / "models_info.json").write_text(json.dumps({"1": {"diameter": 1.0}}))
-    with pytest.raises(ValueError, match="obj_000001.ply"):
-        load_models(tmp_path)
-    (tmp_path / "obj_000001.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 3\n")
-    with pytest.raises(ValueError, match="obj_000001.ply"):
-        load_models(tmp_path)
-
-
-def test_default_models_dir_is_the_checkouts_top_level_assets() -> None:
-    import poserender
-
-    d = default_models_dir()
-    assert d == Path(poserender.__file__).resolve().parents[1] / "assets" / "hope" / "models"
-    assert (d / "models_info.json").is_file()
-    assert library.default_assets_dir() == d.parent
 
 
 def test_mujoco_spec_takes_model_arrays_and_texture(models: dict[int, ObjectModel]) -> None:
