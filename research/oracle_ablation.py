@@ -1,0 +1,94 @@
+"""The ablation of the authors-oracle comparison: the candidate levers of both trackers, each a full
+output-threshold sweep on the tuning scenes, and the rule that picks the project's candidate for the held-out
+scenes.
+
+A row: ``tracker`` (``authors`` / ``project``), ``label``, ``preset`` (project), ``camera`` (``measured`` /
+``true``), ``run`` (changes that need a new run: their ``GlobalParams`` fields, or the project's
+{section: {key: value}}) and ``output`` (another output rule on the same run: ``min_meas`` (an int, or a list
+whose sweeps are pooled into one front), ``support`` (k, w), ``suppress``, ``reject_overlaps``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+from research.fronts import precision_at_recall
+
+# the confirmation counts whose sweeps a pooled row joins (min_meas is an output-rule parameter like the
+# thresholds: its sweep is part of the front)
+POOLED_MIN_MEAS = [0, 5, 10]
+LOOSE_TWIST = {"init_velocity_sigma_t": 10.0, "init_velocity_sigma_r": 10.0}  # the authors' new-track prior
+
+
+def _authors_rows() -> list[dict]:
+    return [
+        {"tracker": "authors", "label": "their settings (gate 10 deg, overlap 0.05 m, track age 1 s)"},
+        {"tracker": "authors", "label": f"output after {'/'.join(map(str, POOLED_MIN_MEAS))} measurements, pooled",
+         "output": {"min_meas": POOLED_MIN_MEAS}},
+    ]
+
+
+def ablation_rows(model: str, presets: Mapping[str, Sequence[str]]) -> list[dict]:
+    """The candidates of the ablation, per tracker (``presets``: model -> the project's (recall, precision)
+    presets). The first row of each tracker is its own reference setting."""
+    ref = presets[model][0]
+    pooled = f"output after {'/'.join(map(str, POOLED_MIN_MEAS))} measurements, pooled"
+    velocity = model == "const-velocity"
+
+    def p(label: str, **kw) -> dict:
+        return {"tracker": "project", "label": label, "preset": ref, **kw}
+
+    from tracker.config import load_preset
+
+    gate = load_preset(ref).association.gate_r_deg
+    rows = [
+        p(f"{ref} settings (rotation gate {gate:g} deg)"),
+        p("output after 5 measurements", output={"min_meas": 5}),
+        p("output after 10 measurements", output={"min_meas": 10}),
+        p(pooled, output={"min_meas": POOLED_MIN_MEAS}),
+        p("support: measured in the last 0.1 s", output={"support": (1, 0.1)}),
+        p("established tracks assigned first (5 measurements)", run={"association": {"established_min_meas": 5}}),
+        p("smoother horizon 10 states", run={"graph": {"horizon": 10}}),
+    ]
+    if velocity:
+        twist = {"motion": LOOSE_TWIST}
+        rows += [
+            p("initial twist sigma 10 m/s, 10 rad/s (the authors' prior)", run=twist),
+            p(f"initial twist sigma 10, {pooled}", run=twist, output={"min_meas": POOLED_MIN_MEAS}),
+        ]
+    return _authors_rows() + rows
+
+
+def pooled_row(model: str, presets: Mapping[str, Sequence[str]], counts: Sequence[int] = (0, 10)) -> dict:
+    """``model``'s recall preset with the confirmation counts ``counts`` pooled: the held-out candidate of a
+    dataset without an ablation (two counts: its sweeps are the slow part)."""
+    return {"tracker": "project", "label": f"output after {'/'.join(map(str, counts))} measurements, pooled",
+            "preset": presets[model][0], "output": {"min_meas": list(counts)}}
+
+
+def front_levels(per_frame_recall: float) -> list[float]:
+    """The recall levels a front is compared at: from the per-frame recall - 0.10 up, every 0.02 for 0.24."""
+    return [round(per_frame_recall - 0.10 + 0.02 * i, 3) for i in range(13)]
+
+
+def front_score(front: Sequence[Sequence[float]], levels: Sequence[float]) -> float:
+    """Mean over ``levels`` of the front's best precision at recall >= the level (0 where it does not reach
+    it): how high a front lies over the whole range the comparison reads, not at one recall only."""
+    from research.experiments import OperatingPoint
+
+    pts = [OperatingPoint(f[2], f[3], f[0], f[1]) for f in front]
+    return sum(precision_at_recall(pts, r) or 0.0 for r in levels) / max(len(levels), 1)
+
+
+def best_candidate(abl: Mapping) -> dict | None:
+    """The project candidate of an ablation whose front lies highest over the compared recall range
+    (:func:`front_score`; ties: the higher precision at the per-frame recall), its camera input the measured
+    one; None when none has a front there."""
+    levels = front_levels(abl["per_frame"]["recall"]) if "per_frame" in abl else []
+    rows = [r for r in abl["rows"] if r["tracker"] == "project" and r.get("camera", "measured") == "measured"
+            and r["precision_at_per_frame_recall"] is not None]
+    if not rows:
+        return None
+    best = max(rows, key=lambda r: (front_score(r["front"], levels), r["precision_at_per_frame_recall"]))
+    return {k: v for k, v in best.items() if k not in ("front", "precision_at_per_frame_recall",
+                                                          "recall_at_per_frame_precision")}
