@@ -33,9 +33,10 @@ from posebop.results import Estimate
 from posecore.errors import UserError
 from posecore.geometry import invert
 from research import oracle_ablation
-from research.experiments import OperatingPoint, recall_precision
 from research.fronts import GRID, ProjectOutputs, front_gap, front_summary, sweep_points
+from research.operating_point import OperatingPoint
 from research.oracle_ablation import best_candidate  # noqa: F401 (the harness's rule, used by _run)
+from research.sweep import recall_precision
 
 # What their ablation script sets (its ``base_params`` for static and its commented-out dynamic set), as fields
 # of their ``GlobalParams``: SynthHOPEStatic = constant pose, SynthHOPEDynamic = constant velocity.
@@ -346,10 +347,10 @@ class Runner:
 
     @property
     def radius(self) -> dict[int, float]:
-        from research.experiments import _radius
+        from research.protocol import object_radii
 
         if self._radius is None:
-            self._radius = _radius(Path(self.inputs.dataset))
+            self._radius = object_radii(Path(self.inputs.dataset))
         return self._radius
 
     def true_is_measured(self, scenes: Sequence[int]) -> bool:
@@ -382,7 +383,7 @@ class Runner:
                 ) -> tuple[ProjectOutputs, Path]:
         """The project tracker with the shipped ``preset`` (and ``changes``, {section: {key: value}}): the
         stored states and the results CSV ``tracker run`` writes at the preset's thresholds."""
-        from research.experiments import apply_changes
+        from research.protocol import apply_changes
         from tracker.config import load_preset
         from tracker.offline import run_dataset
 
@@ -661,7 +662,7 @@ def build_parser():
 
 def _run(args) -> int:
     from posecore.cli import check_options, check_output_path
-    from research.experiments import split_scenes
+    from research.protocol import split_scenes
 
     check_options(args, {"workers": (1, None, False), "tune_scenes": (1, None, False)})
     if args.static is None and args.dynamic is None:

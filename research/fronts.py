@@ -17,7 +17,8 @@ import numpy as np
 from posebop.formats.tracks import iter_scenes
 from posebop.results import Estimate
 from posecore.geometry import invert
-from research.experiments import OperatingPoint, pareto_front, recall_precision
+from research.operating_point import OperatingPoint, pareto_front
+from research.sweep import recall_precision
 from tracker.config import OutputConfig
 from tracker.output import confidence_scores, ellipsoid_volumes, output_flags
 

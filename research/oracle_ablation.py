@@ -74,7 +74,7 @@ def front_levels(per_frame_recall: float) -> list[float]:
 def front_score(front: Sequence[Sequence[float]], levels: Sequence[float]) -> float:
     """Mean over ``levels`` of the front's best precision at recall >= the level (0 where it does not reach
     it): how high a front lies over the whole range the comparison reads, not at one recall only."""
-    from research.experiments import OperatingPoint
+    from research.operating_point import OperatingPoint
 
     pts = [OperatingPoint(f[2], f[3], f[0], f[1]) for f in front]
     return sum(precision_at_recall(pts, r) or 0.0 for r in levels) / max(len(levels), 1)

@@ -18,7 +18,7 @@ from pathlib import Path
 from posebop.jsonio import read_json
 from posecore.cli import ArgumentParser, add_common_options, check_output_path, run_cli
 from posecore.errors import UserError
-from research.experiments import markdown_table
+from research.tables import markdown_table
 
 _CSS = """
 body { font-family: system-ui, sans-serif; line-height: 1.45; margin: 0 auto; padding: 0 1rem 3rem;

@@ -42,7 +42,9 @@ def main() -> int:
     from posebop.models import read_models_info
     from posebop.results import read_results
     from posecore.cli import add_scenes_option
-    from research.experiments import TrackOutputs, apply_changes, choose, pareto_front, recall_precision, sweep
+    from research.operating_point import choose, pareto_front
+    from research.protocol import apply_changes
+    from research.sweep import TrackOutputs, recall_precision, sweep
     from synth.measure import load_profile, measure_dataset
     from tracker.config import load_preset
     from tracker.offline import run_dataset

@@ -183,7 +183,7 @@ def test_workers_that_do_not_see_the_output_folder_are_refused(cluster, config_f
 
 
 def test_the_research_harness_runs_its_variants_as_ray_tasks_to_the_same_bytes(cluster, local_dataset, tmp_path):
-    from research.experiments import recall_precision, run_configs
+    from research.sweep import recall_precision, run_configs
     from synth.measure import load_profile, measure_dataset
     from tracker.config import load_config as tracker_config
 

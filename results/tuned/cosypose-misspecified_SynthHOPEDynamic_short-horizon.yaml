@@ -3,9 +3,9 @@
 # estimates (measurement seed 0, cosyposemis_SynthHOPEDynamic-test.csv), tuning scenes [0, 1, 2] (per-frame recall
 # 0.4472, precision 0.6853 there); rule recall-oriented (the highest recall with precision >= the per-frame
 # precision): met. Window: 3 states, older ones forgotten (not marginalised), a track unseen for 0.1 s dropped
-# (research.experiments.SHORT_HORIZON). Values: preset authors-const-velocity-recall with motion variant [authors]
-# and the sweep's thresholds tau_t 5.62e-06 m^3, tau_r 0.00178 rad^3 (tuning recall 0.4765, precision 0.6886).
-# Scored on scenes [3, 4, 5, 6, 7, 8, 9]: results/experiments.md.
+# (research.protocol.SHORT_HORIZON). Values: preset authors-const-velocity-recall with motion variant [authors] and
+# the sweep's thresholds tau_t 5.62e-06 m^3, tau_r 0.00178 rad^3 (tuning recall 0.4765, precision 0.6886). Scored on
+# scenes [3, 4, 5, 6, 7, 8, 9]: results/experiments.md.
 # File: results/tuned/cosypose-misspecified_SynthHOPEDynamic_short-horizon.yaml
 # Use: tracker run DATASET --detections CSV --config THIS_FILE --out OUT.csv
 motion:

@@ -265,7 +265,7 @@ def test_readme_documents_the_exit_codes():
 
 
 def test_research_reports_progress_run_by_run(tmp_path):
-    from research.experiments import run_configs
+    from research.sweep import run_configs
     from tests.tracker.test_offline import make_dataset
     from tracker.config import load_config
 

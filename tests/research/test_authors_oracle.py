@@ -15,7 +15,6 @@ from research.authors_oracle import (
     main,
     true_camera_detections,
 )
-from research.experiments import OperatingPoint, TrackOutputs, with_output
 from research.fronts import (
     ProjectOutputs,
     front_gap,
@@ -23,6 +22,9 @@ from research.fronts import (
     precision_at_recall,
     recall_at_precision,
 )
+from research.operating_point import OperatingPoint
+from research.protocol import with_output
+from research.sweep import TrackOutputs
 from tests.research.test_experiments import _tiny
 from tracker.config import load_preset
 

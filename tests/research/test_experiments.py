@@ -10,23 +10,12 @@ import numpy as np
 import pytest
 
 from posecore.errors import UserError
-from research.experiments import (
-    MARK,
-    ExperimentSetup,
-    OperatingPoint,
-    TrackOutputs,
-    choose,
-    config_yaml,
-    experiment_result,
-    markdown_table,
-    mean_std,
-    meets_rule,
-    pareto_front,
-    split_scenes,
-    summarize,
-    with_output,
-)
-from tracker.config import PRESETS_DIR, load_config, load_preset, preset_names
+from research.experiments import experiment_result, mean_std, summarize
+from research.operating_point import OperatingPoint, choose, meets_rule, pareto_front
+from research.protocol import ExperimentSetup, split_scenes, with_output
+from research.sweep import TrackOutputs
+from research.tables import MARK, markdown_table
+from tracker.config import PRESETS_DIR, config_yaml, load_config, load_preset, preset_names
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -135,7 +124,7 @@ def test_shipped_presets_authors_values_and_descriptions(capsys):
 
 
 def test_shipped_tuned_presets_agree_with_the_results_they_were_copied_from():
-    from research.experiments import SHIPPED_TUNED
+    from research.writers import SHIPPED_TUNED
 
     # each tuned preset names the results/tuned file it is a copy of; once `make experiments` has written that
     # file, the two must hold the same config (a stale preset fails here: copy the file over it)

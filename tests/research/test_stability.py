@@ -62,7 +62,7 @@ def test_rethresholding_refuses_output_options_it_cannot_apply():
     import pytest
 
     from posecore.errors import UserError
-    from research.experiments import TrackOutputs
+    from research.sweep import TrackOutputs
     from tracker.config import load_preset
 
     cfg = load_preset("const-velocity-recall")
