@@ -8,21 +8,11 @@ import numpy as np
 import pytest
 
 from posecore.errors import UserError
-from research.authors_oracle import (
-    AuthorsOutputs,
-    authors_valid,
-    load_authors,
-    main,
-    true_camera_detections,
-)
-from research.fronts import (
-    ProjectOutputs,
-    front_gap,
-    front_summary,
-    precision_at_recall,
-    recall_at_precision,
-)
+from research.authors_oracle import main
+from research.authors_tracker import AuthorsOutputs, authors_valid, load_authors
+from research.fronts import ProjectOutputs, front_gap, front_summary, precision_at_recall, recall_at_precision
 from research.operating_point import OperatingPoint
+from research.oracle_compare import true_camera_detections
 from research.protocol import with_output
 from research.sweep import TrackOutputs
 from tests.research.test_experiments import _tiny
@@ -121,7 +111,7 @@ def test_refuses_without_authors_src(tmp_path, capsys):
 
 @pytest.mark.skipif(not (AUTHORS_SRC / "sam" / "SamWrapper.py").is_file(), reason="the authors' snapshot is absent")
 def test_their_tracker_runs_and_its_validity_is_reproduced(tmp_path):
-    from research.authors_oracle import AUTHORS_PARAMS, run_authors
+    from research.authors_tracker import AUTHORS_PARAMS, run_authors
 
     root, (csv,) = _tiny(tmp_path)
     mods = load_authors(AUTHORS_SRC)
@@ -140,7 +130,8 @@ def test_their_tracker_runs_and_its_validity_is_reproduced(tmp_path):
 
 
 def test_best_candidate_is_chosen_on_the_ablation_by_the_precision_rule():
-    from research.authors_oracle import ablation_rows, best_candidate
+    from research.oracle_ablation import best_candidate
+    from research.oracle_compare import ablation_rows
 
     rows = [{"tracker": "authors", "label": "a", "precision_at_per_frame_recall": 0.9,
              "recall_at_per_frame_precision": 0.6, "front": []},
