@@ -3,7 +3,7 @@
 # (measurement seed 0, cosypose_SynthHOPEDynamic-test.csv), tuning scenes [0, 1, 2] (per-frame recall 0.4371,
 # precision 0.6699 there); rule recall-oriented (the highest recall with precision >= the per-frame precision): met.
 # Window: 3 states, older ones forgotten (not marginalised), a track unseen for 0.1 s dropped
-# (research.experiments.SHORT_HORIZON). Values: preset authors-const-velocity-recall with motion variant
+# (research.protocol.SHORT_HORIZON). Values: preset authors-const-velocity-recall with motion variant
 # [gate_r_deg=30] and the sweep's thresholds tau_t 4.22e-05 m^3, tau_r 0.0133 rad^3, output from measurement 5 on
 # (tuning recall 0.4067, precision 0.6784). Scored on scenes [3, 4, 5, 6, 7, 8, 9]: results/experiments.md.
 # File: results/tuned/cosypose_SynthHOPEDynamic_short-horizon.yaml
