@@ -286,7 +286,8 @@ def candidate_sweep(runner: Runner, row: Mapping, scenes: Sequence[int], camera:
         def make(tt: float, tr: float) -> list[Estimate]:
             return run.estimates(tt, tr, o.get("reject_overlaps"), counts)
     else:
-        prun, _ = runner.project(row["preset"], scenes, camera, row.get("run"))
+        prun, csv = runner.project(row["preset"], scenes, camera, row.get("run"))
+        tag = f"{tag} {csv.name}"  # the run's name holds its config's key: a re-tuned preset is a new sweep
         support = tuple(o["support"]) if o.get("support") else None
 
         def make(tt: float, tr: float) -> list[Estimate]:

@@ -84,7 +84,7 @@ def test_default_output_is_the_papers_rule():
 
 
 def test_min_meas_confirms_a_track_after_that_many_measurements_and_unconfirmed_tracks_suppress_nothing():
-    cfg = with_output(load_preset("const-velocity-recall"), tau_t=1.0, tau_r=1.0)
+    cfg = with_output(load_preset("const-velocity-recall"), tau_t=1.0, tau_r=1.0, min_meas=0)
     base = [s.valid for s in moving_run(cfg, n=12)]
     confirmed = moving_run(with_output(cfg, min_meas=5), n=12)
     assert all(base)  # loose thresholds: valid from the first frame on
@@ -97,8 +97,7 @@ def test_min_meas_confirms_a_track_after_that_many_measurements_and_unconfirmed_
     _, valid = output_flags(ids, pos, vt, vr, scores, OutputConfig(tau_t=1e-5, tau_r=1e-3, min_meas=5), RADIUS,
                             n_meas=n_meas)
     assert valid.tolist() == [True, False]
-    assert OutputConfig().min_meas == 0 and all(load_preset(p).output.min_meas == 0 for p in
-                                                ("const-velocity-recall", "const-pose-precision"))
+    assert OutputConfig().min_meas == 0  # the paper's rule by default; presets choose theirs in the tuning grid
 
 
 def test_established_tracks_are_assigned_first_when_configured():
