@@ -10,41 +10,21 @@ import numpy as np
 import pytest
 
 from posebop.images import read_mask, read_rgb
-from posebop.models import read_models_info, write_models_info
 from posebop.results import read_results
 from posebop.scene import read_camera_json, read_scene_gt
 from posecore.geometry import relative_rotation_angle
 from poseestimate.cli import main as estimate_main
 from poseestimate.templates import TemplateSettings, build_templates, load_templates, save_templates
+from tests.poseestimate.helpers import restrict_models, tiny_static
 
 OBJ = 9  # GranolaBars: a large printed box
 CANDIDATES = (6, 9)
 SETTINGS = TemplateSettings(views=40)
 
 
-def _restrict_models(models_dir: Path, keep) -> None:
-    """Leave only the ``keep`` models in a dataset's models folder (the candidates the estimator detects among)."""
-    infos = read_models_info(models_dir / "models_info.json")
-    for p in models_dir.iterdir():
-        if p.suffix in (".ply", ".png") and int(p.stem.split("_")[1]) not in keep:
-            p.unlink()
-    write_models_info(models_dir / "models_info.json", {k: v for k, v in infos.items() if k in keep})
-
-
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory) -> Path:
-    from synth.bundled import bundled_config
-    from synth.config import load_config
-    from synth.generate import generate_dataset
-
-    out = tmp_path_factory.mktemp("est") / "TinyEst"
-    cfg = load_config(bundled_config("synth_hope_static"), [
-        "name=TinyEst", "scenes=1", "seed=0", "scene.frames=3",
-        "scene.camera.intrinsics={width: 320, height: 240, fx: 307.1, fy: 307.1, cx: 163.1, cy: 119.4}",
-        "scene.objects.count=[1, 1]", f"scene.objects.ids=[{OBJ}]"])
-    generate_dataset(cfg, out, workers=1, progress=False)
-    _restrict_models(out / "models", CANDIDATES)
-    return out
+    return tiny_static(tmp_path_factory.mktemp("est") / "TinyEst", 3, (OBJ,), CANDIDATES)
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +108,7 @@ def test_bad_input(tiny, templates, tmp_path, capsys):
     # a template set built for other models (here: one model fewer) is refused by its fingerprint
     other = tmp_path / "Other"
     shutil.copytree(tiny, other)
-    _restrict_models(other / "models", (OBJ,))
+    restrict_models(other / "models", (OBJ,))
     assert estimate_main(["run", str(other), "--out", str(tmp_path / "o1"), "--templates", str(templates)]) == 2
     assert "built for other models" in capsys.readouterr().err
     # models without textures

@@ -16,35 +16,15 @@ from posecore.geometry import relative_rotation_angle
 from poseestimate.cli import main as estimate_main
 from poseestimate.icp import icp_point_to_plane, normal_map, point_map
 from poseestimate.templates import TemplateSettings, build_templates, load_templates, save_templates
+from tests.poseestimate.helpers import tiny_static
 
 CANDIDATES = (6, 9, 26)  # Cookies, GranolaBars (printed boxes), TomatoSauce (a can)
 IN_SCENE = (6, 9)
 
 
-def _restrict_models(models_dir: Path, keep) -> None:
-    from posebop.models import read_models_info, write_models_info
-
-    infos = read_models_info(models_dir / "models_info.json")
-    for p in models_dir.iterdir():
-        if p.suffix in (".ply", ".png") and int(p.stem.split("_")[1]) not in keep:
-            p.unlink()
-    write_models_info(models_dir / "models_info.json", {k: v for k, v in infos.items() if k in keep})
-
-
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory) -> Path:
-    from synth.bundled import bundled_config
-    from synth.config import load_config
-    from synth.generate import generate_dataset
-
-    out = tmp_path_factory.mktemp("rgbd") / "TinyRgbd"
-    cfg = load_config(bundled_config("synth_hope_static"), [
-        "name=TinyRgbd", "scenes=1", "seed=0", "scene.frames=2",
-        "scene.camera.intrinsics={width: 320, height: 240, fx: 307.1, fy: 307.1, cx: 163.1, cy: 119.4}",
-        "scene.objects.count=[2, 2]", "scene.objects.ids=[6, 9]"])
-    generate_dataset(cfg, out, workers=1, progress=False)
-    _restrict_models(out / "models", CANDIDATES)
-    return out
+    return tiny_static(tmp_path_factory.mktemp("rgbd") / "TinyRgbd", 2, IN_SCENE, CANDIDATES)
 
 
 @pytest.fixture(scope="module")
