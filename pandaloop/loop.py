@@ -266,7 +266,6 @@ class _Loop:
         self.est_period = 1.0 / cfg.estimator.rate_hz
         self.path_T, self.path_tw = sc.path.at(np.arange(self.n) * self.dt)
         self.ref = STRATEGIES[variant](sc, self.path_T[0].copy(), self.dt)
-        self.variant = variant
         self.buf = PoseBuffer(int(self.rate * (cfg.estimator.latency + 2.0 / cfg.estimator.rate_hz + 1.0)))
         self.T_des_cf = sc.T_oc_des @ invert(sc.T_fc_measured)
         self.cam_steps = set(int(round(k * self.rate / cam.fps)) for k in range(int(cfg.duration * cam.fps) + 1))
@@ -280,6 +279,11 @@ class _Loop:
         self.seen_target = False  # the newest estimate had the target
         self.est_newest: np.ndarray | None = None  # the newest target estimate in the world (for the overlay)
         self.ext_rgb = np.zeros((cam.height, cam.width, 3), np.uint8)
+        limits = cfg.panda.limits
+        self.tau_max = np.asarray(limits.torque, float)
+        self.qd_max = np.asarray(limits.joint_velocity, float)
+        self.sat_limit = max(1, int(round(cfg.panda.torque_saturation_s * self.rate)))
+        self.margin = math.radians(cfg.panda.joint_limit_margin_deg)
         self.tau_prev: np.ndarray | None = None
         self.sat_ticks = 0
         self.frame_k = 0
@@ -314,19 +318,19 @@ class _Loop:
         out = self.ctrl.step(q, qd, self.ref.T_wo @ self.T_des_cf)
         tau_rl, at_rate = limit_rate(out.tau, self.tau_prev, limits.torque_rate, self.dt) if limits.rate_limit \
             else (out.tau, np.zeros(7, bool))
-        tau_max = np.asarray(limits.torque, float)
-        at_torque = np.abs(tau_rl) > tau_max
-        tau = np.clip(tau_rl, -tau_max, tau_max)
+        at_torque = np.abs(tau_rl) > self.tau_max
+        tau = np.clip(tau_rl, -self.tau_max, self.tau_max)
         self.tau_prev = tau
         return out, tau, at_rate, at_torque
 
     def _image_speeds(self, k: int, T_wc: np.ndarray, T_wo: list[np.ndarray], twist: np.ndarray) -> np.ndarray:
         """Image speed (px/s) of the object centres, for the blur input."""
         speeds = []
+        T_cw = invert(T_wc)
         for i in range(len(self.sc.obj_ids)):
-            p1 = invert(T_wc) @ np.append(T_wo[i][:3, 3], 1.0)
+            p1 = T_cw @ np.append(T_wo[i][:3, 3], 1.0)
             v_w = (T_wo[i][:3, :3] @ self.path_tw[k, 3:]) if i == 0 else np.zeros(3)
-            v_c = invert(T_wc)[:3, :3] @ (v_w - twist[:3] - np.cross(twist[3:], T_wo[i][:3, 3] - T_wc[:3, 3]))
+            v_c = T_cw[:3, :3] @ (v_w - twist[:3] - np.cross(twist[3:], T_wo[i][:3, 3] - T_wc[:3, 3]))
             f = self.sc.K[0, 0]
             z = max(p1[2], 1e-3)
             speeds.append(f * math.hypot(v_c[0] / z - p1[0] * v_c[2] / z**2, v_c[1] / z - p1[1] * v_c[2] / z**2))
@@ -365,11 +369,10 @@ class _Loop:
         """Why an unstable loop stops here (None: it goes on)."""
         arm, rate = self.arm, self.rate
         self.sat_ticks = self.sat_ticks + 1 if np.any(at_torque) else 0
-        if self.sat_ticks >= max(1, int(round(self.cfg.panda.torque_saturation_s * rate))):
+        if self.sat_ticks >= self.sat_limit:
             return (f"torque limit: the commanded torque stayed saturated for {self.sat_ticks / rate:.3f} s at "
                     f"t = {t:.3f} s (unstable loop? check controller gains)")
-        margin = math.radians(self.cfg.panda.joint_limit_margin_deg)
-        near = (q < arm.lower + margin) | (q > arm.upper - margin)
+        near = (q < arm.lower + self.margin) | (q > arm.upper - self.margin)
         if np.any(near):
             j = int(np.flatnonzero(near)[0])
             return (f"joint limit: panda_joint{j + 1} at {q[j]:.3f} rad reached its limit [{arm.lower[j]:.3f}, "
@@ -397,8 +400,7 @@ class _Loop:
         row.update({"t": t, "q": q, "qd": qd, "tau": tau, "tau_cmd": out.tau, "T_wf": out.T_wf,
                     "twist": out.twist, "T_wo_ref": self.ref.T_wo, "ref_valid": float(self.ref.valid),
                     "ref_reason": self.reason(), "T_wo_gt": self.path_T[k], "T_wc": T_wc, "rate_limited": at_rate,
-                    "torque_limited": at_torque, "velocity_over": np.abs(qd) > np.asarray(cfg.panda.limits
-                                                                                           .joint_velocity, float),
+                    "torque_limited": at_torque, "velocity_over": np.abs(qd) > self.qd_max,
                     "cover": cover, "err_t": float(np.linalg.norm(E[:3, 3])),
                     "err_r": float(np.arccos(np.clip((np.trace(E[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))})
         for key, v in row.items():
