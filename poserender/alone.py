@@ -1,24 +1,23 @@
-"""One object rendered alone at a pose ``T_co``, the camera at the origin: one scene per models folder holding
-every object, the others parked out of view.
+"""Every object of a models folder in one scene, the camera at the origin, so that one object can be rendered
+alone at a pose ``T_co`` (its world pose): the model scenes of the evaluator and of the estimator. Both render
+through :meth:`poserender.renderer.OffscreenRenderer.render_alone`, the project's one object-alone render, which
+the generator's masks use inside the dataset scenes; what differs between them is passed to it.
 
-:class:`ModelScene` renders RGB and depth of the dataset scenes' own scene (``poserender.scene``, no table, a
-plain background): the estimator's template views and its render-and-compare step, which look like the dataset's
-images because they come out of the same renderer. :class:`ModelDepthRenderer` renders depth only, cropped, for
-VSD: the rest of this text is about it. (The generator's masks render an instance alone inside its own scene:
-``OffscreenRenderer.render_alone_depth``.)
+:class:`ModelScene` renders RGB and depth in the dataset scenes' own scene (``poserender.scene``, no table, a
+plain background), the full image through its camera: the estimator's template views and its render-and-compare
+step, which look like the dataset's images because they come out of the same renderer, with the dataset scenes'
+near plane and depth readout.
 
-Model depth rendering with MuJoCo for VSD: one model per dataset holding every object, one pose per render.
-
-The camera sits at the world origin with the OpenCV orientation, so an object's world pose is its ``T_co``.
-Each object is a mocap body with a mesh geom at the body origin (MuJoCo re-centres a mesh at its inertial frame
-and puts the compensating offset in the geom pose, so the body pose is the model pose; a test checks rendered
-depth against ray casting of the triangles). Objects not being rendered are in a disabled geom group (and
-parked behind the camera), so each render holds one object's triangles only.
-
-Renders are cropped: only a window of the image containing the object's silhouette (the bounding box of its
-projected convex-hull vertices, plus a margin) is rasterised, by giving MuJoCo's scene camera the sub-frustum of
-that window. Pixel centres stay exactly where they are in the full image (u = fx X/Z + cx at integer u), so a
-crop equals the same pixels of a full render (tested); outside the window the model has no surface.
+:class:`ModelDepthRenderer` renders depth only, cropped, for VSD, from bare meshes (a BOP models folder need not
+be textured), with its own near plane (1 cm by default) and the reversed depth map read back as float32
+(``depth_readout="zero-far"``); the intrinsics come with each render, as each image of a dataset may have its
+own. Each object is a mocap body with a mesh geom at the body origin (MuJoCo re-centres a mesh at its inertial
+frame and puts the compensating offset in the geom pose, so the body pose is the model pose; a test checks
+rendered depth against ray casting of the triangles). Renders are cropped: only a window of the image containing
+the object's silhouette (the bounding box of its projected convex-hull vertices, plus a margin) is rasterised, by
+giving MuJoCo's scene camera the sub-frustum of that window. Pixel centres stay exactly where they are in the
+full image (u = fx X/Z + cx at integer u), so a crop equals the same pixels of a full render (tested); outside
+the window the model has no surface.
 
 MuJoCo is imported lazily, after :func:`poserender.backend.select_backend`.
 """
@@ -34,10 +33,11 @@ import numpy as np
 from posecore.geometry import convex_hull_points
 from poserender.library import ObjectModel
 from poserender.renderer import OffscreenRenderer
+from poserender.renderer import Window as RenderWindow
 from poserender.scene import ZFAR, BuiltScene, SceneSpec, offscreen_spec
 
 Window = tuple[int, int, int, int]  # (u0, v0, width, height) in pixels of the full image
-_HIDDEN_GROUP = 5  # geom group of the objects not being rendered (disabled in the scene options)
+_PARKED = np.array([0.0, 0.0, -1000.0])  # where an object waits while another is rendered (behind the camera)
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,6 @@ class ModelDepthRenderer:
         from poserender.backend import mujoco
         from poserender.camera import mj_camera_pose, rotation_to_quat_wxyz
 
-        self._mj = mujoco
         self.width, self.height = int(width), int(height)
         spec = offscreen_spec("vsd_depth", self.width, self.height, znear, zfar)
         spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
@@ -77,45 +76,27 @@ class ModelDepthRenderer:
             body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"obj_{obj_id}", contype=0, conaffinity=0)
             self._ids[obj_id] = k
             self._hull[obj_id] = convex_hull_points(v)
-        cam = spec.worldbody.add_camera(name="cam")
         pos, xmat = mj_camera_pose(np.eye(4))
-        cam.pos = pos
-        cam.quat = rotation_to_quat_wxyz(xmat)
+        for name in ("main", "crop"):  # no intrinsics: each render brings its K
+            cam = spec.worldbody.add_camera(name=name)
+            cam.pos = pos
+            cam.quat = rotation_to_quat_wxyz(xmat)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
-        self._park_all()
+        self._kinematics = mujoco.mj_kinematics
+        self.data.mocap_pos[:] = _PARKED
+        self.data.mocap_quat[:] = np.array([1.0, 0.0, 0.0, 0.0])
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
-        self._gl = mujoco.GLContext(self.width, self.height)
-        self._gl.make_current()
-        self._ctx = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
-        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
-        self._scene = mujoco.MjvScene(self.model, maxgeom=max(16, 2 * len(meshes)))
-        self._opt = mujoco.MjvOption()
-        self._opt.geomgroup[:] = 0
-        self._opt.geomgroup[0] = 1
-        self.model.geom_group[:] = _HIDDEN_GROUP
-        self._cam = mujoco.MjvCamera()
-        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
-        self._cam.fixedcamid = 0
+        self._renderer = OffscreenRenderer(self.model, self.width, self.height, depth_readout="zero-far")
         self.znear = float(self.model.vis.map.znear * self.model.stat.extent)
         self.zfar = float(self.model.vis.map.zfar * self.model.stat.extent)
-        zf, zn = np.float32(self.zfar), np.float32(self.znear)
-        c = -(zf + zn) / (zf - zn)
-        d = -(np.float32(2) * zf * zn) / (zf - zn)
-        self._c = np.float32(-0.5) * c - np.float32(0.5)
-        self._d = np.float32(-0.5) * d
         self._quat = rotation_to_quat_wxyz
         self._active: int | None = None
 
     @property
     def obj_ids(self) -> list[int]:
         return sorted(self._ids)
-
-    def _park_all(self) -> None:
-        self.data.mocap_pos[:] = np.array([0.0, 0.0, -1000.0])
-        self.data.mocap_quat[:] = np.array([1.0, 0.0, 0.0, 0.0])
 
     def window(self, obj_id: int, T_co: np.ndarray, K: np.ndarray, margin: int = 2) -> Window | None:
         """The crop holding the silhouette of ``obj_id`` at ``T_co`` (None when it lies outside the image).
@@ -138,40 +119,15 @@ class ModelDepthRenderer:
     def render(self, obj_id: int, T_co: np.ndarray, K: np.ndarray, window: Window | None = None) -> np.ndarray:
         """Depth (metres, float64; 0 = no model surface) of ``obj_id`` at ``T_co`` seen with intrinsics ``K``,
         over ``window`` = (u0, v0, w, h) of the full image (default: the full image)."""
-        mj = self._mj
         u0, v0, w, h = window if window is not None else (0, 0, self.width, self.height)
-        if w > self.width or h > self.height:
-            raise ValueError(f"window {window} larger than the {self.width}x{self.height} render buffer")
         k = self._ids[obj_id]
-        if self._active != k:  # only the rendered object's geom is in a visible group
-            if self._active is not None:
-                self.model.geom_group[self._active] = _HIDDEN_GROUP
-                self.data.mocap_pos[self._active] = (0.0, 0.0, -1000.0)
-            self.model.geom_group[k] = 0
+        if self._active is not None and self._active != k:
+            self.data.mocap_pos[self._active] = _PARKED
         self._active = k
         self.data.mocap_pos[k] = T_co[:3, 3]
         self.data.mocap_quat[k] = self._quat(T_co[:3, :3])
-        mj.mj_kinematics(self.model, self.data)
-        mj.mjv_updateScene(self.model, self.data, self._opt, None, self._cam, mj.mjtCatBit.mjCAT_ALL.value,
-                           self._scene)
-        self._scene.flags[mj.mjtRndFlag.mjRND_SEGMENT] = True
-        self._scene.flags[mj.mjtRndFlag.mjRND_IDCOLOR] = True
-        fx, fy, cx, cy = float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2])
-        for cam in self._scene.camera:  # mjr_render averages the two (stereo) scene cameras
-            n = cam.frustum_near
-            left, right = n * (u0 - 0.5 - cx) / fx, n * (u0 + w - 0.5 - cx) / fx
-            cam.frustum_center = 0.5 * (left + right)
-            cam.frustum_width = 0.5 * (right - left)
-            cam.frustum_top = -n * (v0 - 0.5 - cy) / fy
-            cam.frustum_bottom = -n * (v0 + h - 0.5 - cy) / fy
-        rect = mj.MjrRect(0, 0, w, h)
-        self._gl.make_current()
-        mj.mjr_render(rect, self._scene, self._ctx)
-        buf = np.empty((h, w), dtype=np.float32)
-        mj.mjr_readPixels(None, buf, rect, self._ctx)
-        depth = (self._d / (np.flipud(buf).astype(np.float64) + self._c)).astype(np.float32).astype(np.float64)
-        depth[depth >= self.zfar * 0.999] = 0.0
-        return depth
+        self._kinematics(self.model, self.data)
+        return self._renderer.render_alone(self.data, np.array([k]), RenderWindow(u0, v0, w, h), K=K)[1]
 
     def render_cropped(self, obj_id: int, T_co: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, Window] | None:
         """``(depth crop, window)`` covering the object's silhouette, or None when it is outside the image."""
@@ -200,10 +156,9 @@ class ModelDepthRenderer:
         return out
 
     def close(self) -> None:
-        if getattr(self, "_gl", None) is not None:
-            self._ctx.free()
-            self._gl.free()
-            self._gl = None
+        if getattr(self, "_renderer", None) is not None:
+            self._renderer.close()
+            self._renderer = None
 
 
 _SKY_M = 8.0
@@ -230,7 +185,8 @@ class ModelScene:
         poses = [_AWAY] * len(self.ids)
         poses[self._slot[obj_id]] = np.asarray(T_co, float)
         self.scene.set_poses(np.eye(4), poses)
-        rgb, depth = self.renderer.render_rgbd(self.scene.data)
+        rgb, depth = self.renderer.render_alone(self.scene.data, self.scene.object_geoms[self._slot[obj_id]],
+                                                rgb=True)
         depth[depth > _SKY_M] = 0.0  # the skybox writes depth (~13 m) where nothing else is drawn
         return rgb, depth
 

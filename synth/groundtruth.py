@@ -91,7 +91,7 @@ def instance_ground_truth(renderer: OffscreenRenderer, data, geom_ids: np.ndarra
     empty = (-1, -1, -1, -1)
     if window is None or window.w == 0 or window.h == 0:
         return InstanceGt(mask, visib, GtInfo(empty, empty, 0, 0, 0, 0.0))
-    depth_large = renderer.render_alone_depth(data, geom_ids, window)
+    depth_large = renderer.render_alone(data, geom_ids, window)[1]
     sil_large = depth_large > 0
     px_all = int(sil_large.sum())
     # the part of the window inside the image

@@ -79,12 +79,12 @@ def test_window_render_is_an_exact_crop_of_the_full_render():
     r = OffscreenRenderer(model, W, H)
     try:
         blob = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "blob_geom")])
-        full = r.render_alone_depth(data, blob, Window(0, 0, W, H))
+        full = r.render_alone(data, blob, Window(0, 0, W, H))[1]
         ys, xs = np.nonzero(full)
         win = Window(int(xs.min()) - 3, int(ys.min()) - 2, int(xs.max() - xs.min()) + 7, int(ys.max() - ys.min()) + 5)
-        crop = r.render_alone_depth(data, blob, win)
+        crop = r.render_alone(data, blob, win)[1]
         # a window reaching outside the image (for px_count_all) holds the same pixels where they overlap
-        wide = r.render_alone_depth(data, blob, Window(-W, -H, 3 * W, 3 * H))
+        wide = r.render_alone(data, blob, Window(-W, -H, 3 * W, 3 * H))[1]
     finally:
         r.close()
     ref = full[win.v0:win.v0 + win.h, win.u0:win.u0 + win.w]
@@ -126,11 +126,35 @@ def test_flat_object_alone_depth_equals_the_shaded_one():
                 if win is None or win.w == 0:
                     continue
                 r.flat_alone_depth = True
-                flat = r.render_alone_depth(built.data, built.object_geoms[i], win)
+                flat = r.render_alone(built.data, built.object_geoms[i], win)[1]
                 r.flat_alone_depth = False
-                shaded = r.render_alone_depth(built.data, built.object_geoms[i], win)
+                shaded = r.render_alone(built.data, built.object_geoms[i], win)[1]
                 assert np.array_equal(flat, shaded)
                 compared += int((flat > 0).any())
     finally:
         r.close()
     assert compared >= 12
+
+
+def test_alone_render_with_K_per_call_matches_the_models_camera():
+    # the one object-alone render serves both kinds of scene: the model's own camera (the dataset scenes' masks)
+    # and intrinsics given with each render (VSD's model scene); both see the same pixels, in both readouts
+    model = _plane_model(np.array([0.0, 0.0, 1.0]), 1.0)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    blob = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "blob_geom")])
+    win = Window(40, 30, 70, 50)
+    for readout in ("zero-near", "zero-far"):
+        r = OffscreenRenderer(model, W, H, depth_readout=readout)
+        try:
+            own = r.render_alone(data, blob, win)[1]
+            per_call = r.render_alone(data, blob, win, K=K)[1]
+            full = r.render_alone(data, blob)[1]  # the main camera, the whole image
+        finally:
+            r.close()
+        assert (own > 0).sum() == (full > 0).sum() > 150  # the whole blob
+        assert np.array_equal(own > 0, per_call > 0)
+        assert np.abs(own - per_call).max() < 1e-5
+        assert np.abs(full[30:80, 40:110] - own).max() < 1e-4
+    with pytest.raises(ValueError, match="depth_readout"):
+        OffscreenRenderer(model, W, H, depth_readout="float16")
