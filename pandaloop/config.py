@@ -12,7 +12,7 @@ from pydantic import Field, model_validator
 from pandaloop.strategies import STRATEGIES
 from posecore.config import Bool, Float, FloatIn, Int, Str, config_model, load_model
 from posecore.resources import package_path
-from synth.config import DmpConfig
+from synth.api import DmpConfig
 
 Vec3 = tuple[Float, Float, Float]
 CONFIGS_DIR = package_path("pandaloop", "configs")

@@ -28,10 +28,15 @@ from pandaloop.strategies import STRATEGIES
 from posecore.errors import ConfigError, UserError
 from posecore.geometry import invert, se3_exp
 from poserender.placement import PlacementError, free_spot
-from synth.config import RobotConfig
-from synth.motion.camera_paths import look_at
-from synth.motion.object_paths import ObjectPath, dmp_object_path
-from synth.motion.robot import base_pose, hand_eye_transform, nominal_configuration
+from synth.api import (
+    ObjectPath,
+    RobotConfig,
+    base_pose,
+    dmp_object_path,
+    hand_eye_transform,
+    look_at,
+    nominal_configuration,
+)
 
 Progress = Callable[[int, int], None]
 BLUR_PX = 2.0  # the target's image motion during the exposure above which the frame counts as blurred
@@ -170,8 +175,7 @@ class Record:
 def _frame_input(sc: Scenario, renderer, built, T_wc: np.ndarray, T_wo: list[np.ndarray], rgb_depth, im_id: int,
                  twists_px: np.ndarray):
     """The estimator's input for one rendered image (``synth.measure.simulator.FrameInput``)."""
-    from synth.groundtruth import instance_ground_truth, ray_norms
-    from synth.measure.simulator import FrameInput
+    from synth.api import FrameInput, instance_ground_truth, ray_norms
 
     cfg = sc.cfg.camera
     _, depth = rgb_depth
@@ -199,7 +203,7 @@ def estimator_profile(cfg: RobotRunConfig):
     the correlation between two calls ``1 / estimator.rate_hz`` apart: ``rho ** (30 / rate)``, so that misses
     last as long in seconds as in the datasets. Errors follow the view (``temporal.process: view``), not the
     clock, and need no such change."""
-    from synth.measure.profile import load_profile
+    from synth.api import load_profile
 
     base = load_profile(cfg.estimator.profile)
     rho = base.detection.correlation ** (PROFILE_FPS / cfg.estimator.rate_hz)
@@ -237,7 +241,7 @@ class _Loop:
         from poserender.backend import mujoco
         from poserender.renderer import OffscreenRenderer
         from poserender.scene import BoxSpec, BuiltScene, SceneSpec
-        from synth.measure.simulator import SceneSimulator
+        from synth.api import SceneSimulator
 
         self.sc, self.cfg, self.on_frame, self.mj = sc, sc.cfg, on_frame, mujoco
         cfg, cam, occ = sc.cfg, sc.cfg.camera, sc.cfg.occluder

@@ -25,7 +25,7 @@ import numpy as np
 from poserender.backend import mujoco
 from poserender.camera import configure_camera, mj_camera_pose, rotation_to_quat_wxyz
 from poserender.renderer import GROUP_SCENERY
-from synth.motion.robot import FLANGE_FRAME, N_ARM, load_panda
+from synth.api import FLANGE_FRAME, N_ARM, load_panda
 
 LINK_RGBA = (0.93, 0.93, 0.93, 1.0)
 HAND_RGBA = (0.25, 0.25, 0.28, 1.0)

@@ -6,3 +6,7 @@ rendering.
 
 # The one place of the version: pyproject.toml reads it (tool.setuptools.dynamic), --version shows it.
 __version__ = "0.1.0"
+
+# What other packages may import from this one: every module: the common core is there to be used
+# (tests/test_public_surface.py holds every package to it).
+PUBLIC = ("posecore.*",)

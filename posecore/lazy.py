@@ -4,7 +4,7 @@ environment variable (OpenCV's import sets ``LD_LIBRARY_PATH``)."""
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 
 class LazyModule:
@@ -29,3 +29,18 @@ class LazyModule:
 def lazy_module(name: str, before: Callable[[], object] | None = None) -> LazyModule:
     """A stand-in for ``import name`` that imports on first use, after ``before()``."""
     return LazyModule(name, before)
+
+
+def lazy_exports(names: Mapping[str, str]) -> tuple[Callable[[str], object], Callable[[], list[str]]]:
+    """``(__getattr__, __dir__)`` for a module that re-exports ``names`` (name -> the module defining it), each
+    imported on first access: a package's public surface in one visible table, importing it loads nothing."""
+
+    def __getattr__(name: str) -> object:
+        if name not in names:
+            raise AttributeError(name)
+        return getattr(importlib.import_module(names[name]), name)
+
+    def __dir__() -> list[str]:
+        return sorted(names)
+
+    return __getattr__, __dir__

@@ -6,3 +6,7 @@ the same errors and thresholds (see :mod:`poseeval.scoring` for which estimates 
 
 Nothing here imports MuJoCo at import time: only :mod:`poserender.alone` does, lazily, for VSD.
 """
+
+# What other packages may import from this one: the command and the scoring API
+# (tests/test_public_surface.py holds every package to it).
+PUBLIC = ("poseeval.cli", "poseeval.scoring")

@@ -7,3 +7,7 @@ the table (``placement``).
 MuJoCo is imported on first use, after the GL backend is chosen (``poserender.backend``): importing any module
 here starts no subprocess and leaves ``os.environ`` alone.
 """
+
+# What other packages may import from this one: every module: the scene room is there to be used
+# (tests/test_public_surface.py holds every package to it).
+PUBLIC = ("poserender.*",)

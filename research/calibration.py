@@ -25,9 +25,7 @@ from posebop.jsonio import write_json
 from posebop.results import results_name
 from posecore.cli import ArgumentParser, add_common_options, check_output_path, run_cli
 from research.real_streams import convert_stream
-from synth.measure.dataset import measure_dataset
-from synth.measure.profile import load_profile
-from synth.measure.wrong_outputs import wrong_report
+from synth.api import load_profile, measure_dataset, wrong_report
 
 WRONG_COLUMNS = ("smallest quintile", "2nd-5th quintiles", "smallest / others", "dropping the smallest 20 % removes",
                  "label not in the scene", "P(wrong at k+1 | wrong at k)", "wrong rate")
@@ -98,7 +96,7 @@ def wrong_table(results: dict, real: dict | None) -> str:
 
 
 def persistence_table(results: dict) -> str:
-    from synth.measure.persistence import REAL_COSYPOSE
+    from synth.api import REAL_COSYPOSE
 
     profiles = list(results)
     lines = ["| figure | axis | real CosyPose | " + " | ".join(f"`{p}` ({len(results[p])} seeds)" for p in profiles)
@@ -173,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from synth.measure.persistence import persistence_report
+    from synth.api import persistence_report
 
     if args.out:
         check_output_path(args.out)

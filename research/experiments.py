@@ -355,7 +355,7 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
         if pair is not None:  # refuse a bad split or profile before any work
             split_scenes(Path(pair[0]), n_tune, score_scenes)
             if not _detections_of(pair):
-                from synth.measure import load_profile
+                from synth.api import load_profile
 
                 for prof in profiles or default_profiles():
                     load_profile(prof)

@@ -212,7 +212,7 @@ def row_csv_name(tag: str, dataset: str) -> str:
 # ---------------------------------------------------------------------------------------- measurements
 def default_profiles() -> list[str]:
     """``cosypose`` and, where it is bundled, ``cosypose-misspecified``."""
-    from synth.measure import profile_names
+    from synth.api import profile_names
 
     return ["cosypose"] + [p for p in ("cosypose-misspecified",) if p in profile_names()]
 
@@ -221,7 +221,7 @@ def measure(dataset: Path, profile: str, seeds: Sequence[int], out_dir: Path, lo
             ) -> tuple[list[Path], list[str]]:
     """``synth measure`` of ``dataset`` with ``profile`` for each seed (seed ``seeds[0]`` into ``out_dir``, the
     others into ``out_dir/seed{S}``): the CSVs and the equivalent commands."""
-    from synth.measure import load_profile, measure_dataset
+    from synth.api import load_profile, measure_dataset
 
     prof = load_profile(profile)
     csvs, cmds = [], []

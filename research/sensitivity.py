@@ -45,7 +45,7 @@ def main() -> int:
     from research.operating_point import choose, pareto_front
     from research.protocol import apply_changes
     from research.sweep import TrackOutputs, recall_precision, sweep
-    from synth.measure import load_profile, measure_dataset
+    from synth.api import load_profile, measure_dataset
     from tracker.config import load_preset
     from tracker.offline import run_dataset
 

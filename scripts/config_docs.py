@@ -50,8 +50,7 @@ relative to the YAML file. Units: metres, seconds, radians, degrees where a key 
 
 
 def roots() -> list[Root]:
-    from synth.config import DatasetConfig
-    from synth.measure.profile import Profile
+    from synth.api import DatasetConfig, Profile
     from tracker.config import TrackerConfig
 
     return [("Dataset and scene config", "synth generate", DatasetConfig),

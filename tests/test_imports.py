@@ -1,5 +1,5 @@
-"""Importing any module of the installed packages does no work: no subprocess, no environment change, no MuJoCo
-or OpenCV loaded (the render backend is chosen on first use)."""
+"""Importing any module of the packages (the research harness too) does no work: no subprocess, no environment
+change, no MuJoCo or OpenCV loaded (the render backend is chosen on first use)."""
 
 import os
 import subprocess
@@ -8,7 +8,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ["posecore", "posebop", "poseview", "poseeval", "poserender", "poseestimate", "synth", "tracker",
-            "pandaloop"]
+            "pandaloop", "research"]
 
 CHECK = """
 import importlib, os, pkgutil, subprocess, sys

@@ -13,3 +13,9 @@ from tracker.types import Detection, TrackState
 
 __all__ = ["Detection", "RealtimeTracker", "TrackState", "Tracker", "TrackerConfig", "load_config", "load_preset",
            "preset_names"]
+
+# What other packages may import from this one: the package itself (its __all__) and these modules
+# (tests/test_public_surface.py holds every package to it).
+PUBLIC = ("tracker.config", "tracker.covariance", "tracker.fit_covariance", "tracker.measurements",
+          "tracker.motion_models", "tracker.offline", "tracker.output", "tracker.realtime", "tracker.tracker",
+          "tracker.types")
