@@ -10,6 +10,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from pandaloop.strategies import STRATEGIES
+from posebop.layout import DEFAULT_FPS
 from posecore.config import Bool, Float, FloatIn, Int, Str, config_model, load_model
 from posecore.resources import package_path
 from synth.api import DmpConfig
@@ -152,7 +153,7 @@ class CameraConfig:
     width: Int = Field(320, ge=16, le=1920)
     height: Int = Field(240, ge=16, le=1080)
     fov_y_deg: Float = Field(42.0, gt=5.0, lt=150.0, description="vertical field of view")
-    fps: Float = Field(30.0, gt=0.0, le=240.0, description="hand camera rate (the paper's camera: 60)")
+    fps: Float = Field(DEFAULT_FPS, gt=0.0, le=240.0, description="hand camera rate (the paper's camera: 60)")
     exposure_s: Float = Field(0.008, ge=0.0, le=0.1, description="exposure, for the estimator's blur input")
     external_fps: Float = Field(10.0, gt=0.0, le=240.0, description="rate of the external view of the robot")
     external_position: Vec3 = Field((0.5, -1.1, 0.9), description="external camera position, looking at the "

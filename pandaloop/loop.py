@@ -25,6 +25,7 @@ from pandaloop.model import RobotVisual, build_physics, panda_arm
 from pandaloop.perception import PoseBuffer, cover_at, intrinsics, phase_of, project, sheet_pose
 from pandaloop.reference import limit_rate, select_index
 from pandaloop.strategies import STRATEGIES
+from posebop.layout import DEFAULT_FPS
 from posecore.errors import ConfigError, UserError
 from posecore.geometry import invert, se3_exp
 from poserender.placement import PlacementError, free_spot
@@ -40,7 +41,7 @@ from synth.api import (
 
 Progress = Callable[[int, int], None]
 BLUR_PX = 2.0  # the target's image motion during the exposure above which the frame counts as blurred
-PROFILE_FPS = 30.0  # the frame rate the estimator profiles' per-frame correlations were calibrated at
+PROFILE_FPS = DEFAULT_FPS  # the estimator profiles' per-frame correlations were calibrated on the datasets' frames
 
 
 class LoopStopped(UserError):
