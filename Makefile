@@ -92,11 +92,11 @@ robot-demo: install  # the closed-loop Panda tracking experiment (per-frame, jum
 	LP_NUM_THREADS=1 $(PY) -m pandaloop run panda_tracking --out $(DATA)/robot-demo --overwrite
 
 ROBOT_HELDOUT := $(shell seq 0 19)  # the first 10 of them the Panda can reach
-ROBOT_TRAIN := $(shell seq 100 119)  # the first 5 of them the Panda can reach
+ROBOT_TRAIN := $(shell seq 100 119)  # the first 10 of them the Panda can reach
 robot-results: install  # results/robot_seeds.md: the closed loop on the held-out seeds (median, IQR), ~10-25 min
 	PYTHONPATH=. LP_NUM_THREADS=1 $(PY) scripts/robot_results.py --seeds $(ROBOT_HELDOUT) --count 10 --out $(DATA)/robot-seeds \
 		--table results/robot_seeds.md --figures results/robot_figures
 
-robot-training: install  # results/robot_training.md: the tracker's robot settings chosen on seeds 100-104
-	PYTHONPATH=. LP_NUM_THREADS=1 $(PY) scripts/robot_results.py --train --seeds $(ROBOT_TRAIN) --count 5 \
+robot-training: install  # results/robot_training.md: the tracker's robot settings chosen on training seeds (the first 10 reachable of 100-119)
+	PYTHONPATH=. LP_NUM_THREADS=1 $(PY) scripts/robot_results.py --train --seeds $(ROBOT_TRAIN) --count 10 \
 		--out $(DATA)/robot-train --table results/robot_training.md

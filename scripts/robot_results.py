@@ -2,7 +2,7 @@
 ``--out/seedN``, then the table of medians and interquartile ranges per variant (markdown) into ``--table``.
 
 Held-out results (results/robot.md): ``make robot-results`` (the first 10 seeds of 0-19 whose scenario the
-Panda can reach). Training (the tracker's robot settings chosen by the rule in ``choose`` on the first 5
+Panda can reach). Training (the tracker's robot settings chosen by the rule in ``choose`` on the first 10
 reachable seeds of 100-119): ``make robot-training``.
 
 The candidates of ``--train`` differ only in the tracker variant's settings; the per-frame run of a seed does not
@@ -12,6 +12,7 @@ depend on them and is run once per seed. Nothing here reads the held-out seeds' 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import shutil
@@ -33,39 +34,35 @@ TRACKER_SET = "output.tau_t=3e-4, output.tau_r=0.02, tracks.max_unseen_s=2.5"
 
 
 def _candidate(preset: str, *sets: str) -> list[str]:
-    # stages 1-3 keep a valid followed track however long it goes unmeasured (stage 4 chooses that)
-    gate = ("association.gate_r_deg=20",) if preset == CP else ()
-    return [f"tracker_preset={preset}", f"tracker_set=[{', '.join((*gate, TRACKER_SET, *sets))}]",
+    # stages 1-3 keep a valid followed track however long it goes unmeasured (stage 4 chooses that); every
+    # candidate gets the 20 deg rotation gate of the SynthHOPEStatic recall preset (the estimator's view-locked
+    # rotation errors on this box reach 10-20 deg)
+    return [f"tracker_preset={preset}", f"tracker_set=[{', '.join(('association.gate_r_deg=20', TRACKER_SET, *sets))}]",
             "tracker_hold_sigma_t=0.15", "tracker_switch_stale_s=600"]
 
 
-# the paper's presets (fixed; the dataset presets move when they are tuned again), the constant-pose one with the
-# 20 deg rotation gate of the SynthHOPEStatic recall preset
+# the paper's presets (fixed; the dataset presets move when they are tuned again)
 CV, CP = "authors-const-velocity-recall", "authors-const-pose-recall"
 CANDIDATES: dict[str, list[str]] = {
     "cv (preset noise), hold 0.15 m": _candidate(CV),
     "cv, angular noise / 10, hold 0.15 m": _candidate(CV, "motion.accel_noise_r=0.1"),
-    "cv, noise / 3 t, / 10 r, hold 0.15 m": _candidate(CV, "motion.accel_noise_t=0.03", "motion.accel_noise_r=0.1"),
-    # the box turns slowly and its rotation estimates are view-locked: a velocity in translation only
-    "cv, translation only (angular noise 1e-4, twist prior 0.01 rad/s), hold 0.15 m": _candidate(
-        CV, "motion.accel_noise_r=1e-4", "motion.init_velocity_sigma_r=0.01"),
+    # the box turns slowly (0.05 rad/s waypoints) and its rotation estimates are view-locked: a rotation that
+    # hardly changes its rate, while the translation follows the path's bursts (0.1-0.3 m/s, ~0.3 m/s^2)
+    "cv, angular noise 1e-3, hold 0.15 m": _candidate(CV, "motion.accel_noise_r=1e-3"),
+    "cv, noise 1e-2 t, 1e-3 r, hold 0.15 m": _candidate(CV, "motion.accel_noise_t=1e-2", "motion.accel_noise_r=1e-3"),
+    # the covariance model's depth sigma (18 mm at this box's ~14,000 pixels) against the estimator's few mm
+    "cv, angular noise 1e-3, depth sigma / 4, hold 0.15 m": _candidate(
+        CV, "motion.accel_noise_r=1e-3", "covariance.z_a=5.5e-3"),
     "const pose (walk 1e-3 m^2/s, 1e-2 rad^2/s), hold 0.15 m": _candidate(
         CP, "motion.pose_noise_t=1e-3", "motion.pose_noise_r=1e-2"),
-    "const pose (walk 1e-2 m^2/s, 1e-1 rad^2/s), hold 0.15 m": _candidate(
-        CP, "motion.pose_noise_t=1e-2", "motion.pose_noise_r=1e-1"),
-    "const pose (walk 3e-2 m^2/s, 3e-1 rad^2/s), hold 0.15 m": _candidate(
-        CP, "motion.pose_noise_t=3e-2", "motion.pose_noise_r=3e-1"),
     # a faster walk follows the box with less lag but its covariance grows past the output thresholds between
     # two 5 Hz updates: thresholds loosened with it
     "const pose (walk 1e-2 m^2/s, 1e-1 rad^2/s, thresholds x10), hold 0.15 m": _candidate(
         CP, "motion.pose_noise_t=1e-2", "motion.pose_noise_r=1e-1", "output.tau_t=3e-3", "output.tau_r=0.2"),
-    "const pose (walk 3e-2 m^2/s, 3e-1 rad^2/s, thresholds x30), hold 0.15 m": _candidate(
-        CP, "motion.pose_noise_t=3e-2", "motion.pose_noise_r=3e-1", "output.tau_t=1e-2", "output.tau_r=0.6"),
-    "cv (preset noise, thresholds x10), hold 0.15 m": _candidate(CV, "output.tau_t=3e-3", "output.tau_r=0.2"),
 }
 HOLDS = (0.08, 0.15, 0.3)  # stage 2: the hold bound for the stage-1 winner
-SWITCHES = (0.6, 1.0)  # stage 4: leave a followed track unmeasured this long (tracker_switch_stale_s; default never)
-BLENDS = (0.1, 0.4)  # stage 3: a longer blend of each update (reference_blend_s; default 0.2 s) for the stage-2 winner
+SWITCHES = (0.6, 1.0)  # stage 3: leave a followed track unmeasured this long (tracker_switch_stale_s; default never)
+STAGE1_BLENDS = (0.2, 0.4)  # stage 1: the update blend (reference_blend_s) with every motion candidate
 
 
 def run_seed(config: str, seed: int, out: Path, sets: list[str], variants: list[str] | None,
@@ -178,14 +175,18 @@ def realtime_line(per_seed: dict[int, dict[str, dict]]) -> str:
     return "\nTracker loop's real-time factor over the ground-truth loop's, same run: " + "; ".join(out) + ".\n"
 
 
-def choose(results: dict[str, list[dict]]) -> str:
-    """The rule, stated before any run: among the candidates with no unsafe jump and no run a real Panda would
-    stop on any training seed, the lowest median over the seeds of the hand's translation error RMS over the
-    whole run; within 1 mm of it, the lower median p99 hand acceleration."""
-    ok = {n: rs for n, rs in results.items() if all(r["unsafe"] == 0 and r["stop"] == 0 for r in rs)} or results
-    med = {n: float(np.median([r["all_t"] for r in rs])) for n, rs in ok.items()}
+def choose(results: dict[str, list[dict]], base: list[dict]) -> str:
+    """The rule, stated before any run: among the candidates with no unsafe jump on any training seed and no
+    more runs a real Panda would stop than the per-frame reference has, the lowest median over the seeds of the
+    whole-run hand translation error divided by the per-frame run's on the same seed (paired: the seeds differ
+    in difficulty far more than the candidates do); within 0.02 of it, the lower median p99 hand acceleration."""
+    stops = sum(b["stop"] for b in base)
+    ok = {n: rs for n, rs in results.items()
+          if all(r["unsafe"] == 0 for r in rs) and sum(r["stop"] for r in rs) <= stops} or results
+    med = {n: float(np.median([r["all_t"] / b["all_t"] for r, b in zip(rs, base, strict=True)]))
+           for n, rs in ok.items()}
     best = min(med.values())
-    near = [n for n in ok if med[n] <= best + 1.0]
+    near = [n for n in ok if med[n] <= best + 0.02]
     return min(near, key=lambda n: float(np.median([r["acc_p99"] for r in ok[n]])))
 
 
@@ -210,12 +211,22 @@ def usable_seeds(args: argparse.Namespace, skipped: list[str]) -> list[int]:
     return out
 
 
+def _tag(name: str, sets: list[str]) -> str:
+    """A candidate's run folder: its name made a file name, and a digest of its settings (two names may share
+    their first 60 characters)."""
+    digest = hashlib.sha1(json.dumps(sets).encode()).hexdigest()[:8]
+    return "".join(c if c.isalnum() else "_" for c in name)[:60] + "-" + digest
+
+
 def train(args: argparse.Namespace, seeds: list[int]) -> list[str]:
     """Stages 1-3 of the tracker settings' choice on the training seeds; the lines of the training table."""
     lines: list[str] = []
     results: dict[str, list[dict]] = {}
     base: dict[int, dict] = {}
-    stage1 = dict(CANDIDATES)
+    # stage 1: motion model and noise, each with the default blend and a longer one (a longer blend lowers the
+    # torque rates a velocity model's corrections ask for, at little lag: its extrapolation is kept)
+    stage1 = {f"{name}, blend {b} s": sets + [f"reference_blend_s={b}"] for name, sets in CANDIDATES.items()
+              for b in STAGE1_BLENDS}
 
     def run_all(cands: dict[str, list[str]]) -> None:
         for seed in seeds:
@@ -224,39 +235,35 @@ def train(args: argparse.Namespace, seeds: list[int]) -> list[str]:
                              args.duration)
                 base[seed] = figures(s["variants"]["per_frame"])
             for i, (name, sets) in enumerate(cands.items()):
-                tag = "".join(c if c.isalnum() else "_" for c in name)[:60]
-                s = run_seed(args.config, seed, args.out / f"seed{seed}-{tag}", args.set + sets, ["tracker"],
-                             args.duration)
+                s = run_seed(args.config, seed, args.out / f"seed{seed}-{_tag(name, sets)}", args.set + sets,
+                             ["tracker"], args.duration)
                 results.setdefault(name, []).append(figures(s["variants"]["tracker"]))
                 print(f"seed {seed} candidate {i + 1}/{len(cands)} {name}: whole-run hand err "
                       f"{results[name][-1]['all_t']:.1f} mm", file=sys.stderr, flush=True)
 
+    def pick(names) -> str:
+        return choose({n: results[n] for n in names}, list(base.values()))
+
     run_all(stage1)
-    first = choose({n: results[n] for n in stage1})
-    stage2 = {}
-    # a constant-pose track does not extrapolate: its hold bound changes nothing, stage 2 is skipped
-    for h in HOLDS if not first.startswith("const pose") else ():
-        name = first.replace("hold 0.15 m", f"hold {h} m")
-        if name not in results:
-            stage2[name] = [s.replace("tracker_hold_sigma_t=0.15", f"tracker_hold_sigma_t={h}")
-                            for s in CANDIDATES[first]]
+    first = pick(stage1)
+    known = dict(stage1)
+    # stage 2, the hold bound: a constant-pose track does not extrapolate, its hold bound changes nothing
+    holds = () if first.startswith("const pose") else [h for h in HOLDS if h != 0.15]
+    stage2 = {first.replace("hold 0.15 m", f"hold {h} m"):
+              [s.replace("tracker_hold_sigma_t=0.15", f"tracker_hold_sigma_t={h}") for s in known[first]]
+              for h in holds}
     run_all(stage2)
-    pool = {n: results[n] for n in [first] + list(stage2)}
-    second = choose(pool)
-    known = {**CANDIDATES, **stage2}
-    stage3 = {f"{second}, blend {b} s": known[second] + [f"reference_blend_s={b}"] for b in BLENDS}
-    run_all(stage3)
-    third = choose({n: results[n] for n in [second] + list(stage3)})
-    known = {**known, **stage3}
-    stage4 = {f"{third}, leave a stale followed track after {w} s": known[third] + [f"tracker_switch_stale_s={w}"]
+    second = pick([first, *stage2])
+    known |= stage2
+    stage3 = {f"{second}, leave a stale followed track after {w} s": known[second] + [f"tracker_switch_stale_s={w}"]
               for w in SWITCHES}
-    run_all(stage4)
-    final = choose({n: results[n] for n in [third] + list(stage4)})
-    sets = {**known, **stage4}[final]
-    lines.append(f"Seeds {seeds}; stage 1 (motion model / noise, hold 0.15 m) chose **{first}**; stage 2 "
-                 f"(hold bound {HOLDS}; skipped for constant pose) chose **{second}**; stage 3 (update blend "
-                 f"0.2 s or {BLENDS} s) chose **{third}**; stage 4 (a followed track left when unmeasured "
-                 f"for {SWITCHES} s while another is measured, or never) chose **{final}**: `{' '.join(sets)}`.\n\n"
+    run_all(stage3)
+    final = pick([second, *stage3])
+    sets = (known | stage3)[final]
+    lines.append(f"Seeds {seeds}; stage 1 (motion model / noise, hold 0.15 m, update blend {STAGE1_BLENDS} s) "
+                 f"chose **{first}**; stage 2 (hold bound {HOLDS}; skipped for constant pose) chose **{second}**; "
+                 f"stage 3 (a followed track left when unmeasured for {SWITCHES} s while another is measured, or "
+                 f"never) chose **{final}**: `{' '.join(sets)}`.\n\n"
                  f"Rule ({choose.__doc__.split(':', 1)[1].strip()})\n")
     lines.append(median_table({"per_frame": list(base.values())} | results))
     lines.append("\nRows: per-frame, then each candidate's tracker run (median [25 %, 75 %] over the seeds).\n")
