@@ -26,6 +26,8 @@ from posebop.layout import DEFAULT_FPS
 from posebop.results import Estimate, write_results
 from posecore.cli import ArgumentParser, add_common_options, check_output_path, run_cli
 from posecore.errors import UserError
+from tracker.measurements import Frame
+from tracker.types import Detection
 
 HOPE_NAMES = ("AlphabetSoup", "BBQSauce", "Butter", "Cherries", "ChocolatePudding", "Cookies", "Corn", "CreamCheese",
               "GranolaBars", "GreenBeans", "Ketchup", "MacaroniAndCheese", "Mayo", "Milk", "Mushrooms", "Mustard",
@@ -60,9 +62,9 @@ def _camera_poses(path: Path) -> tuple[list[int], np.ndarray]:
     return [int(k) for k in keys], np.array(T_wc)
 
 
-def convert_stream(stream: Path, out_csv: Path, fps: float = DEFAULT_FPS) -> int:
-    """Write ``out_csv`` (a BOP results CSV named ``{method}_{dataset}-{split}.csv``) and its sidecar from the
-    authors' stream folder ``stream``; returns the number of estimates."""
+def read_stream(stream: Path, fps: float = DEFAULT_FPS) -> list[Frame]:
+    """The authors' stream folder ``stream`` as the tracker's frames (scene 0, one per camera key, in order;
+    detections per frame in the order of the HOPE names, then the stream's own order)."""
     stream = Path(stream)
     preds = _load_pickle(stream / "frames_prediction.p")
     counts = _load_pickle(stream / "frames_px_counts.p")
@@ -70,9 +72,10 @@ def convert_stream(stream: Path, out_csv: Path, fps: float = DEFAULT_FPS) -> int
     if not isinstance(preds, list) or not isinstance(counts, list) or not len(preds) == len(counts) == len(im_ids):
         raise UserError(f"{stream}: frames_prediction.p, frames_px_counts.p and scene_camera.json must have one "
                         f"entry per frame ({len(preds)}, {len(counts)}, {len(im_ids)})")
-    estimates, n_px = [], []
+    frames = []
     t0 = im_ids[0]
     for k, (frame, px) in enumerate(zip(preds, counts, strict=True)):
+        dets = []
         for name in sorted(frame):
             obj_id = _IDS.get(str(name).lower())
             if obj_id is None:
@@ -80,16 +83,23 @@ def convert_stream(stream: Path, out_csv: Path, fps: float = DEFAULT_FPS) -> int
             poses, pixels = frame[name], px.get(name, [])
             if len(poses) != len(pixels):
                 raise UserError(f"{stream}: frame {k}, {name}: {len(poses)} poses but {len(pixels)} pixel counts")
-            for T, n in zip(poses, pixels, strict=True):
-                estimates.append(Estimate(0, im_ids[k], obj_id, 1.0, np.asarray(T, float),
-                                          (im_ids[k] - t0) / fps))
-                n_px.append(float(n))
+            dets += [Detection(obj_id, np.asarray(T, float), float(n)) for T, n in zip(poses, pixels, strict=True)]
+        frames.append(Frame(0, im_ids[k], (im_ids[k] - t0) / fps, T_wc[k], tuple(dets)))
+    return frames
+
+
+def convert_stream(stream: Path, out_csv: Path, fps: float = DEFAULT_FPS) -> int:
+    """Write ``out_csv`` (a BOP results CSV named ``{method}_{dataset}-{split}.csv``) and its sidecar from the
+    authors' stream folder ``stream``; returns the number of estimates."""
+    frames = read_stream(stream, fps)
+    estimates = [Estimate(0, fr.im_id, d.obj_id, 1.0, d.T_co, fr.t) for fr in frames for d in fr.detections]
+    n_px = [d.n_px for fr in frames for d in fr.detections]
     out_csv.parent.mkdir(parents=True, exist_ok=True)
     write_results(out_csv, estimates)
-    t = (np.asarray(im_ids, float) - t0) / fps
     write_sidecar(sidecar_path(out_csv), Sidecar(
         n_px=np.asarray(n_px), t=np.array([e.time for e in estimates]), csv=out_csv.name,
-        frames={0: SidecarFrames(np.asarray(im_ids, np.int64), t, T_wc)}))
+        frames={0: SidecarFrames(np.array([fr.im_id for fr in frames], np.int64),
+                                 np.array([fr.t for fr in frames]), np.array([fr.T_wc for fr in frames]))}))
     return len(estimates)
 
 
