@@ -4,7 +4,7 @@ SEED ?=
 WORKERS ?= 2
 DATA ?= data
 
-.PHONY: install test test-perf test-all demo datasets datasets-noisy static dynamic measurements experiments authors-oracle bench lint \
+.PHONY: install test test-perf test-all demo datasets datasets-noisy static dynamic measurements experiments authors-oracle real-streams bench lint \
 	assets clean docs
 
 install:
@@ -61,6 +61,8 @@ experiments: install
 	@test -f $(DATA)/SynthHOPEDynamic/test_targets_bop19.json || $(MAKE) dynamic
 	$(PY) -m research --static $(DATA)/SynthHOPEStatic --dynamic $(DATA)/SynthHOPEDynamic \
 		--measurements $(MEAS) --seeds $(SEEDS) --out results --work $(DATA)/experiments --workers $(WORKERS)
+	@if test -f $(AUTHORS_SRC)/sam/SamWrapper.py; then $(MAKE) real-streams; \
+		else echo "results/real_streams.md not regenerated: no authors' checkout at AUTHORS_SRC=$(AUTHORS_SRC)"; fi
 	$(PY) -m research.report results --out results/report  # the committed page (no videos: they are not in git)
 	$(PY) -m research.report results --out $(DATA)/experiments/report --videos $(DATA)/experiments  # with the videos
 
@@ -74,6 +76,12 @@ authors-oracle: install
 	LP_NUM_THREADS=1 $(PY) -m research.authors_oracle --authors-src $(AUTHORS_SRC) \
 		--static $(DATA)/SynthHOPEStatic --dynamic $(DATA)/SynthHOPEDynamic --measurements $(MEAS) \
 		--out results --work $(DATA)/authors_oracle
+
+# Valid-output id changes, flicker, coverage and jitter of both trackers on the authors' real CosyPose streams
+# (their robotic_experiment/ros_cosy_tracking/data, under AUTHORS_SRC; no ground truth): results/real_streams.md
+# and .json, about 20 s; part of `make experiments` when AUTHORS_SRC is there.
+real-streams: install
+	$(PY) -m research.real_stream_stability --authors-src $(AUTHORS_SRC) --out results/real_streams.md
 
 bench: install
 	$(PY) benchmarks/bench_render.py
