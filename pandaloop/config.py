@@ -56,6 +56,8 @@ class JumpLimiterConfig:
     reinit_after: Int = Field(3, ge=1, le=100, description="rejected estimates in a row, within the jump limit "
                               "of each other, that replace the reference")
     alpha: Float = Field(0.5, gt=0.0, le=1.0, description="low-pass weight of an accepted estimate")
+    blend_s: Float = Field(0.2, ge=0.0, le=10.0, description="each new target is reached by a smooth blend over "
+                           "this long (zero velocity at both ends) instead of a step; 0: a step. The estimate period")
 
 
 @config_model
@@ -179,18 +181,17 @@ class RobotRunConfig:
     variants: tuple[Variant, ...] = Field(VARIANTS, min_length=1)
     distractors: tuple[Str, ...] = Field(("Ketchup", "Popcorn", "Mustard"), description="HOPE names (or ids) "
                                          "resting on the table under the target's workspace")
-    tracker_preset: Str = Field("authors-const-pose-recall", description="tracker preset (tracker presets): the "
-                                "paper's constant-pose values, which do not move when the dataset presets are "
-                                "tuned again; it and tracker_set were chosen on training seeds "
-                                "(results/robot_training.md)")
+    tracker_preset: Str = Field("authors-const-velocity-recall", description="tracker preset (tracker presets): "
+                                "the paper's constant-velocity values, which do not move when the dataset presets "
+                                "are tuned again; it, tracker_set, tracker_hold_sigma_t and reference_blend_s were "
+                                "chosen on training seeds (results/robot_training.md)")
     tracker_set: tuple[Str, ...] = Field(("association.gate_r_deg=20", "output.tau_t=3e-4", "output.tau_r=0.02",
-                                          "tracks.max_unseen_s=2.5", "motion.pose_noise_t=1e-3",
-                                          "motion.pose_noise_r=1e-2"),
+                                          "tracks.max_unseen_s=2.5"),
                                          description="key=value overrides of the preset; the default widens the "
-                                         "rotation gate to 20 deg, loosens the confidence thresholds tuned on 30 "
-                                         "fps video for 5 Hz estimates arriving 0.15 s late, keeps an unseen track "
-                                         "for 2.5 s (through the occlusion) and lets the constant pose walk at the "
-                                         "box's speeds (1e-3 m^2/s: ~3 cm in 1 s; 1e-2 rad^2/s)")
+                                         "rotation gate to 20 deg (the estimator's view-locked rotation errors on "
+                                         "the box reach 10-20 deg), loosens the confidence thresholds tuned on 30 "
+                                         "fps video for 5 Hz estimates arriving 0.15 s late and keeps an unseen "
+                                         "track for 2.5 s (through the occlusion)")
     tracker_process: Literal["inline", "worker"] = Field("inline", description="where the tracker's update runs: "
                                                           "inline (in the loop's process, when its state is "
                                                           "taken: TRACKER_UPDATE_S after the estimate's arrival) "
@@ -202,20 +203,21 @@ class RobotRunConfig:
     tracker_max_extrapolation_s: Float = Field(2.5, ge=0.0, le=600.0, description="the tracker reference is "
                                                "extrapolated at most this long past its track's last measurement, "
                                                "then held (a backstop: the uncertainty bound below is the rule)")
-    tracker_hold_sigma_t: Float = Field(0.15, gt=0.0, le=10.0, description="the followed track's predicted "
+    tracker_hold_sigma_t: Float = Field(0.08, gt=0.0, le=10.0, description="the followed track's predicted "
                                         "position standard deviation (sqrt of the trace of its covariance's "
                                         "translation block, m) beyond which its extrapolation stops and the "
                                         "reference is held there: the predicted covariance, not a fixed time, "
                                         "says when the motion model is no longer to be trusted")
-    tracker_switch_stale_s: Float = Field(0.6, gt=0.0, le=600.0, description="a followed track still valid "
+    tracker_switch_stale_s: Float = Field(600.0, gt=0.0, le=600.0, description="a followed track still valid "
                                           "but unmeasured for longer than this (s, from its last image) is left "
                                           "for a valid confirmed track of the label measured since (the "
-                                          "estimates went there); 600: never. Chosen on training seeds "
-                                          "(results/robot_training.md)")
-    reference_blend_s: Float = Field(0.2, ge=0.0, le=10.0, description="tracker and per_frame_limited: a new "
-                                     "estimate's correction of the reference is spread over this long (a smooth "
+                                          "estimates went there); 600: never (chosen on training seeds: 0.6 and "
+                                          "1.0 s changed nothing there, results/robot_training.md)")
+    reference_blend_s: Float = Field(0.4, ge=0.0, le=10.0, description="tracker: a new estimate's correction of "
+                                     "the reference (or a switch of track) is spread over this long (a smooth "
                                      "blend from the old reference to the new one, zero velocity at both ends) "
-                                     "instead of a step; 0: a step. Default: the estimate period")
+                                     "instead of a step, the track's extrapolated motion kept; 0: a step. Chosen "
+                                     "on training seeds (0.2 or 0.4 s; results/robot_training.md)")
     limiter: JumpLimiterConfig = JumpLimiterConfig()
     video: Bool = Field(True, description="write the side-by-side video")
     panda: PandaConfig = PandaConfig()

@@ -77,7 +77,7 @@ class PerFrameLimited(ReferenceStrategy):
     def __init__(self, sc, T_start: np.ndarray, dt: float) -> None:
         super().__init__(sc, T_start, dt)
         self.limiter = JumpLimiter(sc.cfg.limiter)
-        self.blend = Blend(sc.cfg.reference_blend_s)
+        self.blend = Blend(sc.cfg.limiter.blend_s)
         self.T_target = T_start
 
     def estimate(self, t, T_wc_img, detections, target, t_image):

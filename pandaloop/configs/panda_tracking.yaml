@@ -4,7 +4,7 @@ seed: 1  # the demo's illustration; seed 0 is the estimator's gross-error case; 
 duration: 20.0
 variants: [per_frame, per_frame_limited, tracker, ground_truth]
 distractors: [Ketchup, Popcorn, Mustard]
-tracker_preset: authors-const-pose-recall  # with pandaloop/config.py's tracker_set: chosen on seeds 100-105 (results/robot_training.md)
+tracker_preset: authors-const-velocity-recall  # with pandaloop/config.py's tracker settings: chosen on the training seeds (results/robot_training.md)
 target:
   label: MacaroniAndCheese
   standoff: 0.35
