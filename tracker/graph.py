@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import gtsam
@@ -136,6 +137,10 @@ class SmootherGraph(_Base):
     def __init__(self, cfg: TrackerConfig, t: float, T_wo: np.ndarray, cov: np.ndarray, phase: int = 0):
         super().__init__(cfg)
         self.phase = int(phase)
+        g = cfg.graph
+        self._horizon, self._reseed_every, self._relin_skip = g.horizon, g.reseed_every, max(1, g.relinearize_skip)
+        self._min_dt = cfg.motion.min_dt
+        self._key_bases = self.model.key_bases
         self._start(t, T_wo, cov, None)
 
     def _new_isam(self) -> gtsam.ISAM2:
@@ -168,35 +173,54 @@ class SmootherGraph(_Base):
 
     def _update(self, graph, values, t: float, relinearize: bool, keys: tuple[int, ...] | None = None) -> None:
         keys = keys or self._keys(self.k)
+        self._solve(graph, values, relinearize, keys)
+        self._read(t, keys)
+        self._trim()
+
+    # The three steps of an update, separate so that add_many can run each over many tracks in turn.
+    def _solve(self, graph, values, relinearize: bool, keys: tuple[int, ...]) -> None:
         try:
             # the newest state last in the elimination order: it is the root clique (its marginal is cheap), and
             # older states stay below it in time order, so the one leaving the window is a leaf
             groups = gtsam.KeyGroupMap()
             for key in keys:
                 groups.insert2(key, 1)
-            isam = self.isam
             # update's keyword overload builds the same ISAM2UpdateParams in C++ (fewer Python calls)
-            isam.update(graph, values, _NO_INDICES, groups, self._settled_keys() if relinearize else None, None,
-                        relinearize)
+            self.isam.update(graph, values, _NO_INDICES, groups, self._settled_keys() if relinearize else None,
+                             None, relinearize)
+        except (RuntimeError, ValueError) as exc:  # IndeterminantLinearSystem, ValuesKeyDoesNotExist, bad noise
+            raise GraphError(str(exc)) from exc
+
+    def _read(self, t: float, keys: tuple[int, ...]) -> None:
+        isam = self.isam
+        try:
             pose = isam.calculateEstimatePose3(keys[0])
             T = pose.matrix()
             if len(keys) > 1:
                 derivs = [isam.calculateEstimateVector(key) for key in keys[1:]]  # float64 arrays
                 joint = isam.jointMarginalCovariance(keys).fullMatrix()  # one query, on the root clique
                 cov = joint[:6, :6]
-                blocks = [joint[6 * i:6 * i + 6, 6 * i:6 * i + 6] for i in range(1, len(keys))]
             else:
-                derivs, blocks = [], []
+                derivs = joint = None
                 cov = np.asarray(isam.marginalCovariance(keys[0]))
-        except (RuntimeError, ValueError) as exc:  # IndeterminantLinearSystem, ValuesKeyDoesNotExist, bad noise
+        except (RuntimeError, ValueError) as exc:
             raise GraphError(str(exc)) from exc
         # a finite sum means finite entries; only a NaN/inf (or an overflowing sum) takes the exact check
         if not math.isfinite(T.sum() + cov.sum()) and not (np.isfinite(T).all() and np.isfinite(cov).all()):
             raise GraphError("non-finite estimate")
         self.n_states += 1
         self._pose = pose
-        self.estimate = GraphEstimate(t, T, cov, _motion_state(self.model, derivs, blocks))
-        if len(self.window) > self.cfg.graph.horizon:
+        motion = {}
+        if derivs:
+            # = _motion_state(model, derivs, the joint's diagonal blocks), without the intermediate lists
+            for i, (name, cov_field) in enumerate(self.model.field_pairs, 1):
+                motion[name] = derivs[i - 1]
+                motion[cov_field] = joint[6 * i:6 * i + 6, 6 * i:6 * i + 6]
+        self._derivs = derivs or ()
+        self.estimate = GraphEstimate(t, T, cov, motion)
+
+    def _trim(self) -> None:
+        if len(self.window) > self._horizon:
             self._marginalize_oldest()
 
     def _settled_keys(self) -> gtsam.KeyList:
@@ -227,25 +251,35 @@ class SmootherGraph(_Base):
             self._start(est.t, est.T_wo, est.cov, est.motion)
 
     def _initial_guess(self, dt: float) -> tuple[gtsam.Pose3, tuple[np.ndarray, ...]]:
-        return self.model.extrapolate_pose3(self._pose, self.model.derivatives_of(self.estimate.motion), dt)
+        return self.model.extrapolate_pose3(self._pose, self._derivs, dt)
 
     def add(self, t: float, T_wo: np.ndarray, cov: np.ndarray) -> GraphEstimate:
         """Add a measurement ``T_wo`` (4x4) with covariance ``cov`` (6x6, object frame) at time ``t`` (s)."""
+        graph, values, relinearize, keys = self._prepare(t, T_wo, cov)
+        self._update(graph, values, t, relinearize, keys)
+        return self.estimate
+
+    def _prepare(self, t: float, T_wo: np.ndarray, cov: np.ndarray) -> tuple:
+        """The new state's factors and initial values: (graph, values, relinearize, keys) for ``_update``."""
         est = self.estimate
-        if self.k + 1 >= self.cfg.graph.reseed_every:
+        if self.k + 1 >= self._reseed_every:
             self._start(est.t, est.T_wo, est.cov, est.motion)
         dt = t - est.t
         k = self.k + 1
-        keys = self._keys(k)
+        model = self.model
+        keys = tuple([base | k for base in self._key_bases])
         try:
             graph = gtsam.NonlinearFactorGraph()
             values = gtsam.Values()
             # reference: the previous state's marginal (with time-ordered elimination it is what the new
             # factor is eliminated against; it only tightens as measurements accumulate)
-            for f in self._motion_factors(k, dt, est.cov, keys):
+            factors, floored = model.motion_factors(tuple([base | self.k for base in self._key_bases]), keys,
+                                                    max(dt, self._min_dt), est.cov)
+            self.n_floored += floored
+            for f in factors:
                 graph.add(f)
             graph.add(gtsam.PriorFactorPose3(keys[0], gtsam.Pose3(T_wo), _gaussian(cov)))
-            T0, d0 = self._initial_guess(dt)
+            T0, d0 = model.extrapolate_pose3(self._pose, self._derivs, dt)
             values.insert(j=keys[0], pose3=T0)  # by keyword: pybind skips the other overloads' conversions
             for key, value in zip(keys[1:], d0, strict=True):
                 values.insert(key, value)
@@ -253,9 +287,44 @@ class SmootherGraph(_Base):
             raise GraphError(str(exc)) from exc
         self.k = k
         self.window.append(k)
-        skip = max(1, self.cfg.graph.relinearize_skip)
-        self._update(graph, values, t, relinearize=(k + self.phase) % skip == 0, keys=keys)
-        return self.estimate
+        return graph, values, (k + self.phase) % self._relin_skip == 0, keys
+
+
+def add_many(graphs: Sequence[SmootherGraph | WindowGraph], t: float, T_wo: Sequence[np.ndarray],
+             covs: Sequence[np.ndarray]) -> list[GraphEstimate | GraphError]:
+    """``graphs[i].add(t, T_wo[i], covs[i])`` for every i: the new estimate, or the ``GraphError`` that add
+    raised (that graph is then left as add leaves it). The same results as the calls one after another (each
+    graph is its own iSAM2), computed step by step across the graphs: every graph's factors, then every
+    iSAM2 update, then every estimate and marginal, then every marginalisation, so that each step's code
+    runs many times in a row while it is in the CPU caches (BENCHMARKS.md, tracker section)."""
+    out: list = [None] * len(graphs)
+    staged = []
+    for i, (g, T, c) in enumerate(zip(graphs, T_wo, covs, strict=True)):
+        try:
+            if isinstance(g, SmootherGraph):
+                staged.append((i, g, g._prepare(t, T, c)))
+            else:  # a batch solve per graph: nothing to interleave
+                out[i] = g.add(t, T, c)
+        except GraphError as exc:
+            out[i] = exc
+    for step in range(3):
+        kept = []
+        for item in staged:
+            i, g, (graph, values, relinearize, keys) = item
+            try:
+                if step == 0:
+                    g._solve(graph, values, relinearize, keys)
+                elif step == 1:
+                    g._read(t, keys)
+                else:
+                    g._trim()
+                    out[i] = g.estimate
+            except GraphError as exc:
+                out[i] = exc
+                continue
+            kept.append(item)
+        staged = kept
+    return out
 
 
 class WindowGraph(_Base):

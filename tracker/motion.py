@@ -39,3 +39,22 @@ def floor_blocks(var: np.ndarray, ref_cov: np.ndarray, scale: float, max_stiffne
             out[i:i + 3] = np.maximum(out[i:i + 3], need / scale)
             bound = True
     return out, bound
+
+
+class BlockFloor:
+    """:func:`floor_blocks` for one fixed ``var`` (6,) and ``max_stiffness``, for a motion model's factor on
+    every update: the same results, with the per-block minima of ``var`` taken once."""
+
+    def __init__(self, var: np.ndarray, max_stiffness: float):
+        self.var = var
+        self.max_stiffness = max_stiffness
+        v = var.tolist()
+        self._min_r, self._min_t = min(v[0:3]), min(v[3:6])
+
+    def __call__(self, ref_cov: np.ndarray, scale: float) -> tuple[np.ndarray, bool]:
+        d = np.asarray(ref_cov, dtype=np.float64).diagonal().tolist()
+        # floor_blocks' test that the floor cannot bind, both blocks at once (the same arithmetic)
+        if (d[0] + d[1] + d[2]) <= self._min_r * scale * self.max_stiffness and \
+                (d[3] + d[4] + d[5]) <= self._min_t * scale * self.max_stiffness:
+            return self.var, False
+        return floor_blocks(self.var, ref_cov, scale, self.max_stiffness)

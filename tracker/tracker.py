@@ -29,7 +29,7 @@ from tracker.covariance import (
     world_measurement_cov,
     world_measurement_covs,
 )
-from tracker.graph import GraphError, SmootherGraph, WindowGraph, make_graph
+from tracker.graph import GraphError, SmootherGraph, WindowGraph, add_many, make_graph
 from tracker.inputs import update_args
 from tracker.motion_models import motion_model
 from tracker.snapshot import EMPTY_BATCH, SnapshotBatch, TrackSnapshot, predict_tracks
@@ -328,30 +328,39 @@ class Tracker:
                                           cfg.association.assignment)
                 else:
                     pairs = assign(cost, cfg.association.assignment)
-            matched = set()
-            for mi, ti in pairs:
-                matched.add(mi)
-                self._add_to_track(tracks[ti], t, T_meas[mi], covs[mi])
+            matched = {mi for mi, _ in pairs}
+            if pairs:
+                self._add_to_tracks([tracks[ti] for _, ti in pairs], t, [T_meas[mi] for mi, _ in pairs],
+                                    [covs[mi] for mi, _ in pairs])
             for mi in range(len(idx)):
                 if mi not in matched:
                     self._new_track(obj_id, t, T_meas[mi], covs[mi])
 
-    def _add_to_track(self, tr: _Track, t: float, T_wo: np.ndarray, cov: np.ndarray) -> None:
-        floored = tr.graph.n_floored
-        try:
-            tr.graph.add(t, T_wo, cov)
+    def _add_to_tracks(self, tracks: list[_Track], t: float, T_wo: list[np.ndarray], covs: list[np.ndarray]) -> None:
+        """Each track's graph updated with its measurement (``graph.add_many``: the same as one ``add`` after
+        another, faster); a track whose graph fails is reset from its measurement, or dropped."""
+        floored = [tr.graph.n_floored for tr in tracks]
+        results = add_many([tr.graph for tr in tracks], t, T_wo, covs)
+        for tr, before, res, T, cov in zip(tracks, floored, results, T_wo, covs, strict=True):
+            if isinstance(res, GraphError):
+                self._reset_track(tr, t, T, cov, res)
+                continue
             tr.n_meas += 1
             self.stats["associated"] += 1
-            if tr.graph.n_floored > floored:
-                self.stats["motion_noise_floored"] += tr.graph.n_floored - floored
-        except GraphError as exc:
-            self._count("graph_failures_track_reset", msg=str(exc).splitlines()[0] if str(exc) else "")
-            try:
-                tr.graph = make_graph(self.config, t, T_wo, cov, phase=tr.track_id)
-                tr.n_meas = 1
-            except GraphError:
-                self._count("graph_failures_track_dropped")
-                del self._tracks[tr.track_id]
+            if tr.graph.n_floored > before:
+                self.stats["motion_noise_floored"] += tr.graph.n_floored - before
+
+    def _add_to_track(self, tr: _Track, t: float, T_wo: np.ndarray, cov: np.ndarray) -> None:
+        self._add_to_tracks([tr], t, [T_wo], [cov])
+
+    def _reset_track(self, tr: _Track, t: float, T_wo: np.ndarray, cov: np.ndarray, exc: GraphError) -> None:
+        self._count("graph_failures_track_reset", msg=str(exc).splitlines()[0] if str(exc) else "")
+        try:
+            tr.graph = make_graph(self.config, t, T_wo, cov, phase=tr.track_id)
+            tr.n_meas = 1
+        except GraphError:
+            self._count("graph_failures_track_dropped")
+            del self._tracks[tr.track_id]
 
     def _new_track(self, obj_id: int, t: float, T_wo: np.ndarray, cov: np.ndarray) -> None:
         if len(self._tracks) >= self.config.tracks.max_tracks:

@@ -143,14 +143,14 @@ def test_gtsam_failures_become_graph_errors_and_reset_only_that_track(monkeypatc
     for k in range(20):
         tr.update(k / FPS, np.eye(4), [det(1, noisy(A, 40000.0, rng)), det(2, noisy(B, 40000.0, rng))])
     good = {s.obj_id: s for s in tr.predict(19 / FPS)}
-    real_add = SmootherGraph.add
+    real_prepare = SmootherGraph._prepare  # what add and the tracker's add_many build a new state with
 
     def failing_for_label_1(self, t, T_wo, cov):  # GTSAM fails on the track at x < 0 only
         if T_wo[0, 3] < 0:
-            return real_add(self, t, T_wo, np.zeros((6, 6)))
-        return real_add(self, t, T_wo, cov)
+            return real_prepare(self, t, T_wo, np.zeros((6, 6)))
+        return real_prepare(self, t, T_wo, cov)
 
-    monkeypatch.setattr(SmootherGraph, "add", failing_for_label_1)
+    monkeypatch.setattr(SmootherGraph, "_prepare", failing_for_label_1)
     tr.update(20 / FPS, np.eye(4), [det(1, noisy(A, 40000.0, rng)), det(2, noisy(B, 40000.0, rng))])
     assert tr.stats["graph_failures_track_reset"] == 1
     after = {s.obj_id: s for s in tr.predict(20 / FPS)}

@@ -46,7 +46,7 @@ class MotionModel(ABC):
     def __init__(self, cfg: MotionConfig):
         self.cfg = cfg
         # gtsam.Symbol(c, k) is the key (ord(c) << 56) | k: computed here, the update path asks for keys often
-        self._key_bases = tuple(ord(c) << 56 for c in POSE_SYMBOL + self.symbols)
+        self.key_bases = tuple(ord(c) << 56 for c in POSE_SYMBOL + self.symbols)
         self.field_pairs = tuple((d, cov_name(d)) for d in self.derivatives)  # (derivative, its covariance field)
 
     # ----------------------------------------------------------------- state layout
@@ -57,7 +57,7 @@ class MotionModel(ABC):
 
     def keys(self, k: int) -> tuple[int, ...]:
         """GTSAM keys of state ``k``: the pose first, then the derivatives."""
-        return tuple([base | k for base in self._key_bases])
+        return tuple([base | k for base in self.key_bases])
 
     def init_sigmas(self) -> tuple[np.ndarray, ...]:
         """(6,) prior sigmas ``[omega; v]`` of each derivative of a new track (its mean is zero)."""

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import gtsam
 import numpy as np
 
-from tracker.motion import MAX_MOTION_STIFFNESS, floor_blocks
+from tracker.motion import MAX_MOTION_STIFFNESS, BlockFloor, floor_blocks
 from tracker.motion_models.base import MotionModel
 
 if TYPE_CHECKING:
@@ -69,10 +69,12 @@ class ConstantVelocity(MotionModel):
         super().__init__(cfg)
         self._psd = wnoa_psd(cfg)  # per config (frozen): the update path needs it for every factor
         self._psd.setflags(write=False)
+        self._floor = BlockFloor(self._psd, MAX_MOTION_STIFFNESS)
+        self._min_dt = cfg.min_dt
 
     def motion_factors(self, keys_prev, keys, dt, ref_cov):
-        # = conditioned_wnoa_psd(self.cfg, dt, ref_cov), with the intensity computed once
-        psd, floored = floor_blocks(self._psd, ref_cov, max(dt, self.cfg.min_dt) ** 3 / 12.0, MAX_MOTION_STIFFNESS)
+        # = conditioned_wnoa_psd(self.cfg, dt, ref_cov), with the intensity and its block minima computed once
+        psd, floored = self._floor(ref_cov, max(dt, self._min_dt) ** 3 / 12.0)
         factor = gtsam.WnoaMotionFactorPose3(gtsam.StateData(keys_prev[0], keys_prev[1], 0.0),
                                              gtsam.StateData(keys[0], keys[1], dt), psd)
         return [factor], floored
