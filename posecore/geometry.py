@@ -83,9 +83,10 @@ _EYE3 = np.eye(3)
 def rotation_error(R: np.ndarray) -> float:
     """How far the 3x3 ``R`` is from a rotation: the larger of max |R^T R - I| entry and |det R - 1|."""
     R = np.asarray(R, dtype=np.float64)
-    # the 3x3 determinant written out: np.linalg.det costs more than the rest (the tracker checks every measurement)
-    det = (R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1]) - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
-           + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0]))
+    # the 3x3 determinant written out, on Python floats (numpy's scalars round the same; np.linalg.det costs more
+    # than the rest, and the tracker checks every measurement)
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
     return float(max(np.abs(R.T @ R - _EYE3).max(), abs(det - 1.0)))
 
 

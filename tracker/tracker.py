@@ -61,17 +61,20 @@ def clean_pose(T: object, tol: float = 1e-3) -> np.ndarray | None:
         T = np.asarray(T, dtype=np.float64)
     except (TypeError, ValueError, OverflowError):
         return None
-    if T.shape != (4, 4) or not np.isfinite(T).all():
+    if T.shape != (4, 4):
         return None
-    if np.abs(T[3] - _LAST_ROW).max() > tol:
+    # the scalar checks on Python floats (the same IEEE operations as numpy's, without a numpy call each); a
+    # finite sum means finite entries, only a NaN/inf (or an overflowing sum) takes the exact check
+    r0, r1, r2, r3 = T.tolist()
+    if not math.isfinite(sum(r0) + sum(r1) + sum(r2) + sum(r3)) and not np.isfinite(T).all():
+        return None
+    if max(abs(r3[0]), abs(r3[1]), abs(r3[2]), abs(r3[3] - 1.0)) > tol:  # = np.abs(T[3] - [0, 0, 0, 1]).max()
         return None
     R = T[:3, :3]
     if rotation_error(R) > tol:  # (T is finite and 4x4: is_rotation's other checks are done)
         return None
-    out = np.eye(4)
-    out[:3, :3] = gtsam.Rot3.ClosestTo(R).matrix()  # nearest rotation (SVD, in C++)
-    out[:3, 3] = T[:3, 3]
-    return out
+    m0, m1, m2 = gtsam.Rot3.ClosestTo(R).matrix().tolist()  # nearest rotation (SVD, in C++)
+    return np.array([[*m0, r0[3]], [*m1, r1[3]], [*m2, r2[3]], [0.0, 0.0, 0.0, 1.0]])
 
 
 _EYE3 = np.eye(3)
@@ -87,8 +90,10 @@ def clean_poses(Ts: Sequence[object], tol: float = 1e-3) -> list[np.ndarray | No
         A = None
     if A is None or A.shape != (n, 4, 4):  # not all 4x4 numbers: one at a time
         return [clean_pose(T, tol) for T in Ts]
-    finite = np.isfinite(A).all(axis=(1, 2))
-    if not finite.all():
+    if math.isfinite(A.sum()):  # a finite sum means finite entries
+        finite = True
+    else:
+        finite = np.isfinite(A).all(axis=(1, 2))
         A = np.where(finite[:, None, None], A, np.eye(4))  # rejected anyway; keeps the checks free of inf
     R = A[:, :3, :3]
     # rotation_error, stacked (the same operations element by element)
@@ -97,17 +102,14 @@ def clean_poses(Ts: Sequence[object], tol: float = 1e-3) -> list[np.ndarray | No
            + R[:, 0, 2] * (R[:, 1, 0] * R[:, 2, 1] - R[:, 1, 1] * R[:, 2, 0]))
     err = np.maximum(np.abs(np.swapaxes(R, 1, 2) @ R - _EYE3).max(axis=(1, 2)), np.abs(det - 1.0))
     ok = (finite & ~(np.abs(A[:, 3] - _LAST_ROW).max(axis=1) > tol) & ~(err > tol)).tolist()
+    keep = [i for i in range(n) if ok[i]]
     out = np.zeros((n, 4, 4))
     out[:, 3, 3] = 1.0
     out[:, :3, 3] = A[:, :3, 3]
-    res: list[np.ndarray | None] = []
-    for i in range(n):
-        if ok[i]:
-            out[i, :3, :3] = gtsam.Rot3.ClosestTo(R[i]).matrix()
-            res.append(out[i])
-        else:
-            res.append(None)
-    return res
+    if keep:
+        closest = gtsam.Rot3.ClosestTo
+        out[keep, :3, :3] = [closest(R[i]).matrix() for i in keep]
+    return [out[i] if ok[i] else None for i in range(n)]
 
 
 _Snap = TrackSnapshot  # the old private name
@@ -305,6 +307,7 @@ class Tracker:
         for tr in self._tracks.values():
             tracks_by_label.setdefault(tr.obj_id, []).append(tr)
         gate_r = math.radians(cfg.association.gate_r_deg)
+        derivatives = self._motion.derivatives
         if not dets:
             return
         # every detection's world pose and covariance at once (stacked; equal to the per-detection functions)
@@ -319,7 +322,9 @@ class Tracker:
             pairs: list[tuple[int, int]] = []
             if tracks:
                 ests = [tr.graph.estimate for tr in tracks]
-                T_pred = np.array([self._motion.extrapolate_pose(e.T_wo, e.motion, t - e.t) for e in ests])
+                T_pred = self._motion.extrapolate_poses(
+                    np.array([e.T_wo for e in ests]), [np.array([e.motion[d] for e in ests]) for d in derivatives],
+                    np.array([t - e.t for e in ests]))
                 info = np.linalg.inv(covs)
                 cost = gated_costs(T_pred, T_meas, info, cfg.association.gate_t, gate_r)
                 k = cfg.association.established_min_meas

@@ -117,6 +117,20 @@ class MotionModel(ABC):
         xi = self.increment([np.asarray(state[d], dtype=np.float64) for d in self.derivatives], dt)
         return T_wo @ gtsam.Pose3.Expmap(xi).matrix()  # = se3_exp, in C++
 
+    def extrapolate_poses(self, T_wo: np.ndarray, derivs: Sequence[np.ndarray], dt: np.ndarray) -> np.ndarray:
+        """:meth:`extrapolate_pose` of n tracks ((n, 4, 4) poses, each derivative stacked (n, 6), (n,) dt), equal
+        to it row for row: the same increments (element-wise, stacked), GTSAM's ``Expmap`` of each and one
+        stacked product (numpy multiplies each 4x4 pair as it does one alone); rows with ``dt <= 0`` unchanged."""
+        if not self.derivatives:
+            return T_wo
+        dt = np.asarray(dt, dtype=np.float64)
+        expmap = gtsam.Pose3.Expmap
+        T = T_wo @ np.array([expmap(x).matrix() for x in self.increment(list(derivs), dt[:, None])])
+        still = dt <= 0.0
+        if still.any():
+            T[still] = T_wo[still]
+        return T
+
     def extrapolate_derivatives(self, derivs: Sequence[np.ndarray], dt: float) -> tuple[np.ndarray, ...]:
         """The derivatives ``dt`` later (copies, unchanged for ``dt <= 0``)."""
         if dt <= 0.0:
