@@ -123,16 +123,19 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(*R.shape[:-2], 3)
 
 
+_SKEW_PLUS, _SKEW_MINUS = [7, 2, 3], [5, 6, 1]  # flat indices of R21, R02, R10 and of R12, R20, R01
+
+
 def so3_log_batch(R: np.ndarray) -> np.ndarray:
     """:func:`so3_log` written out in numpy for many rotations at once (the association gate's kernel, faster
     than scipy there): angle ``atan2(sin, cos)`` from the skew part and the trace (accurate near 0), axis from
     the skew part. Near pi the axis is ill-conditioned but the angle is right, which is all the gates need
     there; at pi itself scipy gives the axis."""
     R = np.asarray(R, dtype=np.float64)
-    s = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
-                       axis=-1)
-    sin = np.linalg.norm(s, axis=-1)
-    cos = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)
+    F = R.reshape(R.shape[:-2] + (9,))  # row-major entries: the skew part's pairs in two gathers
+    s = 0.5 * (F[..., _SKEW_PLUS] - F[..., _SKEW_MINUS])  # [R21 - R12, R02 - R20, R10 - R01] / 2
+    sin = np.sqrt(np.add.reduce(s * s, axis=-1))  # np.linalg.norm(s, axis=-1) without its checks
+    cos = 0.5 * (F[..., 0] + F[..., 4] + F[..., 8] - 1.0)
     theta = np.arctan2(sin, cos)
     scale = np.where(sin > 1e-12, theta / np.maximum(sin, 1e-300), 1.0)
     rotvec = s * scale[..., None]

@@ -30,7 +30,8 @@ def pose_errors(T_pred: np.ndarray, T_meas: np.ndarray) -> tuple[np.ndarray, np.
     dp = T_meas[:, None, :3, 3] - T_pred[None, :, :3, 3]
     v = np.einsum("nji,mnj->mni", Rp, dp)
     e = np.concatenate([rotvec, v], axis=2)
-    return e, np.linalg.norm(dp, axis=2), np.linalg.norm(rotvec, axis=2)
+    # np.linalg.norm(x, axis=2) is this for real x; written out, without its argument checks
+    return e, np.sqrt(np.add.reduce(dp * dp, axis=2)), np.sqrt(np.add.reduce(rotvec * rotvec, axis=2))
 
 
 def gated_costs(T_pred: np.ndarray, T_meas: np.ndarray, info_meas: np.ndarray, gate_t: float,
@@ -67,6 +68,12 @@ def assign(cost: np.ndarray, method: str = "hungarian") -> list[tuple[int, int]]
             used_m.add(i)
             used_n.add(j)
         return pairs
+    if method != "greedy" and (finite.sum(axis=0) <= 1).all() and (finite.sum(axis=1) <= 1).all():
+        # each measurement within the gates of at most one track and each track of at most one measurement (the
+        # common case): the minimal assignment takes every such pair (a pair left out would put a gated, far
+        # larger cost in its place), and linear_sum_assignment's rows come sorted, as np.nonzero's
+        rows, cols = np.nonzero(finite)
+        return list(zip(rows.tolist(), cols.tolist()))
     big = 1e6 * (float(cost[finite].max()) + 1.0)
     rows, cols = linear_sum_assignment(np.where(finite, cost, big))
     return [(int(i), int(j)) for i, j in zip(rows, cols, strict=True) if finite[i, j]]

@@ -156,6 +156,7 @@ class Tracker:
         self._cam_cov = camera_cov(config.camera.sigma_t, config.camera.sigma_r)
         self._motion = motion_model(config.motion)
         self._fields = self._motion.snapshot_fields()
+        self._no_score: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # n -> read-only (NaN, False) x n
 
     # ----------------------------------------------------------------- bookkeeping
     def _count(self, key: str, n: int = 1, msg: str = "") -> None:
@@ -195,8 +196,14 @@ class Tracker:
         fields = [type(d) is Detection or all(hasattr(d, f) for f in _DETECTION_FIELDS) for d in detections]
         cleaned = clean_poses([d.T_co for d, ok in zip(detections, fields, strict=True) if ok])
         good = [p for p in cleaned if p is not None]
-        # numpy's norm of a 3-vector is the same along an axis as alone: every distance in one call
-        dists = iter(np.linalg.norm(np.array(good)[:, :3, 3], axis=1).tolist() if good else [])
+        if good:
+            # numpy's norm of a 3-vector is the same along an axis as alone (and is this, written out): every
+            # distance in one call, every depth in one read
+            t_co = np.array(good)[:, :3, 3]
+            dists, depths = np.sqrt(np.add.reduce(t_co * t_co, axis=1)).tolist(), t_co[:, 2].tolist()
+        else:
+            dists = depths = []
+        dists, depths = iter(dists), iter(depths)
         poses = iter(cleaned)
         out = []
         max_range = self.config.tracks.max_range
@@ -207,7 +214,7 @@ class Tracker:
                             msg=f"{type(d).__name__} without {', '.join(missing)}")
                 continue
             T_co = next(poses)
-            dist = next(dists) if T_co is not None else math.nan
+            dist, depth = (next(dists), next(depths)) if T_co is not None else (math.nan, math.nan)
             try:
                 obj_id = int(d.obj_id)
                 integral = not isinstance(d.obj_id, (str, bytes)) and obj_id == d.obj_id  # not 1.5, not "1"
@@ -222,7 +229,7 @@ class Tracker:
             if T_co is None:
                 self._count("rejected_detection_bad_pose", msg="NaN/inf or not a rigid transform")
                 continue
-            if T_co[2, 3] <= 0.0:
+            if depth <= 0.0:  # T_co[2, 3]
                 self._count("rejected_detection_behind_camera")
                 continue
             if dist > max_range:
@@ -316,8 +323,10 @@ class Tracker:
         covs_all = world_measurement_covs(
             T_co_all, measurement_covs(T_co_all, np.array([d[2] for d in dets]), cfg.covariance), self._cam_cov)
         for obj_id, idx in by_label.items():
-            T_meas = T_meas_all[idx]
-            covs = covs_all[idx]
+            if len(idx) == len(dets):  # one label: its rows are all of them, in order
+                T_meas, covs = T_meas_all, covs_all
+            else:
+                T_meas, covs = T_meas_all[idx], covs_all[idx]
             tracks = tracks_by_label.get(obj_id, [])
             pairs: list[tuple[int, int]] = []
             if tracks:
@@ -388,17 +397,21 @@ class Tracker:
 
     def _publish(self) -> None:
         # the tracks' estimates stacked straight into a SnapshotBatch (what SnapshotBatch.of makes of their
-        # TrackSnapshot records, without building them)
+        # TrackSnapshot records, without building them): the integer fields in one array, the score fields
+        # (NaN, False: no passthrough rows) shared between snapshots with the same number of tracks
         tracks = list(self._tracks.values())
         ests = [tr.graph.estimate for tr in tracks]
         n = len(ests)
         motion = {name: _stacked([e.motion[name] for e in ests], (n, *shape)) for name, shape in self._fields}
+        ints = np.array([[tr.track_id for tr in tracks], [tr.obj_id for tr in tracks], [tr.n_meas for tr in tracks]],
+                        dtype=np.int64).reshape(3, n)
+        ints.setflags(write=False)
+        no_score = self._no_score.get(n)
+        if no_score is None:
+            no_score = self._no_score[n] = (_stacked([math.nan] * n, (n,)), _stacked([False] * n, (n,), bool))
         self._snapshot = SnapshotBatch(  # atomic publication
-            _stacked([tr.track_id for tr in tracks], (n,), np.int64),
-            _stacked([tr.obj_id for tr in tracks], (n,), np.int64),
-            _stacked([e.t for e in ests], (n,)), _stacked([e.T_wo for e in ests], (n, 4, 4)),
-            _stacked([e.cov for e in ests], (n, 6, 6)), MappingProxyType(motion), _stacked([math.nan] * n, (n,)),
-            _stacked([False] * n, (n,), bool), _stacked([tr.n_meas for tr in tracks], (n,), np.int64))
+            ints[0], ints[1], _stacked([e.t for e in ests], (n,)), _stacked([e.T_wo for e in ests], (n, 4, 4)),
+            _stacked([e.cov for e in ests], (n, 6, 6)), MappingProxyType(motion), no_score[0], no_score[1], ints[2])
 
     # ----------------------------------------------------------------- predict
     def predict(self, t: float) -> list[TrackState]:
