@@ -73,7 +73,7 @@ def assign(cost: np.ndarray, method: str = "hungarian") -> list[tuple[int, int]]
         # common case): the minimal assignment takes every such pair (a pair left out would put a gated, far
         # larger cost in its place), and linear_sum_assignment's rows come sorted, as np.nonzero's
         rows, cols = np.nonzero(finite)
-        return list(zip(rows.tolist(), cols.tolist()))
+        return list(zip(rows.tolist(), cols.tolist(), strict=True))
     big = 1e6 * (float(cost[finite].max()) + 1.0)
     rows, cols = linear_sum_assignment(np.where(finite, cost, big))
     return [(int(i), int(j)) for i, j in zip(rows, cols, strict=True) if finite[i, j]]
@@ -96,3 +96,48 @@ def assign_tiered(cost: np.ndarray, first: np.ndarray, method: str = "hungarian"
 
 def deg(x: float) -> float:
     return math.radians(x)
+
+
+_NEAR_GATE = 1e-9  # rad: an angle this close to the rotation gate is decided by the full computation
+
+
+def associate(T_pred: np.ndarray, T_meas: np.ndarray, info_meas: np.ndarray, gate_t: float, gate_r: float,
+              method: str = "hungarian", first: np.ndarray | None = None) -> list[tuple[int, int]]:
+    """(measurement, track) pairs of :func:`assign` (:func:`assign_tiered` with ``first``) over
+    :func:`gated_costs`: the same pairs, in the same order.
+
+    Hungarian assignment where every measurement is within the translation gate of at most one track and every
+    track of at most one measurement (well-separated objects, the common case): the pairs are then the pairs
+    within all the gates, whatever their costs (see :func:`assign`), so only the rotation gate of those pairs
+    is computed, and no cost: each is finite when the information matrices are bounded (``e`` is bounded by
+    the gates). An angle within ``_NEAR_GATE`` of the gate, or information matrices too large for that bound,
+    take the full computation."""
+
+    def full() -> list[tuple[int, int]]:
+        cost = gated_costs(T_pred, T_meas, info_meas, gate_t, gate_r)
+        return assign(cost, method) if first is None else assign_tiered(cost, first, method)
+
+    m, n = len(T_meas), len(T_pred)
+    if method == "greedy" or m == 0 or n == 0:
+        return full()
+    dp = T_meas[:, None, :3, 3] - T_pred[None, :, :3, 3]
+    rows, cols = np.nonzero(~(np.sqrt(np.add.reduce(dp * dp, axis=2)) > gate_t))  # pose_errors' distances
+    rows, cols = rows.tolist(), cols.tolist()
+    if len(set(rows)) < len(rows) or len(set(cols)) < len(cols):  # a measurement or a track with two pairs
+        return full()
+    if rows:
+        # cost = e^T info e with |e|^2 <= |rotvec|^2 + |dp|^2 <= pi^2 + gate_t^2 within the gates: finite below this
+        if not 36.0 * float(np.abs(info_meas[rows]).max()) * (10.0 + gate_t * gate_t) < 1e300:
+            return full()
+        rotvec = so3_log_batch(np.swapaxes(T_pred[cols, :3, :3], 1, 2) @ T_meas[rows, :3, :3])
+        ang = np.sqrt(np.add.reduce(rotvec * rotvec, axis=1)).tolist()
+        if not all(abs(a - gate_r) > _NEAR_GATE for a in ang):  # (False for a NaN)
+            return full()
+        pairs = [(i, j) for i, j, a in zip(rows, cols, ang, strict=True) if a <= gate_r]
+    else:
+        pairs = []
+    if first is None or not pairs:
+        return pairs  # assign's order: by measurement, as np.nonzero's
+    pattern = np.full((m, n), GATED)
+    pattern[tuple(zip(*pairs, strict=True))] = 0.0
+    return assign_tiered(pattern, first, method)

@@ -20,7 +20,7 @@ import gtsam
 import numpy as np
 
 from posecore.geometry import rotation_error
-from tracker.association import assign, assign_tiered, gated_costs
+from tracker.association import associate
 from tracker.config import TrackerConfig
 from tracker.covariance import (
     camera_cov,
@@ -335,13 +335,9 @@ class Tracker:
                     np.array([e.T_wo for e in ests]), [np.array([e.motion[d] for e in ests]) for d in derivatives],
                     np.array([t - e.t for e in ests]))
                 info = np.linalg.inv(covs)
-                cost = gated_costs(T_pred, T_meas, info, cfg.association.gate_t, gate_r)
                 k = cfg.association.established_min_meas
-                if k > 0:
-                    pairs = assign_tiered(cost, np.array([tr.n_meas >= k for tr in tracks]),
-                                          cfg.association.assignment)
-                else:
-                    pairs = assign(cost, cfg.association.assignment)
+                pairs = associate(T_pred, T_meas, info, cfg.association.gate_t, gate_r, cfg.association.assignment,
+                                  np.array([tr.n_meas >= k for tr in tracks]) if k > 0 else None)
             matched = {mi for mi, _ in pairs}
             if pairs:
                 self._add_to_tracks([tracks[ti] for _, ti in pairs], t, [T_meas[mi] for mi, _ in pairs],
