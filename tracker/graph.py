@@ -52,6 +52,7 @@ from tracker.motion_models import MotionState, motion_model
 from tracker.motion_models.base import POSE_SYMBOL
 
 _NO_INDICES: list[int] = []  # no factor removed by an update
+_sum = np.add.reduce
 _NEVER = 1 << 30  # iSAM2's own relinearisation period: never (relinearisation is forced per track, see add())
 
 
@@ -69,8 +70,11 @@ def V(k: int) -> int:
     return gtsam.symbol("v", k)
 
 
+_covariance_noise = gtsam.noiseModel.Gaussian.Covariance
+
+
 def _gaussian(cov: np.ndarray):
-    return gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=np.float64))
+    return _covariance_noise(np.asarray(cov, dtype=np.float64))
 
 
 @dataclass(frozen=True)
@@ -206,7 +210,8 @@ class SmootherGraph(_Base):
         except (RuntimeError, ValueError) as exc:
             raise GraphError(str(exc)) from exc
         # a finite sum means finite entries; only a NaN/inf (or an overflowing sum) takes the exact check
-        if not math.isfinite(T.sum() + cov.sum()) and not (np.isfinite(T).all() and np.isfinite(cov).all()):
+        # (np.add.reduce over every entry is what .sum() calls)
+        if not math.isfinite(_sum(T, None) + _sum(cov, None)) and not (np.isfinite(T).all() and np.isfinite(cov).all()):
             raise GraphError("non-finite estimate")
         self.n_states += 1
         self._pose = pose
@@ -278,7 +283,8 @@ class SmootherGraph(_Base):
             self.n_floored += floored
             for f in factors:
                 graph.add(f)
-            graph.add(gtsam.PriorFactorPose3(keys[0], gtsam.Pose3(T_wo), _gaussian(cov)))
+            graph.add(gtsam.PriorFactorPose3(keys[0], gtsam.Pose3(T_wo),
+                                             _covariance_noise(np.asarray(cov, dtype=np.float64))))
             T0, d0 = model.extrapolate_pose3(self._pose, self._derivs, dt)
             values.insert(j=keys[0], pose3=T0)  # by keyword: pybind skips the other overloads' conversions
             for key, value in zip(keys[1:], d0, strict=True):
