@@ -322,6 +322,7 @@ class Tracker:
         T_meas_all = T_wc @ T_co_all
         covs_all = world_measurement_covs(
             T_co_all, measurement_covs(T_co_all, np.array([d[2] for d in dets]), cfg.covariance), self._cam_cov)
+        steps = []  # per label: (tracks, their measurements, their covariances), the unmatched measurements
         for obj_id, idx in by_label.items():
             if len(idx) == len(dets):  # one label: its rows are all of them, in order
                 T_meas, covs = T_meas_all, covs_all
@@ -339,12 +340,20 @@ class Tracker:
                 pairs = associate(T_pred, T_meas, info, cfg.association.gate_t, gate_r, cfg.association.assignment,
                                   np.array([tr.n_meas >= k for tr in tracks]) if k > 0 else None)
             matched = {mi for mi, _ in pairs}
-            if pairs:
-                self._add_to_tracks([tracks[ti] for _, ti in pairs], t, [T_meas[mi] for mi, _ in pairs],
-                                    [covs[mi] for mi, _ in pairs])
-            for mi in range(len(idx)):
-                if mi not in matched:
-                    self._new_track(obj_id, t, T_meas[mi], covs[mi])
+            steps.append(([tracks[ti] for _, ti in pairs], [T_meas[mi] for mi, _ in pairs],
+                          [covs[mi] for mi, _ in pairs],
+                          [(obj_id, T_meas[mi], covs[mi]) for mi in range(len(idx)) if mi not in matched]))
+        # Labels are independent: every label's tracks can be updated in one add_many (one batch across the
+        # frame), then the new tracks made, in the same order, unless the track cap could bind this frame (a
+        # track dropped by a failure would then free a place for a later label's new track, as label by label)
+        if len(self._tracks) + sum(len(step[3]) for step in steps) <= cfg.tracks.max_tracks:
+            steps = [([tr for step in steps for tr in step[0]], [T for step in steps for T in step[1]],
+                      [c for step in steps for c in step[2]], [new for step in steps for new in step[3]])]
+        for tracks, T_wo, covs, new in steps:
+            if tracks:
+                self._add_to_tracks(tracks, t, T_wo, covs)
+            for obj_id, T, cov in new:
+                self._new_track(obj_id, t, T, cov)
 
     def _add_to_tracks(self, tracks: list[_Track], t: float, T_wo: list[np.ndarray], covs: list[np.ndarray]) -> None:
         """Each track's graph updated with its measurement (``graph.add_many``: the same as one ``add`` after
