@@ -35,6 +35,8 @@ iSAM2 marginalises directly. Relinearisation (variables whose linear step exceed
 runs every ``relinearize_skip`` updates of a track, with a per-track phase so that tracks created on the same
 frame do not relinearise on the same frame, and only over the newest ``relinearize_skip`` states (older ones
 keep their linearisation point), so that a relinearisation step re-eliminates the top of the chain only.
+``add_many`` updates many tracks at once, step by step across them (every track's factors, then every iSAM2
+update, ...): the same calls per track as ``add``, faster because each step's code stays in the CPU's caches.
 """
 
 from __future__ import annotations
@@ -283,8 +285,7 @@ class SmootherGraph(_Base):
             self.n_floored += floored
             for f in factors:
                 graph.add(f)
-            graph.add(gtsam.PriorFactorPose3(keys[0], gtsam.Pose3(T_wo),
-                                             _covariance_noise(np.asarray(cov, dtype=np.float64))))
+            graph.add(gtsam.PriorFactorPose3(keys[0], gtsam.Pose3(T_wo), _gaussian(cov)))
             T0, d0 = model.extrapolate_pose3(self._pose, self._derivs, dt)
             values.insert(j=keys[0], pose3=T0)  # by keyword: pybind skips the other overloads' conversions
             for key, value in zip(keys[1:], d0, strict=True):
