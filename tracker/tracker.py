@@ -20,7 +20,7 @@ import gtsam
 import numpy as np
 
 from posecore.geometry import rotation_error
-from tracker.association import assign, assign_tiered, gated_costs
+from tracker.association import associate
 from tracker.config import TrackerConfig
 from tracker.covariance import (
     camera_cov,
@@ -29,7 +29,7 @@ from tracker.covariance import (
     world_measurement_cov,
     world_measurement_covs,
 )
-from tracker.graph import GraphError, SmootherGraph, WindowGraph, make_graph
+from tracker.graph import GraphError, SmootherGraph, WindowGraph, add_many, make_graph
 from tracker.inputs import update_args
 from tracker.motion_models import motion_model
 from tracker.snapshot import EMPTY_BATCH, SnapshotBatch, TrackSnapshot, predict_tracks
@@ -61,17 +61,20 @@ def clean_pose(T: object, tol: float = 1e-3) -> np.ndarray | None:
         T = np.asarray(T, dtype=np.float64)
     except (TypeError, ValueError, OverflowError):
         return None
-    if T.shape != (4, 4) or not np.isfinite(T).all():
+    if T.shape != (4, 4):
         return None
-    if np.abs(T[3] - _LAST_ROW).max() > tol:
+    # the scalar checks on Python floats (the same IEEE operations as numpy's, without a numpy call each); a
+    # finite sum means finite entries, only a NaN/inf (or an overflowing sum) takes the exact check
+    r0, r1, r2, r3 = T.tolist()
+    if not math.isfinite(sum(r0) + sum(r1) + sum(r2) + sum(r3)) and not np.isfinite(T).all():
+        return None
+    if max(abs(r3[0]), abs(r3[1]), abs(r3[2]), abs(r3[3] - 1.0)) > tol:  # = np.abs(T[3] - [0, 0, 0, 1]).max()
         return None
     R = T[:3, :3]
     if rotation_error(R) > tol:  # (T is finite and 4x4: is_rotation's other checks are done)
         return None
-    out = np.eye(4)
-    out[:3, :3] = gtsam.Rot3.ClosestTo(R).matrix()  # nearest rotation (SVD, in C++)
-    out[:3, 3] = T[:3, 3]
-    return out
+    m0, m1, m2 = gtsam.Rot3.ClosestTo(R).matrix().tolist()  # nearest rotation (SVD, in C++)
+    return np.array([[*m0, r0[3]], [*m1, r1[3]], [*m2, r2[3]], [0.0, 0.0, 0.0, 1.0]])
 
 
 _EYE3 = np.eye(3)
@@ -87,8 +90,10 @@ def clean_poses(Ts: Sequence[object], tol: float = 1e-3) -> list[np.ndarray | No
         A = None
     if A is None or A.shape != (n, 4, 4):  # not all 4x4 numbers: one at a time
         return [clean_pose(T, tol) for T in Ts]
-    finite = np.isfinite(A).all(axis=(1, 2))
-    if not finite.all():
+    if math.isfinite(A.sum()):  # a finite sum means finite entries
+        finite = True
+    else:
+        finite = np.isfinite(A).all(axis=(1, 2))
         A = np.where(finite[:, None, None], A, np.eye(4))  # rejected anyway; keeps the checks free of inf
     R = A[:, :3, :3]
     # rotation_error, stacked (the same operations element by element)
@@ -97,17 +102,14 @@ def clean_poses(Ts: Sequence[object], tol: float = 1e-3) -> list[np.ndarray | No
            + R[:, 0, 2] * (R[:, 1, 0] * R[:, 2, 1] - R[:, 1, 1] * R[:, 2, 0]))
     err = np.maximum(np.abs(np.swapaxes(R, 1, 2) @ R - _EYE3).max(axis=(1, 2)), np.abs(det - 1.0))
     ok = (finite & ~(np.abs(A[:, 3] - _LAST_ROW).max(axis=1) > tol) & ~(err > tol)).tolist()
+    keep = [i for i in range(n) if ok[i]]
     out = np.zeros((n, 4, 4))
     out[:, 3, 3] = 1.0
     out[:, :3, 3] = A[:, :3, 3]
-    res: list[np.ndarray | None] = []
-    for i in range(n):
-        if ok[i]:
-            out[i, :3, :3] = gtsam.Rot3.ClosestTo(R[i]).matrix()
-            res.append(out[i])
-        else:
-            res.append(None)
-    return res
+    if keep:
+        closest = gtsam.Rot3.ClosestTo
+        out[keep, :3, :3] = [closest(R[i]).matrix() for i in keep]
+    return [out[i] if ok[i] else None for i in range(n)]
 
 
 _Snap = TrackSnapshot  # the old private name
@@ -154,6 +156,7 @@ class Tracker:
         self._cam_cov = camera_cov(config.camera.sigma_t, config.camera.sigma_r)
         self._motion = motion_model(config.motion)
         self._fields = self._motion.snapshot_fields()
+        self._no_score: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # n -> read-only (NaN, False) x n
 
     # ----------------------------------------------------------------- bookkeeping
     def _count(self, key: str, n: int = 1, msg: str = "") -> None:
@@ -193,8 +196,14 @@ class Tracker:
         fields = [type(d) is Detection or all(hasattr(d, f) for f in _DETECTION_FIELDS) for d in detections]
         cleaned = clean_poses([d.T_co for d, ok in zip(detections, fields, strict=True) if ok])
         good = [p for p in cleaned if p is not None]
-        # numpy's norm of a 3-vector is the same along an axis as alone: every distance in one call
-        dists = iter(np.linalg.norm(np.array(good)[:, :3, 3], axis=1).tolist() if good else [])
+        if good:
+            # numpy's norm of a 3-vector is the same along an axis as alone (and is this, written out): every
+            # distance in one call, every depth in one read
+            t_co = np.array(good)[:, :3, 3]
+            dists, depths = np.sqrt(np.add.reduce(t_co * t_co, axis=1)).tolist(), t_co[:, 2].tolist()
+        else:
+            dists = depths = []
+        dists, depths = iter(dists), iter(depths)
         poses = iter(cleaned)
         out = []
         max_range = self.config.tracks.max_range
@@ -205,7 +214,7 @@ class Tracker:
                             msg=f"{type(d).__name__} without {', '.join(missing)}")
                 continue
             T_co = next(poses)
-            dist = next(dists) if T_co is not None else math.nan
+            dist, depth = (next(dists), next(depths)) if T_co is not None else (math.nan, math.nan)
             try:
                 obj_id = int(d.obj_id)
                 integral = not isinstance(d.obj_id, (str, bytes)) and obj_id == d.obj_id  # not 1.5, not "1"
@@ -220,7 +229,7 @@ class Tracker:
             if T_co is None:
                 self._count("rejected_detection_bad_pose", msg="NaN/inf or not a rigid transform")
                 continue
-            if T_co[2, 3] <= 0.0:
+            if depth <= 0.0:  # T_co[2, 3]
                 self._count("rejected_detection_behind_camera")
                 continue
             if dist > max_range:
@@ -305,6 +314,7 @@ class Tracker:
         for tr in self._tracks.values():
             tracks_by_label.setdefault(tr.obj_id, []).append(tr)
         gate_r = math.radians(cfg.association.gate_r_deg)
+        derivatives = self._motion.derivatives
         if not dets:
             return
         # every detection's world pose and covariance at once (stacked; equal to the per-detection functions)
@@ -312,46 +322,64 @@ class Tracker:
         T_meas_all = T_wc @ T_co_all
         covs_all = world_measurement_covs(
             T_co_all, measurement_covs(T_co_all, np.array([d[2] for d in dets]), cfg.covariance), self._cam_cov)
+        steps = []  # per label: (tracks, their measurements, their covariances), the unmatched measurements
         for obj_id, idx in by_label.items():
-            T_meas = T_meas_all[idx]
-            covs = covs_all[idx]
+            if len(idx) == len(dets):  # one label: its rows are all of them, in order
+                T_meas, covs = T_meas_all, covs_all
+            else:
+                T_meas, covs = T_meas_all[idx], covs_all[idx]
             tracks = tracks_by_label.get(obj_id, [])
             pairs: list[tuple[int, int]] = []
             if tracks:
                 ests = [tr.graph.estimate for tr in tracks]
-                T_pred = np.array([self._motion.extrapolate_pose(e.T_wo, e.motion, t - e.t) for e in ests])
+                T_pred = self._motion.extrapolate_poses(
+                    np.array([e.T_wo for e in ests]), [np.array([e.motion[d] for e in ests]) for d in derivatives],
+                    np.array([t - e.t for e in ests]))
                 info = np.linalg.inv(covs)
-                cost = gated_costs(T_pred, T_meas, info, cfg.association.gate_t, gate_r)
                 k = cfg.association.established_min_meas
-                if k > 0:
-                    pairs = assign_tiered(cost, np.array([tr.n_meas >= k for tr in tracks]),
-                                          cfg.association.assignment)
-                else:
-                    pairs = assign(cost, cfg.association.assignment)
-            matched = set()
-            for mi, ti in pairs:
-                matched.add(mi)
-                self._add_to_track(tracks[ti], t, T_meas[mi], covs[mi])
-            for mi in range(len(idx)):
-                if mi not in matched:
-                    self._new_track(obj_id, t, T_meas[mi], covs[mi])
+                pairs = associate(T_pred, T_meas, info, cfg.association.gate_t, gate_r, cfg.association.assignment,
+                                  np.array([tr.n_meas >= k for tr in tracks]) if k > 0 else None)
+            matched = {mi for mi, _ in pairs}
+            steps.append(([tracks[ti] for _, ti in pairs], [T_meas[mi] for mi, _ in pairs],
+                          [covs[mi] for mi, _ in pairs],
+                          [(obj_id, T_meas[mi], covs[mi]) for mi in range(len(idx)) if mi not in matched]))
+        # Labels are independent: every label's tracks can be updated in one add_many (one batch across the
+        # frame), then the new tracks made, in the same order, unless the track cap could bind this frame (a
+        # track dropped by a failure would then free a place for a later label's new track, as label by label)
+        if len(self._tracks) + sum(len(step[3]) for step in steps) <= cfg.tracks.max_tracks:
+            steps = [([tr for step in steps for tr in step[0]], [T for step in steps for T in step[1]],
+                      [c for step in steps for c in step[2]], [new for step in steps for new in step[3]])]
+        for tracks, T_wo, covs, new in steps:
+            if tracks:
+                self._add_to_tracks(tracks, t, T_wo, covs)
+            for obj_id, T, cov in new:
+                self._new_track(obj_id, t, T, cov)
 
-    def _add_to_track(self, tr: _Track, t: float, T_wo: np.ndarray, cov: np.ndarray) -> None:
-        floored = tr.graph.n_floored
-        try:
-            tr.graph.add(t, T_wo, cov)
+    def _add_to_tracks(self, tracks: list[_Track], t: float, T_wo: list[np.ndarray], covs: list[np.ndarray]) -> None:
+        """Each track's graph updated with its measurement (``graph.add_many``: the same as one ``add`` after
+        another, faster); a track whose graph fails is reset from its measurement, or dropped."""
+        floored = [tr.graph.n_floored for tr in tracks]
+        results = add_many([tr.graph for tr in tracks], t, T_wo, covs)
+        for tr, before, res, T, cov in zip(tracks, floored, results, T_wo, covs, strict=True):
+            if isinstance(res, GraphError):
+                self._reset_track(tr, t, T, cov, res)
+                continue
             tr.n_meas += 1
             self.stats["associated"] += 1
-            if tr.graph.n_floored > floored:
-                self.stats["motion_noise_floored"] += tr.graph.n_floored - floored
-        except GraphError as exc:
-            self._count("graph_failures_track_reset", msg=str(exc).splitlines()[0] if str(exc) else "")
-            try:
-                tr.graph = make_graph(self.config, t, T_wo, cov, phase=tr.track_id)
-                tr.n_meas = 1
-            except GraphError:
-                self._count("graph_failures_track_dropped")
-                del self._tracks[tr.track_id]
+            if tr.graph.n_floored > before:
+                self.stats["motion_noise_floored"] += tr.graph.n_floored - before
+
+    def _add_to_track(self, tr: _Track, t: float, T_wo: np.ndarray, cov: np.ndarray) -> None:
+        self._add_to_tracks([tr], t, [T_wo], [cov])
+
+    def _reset_track(self, tr: _Track, t: float, T_wo: np.ndarray, cov: np.ndarray, exc: GraphError) -> None:
+        self._count("graph_failures_track_reset", msg=str(exc).splitlines()[0] if str(exc) else "")
+        try:
+            tr.graph = make_graph(self.config, t, T_wo, cov, phase=tr.track_id)
+            tr.n_meas = 1
+        except GraphError:
+            self._count("graph_failures_track_dropped")
+            del self._tracks[tr.track_id]
 
     def _new_track(self, obj_id: int, t: float, T_wo: np.ndarray, cov: np.ndarray) -> None:
         if len(self._tracks) >= self.config.tracks.max_tracks:
@@ -374,17 +402,21 @@ class Tracker:
 
     def _publish(self) -> None:
         # the tracks' estimates stacked straight into a SnapshotBatch (what SnapshotBatch.of makes of their
-        # TrackSnapshot records, without building them)
+        # TrackSnapshot records, without building them): the integer fields in one array, the score fields
+        # (NaN, False: no passthrough rows) shared between snapshots with the same number of tracks
         tracks = list(self._tracks.values())
         ests = [tr.graph.estimate for tr in tracks]
         n = len(ests)
         motion = {name: _stacked([e.motion[name] for e in ests], (n, *shape)) for name, shape in self._fields}
+        ints = np.array([[tr.track_id for tr in tracks], [tr.obj_id for tr in tracks], [tr.n_meas for tr in tracks]],
+                        dtype=np.int64).reshape(3, n)
+        ints.setflags(write=False)
+        no_score = self._no_score.get(n)
+        if no_score is None:
+            no_score = self._no_score[n] = (_stacked([math.nan] * n, (n,)), _stacked([False] * n, (n,), bool))
         self._snapshot = SnapshotBatch(  # atomic publication
-            _stacked([tr.track_id for tr in tracks], (n,), np.int64),
-            _stacked([tr.obj_id for tr in tracks], (n,), np.int64),
-            _stacked([e.t for e in ests], (n,)), _stacked([e.T_wo for e in ests], (n, 4, 4)),
-            _stacked([e.cov for e in ests], (n, 6, 6)), MappingProxyType(motion), _stacked([math.nan] * n, (n,)),
-            _stacked([False] * n, (n,), bool), _stacked([tr.n_meas for tr in tracks], (n,), np.int64))
+            ints[0], ints[1], _stacked([e.t for e in ests], (n,)), _stacked([e.T_wo for e in ests], (n, 4, 4)),
+            _stacked([e.cov for e in ests], (n, 6, 6)), MappingProxyType(motion), no_score[0], no_score[1], ints[2])
 
     # ----------------------------------------------------------------- predict
     def predict(self, t: float) -> list[TrackState]:

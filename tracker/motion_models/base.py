@@ -46,7 +46,7 @@ class MotionModel(ABC):
     def __init__(self, cfg: MotionConfig):
         self.cfg = cfg
         # gtsam.Symbol(c, k) is the key (ord(c) << 56) | k: computed here, the update path asks for keys often
-        self._key_bases = tuple(ord(c) << 56 for c in POSE_SYMBOL + self.symbols)
+        self.key_bases = tuple(ord(c) << 56 for c in POSE_SYMBOL + self.symbols)
         self.field_pairs = tuple((d, cov_name(d)) for d in self.derivatives)  # (derivative, its covariance field)
 
     # ----------------------------------------------------------------- state layout
@@ -57,7 +57,7 @@ class MotionModel(ABC):
 
     def keys(self, k: int) -> tuple[int, ...]:
         """GTSAM keys of state ``k``: the pose first, then the derivatives."""
-        return tuple([base | k for base in self._key_bases])
+        return tuple([base | k for base in self.key_bases])
 
     def init_sigmas(self) -> tuple[np.ndarray, ...]:
         """(6,) prior sigmas ``[omega; v]`` of each derivative of a new track (its mean is zero)."""
@@ -116,6 +116,20 @@ class MotionModel(ABC):
             return T_wo
         xi = self.increment([np.asarray(state[d], dtype=np.float64) for d in self.derivatives], dt)
         return T_wo @ gtsam.Pose3.Expmap(xi).matrix()  # = se3_exp, in C++
+
+    def extrapolate_poses(self, T_wo: np.ndarray, derivs: Sequence[np.ndarray], dt: np.ndarray) -> np.ndarray:
+        """:meth:`extrapolate_pose` of n tracks ((n, 4, 4) poses, each derivative stacked (n, 6), (n,) dt), equal
+        to it row for row: the same increments (element-wise, stacked), GTSAM's ``Expmap`` of each and one
+        stacked product (numpy multiplies each 4x4 pair as it does one alone); rows with ``dt <= 0`` unchanged."""
+        if not self.derivatives:
+            return T_wo
+        dt = np.asarray(dt, dtype=np.float64)
+        expmap = gtsam.Pose3.Expmap
+        T = T_wo @ np.array([expmap(x).matrix() for x in self.increment(list(derivs), dt[:, None])])
+        still = dt <= 0.0
+        if still.any():
+            T[still] = T_wo[still]
+        return T
 
     def extrapolate_derivatives(self, derivs: Sequence[np.ndarray], dt: float) -> tuple[np.ndarray, ...]:
         """The derivatives ``dt`` later (copies, unchanged for ``dt <= 0``)."""
