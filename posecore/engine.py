@@ -8,10 +8,13 @@ gets the results back in item order, whatever ran them:
   local Ray instance with ``workers`` CPUs). Ray is an optional extra (``pip install .[ray]``), imported only here
   and only when this engine is made.
 
-A task that wants to move a progress bar calls :func:`report` (frames done); per-worker state (loaded models, a
-renderer) is kept by the task's own cached loader in its module, so it is loaded once per worker process, not
-once per item. Workers of both engines set the thread counts given as ``env`` before their first task (what the
-local pools always did: one rendering thread per process).
+A task that moves a progress bar takes a keyword ``progress`` (a :class:`Progress`, default :data:`NO_PROGRESS`)
+and calls ``progress.add(n)`` as units (frames) are done, passing it down to where they are done; a map given
+``on_report`` calls ``fn(item, progress=...)`` with one that reaches ``on_report`` in the driver, whichever engine
+runs the task, and ``fn(item)`` otherwise. Per-worker state (loaded models, a renderer) is kept by the task's own
+cached loader in its module, so it is loaded once per worker process, not once per item. Workers of both engines
+set the thread counts given as ``env`` before their first task (what the local pools always did: one rendering
+thread per process).
 
 Where tasks write into a folder (``synth generate`` and the research harness write finished files there) every
 node must see that folder: a shared filesystem (NFS, Lustre, a mounted bucket). :meth:`Engine.check_shared`
@@ -30,8 +33,8 @@ from typing import Any
 
 from posecore.errors import UserError
 
-__all__ = ["ENGINES", "Engine", "LocalEngine", "RayEngine", "TaskFailed", "as_engine", "make_engine", "report",
-           "thread_env"]
+__all__ = ["ENGINES", "NO_PROGRESS", "Engine", "LocalEngine", "Progress", "RayEngine", "TaskFailed", "as_engine",
+           "make_engine", "thread_env"]
 
 ENGINES = ("local", "ray")
 PROBE_PREFIX = ".engine-probe-"
@@ -44,14 +47,33 @@ _PROBE_REROOT_ENV = "POSEBOP_ENGINE_PROBE_REROOT"
 
 log = logging.getLogger("posecore.engine")
 
-# What report() calls inside a task: set by the engine that runs it (None: nobody listens).
-_REPORTER: Callable[[int], None] | None = None
+
+class Progress:
+    """What a task tells the driver's progress bar with: :meth:`add` as units (frames) are done. This class is the
+    no-op one (:data:`NO_PROGRESS`: nobody listens); an engine hands a task one that reaches its map's
+    ``on_report``."""
+
+    def add(self, n: int = 1) -> None:
+        """``n`` more units are done."""
 
 
-def report(n: int = 1) -> None:
-    """Tell the driver's progress bar that ``n`` more units (frames) are done; a no-op where nobody listens."""
-    if _REPORTER is not None:
-        _REPORTER(n)
+NO_PROGRESS = Progress()
+
+
+class _Forward(Progress):
+    """A progress that hands each ``add`` to ``send``: the driver's ``on_report`` in process, the pool's queue
+    in a pool worker, the Ray progress actor in a Ray worker."""
+
+    def __init__(self, send: Callable[[int], Any]) -> None:
+        self._send = send
+
+    def add(self, n: int = 1) -> None:
+        self._send(n)
+
+
+def _call(fn: Callable[..., Any], item: Any, send: Callable[[int], Any] | None) -> Any:
+    """``fn(item)``, or ``fn(item, progress=...)`` forwarding to ``send`` when someone listens."""
+    return fn(item) if send is None else fn(item, progress=_Forward(send))
 
 
 def thread_env(threads: int = 1) -> dict[str, str]:
@@ -81,8 +103,9 @@ class Engine:
             on_report: Callable[[int], None] | None = None) -> list:
         """``[fn(item) for item in items]``, in item order. ``cpus``: what one task needs (Ray schedules by it);
         ``env``: variables each worker process sets before running a task; ``label(item)``: how an error names
-        the item (``scene 3``); ``on_done(index, result)`` as each item finishes (in any order);
-        ``on_report(n)`` receives the tasks' :func:`report` calls. A task's UserError is re-raised (bad input:
+        the item (``scene 3``); ``on_done(index, result)`` as each item finishes (in any order); with
+        ``on_report`` each task is called ``fn(item, progress=p)`` and ``on_report(n)`` receives its
+        ``p.add(n)`` calls here, in this process. A task's UserError is re-raised (bad input:
         exit 2); another exception propagates (local) or is a :class:`TaskFailed` naming the item (Ray)."""
         raise NotImplementedError
 
@@ -100,12 +123,22 @@ class Engine:
 
 
 # ---------------------------------------------------------------------------------------------------- local
+# A pool process's end of the driver's progress queue (set by _local_init): a multiprocessing queue reaches a pool
+# worker only through the pool's start, never as a task's argument. Read by _pool_task alone.
+_pool_queue = None
+
+
 def _local_init(env: Mapping[str, str], queue) -> None:
-    """A pool process's start: its thread counts, and report() into the driver's queue."""
-    global _REPORTER
+    """A pool process's start: its thread counts, and the queue its tasks' progress goes into."""
+    global _pool_queue
     os.environ.update(env)
-    if queue is not None:
-        _REPORTER = queue.put
+    _pool_queue = queue
+
+
+def _pool_task(fn: Callable[..., Any], item: Any, reports: bool) -> Any:
+    """What a pool process runs for one item: ``fn(item)``, with a progress into the driver's queue if
+    ``reports``."""
+    return _call(fn, item, _pool_queue.put if reports else None)
 
 
 class LocalEngine(Engine):
@@ -131,18 +164,13 @@ class LocalEngine(Engine):
         return ctx.Pool(n, initializer=_local_init, initargs=(env, queue)), queue
 
     def map(self, fn, items, *, cpus=1.0, env=None, label=str, on_done=None, on_report=None) -> list:
-        global _REPORTER
         items = list(items)
         results: list = [None] * len(items)
         if self.workers <= 1 or len(items) <= 1:
-            previous, _REPORTER = _REPORTER, on_report
-            try:
-                for i, item in enumerate(items):
-                    results[i] = fn(item)
-                    if on_done is not None:
-                        on_done(i, results[i])
-            finally:
-                _REPORTER = previous
+            for i, item in enumerate(items):
+                results[i] = _call(fn, item, on_report)
+                if on_done is not None:
+                    on_done(i, results[i])
             return results
         env = dict(env or {})
         if self.keep_pool:
@@ -154,7 +182,8 @@ class LocalEngine(Engine):
         else:
             pool, queue = self._open_pool(env, min(self.workers, len(items)), on_report is not None)
         try:
-            pending = {i: pool.apply_async(fn, (item,)) for i, item in enumerate(items)}
+            reports = on_report is not None
+            pending = {i: pool.apply_async(_pool_task, (fn, item, reports)) for i, item in enumerate(items)}
 
             def drain() -> None:
                 while queue is not None and not queue.empty():
@@ -189,16 +218,12 @@ class LocalEngine(Engine):
 
 
 # ------------------------------------------------------------------------------------------------------ ray
-def _ray_task(fn, item, env: Mapping[str, str], reporter):
-    """What a Ray worker runs for one item: the worker's thread counts, the progress channel, ``fn(item)``."""
-    global _REPORTER
+def _ray_task(fn, item, env: Mapping[str, str], sink):
+    """What a Ray worker runs for one item: the worker's thread counts, then ``fn(item)``, with a progress into
+    the driver's progress actor ``sink`` when there is one."""
     for k, v in env.items():
         os.environ[k] = v
-    _REPORTER = None if reporter is None else reporter.add.remote
-    try:
-        return fn(item)
-    finally:
-        _REPORTER = None
+    return _call(fn, item, None if sink is None else sink.add.remote)
 
 
 def _probe_write(folder: str, name: str, token: str) -> str:
@@ -230,7 +255,7 @@ def _probe_read(path: str, size: int, digest: str) -> bool:
 
 
 class _ProgressSink:
-    """A Ray actor adding up the tasks' report() calls; the driver takes the sum every poll."""
+    """A Ray actor adding up the tasks' progress; the driver takes the sum every poll."""
 
     def __init__(self) -> None:
         self.n = 0

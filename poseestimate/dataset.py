@@ -28,7 +28,7 @@ from posebop.formats.sidecar import Sidecar, SidecarFrames, sidecar_path, write_
 from posebop.layout import DEFAULT_FPS, DatasetLayout
 from posebop.results import Estimate, results_name, write_results
 from posebop.scene import read_camera_json, read_scene_camera
-from posecore.engine import Engine, LocalEngine, report, thread_env
+from posecore.engine import NO_PROGRESS, Engine, LocalEngine, Progress, thread_env
 from posecore.errors import UserError
 from posecore.geometry import invert
 from poseestimate.rgb import RgbSettings
@@ -103,8 +103,9 @@ def _scene_frames(layout: DatasetLayout, sid: int) -> tuple[list[int], dict, Sid
     return ids, cams, SidecarFrames(np.array(ids, dtype=np.int64), t, T_wc)
 
 
-def _run_scene(job: _Job) -> Path:
-    """One scene: estimates of every image, written to the job's part file (JSON, atomically)."""
+def _run_scene(job: _Job, progress: Progress = NO_PROGRESS) -> Path:
+    """One scene: estimates of every image, written to the job's part file (JSON, atomically); ``progress``
+    is told of each image."""
     from posebop.images import read_depth, read_rgb
     from poseestimate.rgb import RgbEstimator
     from poseestimate.rgbd import RgbdEstimator
@@ -131,7 +132,7 @@ def _run_scene(job: _Job) -> Path:
             dets = est.estimate(rgb, depth) if rgbd else est.estimate(rgb)
             dt = round(time.perf_counter() - t0, 4)
             times[str(im)] = dt
-            report(1)  # a frame done: the driver's progress moves per frame, not per scene
+            progress.add(1)  # a frame done: the driver's progress moves per frame, not per scene
             for d in dets:
                 rows.append({"im_id": im, "obj_id": d.obj_id, "score": d.score, "T_co": d.T_co.reshape(16).tolist(),
                              "time": dt, "n_px": d.n_px, "bbox": list(d.bbox), "inliers": d.inliers})

@@ -11,7 +11,6 @@ import json
 import os
 import shutil
 import time
-from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import partial
@@ -90,8 +89,9 @@ def _write_h5(path: Path, cfg: DatasetConfig, plan: ScenePlan) -> None:
 
 
 def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: Path,
-                 on_frame: Callable[[int], None] | None = None, io_threads: int = 2) -> None:
-    """Render every frame of ``plan`` and write the scene's BOP files into ``scene_dir``."""
+                 progress: engines.Progress = engines.NO_PROGRESS, io_threads: int = 2) -> None:
+    """Render every frame of ``plan`` and write the scene's BOP files into ``scene_dir``, telling ``progress``
+    of each frame."""
     from poserender.renderer import OffscreenRenderer
     from poserender.scene import BuiltScene, SceneSpec
     from synth.groundtruth import instance_ground_truth, ray_norms
@@ -159,8 +159,7 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                     for p in pending:
                         p.result()
                     pending.clear()
-                if on_frame is not None:
-                    on_frame(1)
+                progress.add(1)
             for p in pending:
                 p.result()
     finally:
@@ -437,7 +436,8 @@ def _scene_models(cfg: DatasetConfig) -> dict:
     return _MODELS[key]
 
 
-def _generate_one(scene_id: int, split_dir: Path, cfg: DatasetConfig) -> int:
+def _generate_one(scene_id: int, split_dir: Path, cfg: DatasetConfig,
+                  progress: engines.Progress = engines.NO_PROGRESS) -> int:
     """Render scene ``scene_id`` into a temporary folder and rename it into place (one engine task). Idempotent:
     a retry after a worker died renders the same bytes again, and finds the scene in place when the dead worker
     had already renamed it."""
@@ -449,7 +449,7 @@ def _generate_one(scene_id: int, split_dir: Path, cfg: DatasetConfig) -> int:
     tmp.mkdir(parents=True)
     try:
         plan = plan_scene(cfg, scene_id, models)
-        render_scene(cfg, plan, models, tmp, engines.report)
+        render_scene(cfg, plan, models, tmp, progress)
         if final.exists():  # an earlier attempt of this task finished it before its worker died
             shutil.rmtree(tmp)
         else:

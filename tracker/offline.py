@@ -84,8 +84,9 @@ class _SceneRun:
     stats: dict
 
 
-def _track_scene(job: tuple) -> _SceneRun:
-    """Track one scene's frames with a fresh tracker (one engine task; the scenes are independent)."""
+def _track_scene(job: tuple, progress: engines.Progress = engines.NO_PROGRESS) -> _SceneRun:
+    """Track one scene's frames with a fresh tracker (one engine task; the scenes are independent), telling
+    ``progress`` of each frame."""
     sid, frames, config, infos = job
     tracker = Tracker(config, infos)
     logs: dict[int, _TrackLog] = {}
@@ -98,7 +99,7 @@ def _track_scene(job: tuple) -> _SceneRun:
         tracker.update(fr.t, fr.T_wc, fr.detections)
         dt = time.perf_counter() - t0
         times.append(dt)
-        engines.report(1)
+        progress.add(1)
         states = tracker.predict(fr.t)
         T_cw = invert(fr.T_wc)
         cam_T.append(fr.T_wc)

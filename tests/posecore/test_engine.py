@@ -6,19 +6,33 @@ from posecore import engine as engines
 from posecore.errors import UserError
 
 
-def _square_and_report(x: int) -> int:
-    engines.report(x)
+def _square_and_report(x: int, progress: engines.Progress = engines.NO_PROGRESS) -> int:
+    for _ in range(x):
+        progress.add(1)
     return x * x
 
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_local_engine_keeps_item_order_and_collects_reports(workers):
+    """In process (one worker) and in a pool: each task's progress.add reaches the driver's on_report."""
     done, reported = [], []
     out = engines.LocalEngine(workers).map(_square_and_report, [3, 1, 2], on_done=lambda i, r: done.append(i),
                                            on_report=reported.append)
     assert out == [9, 1, 4]
     assert sorted(done) == [0, 1, 2]
-    assert sum(reported) == 6
+    assert reported == [1] * 6  # one call per add, none merged or lost
+
+
+def _progress_kind(_x: int, progress: engines.Progress = engines.NO_PROGRESS) -> bool:
+    return progress is engines.NO_PROGRESS
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_task_gets_a_progress_only_where_someone_listens(workers):
+    eng = engines.LocalEngine(workers)
+    assert eng.map(_progress_kind, [0, 1]) == [True, True]  # called fn(item): its no-op default
+    assert eng.map(_progress_kind, [0, 1], on_report=lambda n: None) == [False, False]
+    engines.NO_PROGRESS.add(5)  # the no-op one takes any count
 
 
 def test_engine_names_and_address_are_checked():
