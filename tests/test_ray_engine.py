@@ -224,3 +224,17 @@ def test_the_command_lines_take_engine_ray(cluster, local_dataset, tmp_path, cap
     tracked = [without_time(tmp_path / engine / "t" / "t.csv") for engine in ("local", "ray")]
     assert tracked[0] == tracked[1] and len(tracked[0]) > 1  # a header and estimates
     assert printed["local"] == printed["ray"]
+
+
+def test_a_ray_tasks_progress_reaches_the_driver(cluster, local_dataset, tmp_path):
+    """tracker run on Ray: every frame its tasks tell of reaches the driver's progress, in order."""
+    from synth.measure import load_profile, measure_dataset
+    from tracker.config import load_config as tracker_config
+    from tracker.offline import run_dataset
+
+    det = measure_dataset(local_dataset, load_profile("cosypose"), tmp_path / "m", progress=False).csv
+    seen: list[tuple[int, int]] = []
+    run_dataset(local_dataset, det, tracker_config(preset="const-pose-recall"), tmp_path / "t.csv",
+                progress=lambda k, n: seen.append((k, n)), engine=RayEngine(2))
+    done = [k for k, _ in seen]
+    assert seen and seen[-1] == (3 * 8, 3 * 8) and done == sorted(set(done))  # 3 scenes of 8 frames
