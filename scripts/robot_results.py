@@ -267,7 +267,25 @@ def train(args: argparse.Namespace, seeds: list[int]) -> list[str]:
                  f"Rule ({choose.__doc__.split(':', 1)[1].strip()})\n")
     lines.append(median_table({"per_frame": list(base.values())} | results))
     lines.append("\nRows: per-frame, then each candidate's tracker run (median [25 %, 75 %] over the seeds).\n")
+    lines.append(rule_table(results, list(base.values())))
     return lines
+
+
+def rule_table(results: dict[str, list[dict]], base: list[dict]) -> str:
+    """What the rule reads, per candidate: the paired whole-run ratio and whether it may be chosen."""
+    stops = sum(b["stop"] for b in base)
+    rows = ["The rule's figures (median over the seeds of the ratio to the per-frame run of the same seed):\n",
+            "| candidate | whole-run hand err / per-frame | visible | occluded | hand acc p99 / per-frame | "
+            f"unsafe jumps (max) | runs a Panda would stop (per-frame: {stops:.0f}) |", "|---|---|---|---|---|---|---|"]
+
+    def ratio(rs: list[dict], k: str) -> float:
+        return float(np.median([r[k] / b[k] for r, b in zip(rs, base, strict=True)]))
+
+    for name, rs in results.items():
+        rows.append(f"| {name} | {ratio(rs, 'all_t'):.3f} | {ratio(rs, 'vis_t'):.3f} | {ratio(rs, 'occ_t'):.3f} | "
+                    f"{ratio(rs, 'acc_p99'):.3f} | {max(r['unsafe'] for r in rs):.0f} | "
+                    f"{sum(r['stop'] for r in rs):.0f} |")
+    return "\n".join(rows) + "\n"
 
 
 def main() -> int:
