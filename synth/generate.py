@@ -11,6 +11,7 @@ import json
 import os
 import shutil
 import time
+from collections import deque
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -94,7 +95,7 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
     """Render every frame of ``plan`` and write the scene's BOP files into ``scene_dir``."""
     from poserender.renderer import OffscreenRenderer
     from poserender.scene import BuiltScene, SceneSpec
-    from synth.groundtruth import instance_ground_truth, ray_norms
+    from synth.groundtruth import instance_window, ray_norms
 
     sc = cfg.scene
     intr = sc.camera.intrinsics
@@ -114,8 +115,17 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
     gt: dict[int, list[GtPose]] = {}
     cams: dict[int, CameraFrame] = {}
     infos: dict[int, list[GtInfo]] = {}
-    pending = []
+    pending = []  # PNG writes submitted here
+    frames: deque = deque()  # (frame, future of its gt_info records), oldest first
     blank = encode_png(np.zeros((H, W), np.uint8), "mask")  # the PNG of every empty mask
+    job = partial(_frame_files, cfg=cfg, scene_id=plan.scene_id, files=files, rays=rays, blank=blank,
+                  obj_ids=[obj.obj_id for obj in objs])
+
+    def collect(limit: int) -> None:  # frames in order, so infos keeps the frame order and errors come in order
+        while len(frames) > limit:
+            k_done, fut = frames.popleft()
+            infos[k_done] = fut.result()
+
     try:
         with ThreadPoolExecutor(max_workers=io_threads) as pool:
             for k in range(sc.frames):
@@ -126,41 +136,29 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
                 if k in plan.subframes:
                     rgb = _blurred_rgb(built, renderer, plan, k)
                     built.set_poses(T_wc, list(plan.T_wo[k]), boxes)  # ground truth at mid-exposure
-                # depth that uint16 cannot hold (clipped by depth_to_png): fatal where an object is seen
-                saturated = np.isfinite(depth) & (depth * (1000.0 / scale) > UINT16_MAX + 0.5)
-                saturated = saturated if saturated.any() else None
-                depth_png = depth_to_png(depth, scale)
-                depth_q = depth_png.astype(np.float64) * (scale / 1000.0)
-                if sc.sensor.enabled:  # what the camera records; the ground truth stays the true geometry's
-                    from synth.camera_noise import recorded_frame
-
-                    rgb, depth_png = recorded_frame(cfg, plan.scene_id, k, rgb, depth)
-                scene_dist = depth_q * rays
+                if not sc.sensor.enabled:  # else the frame job writes the recorded (noisy) image
+                    pending.append(pool.submit(write_png, files.rgb(k), rgb))
                 T_cw = invert(T_wc)
-                frame_gt, frame_info = [], []
-                pending.append(pool.submit(write_png, files.rgb(k), rgb))
-                pending.append(pool.submit(write_png, files.depth(k), depth_png))
+                # this thread only renders; the pool derives the masks and gt_info from the renders (numpy
+                # releases the GIL), overlapping the next frame's render
+                frame_gt, alone = [], []
                 for i, obj in enumerate(objs):
                     T_co = T_cw @ plan.T_wo[k, i]
-                    g = instance_ground_truth(renderer, built.data, built.object_geoms[i], obj.vertices, T_co,
-                                              depth_q, K, scene_dist, rays)
-                    if saturated is not None and (g.mask & saturated).any():
-                        raise ConfigError(
-                            f"scene {plan.scene_id} frame {k}: {int((g.mask & saturated).sum())} pixels of object "
-                            f"{obj.obj_id} lie beyond the {UINT16_MAX * scale / 1000.0:.3f} m that uint16 depth "
-                            f"stores with scene.render.depth_scale {scale}; raise scene.render.depth_scale")
+                    window = instance_window(obj.vertices, T_co, K, W, H)
+                    alone.append((window, None if window is None else
+                                  renderer.render_alone(built.data, built.object_geoms[i], window)[1]))
                     frame_gt.append(GtPose(obj.obj_id, T_co))
-                    frame_info.append(g.info)
-                    pending.append(pool.submit(_write_masks, files.mask(k, i), files.mask_visib(k, i), g.mask,
-                                               g.mask_visib, blank))
-                gt[k], infos[k] = frame_gt, frame_info
+                frames.append((k, pool.submit(job, k, rgb, depth, alone)))
+                gt[k] = frame_gt
                 cams[k] = CameraFrame(K, scale, T_cw)
-                if len(pending) > 400:  # keep memory bounded and surface write errors early
+                collect(2 * io_threads)  # a few frames in flight: bounded memory, errors surface early
+                if len(pending) > 100:
                     for p in pending:
                         p.result()
                     pending.clear()
                 if on_frame is not None:
                     on_frame(1)
+            collect(0)
             for p in pending:
                 p.result()
     finally:
@@ -171,14 +169,64 @@ def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: P
     _write_h5(files.scene_extra, cfg, plan)
 
 
-def _write_masks(mask_path: Path, visib_path: Path, mask: np.ndarray, visib: np.ndarray, blank: bytes) -> None:
-    """An instance's two 0/255 mask PNGs (in an I/O thread). The same pixels give the same bytes, so an empty
-    mask is the scene's ``blank`` PNG and an unoccluded instance's masks are encoded once."""
-    data = blank if not mask.any() else encode_png(mask.view(np.uint8) * 255, "mask")
-    if np.array_equal(mask, visib):
+def _frame_files(k: int, rgb: np.ndarray, depth: np.ndarray, alone: list, *, cfg: DatasetConfig, scene_id: int,
+                 files: SceneLayout, rays: np.ndarray, blank: bytes, obj_ids: list[int]) -> list[GtInfo]:
+    """Frame k's depth and mask PNGs (and its RGB when the sensor model records it) written, and its gt_info
+    records, from the scene render (``rgb``, ``depth`` in m) and each instance's ``(window, alone depth)``;
+    in a pool thread. Raises ConfigError where an object's depth is beyond what uint16 stores."""
+    from synth.groundtruth import instance_crops
+
+    H, W = depth.shape
+    scale = cfg.scene.render.depth_scale
+    # depth that uint16 cannot hold (clipped by depth_to_png): fatal where an object is seen
+    saturated = _saturated(depth, 1000.0 / scale)
+    depth_png = depth_to_png(depth, scale)
+    depth_q = depth_png.astype(np.float64)
+    depth_q *= scale / 1000.0
+    if cfg.scene.sensor.enabled:  # what the camera records; the ground truth stays the true geometry's
+        from synth.camera_noise import recorded_frame
+
+        rgb, depth_png = recorded_frame(cfg, scene_id, k, rgb, depth)
+        write_png(files.rgb(k), rgb)
+    write_png(files.depth(k), depth_png)
+    scene_dist = depth_q * rays
+    info = []
+    for i, (window, alone_depth) in enumerate(alone):
+        g = instance_crops(window, alone_depth, scene_dist, rays)
+        if saturated is not None:
+            h, w = g.mask.shape
+            bad = int(np.count_nonzero(g.mask & saturated[g.v0:g.v0 + h, g.u0:g.u0 + w]))
+            if bad:
+                raise ConfigError(
+                    f"scene {scene_id} frame {k}: {bad} pixels of object {obj_ids[i]} lie beyond the "
+                    f"{UINT16_MAX * scale / 1000.0:.3f} m that uint16 depth stores with "
+                    f"scene.render.depth_scale {scale}; raise scene.render.depth_scale")
+        _write_masks(files.mask(k, i), files.mask_visib(k, i), g, H, W, blank)
+        info.append(g.info)
+    return info
+
+
+def _saturated(depth: np.ndarray, per_unit: float) -> np.ndarray | None:
+    """Where finite ``depth`` (m) exceeds what uint16 stores at ``per_unit`` PNG units per metre, or None when
+    nowhere: the maximum decides that for nearly every frame (rounding keeps ``x * c`` monotonic in x)."""
+    top = depth.max(initial=0.0)
+    if np.isfinite(top) and not top * per_unit > UINT16_MAX + 0.5:
+        return None
+    saturated = np.isfinite(depth) & (depth * per_unit > UINT16_MAX + 0.5)
+    return saturated if saturated.any() else None
+
+
+def _write_masks(mask_path: Path, visib_path: Path, g, height: int, width: int, blank: bytes) -> None:
+    """An instance's two 0/255 mask PNGs (in an I/O thread) from its crops (``InstanceCrops``). The same pixels
+    give the same bytes, so an empty mask is the scene's ``blank`` PNG and an unoccluded instance's masks are
+    encoded once."""
+    empty = not g.mask.any()
+    data = blank if empty else encode_png(g.full(height, width, "mask", np.uint8, 255), "mask")
+    if np.array_equal(g.mask, g.mask_visib):
         data_visib = data
     else:
-        data_visib = blank if not visib.any() else encode_png(visib.view(np.uint8) * 255, "mask")
+        data_visib = blank if not g.mask_visib.any() else encode_png(
+            g.full(height, width, "mask_visib", np.uint8, 255), "mask")
     mask_path.write_bytes(data)
     visib_path.write_bytes(data_visib)
 

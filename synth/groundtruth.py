@@ -73,6 +73,79 @@ def projection_window(vertices_c: np.ndarray, K: np.ndarray, width: int, height:
     return Window(u0, v0, u1 - u0, v1 - v0)
 
 
+@dataclass(frozen=True)
+class InstanceCrops:
+    """Ground truth of one instance as the masks' part inside the image (``mask`` and ``mask_visib`` of
+    the window's intersection with the image, corner at pixel (u0, v0); every pixel outside is 0) and its
+    gt_info record: what the generator writes, without two full-size masks per instance."""
+
+    u0: int
+    v0: int
+    mask: np.ndarray
+    mask_visib: np.ndarray
+    info: GtInfo
+
+    def full(self, height: int, width: int, which: str = "mask", dtype=bool, value: int = 1) -> np.ndarray:
+        """The full-size (height, width) ``which`` mask (``"mask"`` or ``"mask_visib"``) as ``dtype``, its
+        pixels ``value`` (e.g. uint8 and 255: the PNG's pixels)."""
+        crop = self.mask if which == "mask" else self.mask_visib
+        out = np.zeros((height, width), dtype)
+        h, w = crop.shape
+        if h and w:
+            out[self.v0:self.v0 + h, self.u0:self.u0 + w] = crop
+            if value != 1:
+                out[self.v0:self.v0 + h, self.u0:self.u0 + w] *= value
+        return out
+
+
+_NO_CROP = np.zeros((0, 0), bool)
+
+
+def instance_window(vertices_o: np.ndarray, T_co: np.ndarray, K: np.ndarray, width: int, height: int
+                    ) -> Window | None:
+    """The window to render an instance alone in (:func:`projection_window` of its posed vertices), or None
+    when nothing of it can be seen (behind the camera, or an empty window)."""
+    vertices_c = vertices_o @ T_co[:3, :3].T + T_co[:3, 3]
+    window = projection_window(vertices_c, K, width, height)
+    if window is None or window.w == 0 or window.h == 0:
+        return None
+    return window
+
+
+def instance_crops(window: Window | None, depth_large: np.ndarray | None, scene_dist: np.ndarray,
+                   rays: np.ndarray) -> InstanceCrops:
+    """Masks (inside the image) and gt_info of one instance from its object-alone depth ``depth_large``
+    rendered in ``window`` (both None: nothing of it can be seen); ``scene_dist`` is the stored depth's
+    distance image and ``rays`` ``ray_norms(K, W, H)``."""
+    empty = (-1, -1, -1, -1)
+    if window is None:
+        return InstanceCrops(0, 0, _NO_CROP, _NO_CROP, GtInfo(empty, empty, 0, 0, 0, 0.0))
+    H, W = scene_dist.shape
+    sil_large = depth_large > 0
+    px_all = int(np.count_nonzero(sil_large))
+    # the part of the window inside the image
+    iu0, iv0 = max(window.u0, 0), max(window.v0, 0)
+    iu1, iv1 = min(window.u0 + window.w, W), min(window.v0 + window.h, H)
+    px_valid = px_visib = 0
+    bbox_visib = empty
+    m = vis = _NO_CROP
+    if iu1 > iu0 and iv1 > iv0:
+        sub = depth_large[iv0 - window.v0:iv1 - window.v0, iu0 - window.u0:iu1 - window.u0]
+        dist_gt = sub * rays[iv0:iv1, iu0:iu1]  # = ray_norms of the crop (the same integer pixel coordinates)
+        dist_sc = scene_dist[iv0:iv1, iu0:iu1]
+        m = dist_gt > 0
+        vis = m & ((dist_gt - dist_sc <= VISIB_DELTA) | (dist_sc == 0))
+        px_valid = int(np.count_nonzero(dist_sc[m] > 0))
+        px_visib = int(np.count_nonzero(vis))
+        if px_visib:
+            bbox_visib = _mask_bbox(vis, iu0, iv0)
+    bbox_obj = empty
+    if px_visib:  # as calc_gt_info.py: an instance with no visible pixel gets no box, its silhouette's neither
+        bbox_obj = _mask_bbox(sil_large, window.u0, window.v0)
+    fract = px_visib / px_all if px_all else 0.0
+    return InstanceCrops(iu0, iv0, m, vis, GtInfo(bbox_obj, bbox_visib, px_all, px_valid, px_visib, float(fract)))
+
+
 def instance_ground_truth(renderer: OffscreenRenderer, data, geom_ids: np.ndarray, vertices_o: np.ndarray,
                           T_co: np.ndarray, scene_depth: np.ndarray, K: np.ndarray,
                           scene_dist: np.ndarray | None = None, rays: np.ndarray | None = None) -> InstanceGt:
@@ -84,35 +157,7 @@ def instance_ground_truth(renderer: OffscreenRenderer, data, geom_ids: np.ndarra
         rays = ray_norms(K, W, H)
     if scene_dist is None:
         scene_dist = scene_depth * rays
-    vertices_c = vertices_o @ T_co[:3, :3].T + T_co[:3, 3]
-    window = projection_window(vertices_c, K, W, H)
-    mask = np.zeros((H, W), bool)
-    visib = np.zeros((H, W), bool)
-    empty = (-1, -1, -1, -1)
-    if window is None or window.w == 0 or window.h == 0:
-        return InstanceGt(mask, visib, GtInfo(empty, empty, 0, 0, 0, 0.0))
-    depth_large = renderer.render_alone(data, geom_ids, window)[1]
-    sil_large = depth_large > 0
-    px_all = int(sil_large.sum())
-    # the part of the window inside the image
-    iu0, iv0 = max(window.u0, 0), max(window.v0, 0)
-    iu1, iv1 = min(window.u0 + window.w, W), min(window.v0 + window.h, H)
-    px_valid = px_visib = 0
-    bbox_visib = empty
-    if iu1 > iu0 and iv1 > iv0:
-        sub = depth_large[iv0 - window.v0:iv1 - window.v0, iu0 - window.u0:iu1 - window.u0]
-        dist_gt = sub * rays[iv0:iv1, iu0:iu1]  # = ray_norms of the crop (the same integer pixel coordinates)
-        dist_sc = scene_dist[iv0:iv1, iu0:iu1]
-        m = dist_gt > 0
-        vis = m & ((dist_gt - dist_sc <= VISIB_DELTA) | (dist_sc == 0))
-        mask[iv0:iv1, iu0:iu1] = m
-        visib[iv0:iv1, iu0:iu1] = vis
-        px_valid = int(np.count_nonzero(dist_sc[m] > 0))
-        px_visib = int(vis.sum())
-        if px_visib:
-            bbox_visib = _mask_bbox(vis, iu0, iv0)
-    bbox_obj = empty
-    if px_visib:  # as calc_gt_info.py: an instance with no visible pixel gets no box, its silhouette's neither
-        bbox_obj = _mask_bbox(sil_large, window.u0, window.v0)
-    fract = px_visib / px_all if px_all else 0.0
-    return InstanceGt(mask, visib, GtInfo(bbox_obj, bbox_visib, px_all, px_valid, px_visib, float(fract)))
+    window = instance_window(vertices_o, T_co, K, W, H)
+    depth_large = None if window is None else renderer.render_alone(data, geom_ids, window)[1]
+    c = instance_crops(window, depth_large, scene_dist, rays)
+    return InstanceGt(c.full(H, W), c.full(H, W, "mask_visib"), c.info)
