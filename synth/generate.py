@@ -92,7 +92,8 @@ def _write_h5(path: Path, cfg: DatasetConfig, plan: ScenePlan) -> None:
 
 def render_scene(cfg: DatasetConfig, plan: ScenePlan, models: dict, scene_dir: Path,
                  on_frame: Callable[[int], None] | None = None, io_threads: int = 2) -> None:
-    """Render every frame of ``plan`` and write the scene's BOP files into ``scene_dir``."""
+    """Render every frame of ``plan`` and write the scene's BOP files into ``scene_dir``. The calling thread
+    renders; ``io_threads`` pool threads derive each frame's masks and gt_info and write its PNGs."""
     from poserender.renderer import OffscreenRenderer
     from poserender.scene import BuiltScene, SceneSpec
     from synth.groundtruth import instance_window, ray_norms
