@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from posecore.geometry import relative_rotation_angle
+from posecore.geometry import convex_hull_points, relative_rotation_angle
 from poseestimate.templates import TemplateSet, crop_to_object, features_with_points, make_sift
 
 
@@ -99,18 +99,19 @@ class RgbEstimator:
         self.sift = make_sift(settings.features, settings.contrast)
         self.render_sift = make_sift(0, settings.contrast)
         self._desc = templates.desc.astype(np.float32)
-        # randomised kd-trees: the seed is OpenCV's global RNG, fixed here so that runs repeat exactly
+        # randomised kd-trees: the seed is OpenCV's global RNG, fixed here so that runs repeat exactly. The index
+        # itself (not a DescriptorMatcher): its search answers with arrays, not one Python object per neighbour
         cv2.setRNGSeed(0)
-        self.flann = cv2.FlannBasedMatcher({"algorithm": 1, "trees": 4}, {"checks": settings.flann_checks})
-        self.flann.add([self._desc])
-        self.flann.train()
+        self.flann = cv2.flann_Index(self._desc, {"algorithm": 1, "trees": 4})
+        self._tpl_obj = np.asarray(templates.obj)
         self.diameter = {oid: float(m.diameter) for oid, m in models.items()}
         # the silhouette of an estimate: the convex hull of its projected vertices (a few hundred points)
-        self.hull = {}
+        self.hull, self.box_pts = {}, {}
         for oid, m in models.items():
             v = np.asarray(m.vertices, float)
             step = max(1, len(v) // 400)
             self.hull[oid] = v[::step]
+            self.box_pts[oid] = convex_hull_points(v)  # the render window of the refinement: all of the object
         self._flag = {"epnp": cv2.SOLVEPNP_EPNP, "sqpnp": cv2.SOLVEPNP_SQPNP}[settings.pnp]
         self.scene = None
         if settings.refine_iters > 0:
@@ -126,25 +127,20 @@ class RgbEstimator:
     # ---- matching -------------------------------------------------------------------------------------------
     def _matches(self, desc: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         """Per object: (image feature indices, template feature indices) passing the cross-object ratio test."""
-        knn = self.flann.knnMatch(desc.astype(np.float32), k=self.s.knn)
-        by_obj: dict[int, tuple[list, list]] = {}
-        obj = self.tpl.obj
-        for qi, ms in enumerate(knn):
-            if not ms:
-                continue
-            best: dict[int, tuple[float, int]] = {}
-            for m in ms:
-                o = int(obj[m.trainIdx])
-                if o not in best:
-                    best[o] = (m.distance, m.trainIdx)
-            worst = ms[-1].distance
-            for o, (d, ti) in best.items():
-                other = min((dd for oo, (dd, _) in best.items() if oo != o), default=worst)
-                if d < self.s.ratio * other:
-                    lst = by_obj.setdefault(o, ([], []))
-                    lst[0].append(qi)
-                    lst[1].append(ti)
-        return {o: (np.array(q), np.array(t)) for o, (q, t) in by_obj.items()}
+        idx, d2 = self.flann.knnSearch(desc.astype(np.float32), self.s.knn, params={"checks": self.s.flann_checks})
+        idx = np.asarray(idx, np.int64)
+        ok = (idx >= 0).all(axis=1)
+        idx, dist = idx[ok], np.sqrt(np.asarray(d2, np.float32)[ok]).astype(np.float64)
+        q_all = np.nonzero(ok)[0]
+        obj = self._tpl_obj[idx]
+        # Only the nearest neighbour's object can pass: any other object's best is no nearer than the nearest, so
+        # it fails d < ratio * (that nearest). Its rival: the first neighbour of another object, else the k-th.
+        other = obj != obj[:, :1]
+        first = np.where(other.any(axis=1), other.argmax(axis=1), idx.shape[1] - 1)
+        rival = dist[np.arange(len(dist)), first]
+        keep = dist[:, 0] < self.s.ratio * rival
+        q, t, o = q_all[keep], idx[keep, 0], obj[keep, 0]
+        return {int(k): (q[o == k], t[o == k]) for k in np.unique(o)}
 
     def _pnp(self, obj_pts: np.ndarray, img_pts: np.ndarray, px: float, guess: np.ndarray | None = None
              ) -> tuple[np.ndarray, np.ndarray] | None:
@@ -202,6 +198,19 @@ class RgbEstimator:
                 and spread < 1.5 * size_px)
 
     # ---- refinement -----------------------------------------------------------------------------------------
+    def _window(self, obj_id: int, T: np.ndarray) -> tuple[int, int, int, int] | None:
+        """The image window the object's render crop lies in (its projected box plus the crop's pad and a
+        margin), or None when it is off the image or reaches behind the camera's near side."""
+        p = self.box_pts[obj_id] @ T[:3, :3].T + T[:3, 3]
+        if np.any(p[:, 2] < 0.02):
+            return (0, 0, self.width, self.height) if np.any(p[:, 2] > 0) else None
+        uv = project(self.K, T, self.box_pts[obj_id])
+        pad = 8 + 2
+        u0, v0 = max(int(np.floor(uv[:, 0].min())) - pad, 0), max(int(np.floor(uv[:, 1].min())) - pad, 0)
+        u1 = min(int(np.ceil(uv[:, 0].max())) + pad + 1, self.width)
+        v1 = min(int(np.ceil(uv[:, 1].max())) + pad + 1, self.height)
+        return None if u1 <= u0 or v1 <= v0 else (u0, v0, u1 - u0, v1 - v0)
+
     def _refine(self, obj_id: int, T: np.ndarray, uv: np.ndarray, desc: np.ndarray, inliers: int
                 ) -> tuple[np.ndarray, int]:
         """Render-and-compare on features: match the render's features at the current pose to the image's nearby
@@ -210,9 +219,11 @@ class RgbEstimator:
 
         best_T, best_n = T, inliers
         for _ in range(self.s.refine_iters):
-            crop = crop_to_object(*self.scene.render(obj_id, best_T))
+            win = self._window(obj_id, best_T)
+            crop = None if win is None else crop_to_object(*self.scene.render(obj_id, best_T, win))
             if crop is None:
                 break
+            crop = (crop[0], crop[1], (crop[2][0] + win[0], crop[2][1] + win[1]))
             ruv, rdesc, rpts = features_with_points(self.render_sift, crop[0], crop[1], self.K, best_T, crop[2])
             if len(ruv) < 6:
                 break

@@ -180,13 +180,17 @@ class ModelScene:
         self.scene = BuiltScene(spec)
         self.renderer = OffscreenRenderer(self.scene.model, int(width), int(height))
         self.width, self.height = int(width), int(height)
+        self.K = np.asarray(K, float)
 
-    def render(self, obj_id: int, T_co: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def render(self, obj_id: int, T_co: np.ndarray, window: Window | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``window`` = (u0, v0, w, h): only that part of the image (a software rasteriser's cost is the pixels
+        drawn; the window of the full render, the same pixels)."""
         poses = [_AWAY] * len(self.ids)
         poses[self._slot[obj_id]] = np.asarray(T_co, float)
         self.scene.set_poses(np.eye(4), poses)
+        win = None if window is None else RenderWindow(*(int(x) for x in window))
         rgb, depth = self.renderer.render_alone(self.scene.data, self.scene.object_geoms[self._slot[obj_id]],
-                                                rgb=True)
+                                                win, K=None if win is None else self.K, rgb=True)
         depth[depth > _SKY_M] = 0.0  # the skybox writes depth (~13 m) where nothing else is drawn
         return rgb, depth
 
