@@ -31,9 +31,9 @@ def cmd_build_templates(args: argparse.Namespace) -> int:
     settings = TemplateSettings(views=args.views, span_px=args.span_px, distance_m=(0.25, args.max_distance))
     if args.templates:
         check_output_path(Path(args.templates))
-    with progress_bar(args, "models", "obj") as progress:
+    with engine_from_args(args) as engine, progress_bar(args, "models", "obj") as progress:
         path = resolve_templates(Path(args.models_dir), Path(args.templates) if args.templates else None,
-                                 args.rebuild, settings, progress)
+                                 args.rebuild, settings, progress, engine=engine)
     ts = load_templates(path)
     print(f"{path}: {len(ts.desc)} features of {len(ts.obj_ids)} models x {settings.views} views "
           f"(fingerprint {ts.fingerprint[:12]})")
@@ -66,6 +66,8 @@ def build_parser() -> ArgumentParser:
                         "(default 180: objects ~0.5 m from the camera; ~80 for ~1 m)")
     b.add_argument("--max-distance", type=float, default=0.8, help="but at most this far, m (default 0.8)")
     b.add_argument("--rebuild", action="store_true", help="rebuild even when a matching template set exists")
+    b.add_argument("--workers", type=int, default=1, help="processes, one model each (default 1)")
+    add_engine_options(b)
     b.set_defaults(func=cmd_build_templates)
     r = sub.add_parser("run", help="estimate poses in every image of a dataset -> BOP results CSV + sidecar")
     r.add_argument("dataset", help="BOP dataset folder (camera.json, models/, SPLIT/SCENE/rgb + scene_camera.json)")

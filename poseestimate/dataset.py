@@ -50,9 +50,11 @@ PART_VERSION = 1
 
 def resolve_templates(models_dir: Path, templates: Path | None = None, rebuild: bool = False,
                       settings: TemplateSettings | None = None,
-                      progress: Callable[[int, int], None] | None = None) -> Path:
+                      progress: Callable[[int, int], None] | None = None, workers: int = 1,
+                      engine: Engine | None = None) -> Path:
     """The template set for ``models_dir``: ``templates`` (or the user cache's file for these models' fingerprint
-    with ``settings``), built with ``settings`` when missing (or with ``rebuild``). An existing file is checked
+    with ``settings``), built with ``settings`` when missing (or with ``rebuild``; one model per task of
+    ``engine``, default ``workers`` local processes). An existing file is checked
     against these models with the settings it was built with: one built for other models is refused
     (UserError) unless ``rebuild``. Returns its path."""
     settings = settings or TemplateSettings()
@@ -71,7 +73,7 @@ def resolve_templates(models_dir: Path, templates: Path | None = None, rebuild: 
         # a run that needs its template set built first says so: it takes minutes, once per model set
         print(f"estimate: building the template set of {models_dir} into {path} (once per model set)",
               file=sys.stderr)
-    save_templates(path, build_templates(models_dir, settings, progress))
+    save_templates(path, build_templates(models_dir, settings, progress, workers=workers, engine=engine))
     return path
 
 
@@ -229,7 +231,8 @@ def estimate_dataset(dataset: Path, out_dir: Path, method: str = "sift", templat
     dataset = Path(dataset)
     layout = DatasetLayout(dataset, split)
     ids = _check_dataset(layout, scene_ids, method)
-    tpl_path = resolve_templates(layout.models_dir, templates, rebuild_templates, template_settings)
+    engine = engine if engine is not None else LocalEngine(workers)
+    tpl_path = resolve_templates(layout.models_dir, templates, rebuild_templates, template_settings, engine=engine)
     name = dataset_name or dataset.resolve().name
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -254,7 +257,6 @@ def estimate_dataset(dataset: Path, out_dir: Path, method: str = "sift", templat
     done = [sum(frames_of[j.scene_id] for j in jobs if j not in todo)]  # frames of the resumed scenes
     if progress is not None:
         progress(done[0], total)
-    engine = engine if engine is not None else LocalEngine(workers)
     # workers read the dataset and write their part files into out_dir: on Ray both must be shared folders
     engine.check_shared(dataset, read_only=True)
     engine.check_shared(out_dir)

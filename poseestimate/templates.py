@@ -23,6 +23,7 @@ import numpy as np
 
 from posebop.errors import BopFormatError
 from posebop.models import model_path, read_ply
+from posecore.engine import NO_PROGRESS, Engine, LocalEngine, Progress, thread_env
 from posecore.errors import UserError
 from posecore.geometry import invert
 
@@ -198,47 +199,74 @@ def features_with_points(sift, rgb: np.ndarray, depth: np.ndarray, K: np.ndarray
     return uv_img[ok], np.clip(desc[ok], 0, 255).astype(np.uint8), p_o[ok]
 
 
-def build_templates(models_dir: Path, settings: TemplateSettings | None = None,
-                    progress: Callable[[int, int], None] | None = None) -> TemplateSet:
-    """Render every model at ``settings.views`` poses and collect their SIFT features with model points."""
+@dataclass(frozen=True)
+class _ModelJob:
+    """One model's template views: a task of the build (picklable)."""
+
+    models_dir: Path
+    obj_id: int
+    settings: TemplateSettings
+
+
+def _build_model(job: _ModelJob, progress: Progress = NO_PROGRESS
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(desc, pts, view, T_co (views, 4, 4))`` of one model, rendered in a scene of that model alone (the
+    same pixels as in a scene of all models: the others are hidden)."""
     from poserender.alone import ModelScene
     from poserender.library import load_models
 
+    s = job.settings
+    try:
+        model = load_models(job.models_dir, [job.obj_id])[job.obj_id]
+    except ValueError as exc:
+        raise BopFormatError(str(exc)) from None
+    scene = ModelScene({job.obj_id: model}, TEMPLATE_K, *TEMPLATE_SIZE)
+    sift = make_sift(s.features, s.contrast)
+    lo, hi = s.distance_m
+    dist = float(np.clip(TEMPLATE_K[0, 0] * model.diameter / s.span_px, lo, hi))
+    desc, pts, view = [np.zeros((0, 128), np.uint8)], [np.zeros((0, 3), np.float32)], [np.zeros(0, np.int32)]
+    poses = np.zeros((s.views, 4, 4))
+    try:
+        for v, d in enumerate(sphere_directions(s.views)):
+            T_co = look_at_T_co(d, dist)
+            poses[v] = T_co
+            crop = crop_to_object(*scene.render(job.obj_id, T_co))
+            if crop is None:
+                continue
+            _, de, p = features_with_points(sift, crop[0], crop[1], TEMPLATE_K, T_co, crop[2])
+            desc.append(de)
+            pts.append(p.astype(np.float32))
+            view.append(np.full(len(de), v, np.int32))
+    finally:
+        scene.close()
+    progress.add(1)
+    return np.concatenate(desc), np.concatenate(pts), np.concatenate(view), poses
+
+
+def build_templates(models_dir: Path, settings: TemplateSettings | None = None,
+                    progress: Callable[[int, int], None] | None = None, workers: int = 1,
+                    engine: Engine | None = None) -> TemplateSet:
+    """Render every model at ``settings.views`` poses and collect their SIFT features with model points: one
+    model per task of ``engine`` (default: ``workers`` local processes), the same set whatever runs them."""
     models_dir = Path(models_dir)
     settings = settings or TemplateSettings()
     fp = fingerprint(models_dir, settings)  # also checks the textures
     ids = model_ids_of(models_dir)
-    try:
-        models = load_models(models_dir, ids)
-    except ValueError as exc:
-        raise BopFormatError(str(exc)) from None
-    width, height = TEMPLATE_SIZE
-    scene = ModelScene(models, TEMPLATE_K, width, height)
-    sift = make_sift(settings.features, settings.contrast)
-    dirs = sphere_directions(settings.views)
-    desc, pts, obj, view = [], [], [], []
-    poses = np.zeros((len(ids), settings.views, 4, 4))
-    try:
-        for k, oid in enumerate(ids):
-            lo, hi = settings.distance_m
-            dist = float(np.clip(TEMPLATE_K[0, 0] * models[oid].diameter / settings.span_px, lo, hi))
-            for v, d in enumerate(dirs):
-                T_co = look_at_T_co(d, dist)
-                poses[k, v] = T_co
-                crop = crop_to_object(*scene.render(oid, T_co))
-                if crop is None:
-                    continue
-                _, de, p = features_with_points(sift, crop[0], crop[1], TEMPLATE_K, T_co, crop[2])
-                desc.append(de)
-                pts.append(p.astype(np.float32))
-                obj.append(np.full(len(de), oid, np.int32))
-                view.append(np.full(len(de), v, np.int32))
-            if progress is not None:
-                progress(k + 1, len(ids))
-    finally:
-        scene.close()
-    return TemplateSet(np.concatenate(desc), np.concatenate(pts), np.concatenate(obj), np.concatenate(view),
-                       np.array(ids, np.int32), poses, fp, settings.to_dict())
+    engine = engine if engine is not None else LocalEngine(workers)
+    engine.check_shared(models_dir, read_only=True)
+    done = [0]
+
+    def model_done(n: int) -> None:
+        done[0] += n
+        if progress is not None:
+            progress(done[0], len(ids))
+
+    parts = engine.map(_build_model, [_ModelJob(models_dir, oid, settings) for oid in ids], env=thread_env(),
+                       label=lambda j: f"model {j.obj_id}", on_report=model_done)
+    obj = [np.full(len(de), oid, np.int32) for oid, (de, _, _, _) in zip(ids, parts, strict=True)]
+    return TemplateSet(np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
+                       np.concatenate(obj), np.concatenate([p[2] for p in parts]), np.array(ids, np.int32),
+                       np.stack([p[3] for p in parts]), fp, settings.to_dict())
 
 
 def save_templates(path: Path, ts: TemplateSet) -> None:

@@ -46,6 +46,14 @@ def estimator(tiny, templates):
     est.close()
 
 
+def test_templates_built_in_parallel_are_the_same_set(tiny, templates):
+    """One model per worker process: the same features, points and poses as one process."""
+    ts, par = load_templates(templates), build_templates(tiny / "models", SETTINGS, workers=2)
+    assert par.fingerprint == ts.fingerprint
+    for k in ("desc", "pts", "obj", "view", "obj_ids", "T_co"):
+        assert np.array_equal(getattr(par, k), getattr(ts, k)), k
+
+
 def _scene(tiny):
     return tiny / "test" / "000000"
 
