@@ -35,15 +35,14 @@ class RgbSettings:
     flann_checks: int = 48
     ransac_px: float = 6.0  # PnP-RANSAC inlier threshold
     ransac_iters: int = 300
-    pnp: str = "epnp"  # RANSAC's minimal solver: epnp, sqpnp, p3p or ap3p
+    pnp: str = "p3p"  # RANSAC's minimal solver: epnp, sqpnp, p3p or ap3p
     min_matches: int = 8  # an object with fewer matches is not tried
-    min_matches_next: int = 8  # nor a further instance of it with fewer matches left
     min_inliers: int = 6  # a template hypothesis with fewer inliers is not refined
     min_verified: int = 12  # an estimate needs this many inliers after the refinement (render-and-compare)
     min_spread_px: float = 12.0  # inliers must not all sit in one spot (std of their image positions)
     max_instances: int = 3  # per object and frame
     refine_iters: int = 2  # render-and-compare rounds
-    refine_stop_px: float = 0.0  # no further round once one moved the object's outline less than this (0: never)
+    refine_enough: int = 40  # no further round once one has this many inliers (0: every round)
     refine_radius_px: float = 12.0  # a render feature matches image features this close to it only
     refine_ratio: float = 0.85
     refine_px: float = 2.0  # inlier threshold of the refinement
@@ -257,10 +256,9 @@ class RgbEstimator:
             if (np.linalg.norm(res[0][:3, 3] - T[:3, 3]) > self.s.refine_max_move * self.diameter[obj_id]
                     or np.degrees(relative_rotation_angle(res[0][:3, :3], T[:3, :3])) > self.s.refine_max_deg):
                 break
-            moved = float(np.abs(project(self.K, res[0], self.box_pts[obj_id])
-                                 - project(self.K, best_T, self.box_pts[obj_id])).max())
             best_T, best_n = res[0], len(res[1])
-            if moved < self.s.refine_stop_px:  # converged: another round would find the same matches
+            # refinement only where needed: with this support the pose is already what another round gives
+            if self.s.refine_enough and best_n >= self.s.refine_enough:
                 break
         return best_T, best_n
 
@@ -281,8 +279,8 @@ class RgbEstimator:
         out: list[FrameEstimate] = []
         for obj_id, (qi, ti) in sorted(self._matches(desc).items()):
             qi, ti = qi.copy(), ti.copy()
-            for k in range(self.s.max_instances):
-                if len(qi) < (self.s.min_matches if k == 0 else self.s.min_matches_next):
+            for _ in range(self.s.max_instances):
+                if len(qi) < self.s.min_matches:
                     break
                 res = self._pnp(self.tpl.pts[ti], uv[qi], self.s.ransac_px)
                 if res is None:
