@@ -19,7 +19,8 @@ os.environ.setdefault("LP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-STAGES = {"detectAndCompute": "SIFT (frame + renders)", "knnMatch": "matching (FLANN + refinement BF)",
+STAGES = {"detectAndCompute": "SIFT (frame + renders)", "knnSearch": "matching (FLANN + refinement BF)",
+          "knnMatch": "matching (FLANN + refinement BF)",
           "solvePnPRansac": "PnP-RANSAC", "solvePnPRefineLM": "PnP LM", "mjr_render": "rendering (refinement)",
           "mjr_readPixels": "rendering (refinement)", "fillConvexPoly": "visibility masks"}
 
