@@ -166,6 +166,14 @@ class RgbEstimator:
                                           None, rvec, tvec)
         T = _pose(rvec, tvec)
         err = np.linalg.norm(project(self.K, T, obj_pts) - img_pts, axis=1)
+        tight = np.nonzero(err < 0.5 * px)[0]
+        if guess is None and len(tight) >= 6:
+            # LM again on the matches within half the threshold: at the full one, poses millimetres apart keep
+            # the same inliers, and a minimal sample's pose may be either
+            rvec, tvec = cv2.solvePnPRefineLM(obj_pts[tight].astype(np.float64), img_pts[tight].astype(np.float64),
+                                              self.K, None, rvec, tvec)
+            T = _pose(rvec, tvec)
+            err = np.linalg.norm(project(self.K, T, obj_pts) - img_pts, axis=1)
         return T, np.nonzero(err < px)[0]
 
     def _lm(self, obj_pts: np.ndarray, img_pts: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
