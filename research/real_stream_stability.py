@@ -44,14 +44,12 @@ from pathlib import Path
 import numpy as np
 
 from posecore.cli import ArgumentParser, add_common_options, run_cli
-from posecore.config import apply_override
 from posecore.errors import UserError
 from posecore.geometry import relative_rotation_angle
 from research.real_streams import HOPE_NAMES, read_stream
 from tracker.measurements import Frame
 
 MATCH_M = 0.05  # m: a static stream's valid output farther than this from every instance of its label is stray
-CLUSTER_M = 0.05  # m: the cluster radius of the static instances (as synth wrong-report)
 MIN_SUPPORT = 0.1  # fraction of the frames a static instance's cluster must be seen in
 JUMP_M, JUMP_DEG = 0.10, 10.0  # an id change across more than this is a new pose hypothesis (the authors' gate)
 STREAMS = {  # name -> (folder under the authors' data folder, motion, instances)
@@ -137,8 +135,10 @@ def instance_counts(per_frame: Sequence[Sequence[Output]]) -> InstanceCounts:
 
 
 def still_instances(frames: Sequence[Frame]) -> dict[int, list[np.ndarray]]:
-    """obj_id -> world positions (m) of its still instances: densest-first clusters of its per-frame estimates
-    within ``CLUSTER_M``, seen in at least ``MIN_SUPPORT`` of the frames, each at its members' median."""
+    """obj_id -> world positions (m) of its still instances: ``synth wrong-report``'s clusters of its per-frame
+    estimates (:func:`synth.api.instance_clusters`), each at its members' median."""
+    from synth.api import instance_clusters
+
     pos: dict[int, list[np.ndarray]] = {}
     ims: dict[int, list[int]] = {}
     for fr in frames:
@@ -147,15 +147,9 @@ def still_instances(frames: Sequence[Frame]) -> dict[int, list[np.ndarray]]:
             ims.setdefault(d.obj_id, []).append(fr.im_id)
     out: dict[int, list[np.ndarray]] = {}
     for obj, p in pos.items():
-        p_arr, im_arr = np.array(p), np.array(ims[obj])
-        remaining = np.arange(len(p_arr))
-        while len(remaining):
-            sub = p_arr[remaining]
-            close = np.linalg.norm(sub[:, None] - sub[None], axis=2) <= CLUSTER_M
-            members = remaining[close[int(np.argmax(close.sum(axis=1)))]]
-            remaining = np.setdiff1d(remaining, members)
-            if len(np.unique(im_arr[members])) >= MIN_SUPPORT * len(frames):
-                out.setdefault(obj, []).append(np.median(p_arr[members], axis=0))
+        p_arr = np.array(p)
+        for members in instance_clusters(p_arr, np.array(ims[obj]), len(frames), MIN_SUPPORT):
+            out.setdefault(obj, []).append(np.median(p_arr[members], axis=0))
     return out
 
 
@@ -206,15 +200,9 @@ def summary(per_label: Mapping[int, InstanceCounts], stray: int) -> dict:
 # ------------------------------------------------------------------------------------------- the runs
 def our_config(preset: str, overrides: Sequence[str] = ()):
     """A shipped preset with ``section.key=value`` overrides over it."""
-    from tracker.config import load_preset, merge
+    from tracker.config import load_config
 
-    cfg = load_preset(preset)
-    if overrides:
-        data: dict = {}
-        for a in overrides:
-            apply_override(data, a)
-        cfg = merge(cfg, data, "--set")
-    return cfg
+    return load_config(preset=preset, overrides=list(overrides))
 
 
 def describe_ours(preset: str, overrides: Sequence[str] = ()) -> str:

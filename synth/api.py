@@ -34,6 +34,7 @@ _EXPORTS = {
     "REAL_COSYPOSE": "synth.measure.persistence",
     "persistence_report": "synth.measure.persistence",
     "wrong_report": "synth.measure.wrong_outputs",
+    "instance_clusters": "synth.measure.wrong_outputs",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -157,13 +157,11 @@ def _labelled(estimates: Sequence[Estimate], kind, visib, track) -> LabelledEsti
         n_px=np.full(len(estimates), np.nan), visib=visib, kind=kind, track=track)
 
 
-def _instances(t_w: np.ndarray, R_w: np.ndarray, im_ids: np.ndarray, n_frames: int,
-               min_support: float) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Instances of one label in one scene from its estimates' world poses: densest-first clusters of 50 mm
-    radius supported in at least ``min_support`` of the frames, each with its median translation and robust
-    median rotation."""
-    from synth.measure.persistence import rotation_median
-
+def instance_clusters(t_w: np.ndarray, im_ids: np.ndarray, n_frames: int,
+                      min_support: float = MIN_SUPPORT) -> list[np.ndarray]:
+    """The instances of one label among its estimates' world positions ``t_w`` (n, 3, m): densest-first clusters
+    of ``WRONG_MM`` radius, each kept when its estimates come from at least ``min_support`` of the ``n_frames``
+    frames (``im_ids``: each estimate's frame); the member indices of each kept cluster, densest first."""
     remaining = np.arange(len(t_w))
     out = []
     while len(remaining):
@@ -172,8 +170,18 @@ def _instances(t_w: np.ndarray, R_w: np.ndarray, im_ids: np.ndarray, n_frames: i
         members = remaining[close[int(np.argmax(close.sum(axis=1)))]]
         remaining = np.setdiff1d(remaining, members)
         if len(np.unique(im_ids[members])) >= min_support * n_frames:
-            out.append((np.median(t_w[members], axis=0), rotation_median(R_w[members])))
+            out.append(members)
     return out
+
+
+def _instances(t_w: np.ndarray, R_w: np.ndarray, im_ids: np.ndarray, n_frames: int,
+               min_support: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Instances of one label in one scene (:func:`instance_clusters`), each with its median translation and
+    robust median rotation."""
+    from synth.measure.persistence import rotation_median
+
+    return [(np.median(t_w[m], axis=0), rotation_median(R_w[m]))
+            for m in instance_clusters(t_w, im_ids, n_frames, min_support)]
 
 
 def label_against_median(estimates: Sequence[Estimate], T_wc: dict[tuple[int, int], np.ndarray],
