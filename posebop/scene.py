@@ -221,6 +221,16 @@ def read_targets(path: Path) -> list[Target]:
         raise BopFormatError(f"{path}: malformed target ({exc})") from exc
 
 
+def scene_instances(targets: Sequence[Target]) -> dict[int, dict[int, int]]:
+    """scene_id -> {obj_id: the most instances of that object any image of the scene lists}: what a targets
+    list says each scene holds (not which instances each image shows)."""
+    out: dict[int, dict[int, int]] = {}
+    for t in targets:
+        per = out.setdefault(t.scene_id, {})
+        per[t.obj_id] = max(per.get(t.obj_id, 0), t.inst_count)
+    return out
+
+
 def targets_from_gt(scene_id: int, gt: Mapping[int, Sequence[GtPose]], info: Mapping[int, Sequence[GtInfo]],
                     visib_min: float = 0.1) -> list[Target]:
     """BOP19 targets: per image and object, the number of instances with ``visib_fract >= visib_min``."""

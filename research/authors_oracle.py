@@ -21,6 +21,7 @@ from research import oracle_ablation
 from research.authors_tracker import load_authors
 from research.oracle_compare import (
     ALL,
+    INSTANCES,
     PROJECT_PRESETS,
     Inputs,
     Runner,
@@ -91,6 +92,18 @@ def markdown(results: Sequence[dict], ablations: Sequence[dict], commands: Seque
             if all(c == "- / -" for c in cells):
                 break
             lines.append(f"| {lvl:.3f} | " + " | ".join(cells) + " |")
+        if r.get("gap_instances"):
+            pi = r["per_frame_instances"]
+            lines += ["", f"**{INSTANCES.capitalize()}** (the dataset's `test_targets_bop19.json`: per scene, how many "
+                      "of each object it holds; `tracker run --scene-instances`): each of the per-frame estimates, "
+                      "the authors' outputs (smaller covariance determinant first) and the project's (its score "
+                      "order) keeps per image and object only as many as the scene holds; measured camera. "
+                      f"Per-frame with it: recall {pi['recall']:.3f}, precision {pi['precision']:.3f}. Best "
+                      "precision at recall >= R (project / authors):", "", "| R | project / authors |", "|---|---|"]
+            for g in r["gap_instances"]:
+                if g["project"] is None and g["authors"] is None:
+                    break
+                lines.append(f"| {g['recall']:.3f} | {number_text(g['project'])} / {number_text(g['authors'])} |")
         lines.append("")
     for a in ablations:
         pf = a["per_frame"]

@@ -140,17 +140,24 @@ class AuthorsOutputs:
         keep = set(scene_ids)
         return AuthorsOutputs({k: v for k, v in self.frames.items() if k[0] in keep}, self.reject_overlaps)
 
-    def estimates(self, tau_t: float, tau_r: float, reject_overlaps: float | None = None, min_meas: int = 0
-                  ) -> list[Estimate]:
+    def estimates(self, tau_t: float, tau_r: float, reject_overlaps: float | None = None, min_meas: int = 0,
+                  instances: Mapping[int, Mapping[int, int]] | None = None) -> list[Estimate]:
         """Their output at thresholds (tau_t m^3, tau_r rad^3), scored as their export writes it (score 1);
         ``reject_overlaps`` (m) replaces the run's radius; ``min_meas`` > 0 (not theirs: an ablation) lets only
-        tracks with that many measurements be valid."""
+        tracks with that many measurements be valid; ``instances`` (scene_id -> {obj_id: count}, not theirs: the
+        knowledge ``tracker run --scene-instances`` gives the project's tracker) keeps per label only as many
+        valid outputs as the scene holds, the smaller covariance determinant first (their overlap rule's
+        preference)."""
+        from tracker.output import limit_instances
+
         r = self.reject_overlaps if reject_overlaps is None else reject_overlaps
         out = []
         for (sid, im), (T_co, obj, _, pos, vt, vr, det, _, n) in self.frames.items():
             if min_meas > 0:
                 vt = np.where(n < min_meas, np.inf, vt)
             valid = authors_valid(obj, pos, vt, vr, det, tau_t, tau_r, r)
+            if instances is not None:
+                valid = limit_instances(obj, valid, -np.asarray(det, dtype=np.float64), instances.get(sid, {}))
             out += [Estimate(sid, im, int(obj[i]), 1.0, T_co[i], -1.0) for i in np.nonzero(valid)[0]]
         return out
 

@@ -65,12 +65,13 @@ class ProjectOutputs:
         return cls(dict(sorted(frames.items())))
 
     def estimates(self, tau_t: float, tau_r: float, radius: Mapping[int, float], min_meas: int = 0,
-                  suppress: bool = True, suppress_scale: float = 1.0, support: tuple[int, float] | None = None
-                  ) -> list[Estimate]:
+                  suppress: bool = True, suppress_scale: float = 1.0, support: tuple[int, float] | None = None,
+                  instances: Mapping[int, Mapping[int, int]] | None = None) -> list[Estimate]:
         """The tracker's output rule (``tracker.output.output_flags``) at (tau_t, tau_r) with ``output.min_meas``
         = ``min_meas`` (0: the paper's rule); ``support`` (k, w), an ablation the tracker does not have: only
         tracks with at least k measurements (k in ``SUPPORT_K``) in the last w seconds are confident (the others
-        neither output nor suppress, as unconfirmed tracks)."""
+        neither output nor suppress, as unconfirmed tracks); ``instances`` (scene_id -> {obj_id: count}): the
+        tracker's limit per label (``tracker run --scene-instances``)."""
         rule = OutputConfig(tau_t=tau_t, tau_r=tau_r, suppress=suppress, suppress_radius_scale=suppress_scale,
                             min_meas=min_meas)
         col = None if support is None else SUPPORT_K.index(int(support[0]))
@@ -81,9 +82,30 @@ class ProjectOutputs:
             if not ((vt < tau_t) & (vr < tau_r) & (n >= min_meas)).any():
                 continue
             scores = confidence_scores(vt, vr, tau_t, tau_r)
-            _, keep = output_flags(obj, pos, vt, vr, scores, rule, radius, n_meas=n)
+            _, keep = output_flags(obj, pos, vt, vr, scores, rule, radius, n_meas=n,
+                                   instances=None if instances is None else instances.get(sid, {}))
             out += [Estimate(sid, im, int(obj[i]), float(scores[i]), T_co[i], -1.0) for i in np.nonzero(keep)[0]]
         return out
+
+
+def limit_results(estimates: Sequence[Estimate], instances: Mapping[int, Mapping[int, int]],
+                  preference: Sequence[float] | None = None) -> list[Estimate]:
+    """``estimates`` with, per image and label, only as many as the scene holds instances of it
+    (``tracker.output.limit_instances``; ``instances``: scene_id -> {obj_id: count}), preferred by ``preference``
+    (one number per estimate, higher first; default the score): the same knowledge given to estimates that do
+    not come from the project's tracker (per-frame, the authors')."""
+    from tracker.output import limit_instances
+
+    pref = np.array([e.score for e in estimates] if preference is None else preference, dtype=np.float64)
+    by_image: dict[tuple[int, int], list[int]] = {}
+    for i, e in enumerate(estimates):
+        by_image.setdefault((e.scene_id, e.im_id), []).append(i)
+    keep = np.zeros(len(estimates), dtype=bool)
+    for (sid, _), idx in by_image.items():
+        ix = np.array(idx)
+        keep[ix] = limit_instances(np.array([estimates[i].obj_id for i in idx]), np.ones(len(ix), dtype=bool),
+                                   pref[ix], instances.get(sid, {}))
+    return [e for e, k in zip(estimates, keep, strict=True) if k]
 
 
 def sweep_points(dataset: Path, make: Callable[[float, float], list[Estimate]], scene_ids: Sequence[int],

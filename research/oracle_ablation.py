@@ -18,6 +18,9 @@ from research.fronts import precision_at_recall
 # thresholds: its sweep is part of the front)
 POOLED_MIN_MEAS = [0, 5, 10]
 LOOSE_TWIST = {"init_velocity_sigma_t": 10.0, "init_velocity_sigma_r": 10.0}  # the authors' new-track prior
+# the noise of SynthHOPEDynamic's measured camera poses (synth_hope_dynamic.yaml, camera.trajectory.measured_noise:
+# 1 mm, 0.1 deg per axis), as tracker camera sigmas (m, rad); the tracker's default assumes 0.5 mm, 0.5 mrad
+DATASET_CAMERA_NOISE = {"sigma_t": 0.001, "sigma_r": 0.001745}
 
 
 def _authors_rows() -> list[dict]:
@@ -50,11 +53,29 @@ def ablation_rows(model: str, presets: Mapping[str, Sequence[str]]) -> list[dict
         p("established tracks assigned first (5 measurements)", run={"association": {"established_min_meas": 5}}),
         p("smoother horizon 10 states", run={"graph": {"horizon": 10}}),
     ]
+    pool = {"min_meas": POOLED_MIN_MEAS}
+    rows += [
+        p(f"no same-label suppression, {pooled}", output={**pool, "suppress": False}),
+        p(f"rotation gate 10 deg (the authors'), {pooled}", run={"association": {"gate_r_deg": 10.0}}, output=pool),
+        p(f"rotation gate 20 deg, {pooled}", run={"association": {"gate_r_deg": 20.0}}, output=pool),
+        p(f"translation gate 0.05 m, {pooled}", run={"association": {"gate_t": 0.05}}, output=pool),
+        p(f"true camera poses, {pooled}", camera="true", output=pool),
+    ]
     if velocity:
         twist = {"motion": LOOSE_TWIST}
         rows += [
             p("initial twist sigma 10 m/s, 10 rad/s (the authors' prior)", run=twist),
-            p(f"initial twist sigma 10, {pooled}", run=twist, output={"min_meas": POOLED_MIN_MEAS}),
+            p(f"initial twist sigma 10, {pooled}", run=twist, output=pool),
+            p(f"motion noise 1 / 2 (the precision preset's), {pooled}",
+              run={"motion": {"accel_noise_t": 1.0, "accel_noise_r": 2.0}}, output=pool),
+            p(f"motion noise 0.03 / 0.3, {pooled}",
+              run={"motion": {"accel_noise_t": 0.03, "accel_noise_r": 0.3}}, output=pool),
+            p(f"rotation gate 10 deg, initial twist sigma 10, {pooled}",
+              run={"association": {"gate_r_deg": 10.0}, "motion": LOOSE_TWIST}, output=pool),
+            p(f"camera sigmas 1 mm / 0.1 deg (the measured camera's noise), {pooled}",
+              run={"camera": DATASET_CAMERA_NOISE}, output=pool),
+            p(f"camera sigmas 1 mm / 0.1 deg, rotation gate 20 deg, {pooled}",
+              run={"camera": DATASET_CAMERA_NOISE, "association": {"gate_r_deg": 20.0}}, output=pool),
         ]
     return _authors_rows() + rows
 

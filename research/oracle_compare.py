@@ -109,6 +109,16 @@ class Runner:
         self._radius: dict[int, float] | None = None
 
     @property
+    def instances(self) -> dict[int, dict[int, int]] | None:
+        """scene_id -> {obj_id: count} from the dataset's targets list (what ``tracker run --scene-instances``
+        reads), or None when the dataset has none."""
+        from posebop.layout import DatasetLayout
+        from posebop.scene import read_targets, scene_instances
+
+        path = DatasetLayout(Path(self.inputs.dataset)).targets_json
+        return scene_instances(read_targets(path)) if path.is_file() else None
+
+    @property
     def radius(self) -> dict[int, float]:
         from research.protocol import object_radii
 
@@ -243,6 +253,10 @@ def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping]
             every += got if row["tracker"] == "project" else []
         if candidates:  # the project's front over its shipped presets and the candidates together
             sweeps[ALL] = every
+    inst = runner.instances
+    per_frame_inst = None
+    if inst is not None:  # the same knowledge for all three: the scene's instances (a BOP targets list)
+        per_frame_inst = told_scene_instances(runner, scenes, candidates, sweeps, csvs)
     for label, (r, p) in zip(csvs, runner.score([Path(c) for c in csvs.values()], scenes), strict=True):
         points[label] = (r, p)
     recalls = np.round(per_frame[0] - 0.10 + 0.02 * np.arange(int(round((1.1 - per_frame[0]) / 0.02))), 3)
@@ -250,13 +264,63 @@ def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping]
             "candidates": [dict(c) for c in candidates],
             "estimates": estimates_label(inp.detections, runner.digest),
             "per_frame": {"recall": per_frame[0], "precision": per_frame[1]},
-            "fronts": {k: front_summary(v, per_frame) for k, v in sweeps.items()},
+            **({"per_frame_instances": {"recall": per_frame_inst[0], "precision": per_frame_inst[1]}}
+               if per_frame_inst is not None else {}),
+            "fronts": {k: front_summary(v, per_frame_inst if INSTANCES in k and per_frame_inst else per_frame)
+                       for k, v in sweeps.items()},
             "points": {k: {"recall": r, "precision": p, "csv": csvs[k]} for k, (r, p) in points.items()},
             "gap": {cam.lstrip(", ") or "measured camera": [
                 {"recall": float(r), "project": a, "authors": b}
                 for r, a, b in front_gap(sweeps.get(f"{ALL}{cam}", sweeps[f"project{cam}"]), sweeps[f"authors{cam}"],
                                          recalls)]
-                for cam in ("", ", true camera")}}
+                for cam in ("", ", true camera")},
+            **({"gap_instances": [{"recall": float(r), "project": a, "authors": b} for r, a, b in front_gap(
+                sweeps[f"project, {INSTANCES}"], sweeps[f"authors, {INSTANCES}"],
+                np.round(per_frame_inst[0] - 0.10 + 0.02 * np.arange(int(round((1.1 - per_frame_inst[0]) / 0.02))),
+                         3))]} if per_frame_inst is not None else {})}
+
+
+INSTANCES = "told the scene's instances"
+
+
+def told_scene_instances(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping],
+                         sweeps: dict, csvs: dict) -> tuple[float, float]:
+    """Both trackers and the per-frame estimates told how many instances of each object the scene holds (the
+    dataset's targets list: ``tracker run --scene-instances``), measured camera: the fronts (the project's over
+    its presets and ``candidates``) into ``sweeps``, the points' CSVs into ``csvs``; returns the per-frame
+    estimates' (recall, precision) with the same knowledge."""
+    from posebop.results import read_results, write_results
+    from research.fronts import limit_results
+
+    inp, inst = runner.inputs, runner.instances
+    folder = inp.work / "presets"
+    folder.mkdir(parents=True, exist_ok=True)
+    csv = folder / f"perframeinstances_{inp.name}-test.csv"
+    write_results(csv, limit_results([e for e in read_results(Path(inp.detections))[0] if e.scene_id in set(scenes)],
+                                     inst))
+    (per_frame,) = runner.score([csv], scenes)
+    told = {"instances": True}
+    sweeps[f"authors, {INSTANCES}"] = candidate_sweep(
+        runner, {"tracker": "authors", "label": INSTANCES, "output": told}, scenes, "measured")
+    out = runner.authors(scenes, "measured")
+    base = AUTHORS_PARAMS[inp.model]
+    for kind, tau_r in AUTHORS_POINTS[inp.model].items():
+        c = folder / f"authors{kind}instances_{inp.name}-test.csv"
+        write_results(c, out.estimates(base["t_validity_treshold"], tau_r, instances=inst))
+        csvs[f"authors {kind}, {INSTANCES}"] = str(c)
+    pooled: list[OperatingPoint] = []
+    for preset in PROJECT_PRESETS[inp.model]:
+        pooled += candidate_sweep(runner, {"tracker": "project", "label": preset, "preset": preset,
+                                           "output": told}, scenes, "measured")
+        _, run_csv = runner.project(preset, scenes, "measured")
+        c = folder / f"{preset.replace('-', '')}instances_{inp.name}-test.csv"
+        write_results(c, limit_results(read_results(run_csv)[0], inst))  # the tracker's own rule: its score order
+        csvs[f"project {preset}, {INSTANCES}"] = str(c)
+    for row in candidates:
+        o = dict(row.get("output", {})) | told
+        pooled += candidate_sweep(runner, {**row, "output": o}, scenes, "measured")
+    sweeps[f"project, {INSTANCES}"] = pooled
+    return per_frame
 
 
 def ablation_rows(model: str) -> list[dict]:
@@ -280,18 +344,20 @@ def candidate_sweep(runner: Runner, row: Mapping, scenes: Sequence[int], camera:
             sub = {k: v for k, v in row.items() if k != "output"} | ({"output": rest} if rest else {})
             pts += candidate_sweep(runner, sub, scenes, camera)
         return pts
+    inst = runner.instances if o.get("instances") else None
     if row["tracker"] == "authors":
         run = runner.authors(scenes, camera, row.get("run"))
 
         def make(tt: float, tr: float) -> list[Estimate]:
-            return run.estimates(tt, tr, o.get("reject_overlaps"), counts)
+            return run.estimates(tt, tr, o.get("reject_overlaps"), counts, inst)
     else:
         prun, csv = runner.project(row["preset"], scenes, camera, row.get("run"))
         tag = f"{tag} {csv.name}"  # the run's name holds its config's key: a re-tuned preset is a new sweep
         support = tuple(o["support"]) if o.get("support") else None
 
         def make(tt: float, tr: float) -> list[Estimate]:
-            return prun.estimates(tt, tr, runner.radius, counts, o.get("suppress", True), support=support)
+            return prun.estimates(tt, tr, runner.radius, counts, o.get("suppress", True), support=support,
+                                  instances=inst)
     return runner.sweep(tag, make, scenes)
 
 

@@ -95,7 +95,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     cfg = _tracker_config(args)
     with engine_from_args(args) as engine, progress_bar(args, "frames", "fr") as progress:
         s = run_dataset(args.dataset, args.detections, cfg, args.out, fps=args.fps, split=args.split,
-                        scene_ids=args.scenes, progress=progress, engine=engine)
+                        scene_ids=args.scenes, progress=progress, engine=engine,
+                        scene_instances=args.scene_instances)
     ut = np.asarray(s.update_times) * 1e3
     print(f"{s.frames} frames, {s.estimates_in} estimates in, {s.estimates_out} out -> {args.out} "
           f"(+ {Path(args.out).with_suffix('.h5')})")
@@ -208,6 +209,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="BOP results CSV to write (HDF5 goes next to it)")
     p.add_argument("--workers", type=int, default=1,
                    help="processes, one scene each (default 1: this process; the same output but for 'time')")
+    p.add_argument("--scene-instances", action="store_true",
+                   help="output no more tracks of an object than the scene holds instances of it, as the dataset's "
+                        "test_targets_bop19.json says (what BOP tells a method); objects not listed are not output")
     add_engine_options(p)
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("replay", help="replay a scene in real time: update at fps, predict at 1 kHz")

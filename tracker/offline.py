@@ -15,10 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
+from posebop.errors import BopFormatError
 from posebop.formats.tracks import SceneTracks, TrackRecord, TracksWriter
 from posebop.layout import DEFAULT_FPS, DatasetLayout
 from posebop.models import read_models_info
 from posebop.results import Estimate, write_results
+from posebop.scene import read_targets, scene_instances
 from posecore import engine as engines
 from posecore.cli import check_output_path
 from posecore.geometry import invert
@@ -87,8 +89,8 @@ class _SceneRun:
 def _track_scene(job: tuple, progress: engines.Progress = engines.NO_PROGRESS) -> _SceneRun:
     """Track one scene's frames with a fresh tracker (one engine task; the scenes are independent), telling
     ``progress`` of each frame."""
-    sid, frames, config, infos = job
-    tracker = Tracker(config, infos)
+    sid, frames, config, infos, instances = job
+    tracker = Tracker(config, infos, instances)
     logs: dict[int, _TrackLog] = {}
     cam_T: list[np.ndarray] = []
     cam_im: list[int] = []
@@ -116,7 +118,7 @@ def _track_scene(job: tuple, progress: engines.Progress = engines.NO_PROGRESS) -
 def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out_csv: Path, fps: float = DEFAULT_FPS,
                 split: str = "test", scene_ids: list[int] | None = None, h5_path: Path | None = None,
                 progress: Callable[[int, int], None] | None = None,
-                engine: engines.Engine | None = None) -> RunSummary:
+                engine: engines.Engine | None = None, scene_instances: bool = False) -> RunSummary:
     """Track every scene of ``dataset`` and write BOP results (``out_csv``: score = tracker's score, time =
     update wall time per image) and an HDF5 file (default: ``out_csv`` with suffix ``.h5``) holding, per scene
     and track, the per-frame trajectory ``T_wo`` (N,4,4; m), covariance ``cov`` (N,6,6; [omega; v], object
@@ -124,7 +126,8 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
 
     ``engine`` tracks one scene per task (default: in this process); this process reads the inputs and writes
     the outputs, so only the tracker's work moves. ``progress(frames done, frames in all)`` is called as frames
-    are tracked."""
+    are tracked. ``scene_instances``: output no more tracks of a label than the scene holds instances of it, as
+    the dataset's targets list (``test_targets_bop19.json``) says (``Tracker``'s ``instances``)."""
 
     h5_path = Path(h5_path) if h5_path is not None else Path(out_csv).with_suffix(".h5")
     for p in (Path(out_csv), h5_path):
@@ -134,6 +137,7 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
                                                  scene_ids=scene_ids)
     scenes = list(frames_by_scene)
     infos = read_models_info(layout.models_dir / "models_info.json")
+    instances = read_scene_instances(layout) if scene_instances else {}
     summary = RunSummary(estimates_in=sum(len(fr.detections) for v in frames_by_scene.values() for fr in v),
                          measurements=mreport)
     total_frames = sum(len(v) for v in frames_by_scene.values())
@@ -144,7 +148,9 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
             progress(summary.frames, total_frames)
 
     engine = engine if engine is not None else engines.LocalEngine(1)
-    runs = engine.map(_track_scene, [(sid, frames_by_scene[sid], config, infos) for sid in scenes],
+    jobs = [(sid, frames_by_scene[sid], config, infos, instances.get(sid, {}) if scene_instances else None)
+            for sid in scenes]
+    runs = engine.map(_track_scene, jobs,
                       env=engines.thread_env(1), label=lambda job: f"scene {job[0]}", on_report=frames_done)
     summary.frames = total_frames
     out_rows: list[Estimate] = []
@@ -158,3 +164,12 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
             out_rows += run.rows
     summary.estimates_out = write_results(Path(out_csv), out_rows)
     return summary
+
+
+def read_scene_instances(layout: DatasetLayout) -> dict[int, dict[int, int]]:
+    """scene_id -> {obj_id: instances} from the dataset's targets list (``posebop.scene.scene_instances``);
+    ``BopFormatError`` naming the file when it is missing."""
+    path = layout.targets_json
+    if not path.is_file():
+        raise BopFormatError(f"{path}: no targets list (needed for the scenes' instance counts)")
+    return scene_instances(read_targets(path))

@@ -58,10 +58,32 @@ def suppress(obj_ids: np.ndarray, positions: np.ndarray, scores: np.ndarray, con
     return keep
 
 
+def limit_instances(obj_ids: np.ndarray, valid: np.ndarray, scores: np.ndarray, instances: Mapping[int, int],
+                    n_meas: np.ndarray | None = None) -> np.ndarray:
+    """``valid`` minus, per label, the tracks beyond the number of instances of that label the scene holds
+    (``instances``: obj_id -> count; a label not in it has none), the preferred first: the more confident, or
+    with ``n_meas`` the one with more measurements (the score breaking ties), as in :func:`suppress`. A scene
+    with one can holds one can: a second valid track of it is a wrong one (a gross error that started its own
+    track, often at the wrong depth along the same view ray), so it need not be output."""
+    keep = np.array(valid, dtype=bool)
+    if n_meas is None:
+        order = np.argsort(-np.asarray(scores), kind="stable")
+    else:
+        order = np.lexsort((-np.asarray(scores), -np.asarray(n_meas)))
+    used: dict[int, int] = {}
+    for i in order:
+        if keep[i]:
+            o = int(obj_ids[i])
+            used[o] = used.get(o, 0) + 1
+            keep[i] = used[o] <= instances.get(o, 0)
+    return keep
+
+
 def output_flags(obj_ids: np.ndarray, positions: np.ndarray, vol_t: np.ndarray, vol_r: np.ndarray,
                  scores: np.ndarray, cfg: OutputConfig, radius: Mapping[int, float] | None,
                  vol_t_last: np.ndarray | None = None, vol_r_last: np.ndarray | None = None,
-                 age_s: np.ndarray | None = None, n_meas: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 age_s: np.ndarray | None = None, n_meas: np.ndarray | None = None,
+                 instances: Mapping[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(confident, valid) per track: the tracker's output rule, one owner for ``Tracker.predict`` and for
     re-thresholding stored runs. Arrays over tracks: volumes (m^3, rad^3) at the output time; positions (n, 3)
     in m. ``confident``: both volumes under ``tau_t`` / ``tau_r``, or, with ``cfg.hold_s > 0``, the volumes at
@@ -71,7 +93,8 @@ def output_flags(obj_ids: np.ndarray, positions: np.ndarray, vol_t: np.ndarray, 
     gross errors that end); with ``cfg.min_meas > 0`` only tracks with that many measurements (``n_meas``) are
     confident, so an unconfirmed track neither outputs nor suppresses. ``valid``: confident minus same-label
     suppression (when ``cfg.suppress`` and ``radius``; the preference ``cfg.suppress_prefer``: ``confidence`` or
-    ``measurements``, which needs ``n_meas``)."""
+    ``measurements``, which needs ``n_meas``) and, with ``instances`` (obj_id -> how many of it the scene holds,
+    as a BOP targets list tells a method), at most that many per label (:func:`limit_instances`)."""
     conf = (vol_t < cfg.tau_t) & (vol_r < cfg.tau_r)
     if cfg.hold_s > 0.0 and vol_t_last is not None and vol_r_last is not None and age_s is not None:
         # the tolerance: stamps like k / 30 s do not difference exactly, and hold_s = 0.1 means 3 frames
@@ -83,7 +106,10 @@ def output_flags(obj_ids: np.ndarray, positions: np.ndarray, vol_t: np.ndarray, 
         if n_meas is None:
             raise ValueError("output.min_meas needs the tracks' measurement counts (n_meas)")
         conf = conf & (np.asarray(n_meas) >= cfg.min_meas)
-    if not cfg.suppress or radius is None:
-        return conf, conf
     prefer = n_meas if cfg.suppress_prefer == "measurements" else None
-    return conf, suppress(obj_ids, positions, scores, conf, radius, cfg.suppress_radius_scale, prefer)
+    valid = conf
+    if cfg.suppress and radius is not None:
+        valid = suppress(obj_ids, positions, scores, conf, radius, cfg.suppress_radius_scale, prefer)
+    if instances is not None:
+        valid = limit_instances(obj_ids, valid, scores, instances, prefer)
+    return conf, valid

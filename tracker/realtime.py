@@ -312,9 +312,9 @@ class RealtimeTracker:
     """``Tracker``'s online API with the factor graphs in a worker process and ``predict`` served from shared
     memory (see the module docstring).
 
-    ``config`` / ``models_info``: as for :class:`~tracker.tracker.Tracker`. ``max_pending``: frames the worker
-    may be behind before ``update`` drops new ones. ``start_timeout``: seconds to wait for the worker to start
-    (it imports gtsam; about a second). The constructor returns once the worker is ready.
+    ``config`` / ``models_info`` / ``instances``: as for :class:`~tracker.tracker.Tracker`. ``max_pending``:
+    frames the worker may be behind before ``update`` drops new ones. ``start_timeout``: seconds to wait for
+    the worker to start (it imports gtsam; about a second). The constructor returns once the worker is ready.
 
     ``update`` raises :class:`WorkerDied` when the worker is gone; ``predict`` never raises for it and keeps
     extrapolating the last snapshot (check :attr:`alive`). Use as a context manager or call :meth:`close`; the
@@ -325,8 +325,9 @@ class RealtimeTracker:
     """
 
     def __init__(self, config: TrackerConfig, models_info: Mapping[int, object] | None = None, *,
-                 max_pending: int = 8, start_timeout: float = 60.0):
+                 max_pending: int = 8, start_timeout: float = 60.0, instances: Mapping[int, int] | None = None):
         self.config = config
+        self._instances = None if instances is None else {int(k): int(v) for k, v in instances.items()}
         self._radius: dict[int, float] | None = None
         if models_info is not None:
             self._radius = {int(k): float(getattr(v, "bounding_sphere_radius", v)) for k, v in models_info.items()}
@@ -507,7 +508,7 @@ class RealtimeTracker:
         worker: it neither waits for an update in progress (the hand-off lock is only ever tried, see the
         module docstring) nor holds the GIL of the process running GTSAM. After the worker has died or
         ``close``, it extrapolates the last snapshot it saw."""
-        return predict_tracks(self.snapshot(), t, self.config, self._radius)
+        return predict_tracks(self.snapshot(), t, self.config, self._radius, self._instances)
 
     # ----------------------------------------------------------------- shutdown
     def close(self) -> None:

@@ -117,10 +117,12 @@ EMPTY_BATCH = SnapshotBatch.of(())
 
 
 def predict_tracks(snaps: SnapshotBatch | Sequence[TrackSnapshot], t: float, config: TrackerConfig,
-                   radius: Mapping[int, float] | None) -> list[TrackState]:
+                   radius: Mapping[int, float] | None, instances: Mapping[int, int] | None = None
+                   ) -> list[TrackState]:
     """Every track of ``snaps`` extrapolated to time ``t`` (s) with the motion model of ``config``: pose,
     covariance (grown for the time since its last state), confidence, validity after same-label suppression
-    (when ``radius``, obj_id -> bounding-sphere radius in m, is given) and score. Times before a track's state
+    (when ``radius``, obj_id -> bounding-sphere radius in m, is given), the limit of ``instances`` per label
+    (obj_id -> how many the scene holds; ``tracker.output.limit_instances``) and score. Times before a track's state
     are not extrapolated backwards. Passthrough tracks (with a score) are reported as they are. Raises
     ``ValueError`` for a NaN or infinite ``t`` and ``TypeError`` for a non-number (``tracker.inputs``)."""
     t = predict_time(t)  # before the empty case: the contract does not depend on the tracks
@@ -139,7 +141,8 @@ def predict_tracks(snaps: SnapshotBatch | Sequence[TrackSnapshot], t: float, con
     else:
         # volumes at the last state, for the hold through missed detections
         vt0, vr0 = ellipsoid_volumes(b.cov) if cfg.output.hold_s > 0.0 else (None, None)
-        conf, valid = output_flags(b.obj_id, T[:, :3, 3], vt, vr, score, cfg.output, radius, vt0, vr0, dt, b.n_meas)
+        conf, valid = output_flags(b.obj_id, T[:, :3, 3], vt, vr, score, cfg.output, radius, vt0, vr0, dt, b.n_meas,
+                                   instances)
     tl, vtl, vrl, cl, vl, sl = b.t.tolist(), vt.tolist(), vr.tolist(), conf.tolist(), valid.tolist(), score.tolist()
     ids, objs, nm = b.track_id.tolist(), b.obj_id.tolist(), b.n_meas.tolist()
     return [TrackState(ids[i], objs[i], t, T[i], cov[i], vtl[i], vrl[i], cl[i], vl[i], sl[i], tl[i], nm[i],

@@ -133,7 +133,9 @@ class Tracker:
 
     ``config``: a ``TrackerConfig`` (e.g. ``load_preset("const-pose-recall")``). ``models_info``: obj_id ->
     ``posebop.models.ModelInfo`` (or anything with ``bounding_sphere_radius`` in metres, or a float radius); ids
-    outside it are rejected. ``None`` accepts every id and disables same-label suppression.
+    outside it are rejected. ``None`` accepts every id and disables same-label suppression. ``instances``:
+    obj_id -> how many of that object the scene holds (what a BOP targets list tells a method; labels not in it
+    are not output), so that no more valid tracks of a label are output than the scene has; ``None``: no limit.
 
     ``stats``: counters of what was processed and of every rejected or repaired input, and of every GTSAM
     failure (``graph_failures_*``: a track reset from its newest measurement, or dropped); each kind is also
@@ -142,8 +144,10 @@ class Tracker:
     ``motion.MAX_MOTION_STIFFNESS``; expected at kHz rates, not a fault).
     """
 
-    def __init__(self, config: TrackerConfig, models_info: Mapping[int, object] | None = None):
+    def __init__(self, config: TrackerConfig, models_info: Mapping[int, object] | None = None,
+                 instances: Mapping[int, int] | None = None):
         self.config = config
+        self._instances = None if instances is None else {int(k): int(v) for k, v in instances.items()}
         self._radius: dict[int, float] | None = None
         if models_info is not None:
             self._radius = {int(k): float(getattr(v, "bounding_sphere_radius", v)) for k, v in models_info.items()}
@@ -426,4 +430,4 @@ class Tracker:
         non-number ``TypeError``): there is no valid extrapolation to it. Lock-free; safe from any thread (but
         it shares the GIL with ``update``: for a control loop that must not wait for GTSAM, use
         ``tracker.realtime.RealtimeTracker``). See :func:`tracker.snapshot.predict_tracks`."""
-        return predict_tracks(self._snapshot, t, self.config, self._radius)
+        return predict_tracks(self._snapshot, t, self.config, self._radius, self._instances)

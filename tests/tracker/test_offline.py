@@ -85,3 +85,41 @@ def test_tracker_package_imports_without_mujoco():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=str(__import__('pathlib')
                        .Path(__file__).resolve().parents[2]))
     assert r.stdout.strip() == "ok", r.stderr
+
+
+def test_scene_instances_keep_as_many_tracks_per_object_as_the_scene_holds(tmp_path, capsys):
+    from posebop.scene import Target, write_targets
+    from research.fronts import limit_results
+
+    lay, det_csv, gt = make_dataset(tmp_path / "ds")
+    rows, _ = read_results(det_csv)
+    rng = np.random.default_rng(1)
+    for k in range(8, 16):  # a run of gross errors at the wrong depth on the same view ray: a second track
+        T = gt[k][0].T_co.copy()
+        T[:3, 3] *= 1.3
+        rows.append(Estimate(0, k, 1, 0.9, noisy(T, 40000.0, rng), 0.01))
+    write_results(det_csv, sorted(rows, key=lambda e: e.im_id))
+    plain, told = tmp_path / "plain_synth-test.csv", tmp_path / "told_synth-test.csv"
+    args = ["run", str(lay.root), "--detections", str(det_csv), "--preset", "const-pose-recall"]
+    assert main([*args, "--out", str(plain)]) == 0
+    assert main([*args, "--out", str(told), "--scene-instances"]) == 2  # no targets list yet
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "test_targets_bop19.json" in err[0] and not told.exists()
+    write_targets(lay.targets_json, [Target(0, k, 1, 1) for k in range(20)])
+    assert main([*args, "--out", str(told), "--scene-instances"]) == 0
+    plain_rows, told_rows = read_results(plain)[0], read_results(told)[0]
+    per_image = {}
+    for r in plain_rows:
+        per_image[r.im_id] = per_image.get(r.im_id, 0) + 1
+    assert max(per_image.values()) == 2  # without the count the wrong track is output beside the right one
+    assert len({r.im_id for r in told_rows}) == len(told_rows) == len(per_image)  # one per image with it
+    for r in told_rows:  # the right track kept: the one nearer the truth
+        assert np.linalg.norm(r.T_co[:3, 3] - gt[r.im_id][0].T_co[:3, 3]) < 0.05
+    # the research harness's limit on a results list is the tracker's rule (its score order)
+    kept = limit_results(plain_rows, {0: {1: 1}})
+    assert [(r.im_id, r.score) for r in kept] == [(r.im_id, r.score) for r in told_rows]
+    # an object the scene does not hold is not output
+    write_targets(lay.targets_json, [Target(0, k, 2, 1) for k in range(20)])
+    told.unlink()
+    assert main([*args, "--out", str(told), "--scene-instances"]) == 0
+    assert read_results(told)[0] == []

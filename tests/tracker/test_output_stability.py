@@ -128,3 +128,25 @@ def test_tiered_assignment_gives_the_first_tracks_their_pick():
     assert sorted(assign_tiered(cost, np.array([True, True]))) == [(0, 0), (1, 1)]
     assert sorted(assign_tiered(cost, np.array([False, True]))) == [(0, 1)]
     assert sorted(assign_tiered(cost, np.array([True, False]))) == [(0, 0), (1, 1)]
+
+
+def test_the_scene_instances_limit_each_label_to_its_count_in_the_preferred_order():
+    from tracker.output import limit_instances
+
+    ids = np.array([1, 1, 1, 2, 2, 3])
+    scores = np.array([0.2, 0.9, 0.5, 0.4, 0.8, 0.7])
+    valid = np.array([True, True, True, True, False, True])
+    # two of object 1 (the two most confident), one of object 2 (the invalid one neither counts nor returns),
+    # none of object 3 (not in the scene)
+    got = limit_instances(ids, valid, scores, {1: 2, 2: 1})
+    assert got.tolist() == [False, True, True, True, False, False]
+    # with the measurement counts the established track goes first, the score breaking ties
+    n_meas = np.array([50, 2, 50, 1, 1, 1])
+    assert limit_instances(ids, valid, scores, {1: 1, 2: 1}, n_meas).tolist() == [False, False, True, True, False,
+                                                                                False]
+    # through the output rule: after suppression, the same preference
+    pos = np.array([[0, 0, 0.5], [0, 0, 0.8], [0.3, 0, 0.5], [0, 0, 0.5], [0, 0, 0.6], [0, 0, 0.5]], dtype=float)
+    vt, vr = np.full(6, 1e-9), np.full(6, 1e-6)
+    conf, v = output_flags(ids, pos, vt, vr, scores, OutputConfig(tau_t=1e-5, tau_r=1e-3), RADIUS,
+                           instances={1: 1, 3: 1})
+    assert conf.all() and v.tolist() == [False, True, False, False, False, True]
