@@ -1,4 +1,4 @@
-"""Two diagnostics behind the authors-oracle findings (results/authors_oracle_findings.md).
+"""Three diagnostics behind the authors-oracle findings (results/authors_oracle_findings.md).
 
 ``births RUN.h5``: why tracks start beside an established one. At each track's first frame, the nearest live
 same-label track with at least 5 measurements, and whether the new track's first state lay within its gates
@@ -9,8 +9,16 @@ MSPD), from the evaluator's counts per threshold: the share of outputs matched a
 mean credit of those (the fraction of thresholds they pass), and the split of the false share (1 - that
 metric's precision) into wrong outputs (matched at no threshold) and partial credit on matched ones.
 
+``duplicates DATASET SCENES CSV``: the outputs of a results file by what they are. Each output against the
+instances of its object in its image (visib_fract >= 0.05, translation only): within ``--near`` m of one, farther
+but with another output of that object in the image within ``--near`` of one (a duplicate), wrong and alone, or
+with no visible instance of its object there; for the duplicates of a tracker's run (``--run RUN.h5``, its track
+states at the same frames) their measurement counts, their distance to the nearest instance and the share of that
+offset along the camera ray.
+
     .venv/bin/python -m research.front_diagnostics births RUN.h5
     .venv/bin/python -m research.front_diagnostics credit DATASET 3,4,5,6,7,8,9 A.csv B.csv
+    .venv/bin/python -m research.front_diagnostics duplicates DATASET 3,4,5,6,7,8,9 RUN.csv --run RUN.h5
 """
 
 from __future__ import annotations
@@ -75,6 +83,61 @@ def credit(dataset: Path, scenes: list[int], csvs: list[Path]) -> list[dict]:
     return out
 
 
+def duplicates(dataset: Path, scenes: list[int], csv: Path, near: float = 0.02) -> tuple[Counter, list]:
+    """Counts of the outputs of ``csv`` on ``scenes`` by kind (see the module docstring), and per duplicate
+    (scene, image, object, its translation in the camera frame, m)."""
+    from posebop.layout import DatasetLayout
+    from posebop.results import read_results
+    from posebop.scene import read_scene_gt, read_scene_gt_info
+
+    lay = DatasetLayout(Path(dataset))
+    rows = [e for e in read_results(Path(csv))[0] if e.scene_id in set(scenes)]
+    by_image: dict[tuple[int, int], list] = {}
+    for e in rows:
+        by_image.setdefault((e.scene_id, e.im_id), []).append(e)
+    kinds: Counter = Counter()
+    dups: list = []
+    for sid in scenes:
+        gt, info = read_scene_gt(lay.scene_file(sid, "scene_gt.json")), read_scene_gt_info(
+            lay.scene_file(sid, "scene_gt_info.json"))
+        for im in gt:
+            outs = by_image.get((sid, im), [])
+            for obj in {e.obj_id for e in outs}:
+                truth = [g.T_co[:3, 3] for g, i in zip(gt[im], info[im], strict=True)
+                         if g.obj_id == obj and i.visib_fract >= 0.05]
+                ts = [e.T_co[:3, 3] for e in outs if e.obj_id == obj]
+                if not truth:
+                    kinds["no visible instance of its object"] += len(ts)
+                    continue
+                err = [min(np.linalg.norm(t - g) for g in truth) for t in ts]
+                for k, (t, e) in enumerate(zip(ts, err, strict=True)):
+                    if e < near:
+                        kinds["near an instance"] += 1
+                    elif any(err[j] < near for j in range(len(ts)) if j != k):
+                        kinds["duplicate: wrong, beside a right one"] += 1
+                        dups.append((sid, im, obj, t, min(truth, key=lambda g, t=t: np.linalg.norm(t - g))))
+                    else:
+                        kinds["wrong and alone"] += 1
+    return kinds, dups
+
+
+def _duplicate_tracks(run: Path, dups: list) -> dict:
+    """Measurement counts of the tracks behind ``dups`` (their translation in the camera frame matched to the
+    run's track state at that frame), their distance to the instance (m) and the share along the camera ray."""
+    from research.fronts import ProjectOutputs
+
+    po = ProjectOutputs.from_h5(run, sorted({d[0] for d in dups}))
+    n_meas, dist, along = [], [], []
+    for sid, im, obj, t, g in dups:
+        T_co, objs, _, _, _, n, _ = po.frames[(sid, im)]
+        i = int(np.argmin(np.linalg.norm(T_co[:, :3, 3] - t, axis=1) + 1e9 * (objs != obj)))
+        d = t - g
+        n_meas.append(int(n[i]))
+        dist.append(float(np.linalg.norm(d)))
+        along.append(float(abs(d @ g) / np.linalg.norm(g) / np.linalg.norm(d)))
+    return {"n_meas": n_meas, "distance": dist, "along_ray": along}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="what", required=True)
@@ -86,7 +149,24 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("dataset", type=Path)
     c.add_argument("scenes", help="comma-separated scene ids")
     c.add_argument("csvs", type=Path, nargs="+")
+    d = sub.add_parser("duplicates")
+    d.add_argument("dataset", type=Path)
+    d.add_argument("scenes", help="comma-separated scene ids")
+    d.add_argument("csv", type=Path)
+    d.add_argument("--run", type=Path, default=None, help="the tracker run's .h5 behind CSV")
+    d.add_argument("--near", type=float, default=0.02, help="m (default 0.02)")
     args = ap.parse_args(argv)
+    if args.what == "duplicates":
+        kinds, dups = duplicates(args.dataset, [int(x) for x in args.scenes.split(",")], args.csv, args.near)
+        print(f"{sum(kinds.values())} outputs")
+        for k, n in kinds.most_common():
+            print(f"{n:6d}  {k}")
+        if args.run is not None and dups:
+            st = _duplicate_tracks(args.run, dups)
+            for key, unit in (("n_meas", ""), ("distance", " m"), ("along_ray", "")):
+                q = np.percentile(st[key], [10, 50, 90])
+                print(f"duplicates' {key}{unit}: 10/50/90 % {q[0]:.3g} / {q[1]:.3g} / {q[2]:.3g}")
+        return 0
     if args.what == "births":
         kinds, angles = births(args.run, args.gate_t, args.gate_deg)
         print(f"{sum(kinds.values())} tracks")
