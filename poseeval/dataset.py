@@ -6,12 +6,13 @@ Model data for the error functions is kept in millimetres (as bop_toolkit comput
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from posebop.errors import BopFormatError
+from posebop.jsonio import read_json
 from posebop.layout import SCENE_FILES, DatasetLayout, missing_files_error
 from posebop.models import ModelInfo, model_path, read_models_info, read_ply, symmetry_transformations
 from posebop.scene import (
@@ -77,6 +78,8 @@ class EvalDataset:
 
     root: Path
     split: str = "test"
+    _image_ids: dict[int, set[int]] = field(default_factory=dict, init=False, repr=False)
+    _scenes: dict[int, SceneData] = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.root = Path(self.root)
@@ -101,7 +104,7 @@ class EvalDataset:
                     missing.append(model_path(self.models_root, obj_id))
             if need_depth:
                 for sid in scene_ids:
-                    for im_id in read_scene_gt(self.layout.scene_file(sid, "scene_gt.json")):
+                    for im_id in sorted(self.image_ids(sid)):
                         p = self.layout.depth(sid, im_id)
                         if not p.is_file():
                             missing.append(p)
@@ -123,7 +126,28 @@ class EvalDataset:
         ids = sorted(infos) if obj_ids is None else sorted(set(obj_ids) & set(infos))
         return {i: load_model(self.models_root, infos[i]) for i in ids}
 
+    def image_ids(self, scene_id: int) -> set[int]:
+        """The image ids of a scene (the keys of its ``scene_gt.json``), read once; the poses are parsed only by
+        :meth:`scene`, for the scenes scored (a whole dataset's GT poses cost ~1 s per call otherwise)."""
+        ids = self._image_ids
+        if scene_id not in ids:
+            path = self.layout.scene_file(scene_id, "scene_gt.json")
+            data = read_json(path)
+            try:
+                ids[scene_id] = {int(k) for k in data}
+            except (TypeError, ValueError) as exc:
+                raise BopFormatError(f"{path}: keys must be image ids ({exc})") from exc
+        return ids[scene_id]
+
     def scene(self, scene_id: int) -> SceneData:
+        """A scene's GT poses, cameras and GT info, parsed once per EvalDataset (the targets and the scoring of
+        one evaluation read them both)."""
+        scenes = self._scenes
+        if scene_id not in scenes:
+            scenes[scene_id] = self._read_scene(scene_id)
+        return scenes[scene_id]
+
+    def _read_scene(self, scene_id: int) -> SceneData:
         lay = self.layout
         gt = read_scene_gt(lay.scene_file(scene_id, "scene_gt.json"))
         cam = read_scene_camera(lay.scene_file(scene_id, "scene_camera.json"))

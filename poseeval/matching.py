@@ -36,6 +36,10 @@ def match_greedy(errors: np.ndarray, thresholds: np.ndarray, gt_valid: np.ndarra
     if n_est == 0 or n_gt == 0:
         return out
     valid = np.ones(n_gt, dtype=bool) if gt_valid is None else np.asarray(gt_valid, dtype=bool)
+    if n_gt == 1:  # the common case (one instance of the object): per threshold, the first estimate below takes it
+        ok = (errors[:, 0, :] < thresholds[None, :]) & valid[0]
+        out[ok & (np.cumsum(ok, axis=0) == 1)] = 0
+        return out
     taken = np.zeros((n_gt, n_c), dtype=bool)
     cols = np.arange(n_c)
     for i in range(n_est):

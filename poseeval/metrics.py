@@ -64,7 +64,6 @@ class VSD(Metric):
         diam = model.diameter_mm
         K = img.K
         Te = mm(T_co)
-        depth_mm = img.depth()
         row = np.ones((len(T_gts_mm), len(E.VSD_TAUS)))
         est_render = None
         for b, (g, Tg) in enumerate(zip(valid_ids, T_gts_mm, strict=True)):
@@ -79,7 +78,7 @@ class VSD(Metric):
             win = _union([r[1] for r in (re_, rg) if r is not None])
             u0, v0, w, h = win
             row[b] = E.vsd(_paste(win, re_, win) * 1000.0, _paste(win, rg, win) * 1000.0,
-                           depth_mm[v0:v0 + h, u0:u0 + w], K, img.settings.vsd_delta_mm, E.VSD_TAUS,
+                           img.depth_crop(win), K, img.settings.vsd_delta_mm, E.VSD_TAUS,
                            diam, (u0, v0))
         return row
 

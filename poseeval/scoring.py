@@ -39,16 +39,16 @@ from pathlib import Path
 import numpy as np
 
 from posebop.errors import BopFormatError
-from posebop.jsonio import read_json
 from posebop.results import Estimate, read_results, unknown_id_problem
 from posebop.scene import Target
 from posecore.cli import check_number
 from posecore.engine import Engine, LocalEngine, thread_env
 from poseeval import errors as E
-from poseeval.dataset import EvalDataset, EvalModel
+from poseeval.dataset import EvalDataset, EvalModel, SceneData
 from poseeval.matching import match_greedy, top_estimates, valid_gt_mask
 from poseeval.metrics import METRICS as METRIC_REGISTRY
 from poseeval.metrics import headline_metrics, metric, mm
+from poserender.backend import ensure_backend
 
 METRICS = headline_metrics()  # the default: the headline metrics (a registered one joins only when asked for)
 
@@ -301,19 +301,19 @@ def process_cache() -> ScoringCache:
     return _PROCESS_CACHE[0]
 
 
-def _read_depth_mm(path: Path, depth_scale: float) -> np.ndarray:
+def _read_depth_raw(path: Path) -> np.ndarray:
     import cv2
 
     raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if raw is None or raw.dtype != np.uint16 or raw.ndim != 2:
         raise BopFormatError(f"{path}: depth must be a readable single-channel uint16 PNG")
-    return raw.astype(np.float64) * depth_scale
+    return raw
 
 
 @dataclass
 class ImageEval:
     """Per-image state of the error computation (what :mod:`poseeval.metrics` reads): the scene depth (read
-    once, :meth:`depth`) and GT renders (made once)."""
+    once, :meth:`depth_crop`) and GT renders (made once)."""
 
     ds: EvalDataset
     scene: object
@@ -324,16 +324,18 @@ class ImageEval:
     settings: EvalSettings
     ths: dict
     mspd_scale: float
-    depth_mm: np.ndarray | None = None
+    depth_raw: np.ndarray | None = None
     cache: ScoringCache | None = None
     ren_key: tuple = ()
 
-    def depth(self) -> np.ndarray:
-        """The scene depth of this image (mm), read on first use."""
-        if self.depth_mm is None:
-            self.depth_mm = _read_depth_mm(self.ds.layout.depth(self.scene_id, self.im_id),
-                                           self.scene.camera[self.im_id].depth_scale)
-        return self.depth_mm
+    def depth_crop(self, window: tuple[int, int, int, int]) -> np.ndarray:
+        """The scene depth (mm, float64) over ``window`` = (u0, v0, w, h) of this image, its PNG read on first
+        use. Only the crop is scaled to mm (the VSD windows cover a few % of the image; the same values as
+        scaling the whole image: one product per pixel)."""
+        if self.depth_raw is None:
+            self.depth_raw = _read_depth_raw(self.ds.layout.depth(self.scene_id, self.im_id))
+        u0, v0, w, h = window
+        return self.depth_raw[v0:v0 + h, u0:u0 + w].astype(np.float64) * self.scene.camera[self.im_id].depth_scale
 
     def gt_render(self, g: int):
         """``render_cropped`` of GT instance ``g`` of this image (made once per process, :class:`ScoringCache`)."""
@@ -369,12 +371,14 @@ def _group_estimates(files: list[EstimateSet], images: list[int]
 
 
 def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[EstimateSet],
-                   settings: EvalSettings, cache: ScoringCache | None = None) -> list[SceneTally]:
+                   settings: EvalSettings, cache: ScoringCache | None = None,
+                   scene: SceneData | None = None) -> list[SceneTally]:
     """Tallies of each results file (``files``, estimates of this scene) for one scene; ``cache``: models,
-    renderer and GT renders kept across scenes and calls (default: this process's, :func:`process_cache`)."""
+    renderer and GT renders kept across scenes and calls (default: this process's, :func:`process_cache`);
+    ``scene``: the scene's files as already read (default: read here)."""
     cache = cache if cache is not None else process_cache()
     ds = EvalDataset(Path(root), settings.split)
-    scene = ds.scene(scene_id)
+    scene = scene if scene is not None else ds.scene(scene_id)
     models = cache.models(ds)
     cam = ds.camera()
     width, height = cam.width, cam.height
@@ -448,8 +452,15 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
     return out
 
 
+# One thread per worker, and llvmpipe rasterising in the thread that draws (LP_NUM_THREADS=0) rather than handing
+# each small depth crop to one rasteriser thread and waiting for it: the same pixels (tests/poseeval compare the
+# tallies; the JSON of a 10-scene run is byte-identical), ~10 % less CPU per crop (BENCHMARKS.md).
+_WORKER_ENV = {**thread_env(1), "LP_NUM_THREADS": "0"}
+
+
 def _scene_job(args):
-    return evaluate_scene(*args)
+    root, scene_id, targets, files, settings, scene = args
+    return evaluate_scene(root, scene_id, targets, files, settings, scene=scene)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -474,16 +485,6 @@ def _targets_with_models(targets: dict[int, list[Target]], known_objects: set[in
     return out, sum(dropped.values())
 
 
-def _image_ids(path: Path) -> set[int]:
-    """The image ids of a scene_gt.json (its keys), to check results rows against: the poses are parsed only
-    for the scenes scored (a whole dataset's GT poses cost ~1 s per call otherwise)."""
-    data = read_json(path)
-    try:
-        return {int(k) for k in data}
-    except (TypeError, ValueError) as exc:
-        raise BopFormatError(f"{path}: keys must be image ids ({exc})") from exc
-
-
 def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Estimate]]],
              settings: EvalSettings = EvalSettings(), progress=None, engine: Engine | None = None) -> list[FileResult]:
     """Score results against a BOP dataset. ``results``: CSV paths, or ``(name, estimates)`` pairs. Scenes are
@@ -493,10 +494,10 @@ def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Es
     ``settings.strict``, a bad row). ``progress(done, total)`` is called after each scene.
     """
     ds = EvalDataset(Path(dataset_root), settings.split)
+    need_depth = any(metric(m).needs_depth for m in settings.metrics)
     scene_ids = ds.check(list(settings.scene_ids) if settings.scene_ids is not None else None,
-                         need_depth=any(metric(m).needs_depth for m in settings.metrics),
-                         need_targets=settings.targets == "bop19")
-    known_images = {s: _image_ids(ds.layout.scene_file(s, "scene_gt.json")) for s in ds.layout.scene_ids()}
+                         need_depth=need_depth, need_targets=settings.targets == "bop19")
+    known_images = {s: ds.image_ids(s) for s in ds.layout.scene_ids()}
     known_objects = set(ds.models_info())
     loaded = []
     for r in results:
@@ -520,7 +521,9 @@ def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Es
     jobs = []
     for sid in scene_ids:
         sets = [EstimateSet.from_estimates([e for e in ests if e.scene_id == sid]) for _, _, ests, _, _ in loaded]
-        jobs.append((str(ds.root), sid, targets[sid], sets, settings))
+        # each scene is parsed once, here (the targets read it too), and goes with its job: unpickling it in a
+        # worker costs a quarter of parsing it again
+        jobs.append((str(ds.root), sid, targets[sid], sets, settings, ds.scene(sid)))
     engine = engine if engine is not None else LocalEngine(settings.workers)
     engine.check_shared(ds.root, read_only=True)
     finished = 0
@@ -531,8 +534,10 @@ def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Es
         if progress:
             progress(finished, len(jobs))
 
+    if need_depth:  # chosen once here: local workers inherit it (MUJOCO_GL) instead of each probing (~0.3 s CPU)
+        ensure_backend()
     # one scene per task; a worker keeps its models, depth renderer and GT renders for its next scenes and calls
-    scene_out = engine.map(_scene_job, jobs, env=thread_env(1), label=lambda job: f"scene {job[1]}", on_done=done)
+    scene_out = engine.map(_scene_job, jobs, env=_WORKER_ENV, label=lambda job: f"scene {job[1]}", on_done=done)
     results_out = []
     for fi, (name, path, ests, problems, n_rows) in enumerate(loaded):
         tallies: dict[tuple[int, int], Tally] = {}

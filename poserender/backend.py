@@ -46,9 +46,17 @@ def select_backend(forced: str | None = None) -> str:
     return choice
 
 
-def _backend_before_mujoco() -> None:
+def ensure_backend() -> str | None:
+    """This process's backend, chosen now (:func:`select_backend`) unless MuJoCo is already imported (then the
+    ``MUJOCO_GL`` it was imported with, None if unset). Called before starting worker processes that render, it
+    hands them the choice through the environment they inherit, instead of a probe subprocess in each."""
     if "mujoco" not in sys.modules:
-        select_backend()
+        return select_backend()
+    return os.environ.get("MUJOCO_GL")
+
+
+def _backend_before_mujoco() -> None:
+    ensure_backend()
 
 
 # Stands for the ``mujoco`` module in modules that render: the backend is chosen and MuJoCo imported at the first

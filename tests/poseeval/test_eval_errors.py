@@ -191,3 +191,15 @@ def test_eval_imports_without_mujoco():
     code = ("import sys, poseeval, poseeval.scoring, poseeval.cli, poseeval.report; "
             "sys.exit(1 if 'mujoco' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0
+
+
+def test_match_greedy_one_gt_as_the_general_loop():
+    # one GT takes a shortcut; with a second, invalid GT the general loop runs: the same matches
+    rng = np.random.default_rng(3)
+    ths = np.linspace(0.1, 0.9, 9)
+    for n_est in (1, 2, 5):
+        errs = rng.random((n_est, 1, len(ths)))
+        errs[rng.random(errs.shape) < 0.1] = np.nan
+        general = match_greedy(np.concatenate([errs, np.zeros_like(errs)], axis=1), ths, np.array([True, False]))
+        assert match_greedy(errs, ths).tolist() == general.tolist()
+        assert (match_greedy(errs, ths, np.array([False])) == -1).all()

@@ -79,3 +79,55 @@ def test_crop_equals_full_and_only_one_object(renderer):
     behind = _pose(0.0, [1, 0, 0], [0.0, 0.0, -1.0])
     assert ren.window(1, behind, K) is None
     assert ren.render_full(1, behind, K).max() == 0
+
+
+_RENDER_GT_CROPS = """
+import sys
+import numpy as np
+from poseeval.dataset import EvalDataset
+from poseeval.scoring import ScoringCache
+
+ds = EvalDataset(sys.argv[1])
+cam = ds.camera()
+out = {}
+with ScoringCache() as cache:
+    _, ren = cache.renderer(ds, cam.width, cam.height)
+    for sid in ds.layout.scene_ids():
+        sc = ds.scene(sid)
+        for im, gts in sc.gt.items():
+            for g, gt in enumerate(gts):
+                for shift in (0.0, 0.004):  # the GT pose and one beside it (an estimate)
+                    T = gt.T_co.copy()
+                    T[0, 3] += shift
+                    res = ren.render_cropped(gt.obj_id, T, sc.camera[im].K)
+                    if res is not None:
+                        out[f"{sid}_{im}_{g}_{shift}"] = res[0]
+                        out[f"{sid}_{im}_{g}_{shift}_win"] = np.array(res[1])
+np.savez(sys.argv[2], **out)
+"""
+
+
+def test_worker_rasteriser_setting_gives_the_same_depth(tmp_path):
+    # the scoring workers rasterise in the drawing thread (LP_NUM_THREADS from scoring's worker env); the crops
+    # must be those of a rasteriser thread, to the bit
+    import os
+    import subprocess
+    import sys
+
+    from evaldata import make_dataset
+
+    from poseeval.scoring import _WORKER_ENV
+
+    root = tmp_path / "ds"
+    make_dataset(root, n_scenes=1, n_images=3)
+    got = {}
+    for lp in (_WORKER_ENV["LP_NUM_THREADS"], "1"):
+        path = tmp_path / f"lp{lp}.npz"
+        subprocess.run([sys.executable, "-c", _RENDER_GT_CROPS, str(root), str(path)], check=True,
+                       env={**os.environ, "LP_NUM_THREADS": lp})
+        with np.load(path) as z:
+            got[lp] = {k: z[k] for k in z.files}
+    worker, threaded = got[_WORKER_ENV["LP_NUM_THREADS"]], got["1"]
+    assert worker.keys() == threaded.keys() and len(worker) >= 12
+    for k in worker:
+        assert worker[k].dtype == threaded[k].dtype and worker[k].tobytes() == threaded[k].tobytes(), k
