@@ -534,7 +534,9 @@ def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Es
         if progress:
             progress(finished, len(jobs))
 
-    if need_depth:  # chosen once here: local workers inherit it (MUJOCO_GL) instead of each probing (~0.3 s CPU)
+    if need_depth and isinstance(engine, LocalEngine):
+        # chosen once here: this machine's workers inherit it (MUJOCO_GL) instead of each probing (~0.3 s CPU);
+        # a cluster's nodes choose their own
         ensure_backend()
     # one scene per task; a worker keeps its models, depth renderer and GT renders for its next scenes and calls
     scene_out = engine.map(_scene_job, jobs, env=_WORKER_ENV, label=lambda job: f"scene {job[1]}", on_done=done)
