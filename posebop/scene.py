@@ -83,9 +83,24 @@ def _field(entry: Mapping, key: str, path: Path, where: str, length: int | None 
         raise BopFormatError(f"{path}: {where}: missing field '{key}'")
     value = entry[key]
     if length is not None:
-        arr = np.asarray(value, dtype=np.float64) if isinstance(value, list) else None
+        try:
+            arr = np.asarray(value, dtype=np.float64) if isinstance(value, list) else None
+        except (TypeError, ValueError):  # not numbers, or ragged
+            arr = None
         if arr is None or arr.size != length or not np.all(np.isfinite(arr)):
             raise BopFormatError(f"{path}: {where}: '{key}' must be {length} finite numbers")
+    return value
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _number(entry: Mapping, key: str, path: Path, where: str) -> float | int:
+    """A scalar numeric field: a JSON number (a string, list or boolean is refused naming the file and field)."""
+    value = _field(entry, key, path, where)
+    if not _is_number(value):
+        raise BopFormatError(f"{path}: {where}: '{key}' must be a number, not {value!r}")
     return value
 
 
@@ -139,7 +154,7 @@ def read_scene_camera(path: Path) -> dict[int, CameraFrame]:
     for im_id, entry in data.items():
         where = f"image {im_id}"
         K = np.asarray(_field(entry, "cam_K", path, where, 9), dtype=np.float64).reshape(3, 3)
-        scale = float(_field(entry, "depth_scale", path, where))
+        scale = float(_number(entry, "depth_scale", path, where))
         T_cw = None
         if "cam_R_w2c" in entry or "cam_t_w2c" in entry:
             T_cw = pose_from_bop(_field(entry, "cam_R_w2c", path, where, 9),
@@ -162,10 +177,10 @@ def read_scene_gt_info(path: Path) -> dict[int, list[GtInfo]]:
             insts.append(GtInfo(
                 bbox_obj=tuple(int(v) for v in _field(row, "bbox_obj", path, where, 4)),
                 bbox_visib=tuple(int(v) for v in _field(row, "bbox_visib", path, where, 4)),
-                px_count_all=int(_field(row, "px_count_all", path, where)),
-                px_count_valid=int(_field(row, "px_count_valid", path, where)),
-                px_count_visib=int(_field(row, "px_count_visib", path, where)),
-                visib_fract=float(_field(row, "visib_fract", path, where)),
+                px_count_all=int(_number(row, "px_count_all", path, where)),
+                px_count_valid=int(_number(row, "px_count_valid", path, where)),
+                px_count_visib=int(_number(row, "px_count_visib", path, where)),
+                visib_fract=float(_number(row, "visib_fract", path, where)),
             ))
         out[im_id] = insts
     return out

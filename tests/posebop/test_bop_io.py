@@ -67,6 +67,12 @@ def test_malformed_scene_file_names_file_and_field(tmp_path):
         read_scene_gt(tmp_path / "scene_gt.json")
     with pytest.raises(BopFormatError, match="file is missing"):
         read_scene_gt(tmp_path / "nope.json")
+    (tmp_path / "scene_camera.json").write_text('{"0": {"cam_K": [1, 0, 0, 0, 1, 0, 0, 0, "a"], "depth_scale": 1}}')
+    with pytest.raises(BopFormatError, match=r"scene_camera.json: image 0: 'cam_K' must be 9 finite"):
+        read_scene_camera(tmp_path / "scene_camera.json")
+    (tmp_path / "scene_camera.json").write_text('{"0": {"cam_K": [1, 0, 0, 0, 1, 0, 0, 0, 1], "depth_scale": "1"}}')
+    with pytest.raises(BopFormatError, match=r"scene_camera.json: image 0: 'depth_scale' must be a number"):
+        read_scene_camera(tmp_path / "scene_camera.json")
 
 
 def test_results_csv_round_trip_with_one_time_per_image(tmp_path):

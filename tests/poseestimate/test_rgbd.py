@@ -135,12 +135,13 @@ def test_no_depth_images_refused(tiny, templates, tmp_path, capsys):
     assert not list(out.glob("*.csv"))
 
 
-def test_depth_scale_that_does_not_fit_refused(tiny, templates, tmp_path, capsys):
+@pytest.mark.parametrize("scale", [100.0, 1e-4, "1.0"])  # depths of kilometres, of a millimetre; not a number
+def test_depth_scale_that_does_not_fit_refused(tiny, templates, tmp_path, capsys, scale):
     bad = _copy(tiny, tmp_path)
     cam_file = bad / "test/000000/scene_camera.json"
     cams = json.loads(cam_file.read_text())
     for v in cams.values():
-        v["depth_scale"] = 100.0  # depths of kilometres
+        v["depth_scale"] = scale
     cam_file.write_text(json.dumps(cams))
     out = tmp_path / "out"
     assert estimate_main(["run", str(bad), "--method", "rgbd", "--out", str(out), "--templates", str(templates),
