@@ -3,6 +3,7 @@ it (same seed, so the same scenes): share of depth pixels lost to holes, and the
 per distance band.
 
     python scripts/sensor_stats.py CLEAN_DATASET NOISY_DATASET [--scene 0] [--every 10]
+    python scripts/sensor_stats.py CLEAN_DATASET NOISY_DATASET --scene 3,4,5,6,7,8,9   # frames of several scenes
 """
 
 from __future__ import annotations
@@ -19,18 +20,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("clean", type=Path)
     ap.add_argument("noisy", type=Path)
-    ap.add_argument("--scene", type=int, default=0)
+    ap.add_argument("--scene", default="0", help="scene id, or comma-separated ids (their frames pooled)")
     ap.add_argument("--every", type=int, default=10)
     args = ap.parse_args()
     from posebop.images import read_depth
     from posebop.scene import read_scene_camera
 
-    sc = f"test/{args.scene:06d}"
-    cams = read_scene_camera(args.clean / sc / "scene_camera.json")
+    scenes = [int(s) for s in str(args.scene).split(",")]
     holes, err = [], {b: [] for b in BANDS}
-    for im in sorted(cams)[::args.every]:
-        c = read_depth(args.clean / sc / f"depth/{im:06d}.png", cams[im].depth_scale)
-        n = read_depth(args.noisy / sc / f"depth/{im:06d}.png", cams[im].depth_scale)
+    frames = []
+    for s in scenes:
+        sc = f"test/{s:06d}"
+        cams = read_scene_camera(args.clean / sc / "scene_camera.json")
+        frames += [(sc, im, cams[im].depth_scale) for im in sorted(cams)[::args.every]]
+    for sc, im, scale in frames:
+        c = read_depth(args.clean / sc / f"depth/{im:06d}.png", scale)
+        n = read_depth(args.noisy / sc / f"depth/{im:06d}.png", scale)
         valid = c > 0
         holes.append(float(np.mean(n[valid] == 0)))
         ok = valid & (n > 0)
@@ -38,7 +43,8 @@ def main() -> None:
             m = ok & (c >= lo) & (c < hi)
             if m.sum() > 100:
                 err[(lo, hi)].append(float(np.std(n[m] - c[m])))
-    print(f"{len(holes)} frames of scene {args.scene}: holes {100 * np.mean(holes):.1f} % of the depth pixels "
+    which = f"scene {scenes[0]}" if len(scenes) == 1 else f"scenes {','.join(map(str, scenes))}"
+    print(f"{len(holes)} frames of {which}: holes {100 * np.mean(holes):.1f} % of the depth pixels "
           f"(per frame {100 * min(holes):.1f}-{100 * max(holes):.1f} %)")
     for (lo, hi), v in err.items():
         if v:
