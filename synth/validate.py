@@ -76,6 +76,7 @@ class ValidationReport:
     scenes: int = 0
     images: int = 0
     instances: int = 0
+    note: str = ""  # a line printed under the head (what was not checked, and why)
 
     @property
     def ok(self) -> bool:
@@ -89,7 +90,7 @@ class ValidationReport:
                 + ("OK" if self.ok else f"{len(self.problems)} problem(s)"))
         shown = self.problems[:50]
         more = [f"... and {len(self.problems) - 50} more"] if len(self.problems) > 50 else []
-        return "\n".join([head, *("  - " + p for p in shown), *more])
+        return "\n".join([head, *([f"  note: {self.note}"] if self.note else []), *("  - " + p for p in shown), *more])
 
 
 def surface_points(mesh, max_points: int = 4000) -> np.ndarray:
@@ -111,8 +112,9 @@ def _neighbourhood(img: np.ndarray, v: np.ndarray, u: np.ndarray, fill) -> np.nd
 
 
 def _check_instance(report: ValidationReport, where: str, pts: np.ndarray, T_co: np.ndarray, K: np.ndarray,
-                    mask: np.ndarray, visib: np.ndarray, near_depth: np.ndarray) -> None:
-    """``near_depth``: the depth image with 0 (no surface) replaced by +inf."""
+                    mask: np.ndarray, visib: np.ndarray, near_depth: np.ndarray | None) -> None:
+    """``near_depth``: the depth image with 0 (no surface) replaced by +inf; None: the depth is not the exact
+    render (an imperfect camera), so it is not compared with the pose."""
     H, W = mask.shape
     pc = pts @ T_co[:3, :3].T + T_co[:3, 3]
     front = pc[:, 2] > 1e-3
@@ -132,7 +134,7 @@ def _check_instance(report: ValidationReport, where: str, pts: np.ndarray, T_co:
         report.add(f"{where}: only {frac:.0%} of the projected model surface points fall in the mask (pose and "
                    "mask disagree)")
     core = _neighbourhood(visib, v, u, False).all(axis=0)
-    if core.sum() >= 3:
+    if near_depth is not None and core.sum() >= 3:
         # nearest surface around each point's pixel (3x3): never behind the point when the pose is right
         d = _neighbourhood(near_depth, v[core], u[core], np.inf).min(axis=0)
         z = z[core]
@@ -261,9 +263,10 @@ def _check_centre_in_mask(report: ValidationReport, where: str, T_co: np.ndarray
 
 
 def _check_mask_counts(report: ValidationReport, where: str, inf: GtInfo, mask: np.ndarray, visib: np.ndarray,
-                      no_depth: np.ndarray, has_depth: np.ndarray) -> None:
+                      no_depth: np.ndarray | None, has_depth: np.ndarray | None) -> None:
     """The masks of one instance against its gt_info record and the image's depth: containment, pixel counts,
-    boxes, visible fraction, visible pixels without depth."""
+    boxes, visible fraction, visible pixels without depth (not with ``no_depth`` None: an imperfect camera's
+    depth has holes, and ``px_count_valid`` counts the exact render's depth)."""
     if np.any(visib & ~mask):
         report.add(f"{where}: mask_visib has pixels outside mask")
     if int(visib.sum()) != inf.px_count_visib:
@@ -274,6 +277,8 @@ def _check_mask_counts(report: ValidationReport, where: str, inf: GtInfo, mask: 
     expect = inf.px_count_visib / inf.px_count_all if inf.px_count_all else 0.0
     if abs(inf.visib_fract - expect) > 1e-6:
         report.add(f"{where}: visib_fract {inf.visib_fract} != px_count_visib / px_count_all")
+    if no_depth is None or has_depth is None:
+        return
     lost = visib & no_depth
     if lost.any():
         edge = silhouette_edge(mask)
@@ -293,8 +298,10 @@ def _check_mask_counts(report: ValidationReport, where: str, inf: GtInfo, mask: 
 
 
 def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: dict, geometry: bool,
-                    every: int) -> ValidationReport:
-    """All checks of one scene, in a report of its own (scenes run in parallel)."""
+                    every: int, exact_depth: bool = True) -> ValidationReport:
+    """All checks of one scene, in a report of its own (scenes run in parallel); ``exact_depth`` False (a
+    dataset made through an imperfect camera): the depth images are not checked against masks, poses and
+    ``px_count_valid``."""
     report = ValidationReport(layout.root)
     report.scenes += 1
     try:
@@ -331,9 +338,9 @@ def _validate_scene(layout: DatasetLayout, sid: int, cam, infos: dict, verts: di
         if not np.allclose(cams[im_id].K, cam.K, atol=1e-6):
             report.add(f"{where_im}: cam_K differs from camera.json")
         check_geometry = geometry and n_im % every == 0
-        near_depth = np.where(depth > 0, depth, np.inf)
-        no_depth = depth == 0
-        has_depth = ~no_depth
+        near_depth = np.where(depth > 0, depth, np.inf) if exact_depth else None
+        no_depth = depth == 0 if exact_depth else None
+        has_depth = ~no_depth if no_depth is not None else None
         for gt_id, (inst, inf) in enumerate(zip(insts, info, strict=True)):
             report.instances += 1
             where = f"{where_im} gt {gt_id} (obj {inst.obj_id})"
@@ -385,6 +392,25 @@ def _validate_scene_job(job: tuple) -> ValidationReport:
     return _validate_scene(*job)
 
 
+def _made_with_sensor(root: Path) -> bool:
+    """Whether the generator's record of the dataset (dataset_fingerprint.json, else dataset_config.yaml) says
+    its images went through the imperfect camera (``scene.sensor.enabled``); False for other BOP datasets."""
+    import json
+
+    import yaml
+
+    for name, load in (("dataset_fingerprint.json", lambda t: json.loads(t).get("config")),
+                       ("dataset_config.yaml", yaml.safe_load)):
+        path = root / name
+        if path.is_file():
+            try:
+                cfg = load(path.read_text())
+                return bool(cfg["scene"]["sensor"]["enabled"])
+            except (ValueError, KeyError, TypeError, AttributeError, yaml.YAMLError):
+                return False
+    return False
+
+
 def validate_dataset(root: Path, split: str = "test", geometry: bool = True, every: int = 1, workers: int = 1,
                      progress: bool = False) -> ValidationReport:
     """Check a BOP dataset; ``every`` checks geometry on every n-th image (format is always fully checked);
@@ -413,7 +439,11 @@ def validate_dataset(root: Path, split: str = "test", geometry: bool = True, eve
     scene_ids = layout.scene_ids()
     if not scene_ids:
         report.add(f"{layout.split_dir}: no scenes")
-    jobs = [(layout, sid, cam, infos, verts, geometry, every) for sid in scene_ids]
+    exact_depth = not _made_with_sensor(layout.root)
+    if not exact_depth:
+        report.note = ("made through an imperfect camera (scene.sensor): its depth images are not checked "
+                       "against the masks, the poses and px_count_valid")
+    jobs = [(layout, sid, cam, infos, verts, geometry, every, exact_depth) for sid in scene_ids]
     if workers > 1 and len(jobs) > 1:
         import multiprocessing as mp
 

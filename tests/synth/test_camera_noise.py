@@ -58,6 +58,15 @@ def test_sensor_on_is_deterministic_per_seed_and_changes_images_only(tmp_path):
         assert (on1 / sc / f).read_bytes() == (clean / sc / f).read_bytes()
 
 
+def test_a_dataset_made_through_the_sensor_validates_without_the_depth_checks(tmp_path, tiny_dataset):
+    from synth.validate import validate_dataset
+
+    report = validate_dataset(_generate(tmp_path, "N", "scene.sensor={enabled: true}"))
+    assert report.ok, str(report)
+    assert "imperfect camera" in report.note and report.note in str(report)
+    assert validate_dataset(tiny_dataset).note == ""  # the exact render's depth: every check
+
+
 def test_same_frame_same_noise_other_frame_other_noise():
     a = frame_rng(0, 1, 5).random(4)
     assert np.array_equal(a, frame_rng(0, 1, 5).random(4))
