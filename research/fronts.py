@@ -88,15 +88,13 @@ class ProjectOutputs:
         return out
 
 
-def limit_results(estimates: Sequence[Estimate], instances: Mapping[int, Mapping[int, int]],
-                  preference: Sequence[float] | None = None) -> list[Estimate]:
+def limit_results(estimates: Sequence[Estimate], instances: Mapping[int, Mapping[int, int]]) -> list[Estimate]:
     """``estimates`` with, per image and label, only as many as the scene holds instances of it
-    (``tracker.output.limit_instances``; ``instances``: scene_id -> {obj_id: count}), preferred by ``preference``
-    (one number per estimate, higher first; default the score): the same knowledge given to estimates that do
-    not come from the project's tracker (per-frame, the authors')."""
+    (``tracker.output.limit_instances``; ``instances``: scene_id -> {obj_id: count}), the higher score first: the
+    same knowledge given to a results file (the per-frame estimates, a tracker's output)."""
     from tracker.output import limit_instances
 
-    pref = np.array([e.score for e in estimates] if preference is None else preference, dtype=np.float64)
+    pref = np.array([e.score for e in estimates], dtype=np.float64)
     by_image: dict[tuple[int, int], list[int]] = {}
     for i, e in enumerate(estimates):
         by_image.setdefault((e.scene_id, e.im_id), []).append(i)

@@ -4,6 +4,7 @@ ablation's candidates swept on the tuning scenes."""
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -108,15 +109,15 @@ class Runner:
         self.digest = file_digest(inputs.detections, sidecar_path(inputs.detections))
         self._radius: dict[int, float] | None = None
 
-    @property
+    @functools.cached_property
     def instances(self) -> dict[int, dict[int, int]] | None:
         """scene_id -> {obj_id: count} from the dataset's targets list (what ``tracker run --scene-instances``
-        reads), or None when the dataset has none."""
+        reads; read once), or None when the dataset has none."""
         from posebop.layout import DatasetLayout
-        from posebop.scene import read_targets, scene_instances
+        from tracker.offline import read_scene_instances
 
-        path = DatasetLayout(Path(self.inputs.dataset)).targets_json
-        return scene_instances(read_targets(path)) if path.is_file() else None
+        layout = DatasetLayout(Path(self.inputs.dataset))
+        return read_scene_instances(layout) if layout.targets_json.is_file() else None
 
     @property
     def radius(self) -> dict[int, float]:
@@ -259,7 +260,7 @@ def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping]
         per_frame_inst = told_scene_instances(runner, scenes, candidates, sweeps, csvs)
     for label, (r, p) in zip(csvs, runner.score([Path(c) for c in csvs.values()], scenes), strict=True):
         points[label] = (r, p)
-    recalls = np.round(per_frame[0] - 0.10 + 0.02 * np.arange(int(round((1.1 - per_frame[0]) / 0.02))), 3)
+    recalls = gap_levels(per_frame[0])
     return {"dataset": inp.name, "model": inp.model, "scenes": list(scenes), "detections": str(inp.detections),
             "candidates": [dict(c) for c in candidates],
             "estimates": estimates_label(inp.detections, runner.digest),
@@ -275,12 +276,16 @@ def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping]
                                          recalls)]
                 for cam in ("", ", true camera")},
             **({"gap_instances": [{"recall": float(r), "project": a, "authors": b} for r, a, b in front_gap(
-                sweeps[f"project, {INSTANCES}"], sweeps[f"authors, {INSTANCES}"],
-                np.round(per_frame_inst[0] - 0.10 + 0.02 * np.arange(int(round((1.1 - per_frame_inst[0]) / 0.02))),
-                         3))]} if per_frame_inst is not None else {})}
+                sweeps[f"project, {INSTANCES}"], sweeps[f"authors, {INSTANCES}"], gap_levels(per_frame_inst[0]))]}
+               if per_frame_inst is not None else {})}
 
 
 INSTANCES = "told the scene's instances"
+
+
+def gap_levels(per_frame_recall: float) -> np.ndarray:
+    """The recalls the front gap tables read: from the per-frame recall - 0.10 up in steps of 0.02, below 1.1."""
+    return np.round(per_frame_recall - 0.10 + 0.02 * np.arange(int(round((1.1 - per_frame_recall) / 0.02))), 3)
 
 
 def told_scene_instances(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping],
@@ -296,8 +301,8 @@ def told_scene_instances(runner: Runner, scenes: Sequence[int], candidates: Sequ
     folder = inp.work / "presets"
     folder.mkdir(parents=True, exist_ok=True)
     csv = folder / f"perframeinstances_{inp.name}-test.csv"
-    write_results(csv, limit_results([e for e in read_results(Path(inp.detections))[0] if e.scene_id in set(scenes)],
-                                     inst))
+    wanted = set(scenes)
+    write_results(csv, limit_results([e for e in read_results(Path(inp.detections))[0] if e.scene_id in wanted], inst))
     (per_frame,) = runner.score([csv], scenes)
     told = {"instances": True}
     sweeps[f"authors, {INSTANCES}"] = candidate_sweep(

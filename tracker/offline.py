@@ -29,7 +29,8 @@ from tracker.measurements import Frame, PixelCounter, load_detections, read_meas
 from tracker.tracker import Tracker
 from tracker.types import TrackState
 
-__all__ = ["Frame", "PixelCounter", "RunSummary", "load_detections", "run_dataset", "scene_frames"]
+__all__ = ["Frame", "PixelCounter", "RunSummary", "load_detections", "read_scene_instances", "run_dataset",
+           "scene_frames"]
 
 log = logging.getLogger("tracker")
 
@@ -137,7 +138,7 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
                                                  scene_ids=scene_ids)
     scenes = list(frames_by_scene)
     infos = read_models_info(layout.models_dir / "models_info.json")
-    instances = read_scene_instances(layout) if scene_instances else {}
+    instances = read_scene_instances(layout) if scene_instances else None
     summary = RunSummary(estimates_in=sum(len(fr.detections) for v in frames_by_scene.values() for fr in v),
                          measurements=mreport)
     total_frames = sum(len(v) for v in frames_by_scene.values())
@@ -148,7 +149,7 @@ def run_dataset(dataset: Path, detections_path: Path, config: TrackerConfig, out
             progress(summary.frames, total_frames)
 
     engine = engine if engine is not None else engines.LocalEngine(1)
-    jobs = [(sid, frames_by_scene[sid], config, infos, instances.get(sid, {}) if scene_instances else None)
+    jobs = [(sid, frames_by_scene[sid], config, infos, None if instances is None else instances.get(sid, {}))
             for sid in scenes]
     runs = engine.map(_track_scene, jobs,
                       env=engines.thread_env(1), label=lambda job: f"scene {job[0]}", on_report=frames_done)

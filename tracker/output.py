@@ -33,6 +33,14 @@ def confidence_scores(vol_t: np.ndarray, vol_r: np.ndarray, tau_t: float, tau_r:
         return 1.0 / (1.0 + rt + rr)
 
 
+def preference_order(scores: np.ndarray, n_meas: np.ndarray | None = None) -> np.ndarray:
+    """Track indices, preferred first: the higher score (stable for ties), or with ``n_meas`` the one with more
+    measurements, the score breaking ties; the order both same-label rules keep tracks in."""
+    if n_meas is None:
+        return np.argsort(-np.asarray(scores), kind="stable")
+    return np.lexsort((-np.asarray(scores), -np.asarray(n_meas)))
+
+
 def suppress(obj_ids: np.ndarray, positions: np.ndarray, scores: np.ndarray, confident: np.ndarray,
              radius: dict[int, float], scale: float = 1.0, n_meas: np.ndarray | None = None) -> np.ndarray:
     """Which tracks to output: confident ones, minus those with a preferred same-label track closer than the
@@ -40,12 +48,8 @@ def suppress(obj_ids: np.ndarray, positions: np.ndarray, scores: np.ndarray, con
     ``n_meas`` (measurements per track) the one with more measurements first, the score breaking ties. Arrays
     over tracks; positions (n, 3) in m."""
     keep = np.array(confident, dtype=bool)
-    if n_meas is None:
-        order = np.argsort(-np.asarray(scores), kind="stable")
-    else:
-        order = np.lexsort((-np.asarray(scores), -np.asarray(n_meas)))
     kept: list[int] = []
-    for i in order:
+    for i in preference_order(scores, n_meas):
         if not keep[i]:
             continue
         r = radius.get(int(obj_ids[i]), 0.0) * scale
@@ -66,12 +70,8 @@ def limit_instances(obj_ids: np.ndarray, valid: np.ndarray, scores: np.ndarray, 
     with one can holds one can: a second valid track of it is a wrong one (a gross error that started its own
     track, often at the wrong depth along the same view ray), so it need not be output."""
     keep = np.array(valid, dtype=bool)
-    if n_meas is None:
-        order = np.argsort(-np.asarray(scores), kind="stable")
-    else:
-        order = np.lexsort((-np.asarray(scores), -np.asarray(n_meas)))
     used: dict[int, int] = {}
-    for i in order:
+    for i in preference_order(scores, n_meas):
         if keep[i]:
             o = int(obj_ids[i])
             used[o] = used.get(o, 0) + 1
