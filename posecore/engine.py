@@ -143,18 +143,17 @@ def _pool_task(fn: Callable[..., Any], item: Any, reports: bool) -> Any:
 
 class LocalEngine(Engine):
     """This machine: in process for one worker or one item (today's behaviour of every command), else a spawn
-    pool of ``min(workers, items)`` processes. With ``keep_pool`` the pool (of ``workers`` processes) outlives a
-    :meth:`map` and serves the next ones with the same ``env`` until :meth:`close`, so what a worker keeps between
-    tasks (the evaluator's renderer and GT renders) serves every call of a command."""
+    pool of ``min(workers, items)`` processes. With ``keep_pool`` a pool (of ``workers`` processes) per ``env``
+    outlives a :meth:`map` and serves the next ones with that ``env`` until :meth:`close`, so what a worker keeps
+    between tasks (the evaluator's renderer and GT renders) serves every call of a command, and a command that
+    alternates two kinds of task (tracker runs and their scoring) starts no process after the first of each."""
 
     name = "local"
 
     def __init__(self, workers: int = 1, keep_pool: bool = False) -> None:
         super().__init__(workers)
         self.keep_pool = keep_pool
-        self._pool = None
-        self._pool_env: dict[str, str] | None = None
-        self._queue = None
+        self._pools: dict[tuple, tuple] = {}  # sorted env items -> (pool, progress queue)
 
     def _open_pool(self, env: dict[str, str], n: int, with_queue: bool):
         import multiprocessing as mp
@@ -173,12 +172,11 @@ class LocalEngine(Engine):
                     on_done(i, results[i])
             return results
         env = dict(env or {})
+        key = tuple(sorted(env.items()))
         if self.keep_pool:
-            if self._pool is None or self._pool_env != env:
-                self.close()
-                self._pool, self._queue = self._open_pool(env, self.workers, True)
-                self._pool_env = env
-            pool, queue = self._pool, self._queue
+            if key not in self._pools:
+                self._pools[key] = self._open_pool(env, self.workers, True)
+            pool, queue = self._pools[key]
         else:
             pool, queue = self._open_pool(env, min(self.workers, len(items)), on_report is not None)
         try:
@@ -202,7 +200,7 @@ class LocalEngine(Engine):
             drain()
         except BaseException:
             if self.keep_pool:  # tasks of this call may still run in it: the next call starts a clean pool
-                self.close()
+                self._close_pool(key)
             raise
         finally:
             if not self.keep_pool:
@@ -210,11 +208,14 @@ class LocalEngine(Engine):
                 pool.join()
         return results
 
+    def _close_pool(self, key: tuple) -> None:
+        pool, _ = self._pools.pop(key)
+        pool.terminate()
+        pool.join()
+
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.terminate()
-            self._pool.join()
-            self._pool = self._queue = self._pool_env = None
+        for key in list(self._pools):
+            self._close_pool(key)
 
 
 # ------------------------------------------------------------------------------------------------------ ray

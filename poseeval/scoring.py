@@ -372,10 +372,12 @@ def _group_estimates(files: list[EstimateSet], images: list[int]
 
 def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[EstimateSet],
                    settings: EvalSettings, cache: ScoringCache | None = None,
-                   scene: SceneData | None = None) -> list[SceneTally]:
+                   scene: SceneData | None = None, images: Sequence[int] | None = None) -> list[SceneTally]:
     """Tallies of each results file (``files``, estimates of this scene) for one scene; ``cache``: models,
     renderer and GT renders kept across scenes and calls (default: this process's, :func:`process_cache`);
-    ``scene``: the scene's files as already read (default: read here)."""
+    ``scene``: the scene's files as already read (default: read here); ``images``: only these images of the
+    scene (``files`` then hold the estimates of these images only; the tallies of a scene's parts add up to the
+    scene's, every count being an integer)."""
     cache = cache if cache is not None else process_cache()
     ds = EvalDataset(Path(root), settings.split)
     scene = scene if scene is not None else ds.scene(scene_id)
@@ -388,7 +390,11 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
     inst_by_im: dict[int, dict[int, int]] = {}
     for t in targets:
         inst_by_im.setdefault(t.im_id, {})[t.obj_id] = t.inst_count
-    images = sorted(scene.gt) if settings.targets == "all" else sorted(i for i in inst_by_im if i in scene.gt)
+    evaluated = sorted(scene.gt) if settings.targets == "all" else sorted(i for i in inst_by_im if i in scene.gt)
+    if images is not None:
+        part = {int(i) for i in images}
+        evaluated = [i for i in evaluated if i in part]
+    images = evaluated
     ren_key, ren = cache.renderer(ds, width, height) if any(metric(m).needs_depth for m in metrics) else ((), None)
 
     grouped, out = _group_estimates(files, images)
@@ -459,8 +465,16 @@ _WORKER_ENV = {**thread_env(1), "LP_NUM_THREADS": "0"}
 
 
 def _scene_job(args):
-    root, scene_id, targets, files, settings, scene = args
-    return evaluate_scene(root, scene_id, targets, files, settings, scene=scene)
+    root, scene_id, targets, files, settings, scene, images = args
+    return evaluate_scene(root, scene_id, targets, files, settings, scene=scene, images=images)
+
+
+def _image_parts(image_ids: Sequence[int], n_scenes: int, workers: int) -> list[list[int]]:
+    """A scene's images in contiguous parts, so that a pass has about four tasks per worker: one scene per task
+    leaves a worker idle through the last scenes when there are few (the three tuning scenes on two workers)."""
+    ims = sorted(int(i) for i in image_ids)
+    n = 1 if workers <= 1 else max(1, min(len(ims), -(-4 * workers // max(n_scenes, 1))))
+    return [ims[k * len(ims) // n:(k + 1) * len(ims) // n] for k in range(n)]
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -518,28 +532,56 @@ def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Es
     targets, no_model = _targets_with_models(ds.targets(settings.targets, scene_ids, settings.visib_min), known_objects,
                                    ds.models_root / "models_info.json")
     scene_set = set(scene_ids)
+    engine = engine if engine is not None else LocalEngine(settings.workers)
+    by_scene: list[dict[int, list[Estimate]]] = []
+    for _, _, ests, _, _ in loaded:
+        d: dict[int, list[Estimate]] = {}
+        for e in ests:
+            d.setdefault(e.scene_id, []).append(e)
+        by_scene.append(d)
     jobs = []
     for sid in scene_ids:
-        sets = [EstimateSet.from_estimates([e for e in ests if e.scene_id == sid]) for _, _, ests, _, _ in loaded]
-        # each scene is parsed once, here (the targets read it too), and goes with its job: unpickling it in a
-        # worker costs a quarter of parsing it again
-        jobs.append((str(ds.root), sid, targets[sid], sets, settings, ds.scene(sid)))
-    engine = engine if engine is not None else LocalEngine(settings.workers)
+        scene = ds.scene(sid)  # parsed once, here (the targets read it too): unpickling costs a quarter of parsing
+        for part in _image_parts(known_images[sid], len(scene_ids), engine.workers):
+            ims = set(part)
+            sets = [EstimateSet.from_estimates([e for e in d.get(sid, ()) if e.im_id in ims]) for d in by_scene]
+            jobs.append((str(ds.root), sid, targets[sid], sets, settings, scene, part))
     engine.check_shared(ds.root, read_only=True)
+    parts_left = {sid: sum(1 for j in jobs if j[1] == sid) for sid in scene_ids}
     finished = 0
 
-    def done(*_) -> None:
+    def done(i: int, _result) -> None:
         nonlocal finished
-        finished += 1
-        if progress:
-            progress(finished, len(jobs))
+        parts_left[jobs[i][1]] -= 1
+        if parts_left[jobs[i][1]] == 0:
+            finished += 1
+            if progress:
+                progress(finished, len(scene_ids))
 
     if need_depth and isinstance(engine, LocalEngine):
         # chosen once here: this machine's workers inherit it (MUJOCO_GL) instead of each probing (~0.3 s CPU);
         # a cluster's nodes choose their own
         ensure_backend()
-    # one scene per task; a worker keeps its models, depth renderer and GT renders for its next scenes and calls
-    scene_out = engine.map(_scene_job, jobs, env=_WORKER_ENV, label=lambda job: f"scene {job[1]}", on_done=done)
+    # a part of a scene per task; a worker keeps its models, depth renderer and GT renders for its next tasks and
+    # calls
+    part_out = engine.map(_scene_job, jobs, env=_WORKER_ENV,
+                          label=lambda job: f"scene {job[1]}" + (f" images {job[6][0]}-{job[6][-1]}" if job[6] else ""),
+                          on_done=done)
+    scene_out = []
+    for sid in scene_ids:  # the parts of a scene in image order: its tallies as one pass would have made them
+        merged = [SceneTally({}, {}) for _ in loaded]
+        for job, st in zip(jobs, part_out, strict=True):
+            if job[1] != sid:
+                continue
+            for fi, part in enumerate(st):
+                for o, t in part.tallies.items():
+                    if o in merged[fi].tallies:
+                        merged[fi].tallies[o].add(t)
+                    else:
+                        merged[fi].tallies[o] = t
+                for k, v in part.counts.items():
+                    merged[fi].counts[k] = merged[fi].counts.get(k, 0) + v
+        scene_out.append(merged)
     results_out = []
     for fi, (name, path, ests, problems, n_rows) in enumerate(loaded):
         tallies: dict[tuple[int, int], Tally] = {}

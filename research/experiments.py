@@ -359,6 +359,10 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
 
                 for prof in profiles or default_profiles():
                     load_profile(prof)
+    to_measure = [(kind, Path(pair[0]), prof) for kind, pair in (("static", static), ("dynamic", dynamic))
+                  if pair is not None and not _detections_of(pair) for prof in profiles or default_profiles()]
+    measured = iter(measure([(d, p) for _, d, p in to_measure], list(seeds),
+                            Path(measurements or work / "measurements"), workers, log) if to_measure else [])
     for kind, pair in (("static", static), ("dynamic", dynamic)):
         if pair is None:
             continue
@@ -369,7 +373,7 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
                                         score_scenes=score_scenes))
             continue
         for prof in profiles or default_profiles():
-            csvs, cmds = measure(dataset, prof, list(seeds), Path(measurements or work / "measurements"), log)
+            csvs, cmds = next(measured)
             estimator = Path(prof).stem  # a bundled profile's name, or a profile file's stem
             setups.append(dataset_setup(kind, dataset, csvs, estimator, n_tune, list(seeds), fit_covariance, cmds,
                                         score_scenes))

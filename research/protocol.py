@@ -12,6 +12,7 @@ from pathlib import Path
 
 from posebop.formats.sidecar import read_sidecar, sidecar_path
 from posebop.models import read_models_info
+from posecore.engine import Engine, as_engine, thread_env
 from posecore.errors import UserError
 from tracker.config import TrackerConfig, load_preset
 
@@ -217,22 +218,39 @@ def default_profiles() -> list[str]:
     return ["cosypose"] + [p for p in ("cosypose-misspecified",) if p in profile_names()]
 
 
-def measure(dataset: Path, profile: str, seeds: Sequence[int], out_dir: Path, log: Callable[[str], None] = print
-            ) -> tuple[list[Path], list[str]]:
-    """``synth measure`` of ``dataset`` with ``profile`` for each seed (seed ``seeds[0]`` into ``out_dir``, the
-    others into ``out_dir/seed{S}``): the CSVs and the equivalent commands."""
+def _measure_one(job: tuple) -> tuple[str, float]:
+    """One ``synth measure`` run (an engine task): (CSV, seconds)."""
     from synth.api import load_profile, measure_dataset
 
-    prof = load_profile(profile)
-    csvs, cmds = [], []
-    for s in seeds:
-        folder = Path(out_dir) if s == seeds[0] else Path(out_dir) / f"seed{s}"
-        t0 = time.perf_counter()
-        rep = measure_dataset(Path(dataset), prof, folder, seed=s, progress=False)
-        log(f"  measured {Path(dataset).name} with {profile} (seed {s}) in {time.perf_counter() - t0:.1f} s: {rep.csv}")
-        csvs.append(rep.csv)
-        cmds.append(f"synth measure {dataset} --profile {profile} --seed {s} --out {folder}")
-    return csvs, cmds
+    dataset, profile, seed, folder = job
+    t0 = time.perf_counter()
+    rep = measure_dataset(Path(dataset), load_profile(profile), Path(folder), seed=seed, progress=False)
+    return str(rep.csv), time.perf_counter() - t0
+
+
+def measure(runs: Sequence[tuple[Path, str]], seeds: Sequence[int], out_dir: Path, workers: int | Engine = 1,
+            log: Callable[[str], None] = print) -> list[tuple[list[Path], list[str]]]:
+    """``synth measure`` of each ``(dataset, profile)`` of ``runs`` for each seed (seed ``seeds[0]`` into
+    ``out_dir``, the others into ``out_dir/seed{S}``), the runs spread over ``workers`` (each seed's estimates are
+    the same whatever process draws them): per run, the CSVs and the equivalent commands."""
+    from synth.api import load_profile
+
+    for _, profile in runs:
+        load_profile(profile)  # a bad profile is refused before any work
+    jobs = [(Path(dataset), profile, s, Path(out_dir) if s == seeds[0] else Path(out_dir) / f"seed{s}")
+            for dataset, profile in runs for s in seeds]
+    done = as_engine(workers).map(_measure_one, jobs, env=thread_env(1),
+                                  label=lambda j: f"synth measure {Path(j[0]).name} {j[1]} seed {j[2]}")
+    out = []
+    for k in range(len(runs)):
+        csvs, cmds = [], []
+        for (dataset, profile, s, folder), (csv, secs) in zip(jobs[k * len(seeds):(k + 1) * len(seeds)],
+                                                              done[k * len(seeds):(k + 1) * len(seeds)], strict=True):
+            log(f"  measured {Path(dataset).name} with {profile} (seed {s}) in {secs:.1f} s: {csv}")
+            csvs.append(Path(csv))
+            cmds.append(f"synth measure {dataset} --profile {profile} --seed {s} --out {folder}")
+        out.append((csvs, cmds))
+    return out
 
 
 # ------------------------------------------------------------------------------------- the paper's setups

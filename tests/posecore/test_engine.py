@@ -100,6 +100,9 @@ def test_kept_pool_serves_later_maps_with_the_same_processes_until_closed():
         reported = []
         assert eng.map(_square_and_report, [1, 2], on_report=reported.append) == [1, 4]
         assert sum(reported) == 3
-        eng.map(_pid, range(2), env={"X_TEST_ENV": "1"})  # another env: a new pool
-        assert eng._pool_env == {"X_TEST_ENV": "1"}
-    assert eng._pool is None
+        other = set(eng.map(_pid, range(4), env={"X_TEST_ENV": "1"}))  # another env: a pool of its own
+        assert not other & first
+        # alternating kinds of task (tracker runs, their scoring) starts no process after the first of each
+        assert set(eng.map(_pid, range(4))) <= first
+        assert set(eng.map(_pid, range(4), env={"X_TEST_ENV": "1"})) <= other
+    assert not eng._pools  # closed: no process left
