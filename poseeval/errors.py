@@ -181,9 +181,14 @@ def vsd(depth_est: np.ndarray, depth_gt: np.ndarray, depth_scene: np.ndarray, K:
     length unit as ``delta`` and ``diameter`` (millimetres in bop_toolkit). The crop must contain both renders'
     whole silhouettes (pixels outside them do not enter the masks). Union empty -> error 1 for every tau.
     """
-    dist_test = depth_to_distance(depth_scene, K, offset)
-    dist_gt = depth_to_distance(depth_gt, K, offset)
-    dist_est = depth_to_distance(depth_est, K, offset)
+    return vsd_from_distances(depth_to_distance(depth_est, K, offset), depth_to_distance(depth_gt, K, offset),
+                              depth_to_distance(depth_scene, K, offset), delta, taus, diameter)
+
+
+def vsd_from_distances(dist_est: np.ndarray, dist_gt: np.ndarray, dist_test: np.ndarray, delta: float,
+                       taus: np.ndarray, diameter: float) -> np.ndarray:
+    """:func:`vsd` from the three maps already turned into distances along the ray (:func:`depth_to_distance`,
+    a per-pixel operation: the evaluator converts each render and each part of the scene depth once and crops)."""
     t32 = dist_test.astype(np.float32)
     test_missing = dist_test == 0
     visib_gt = ((dist_gt.astype(np.float32) - t32 <= delta) | test_missing) & (dist_gt > 0)

@@ -69,17 +69,15 @@ class VSD(Metric):
         for b, (g, Tg) in enumerate(zip(valid_ids, T_gts_mm, strict=True)):
             if not E.overlapping_sphere_projections(0.5 * diam, Te[:3, 3], Tg[:3, 3]):
                 continue
-            rg = img.gt_render(g)
+            rg = img.gt_distance(g)
             if est_render is None:
-                est_render = (img.ren.render_cropped(obj_id, T_co, K),)
+                est_render = (_distance_crop(img.ren.render_cropped(obj_id, T_co, K), K),)
             re_ = est_render[0]
             if re_ is None and rg is None:
                 continue  # union empty: error 1
             win = _union([r[1] for r in (re_, rg) if r is not None])
-            u0, v0, w, h = win
-            row[b] = E.vsd(_paste(win, re_, win) * 1000.0, _paste(win, rg, win) * 1000.0,
-                           img.depth_crop(win), K, img.settings.vsd_delta_mm, E.VSD_TAUS,
-                           diam, (u0, v0))
+            row[b] = E.vsd_from_distances(_paste(win, re_, win), _paste(win, rg, win), img.test_distance(win),
+                                          img.settings.vsd_delta_mm, E.VSD_TAUS, diam)
         return row
 
 
@@ -134,6 +132,15 @@ def metric(name: str) -> Metric:
         return METRICS[name]
     except KeyError:
         raise ValueError(f"unknown metric '{name}' (choose from {', '.join(METRICS)})") from None
+
+
+def _distance_crop(crop, K: np.ndarray):
+    """A render's ``(depth crop in m, window)`` as ``(distance along the ray in mm, window)``, or None: the same
+    values, pixel for pixel, as converting the crop pasted into any larger window."""
+    if crop is None:
+        return None
+    d, win = crop
+    return E.depth_to_distance(d * 1000.0, K, (win[0], win[1])), win
 
 
 def _paste(win, crop, union) -> np.ndarray:

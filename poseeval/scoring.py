@@ -310,6 +310,9 @@ def _read_depth_raw(path: Path) -> np.ndarray:
     return raw
 
 
+_TILE = 64  # pixels: the scene depth's conversion to ray distances, made per tile of this side on demand
+
+
 @dataclass
 class ImageEval:
     """Per-image state of the error computation (what :mod:`poseeval.metrics` reads): the scene depth (read
@@ -327,20 +330,43 @@ class ImageEval:
     depth_raw: np.ndarray | None = None
     cache: ScoringCache | None = None
     ren_key: tuple = ()
+    _distance: np.ndarray | None = None  # the scene depth as distance along the ray (mm), tiles made on demand
+    _tiles_done: np.ndarray | None = None
+    _gt_distance: dict = field(default_factory=dict)
 
-    def depth_crop(self, window: tuple[int, int, int, int]) -> np.ndarray:
-        """The scene depth (mm, float64) over ``window`` = (u0, v0, w, h) of this image, its PNG read on first
-        use. Only the crop is scaled to mm (the VSD windows cover a few % of the image; the same values as
-        scaling the whole image: one product per pixel)."""
-        if self.depth_raw is None:
-            self.depth_raw = _read_depth_raw(self.ds.layout.depth(self.scene_id, self.im_id))
+    def test_distance(self, window: tuple[int, int, int, int]) -> np.ndarray:
+        """The scene depth as distance along the ray (mm, float64) over ``window`` = (u0, v0, w, h) of this image,
+        its PNG read on first use. Converted in tiles of ``_TILE`` pixels, each once (the VSD windows of every
+        estimate overlap, and cover a few % of the image): per pixel the same values as converting the window."""
+        if self._distance is None:
+            if self.depth_raw is None:
+                self.depth_raw = _read_depth_raw(self.ds.layout.depth(self.scene_id, self.im_id))
+            h_im, w_im = self.depth_raw.shape
+            self._distance = np.zeros((h_im, w_im))
+            self._tiles_done = np.zeros((-(-h_im // _TILE), -(-w_im // _TILE)), dtype=bool)
         u0, v0, w, h = window
-        return self.depth_raw[v0:v0 + h, u0:u0 + w].astype(np.float64) * self.scene.camera[self.im_id].depth_scale
+        scale = self.scene.camera[self.im_id].depth_scale
+        for ty in range(v0 // _TILE, (v0 + h - 1) // _TILE + 1):
+            for tx in range(u0 // _TILE, (u0 + w - 1) // _TILE + 1):
+                if not self._tiles_done[ty, tx]:
+                    a, b = tx * _TILE, ty * _TILE
+                    tile = self.depth_raw[b:b + _TILE, a:a + _TILE].astype(np.float64) * scale
+                    self._distance[b:b + _TILE, a:a + _TILE] = E.depth_to_distance(tile, self.K, (a, b))
+                    self._tiles_done[ty, tx] = True
+        return self._distance[v0:v0 + h, u0:u0 + w]
 
     def gt_render(self, g: int):
         """``render_cropped`` of GT instance ``g`` of this image (made once per process, :class:`ScoringCache`)."""
         gt = self.scene.gt[self.im_id][g]
         return self.cache.gt_render(self.ren_key, self.ren, gt.obj_id, gt.T_co, self.K)
+
+    def gt_distance(self, g: int):
+        """:meth:`gt_render` as ``(distance along the ray in mm, window)`` (or None), converted once per image."""
+        if g not in self._gt_distance:
+            res = self.gt_render(g)
+            self._gt_distance[g] = None if res is None else (
+                E.depth_to_distance(res[0] * 1000.0, self.K, (res[1][0], res[1][1])), res[1])
+        return self._gt_distance[g]
 
     def error_row(self, m: str, obj_id: int, model: EvalModel, valid_ids: list[int], T_co: np.ndarray) -> np.ndarray:
         """Errors of one estimate ``T_co`` (m) against every valid GT instance of this (image, object), one

@@ -127,6 +127,23 @@ def test_bop19_targets_file_and_workers(ds):
     assert one["curves"] == two["curves"]
 
 
+def test_a_scene_scored_in_parts_gives_the_one_pass_result(ds):
+    # two workers score each scene in parts of its images (three parts of three images here): every figure and
+    # count, per object and per scene, and the estimates on images outside the evaluated set, as in one pass
+    root, data = ds
+    ests = gt_estimates(data["gt"], score=0.8)
+    ests += [_shifted(e, 0.004 * (k % 5), score=0.1 + 0.01 * k) for k, e in enumerate(ests)]  # near and far copies
+    ests += [_shifted(e, 0.3, score=0.95) for e in ests[:4]]
+    for targets in ("all", "bop19"):
+        settings = {"targets": targets, "metrics": ("vsd", "mssd", "mspd")}
+        one = evaluate(root, [("m", ests), ("n", ests[::2])], EvalSettings(**settings))
+        two = evaluate(root, [("m", ests), ("n", ests[::2])], EvalSettings(**settings, workers=2))
+        for a, b in zip(one, two, strict=True):
+            assert a.counts == b.counts
+            assert a.summary() == b.summary()
+            assert list(a.tallies) == list(b.tallies)
+
+
 def _write_bad_csv(path, good):
     write_results(path, good)
     lines = path.read_text().splitlines()
