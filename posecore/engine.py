@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 import time
 import uuid
 from collections.abc import Callable, Mapping, Sequence
@@ -109,6 +110,12 @@ class Engine:
         exit 2); another exception propagates (local) or is a :class:`TaskFailed` naming the item (Ray)."""
         raise NotImplementedError
 
+    @property
+    def runs_elsewhere(self) -> bool:
+        """Whether every task runs in another process, so that several threads of this one may call :meth:`map`
+        at once (their tasks share the workers)."""
+        return True
+
     def check_shared(self, folder: Path, read_only: bool = False) -> None:
         """UserError unless the workers see ``folder`` as this process does (nothing to check locally)."""
 
@@ -154,6 +161,12 @@ class LocalEngine(Engine):
         super().__init__(workers)
         self.keep_pool = keep_pool
         self._pools: dict[tuple, tuple] = {}  # sorted env items -> (pool, progress queue)
+        self._lock = threading.Lock()
+
+    @property
+    def runs_elsewhere(self) -> bool:
+        # a kept pool runs even a single item in a worker; otherwise one item runs here, in the calling thread
+        return self.workers > 1 and self.keep_pool
 
     def _open_pool(self, env: dict[str, str], n: int, with_queue: bool):
         import multiprocessing as mp
@@ -165,7 +178,7 @@ class LocalEngine(Engine):
     def map(self, fn, items, *, cpus=1.0, env=None, label=str, on_done=None, on_report=None) -> list:
         items = list(items)
         results: list = [None] * len(items)
-        if self.workers <= 1 or len(items) <= 1:
+        if self.workers <= 1 or (len(items) <= 1 and not self.keep_pool):
             for i, item in enumerate(items):
                 results[i] = _call(fn, item, on_report)
                 if on_done is not None:
@@ -174,9 +187,10 @@ class LocalEngine(Engine):
         env = dict(env or {})
         key = tuple(sorted(env.items()))
         if self.keep_pool:
-            if key not in self._pools:
-                self._pools[key] = self._open_pool(env, self.workers, True)
-            pool, queue = self._pools[key]
+            with self._lock:  # threads of a command may share the engine
+                if key not in self._pools:
+                    self._pools[key] = self._open_pool(env, self.workers, True)
+                pool, queue = self._pools[key]
         else:
             pool, queue = self._open_pool(env, min(self.workers, len(items)), on_report is not None)
         try:
@@ -209,9 +223,11 @@ class LocalEngine(Engine):
         return results
 
     def _close_pool(self, key: tuple) -> None:
-        pool, _ = self._pools.pop(key)
-        pool.terminate()
-        pool.join()
+        with self._lock:
+            entry = self._pools.pop(key, None)
+        if entry is not None:
+            entry[0].terminate()
+            entry[0].join()
 
     def close(self) -> None:
         for key in list(self._pools):

@@ -32,15 +32,17 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import threading
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 from posebop.results import read_results, write_results
 from posecore.cli import Progress
-from posecore.engine import Engine
+from posecore.engine import Engine, as_engine
 from research.operating_point import KINDS, OperatingPoint, choose, fallback_text, meets_rule
 from research.pictures import figures, pictures
 from research.protocol import (
@@ -325,6 +327,53 @@ def experiment_result(setup: ExperimentSetup, work: Path, workers: int = 2, log:
             "runs": scored["runs"], "csv": scored["csv"], "_setup": setup, "_scored": scored}
 
 
+def _run_setups(setups: Sequence[ExperimentSetup], first: str, work: Path, engine: Engine, ablation: bool,
+                log: Callable[[str], None], progress: Progress | None) -> list[tuple[dict, dict | None, float]]:
+    """Tuning, scores and (for the first estimator) the ablation of every setup: ``(result, ablation or None,
+    seconds)`` in the setups' order. A dataset's setups run in order (its later estimators try the variants its
+    first one chose); with workers in other processes the datasets run side by side, each in a thread that waits
+    on the engine, so that one dataset's tasks fill the workers while the other's driver writes, reads and
+    re-thresholds (a dataset alone leaves them idle for a fifth of its time). The results do not depend on it:
+    every task is a pure function of its inputs."""
+    by_dataset: dict[str, list[int]] = {}
+    for i, setup in enumerate(setups):
+        by_dataset.setdefault(setup.name, []).append(i)
+    out: list = [None] * len(setups)
+    lock = threading.Lock()
+
+    def one_dataset(indices: list[int], log: Callable[[str], None] = log) -> None:
+        chosen: tuple | None = None
+        for i in indices:
+            setup = setups[i]
+            t0 = time.perf_counter()
+            if setup.estimator != first and chosen is not None:
+                setup.variants = chosen  # the variants the first estimator's rule chose
+            res = experiment_result(setup, work, engine, log, progress)
+            abl = None
+            if setup.estimator == first:
+                chosen = chosen_variants_of(res)
+                if ablation:
+                    folder = work / setup.estimator / setup.name
+                    abl = _cached(folder / "ablation.json", _scoring_key(setup, res),
+                                  lambda setup=setup, res=res, folder=folder: run_ablation(
+                                      setup, res, res["_scored"], folder, engine, log, progress), log)
+            with lock:
+                out[i] = (res, abl, time.perf_counter() - t0)
+
+    groups = list(by_dataset.values())
+    if len(groups) == 1 or not engine.runs_elsewhere:
+        for g in groups:
+            one_dataset(g)
+        return out
+    def tagged(name: str) -> Callable[[str], None]:  # the datasets' lines interleave: each says whose it is
+        return lambda line: log(f"[{name}] {line.strip()}")
+
+    with ThreadPoolExecutor(len(groups)) as pool:
+        for f in [pool.submit(one_dataset, g, tagged(setups[g[0]].name)) for g in groups]:
+            f.result()  # re-raises a dataset's error
+    return out
+
+
 def _detections_of(pair: tuple) -> list[Path]:
     dets = pair[1]
     return [Path(dets)] if isinstance(dets, (str, Path)) else [Path(d) for d in dets or ()]
@@ -379,29 +428,21 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
                                         score_scenes))
     figs = out_dir / "figures"
     figs.mkdir(parents=True, exist_ok=True)
-    results, ablations, written = [], [], []
     first = setups[0].estimator if setups else ""
-    chosen_variants: dict[str, dict[str, tuple[dict, ...]]] = {}
-    for setup in setups:
+    engine = as_engine(workers)
+    done = _run_setups(setups, first, work, engine, ablation, log, progress)
+    results, ablations, written = [], [], []
+    for setup, (res, abl, secs) in zip(setups, done, strict=True):  # the outputs in the setups' order
         t0 = time.perf_counter()
-        if setup.estimator != first and setup.name in chosen_variants:
-            setup.variants = chosen_variants[setup.name]  # the variants the first estimator's rule chose
-        res = experiment_result(setup, work, workers, log, progress)
-        if setup.estimator == first:
-            chosen_variants[setup.name] = chosen_variants_of(res)
         results.append(res)
         written += write_tuned(setup, res, out_dir, res["seeds"], out_dir_text)
         suffix = "" if setup.estimator == first else f"_{setup.estimator}"
         figures(res, figs / f"{setup.name}{suffix}_pr.png")
         if setup.estimator == first:
             pictures(setup, res, res["_scored"], figs, work / setup.estimator / setup.name / "video")
-            if ablation:
-                folder = work / setup.estimator / setup.name
-                ablations.append(_cached(
-                    folder / "ablation.json", _scoring_key(setup, res),
-                    lambda setup=setup, res=res, folder=folder: run_ablation(setup, res, res["_scored"], folder,
-                                                                             workers, log, progress), log))
-        log(f"{setup.tag}: done in {time.perf_counter() - t0:.1f} s")
+        if abl is not None:
+            ablations.append(abl)
+        log(f"{setup.tag}: done in {secs + time.perf_counter() - t0:.1f} s")
     for name, src in stale_presets(written):
         log(f"note: the shipped preset {name} (a copy of an earlier {src.name}) differs from this run's {src}: "
             f"copy it over tracker/presets/{name}.yaml to ship these values")

@@ -308,3 +308,34 @@ def test_holdout_rows_flag_a_moved_figure_with_the_per_frame_shift():
     assert "recall -0.050" in a["flag"] and "gain over them holds" in a["flag"]  # per-frame moved as much
     assert "gain over them changes by -0.150" in b["flag"]
     assert "| a | 0.700 / 0.900 | 0.650 / 0.910 |" in "\n".join(holdout_markdown([res]))
+
+
+def test_two_datasets_side_by_side_on_two_workers_give_the_serial_results(tmp_path):
+    # with workers in other processes the datasets run in threads that share the engine: every table, tuned
+    # config and figure the same as one dataset after the other in this process
+    import shutil
+
+    from posecore.engine import make_engine
+    from research.experiments import run_experiments
+
+    root, csvs = _tiny(tmp_path, scenes=2)
+    other = tmp_path / "Dyn"
+    shutil.copytree(root, other)
+    outs = {}
+    for mode in ("serial", "side-by-side"):
+        out = tmp_path / mode
+        logs: list[str] = []
+        engine = make_engine("local", 2) if mode == "side-by-side" else None
+        try:
+            run_experiments((root, csvs), (other, csvs), out, workers=engine or 1, n_tune=1, ablation=False,
+                            video_dir=tmp_path / f"work-{mode}", log=logs.append, out_dir_text="results")
+        finally:
+            if engine is not None:
+                engine.close()
+        tagged = [ln for ln in logs if ln.startswith(("[Exp] ", "[Dyn] "))]
+        assert bool(tagged) == (mode == "side-by-side")  # interleaved lines say whose they are
+        outs[mode] = {p.relative_to(out): p.read_bytes() for p in out.rglob("*")
+                      if p.is_file() and p.name != "experiments.json" and p.suffix != ".png"}
+    assert outs["serial"] == outs["side-by-side"]
+    assert {p.name for p in outs["serial"] if p.parent.name == "tuned"} >= {
+        "cosypose_Exp_const-pose-recall.yaml", "cosypose_Dyn_const-velocity-recall.yaml"}
