@@ -19,7 +19,7 @@ from posecore.errors import UserError
 from posecore.geometry import invert
 from research.operating_point import OperatingPoint
 from tracker.config import OutputConfig, TrackerConfig
-from tracker.output import confidence_scores, ellipsoid_volumes, output_flags
+from tracker.output import close_pairs, confidence_scores, ellipsoid_volumes, output_flags
 
 # Covariance-volume thresholds swept (sqrt(det) of the 3x3 blocks): a static object tracked for 1 s reaches
 # ~1e-10 m^3 and ~1e-7 rad^3, a fresh track ~1e-6 m^3 and ~1e-3 rad^3. Rounded to 3 significant digits so that a
@@ -44,6 +44,8 @@ class TrackOutputs:
     """
 
     frames: dict[tuple[int, int], tuple] = field(default_factory=dict)
+    _flat: tuple | None = field(default=None, init=False, repr=False, compare=False)
+    _pairs: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @classmethod
     def from_h5(cls, paths: Path | Sequence[Path], scene_ids: Sequence[int] | None = None) -> TrackOutputs:
@@ -69,18 +71,51 @@ class TrackOutputs:
     def estimates(self, tau_t: float, tau_r: float, radius: dict[int, float], suppress_duplicates: bool = True,
                   suppress_scale: float = 1.0, min_meas: int = 0) -> list[Estimate]:
         """The tracker's output at thresholds (tau_t, tau_r) and confirmation count ``min_meas``: confident
-        tracks, same-label duplicates suppressed, scored as the tracker scores them (``time`` -1)."""
-        out = []
-        rule = OutputConfig(tau_t=tau_t, tau_r=tau_r, suppress=suppress_duplicates,
-                            suppress_radius_scale=suppress_scale, min_meas=min_meas)
-        for (sid, im), (T_co, obj, pos, vt, vr, n) in self.frames.items():
-            if not ((vt < tau_t) & (vr < tau_r) & (n >= min_meas)).any():
-                continue
-            scores = confidence_scores(vt, vr, tau_t, tau_r)
-            _, keep = output_flags(obj, pos, vt, vr, scores, rule, radius, n_meas=n)  # the tracker's output rule
-            for i in np.nonzero(keep)[0]:
-                out.append(Estimate(sid, im, int(obj[i]), float(scores[i]), T_co[i], -1.0))
-        return out
+        tracks, same-label duplicates suppressed, scored as the tracker scores them (``time`` -1).
+
+        Over all frames at once (a sweep calls this for every rule of its grid): the thresholds and scores are
+        element-wise, and the tracker's output rule (:func:`tracker.output.output_flags`) runs on the frames where
+        suppression can act (two confident tracks of one label within its radius); elsewhere it keeps every
+        confident track. The same estimates, in the same order, as the rule applied frame by frame."""
+        keys, starts, frame_of, T_co, obj, vt, vr, n = self._flattened()
+        keep = (vt < tau_t) & (vr < tau_r) & (n >= min_meas)
+        if suppress_duplicates:
+            rule = OutputConfig(tau_t=tau_t, tau_r=tau_r, suppress=True, suppress_radius_scale=suppress_scale,
+                                min_meas=min_meas)
+            a, b = self._close_pairs(radius, suppress_scale)
+            for f in np.unique(frame_of[a[keep[a] & keep[b]]]).tolist():  # a confident pair: the rule can act
+                lo, hi = starts[f], starts[f + 1]
+                _, fo, fpos, fvt, fvr, fn = self.frames[keys[f]]
+                scores = confidence_scores(fvt, fvr, tau_t, tau_r)
+                keep[lo:hi] = output_flags(fo, fpos, fvt, fvr, scores, rule, radius, n_meas=fn)[1]
+        idx = np.nonzero(keep)[0]
+        scores = confidence_scores(vt[idx], vr[idx], tau_t, tau_r)
+        return [Estimate(*keys[frame_of[i]], int(obj[i]), float(sc), T_co[i], -1.0)
+                for i, sc in zip(idx.tolist(), scores.tolist(), strict=True)]
+
+    def _flattened(self) -> tuple:
+        """Every stored state in one array per field, frames in order, tracks in order within a frame: (frame keys,
+        each frame's first row and one past its last, each row's frame, T_co, obj_ids, vol_t, vol_r, n_meas)."""
+        if self._flat is None:
+            keys = list(self.frames)
+            counts = np.array([len(self.frames[k][1]) for k in keys], dtype=np.int64)
+            starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+            cols = [np.concatenate([self.frames[k][c] for k in keys]) if keys else np.zeros((0, 4, 4) if c == 0 else 0)
+                    for c in (0, 1, 3, 4, 5)]
+            self._flat = (keys, starts, np.repeat(np.arange(len(keys)), counts), *cols)
+        return self._flat
+
+    def _close_pairs(self, radius: dict[int, float], scale: float) -> tuple[np.ndarray, np.ndarray]:
+        """Rows (of :meth:`_flattened`) of every pair of same-label tracks of one frame within the suppression
+        radius (:func:`tracker.output.close_pairs`), as two index arrays."""
+        key = (tuple(sorted(radius.items())), scale)
+        if key not in self._pairs:
+            _, starts, *_ = self._flattened()
+            pairs = [(starts[f] + i, starts[f] + j) for f, k in enumerate(self.frames)
+                     for i, j in close_pairs(self.frames[k][1], self.frames[k][2], radius, scale)]
+            self._pairs[key] = (np.array([p[0] for p in pairs], dtype=np.int64),
+                                np.array([p[1] for p in pairs], dtype=np.int64))
+        return self._pairs[key]
 
     def estimates_of(self, cfg: TrackerConfig, radius: dict[int, float]) -> list[Estimate]:
         """The output of ``cfg`` (its thresholds and suppression) from these states. The stored states hold no

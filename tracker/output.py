@@ -41,6 +41,26 @@ def preference_order(scores: np.ndarray, n_meas: np.ndarray | None = None) -> np
     return np.lexsort((-np.asarray(scores), -np.asarray(n_meas)))
 
 
+def _closer_than(positions: np.ndarray, i: int, j: int, r: float) -> bool:
+    """The same-label rule's one distance test: track ``i`` within ``r`` (m) of track ``j``."""
+    return bool(np.linalg.norm(positions[i] - positions[j]) < r)
+
+
+def close_pairs(obj_ids: np.ndarray, positions: np.ndarray, radius: Mapping[int, float], scale: float = 1.0
+                ) -> list[tuple[int, int]]:
+    """The pairs ``(i, j)``, ``i < j``, of tracks of one label closer than its radius times ``scale``: the only
+    ones same-label suppression acts on. Where no pair has both tracks confident, :func:`suppress` keeps every
+    confident track whatever the scores (what lets a threshold sweep skip it)."""
+    obj = np.asarray(obj_ids)
+    pairs = []
+    for i in range(len(obj)):
+        r = radius.get(int(obj[i]), 0.0) * scale
+        for j in range(i + 1, len(obj)):
+            if obj[j] == obj[i] and _closer_than(positions, i, j, r):
+                pairs.append((i, j))
+    return pairs
+
+
 def suppress(obj_ids: np.ndarray, positions: np.ndarray, scores: np.ndarray, confident: np.ndarray,
              radius: dict[int, float], scale: float = 1.0, n_meas: np.ndarray | None = None) -> np.ndarray:
     """Which tracks to output: confident ones, minus those with a preferred same-label track closer than the
@@ -54,7 +74,7 @@ def suppress(obj_ids: np.ndarray, positions: np.ndarray, scores: np.ndarray, con
             continue
         r = radius.get(int(obj_ids[i]), 0.0) * scale
         for j in kept:
-            if obj_ids[j] == obj_ids[i] and np.linalg.norm(positions[i] - positions[j]) < r:
+            if obj_ids[j] == obj_ids[i] and _closer_than(positions, i, j, r):
                 keep[i] = False
                 break
         if keep[i]:

@@ -9,7 +9,7 @@ import numpy as np
 
 from tests.tracker.helpers import RADIUS, det, noisy, pose
 from tracker.config import OutputConfig, load_preset
-from tracker.output import confidence_scores, output_flags, suppress
+from tracker.output import close_pairs, confidence_scores, output_flags, suppress
 from tracker.tracker import Tracker
 
 FPS = 30.0
@@ -150,3 +150,20 @@ def test_the_scene_instances_limit_each_label_to_its_count_in_the_preferred_orde
     conf, v = output_flags(ids, pos, vt, vr, scores, OutputConfig(tau_t=1e-5, tau_r=1e-3), RADIUS,
                            instances={1: 1, 3: 1})
     assert conf.all() and v.tolist() == [False, True, False, False, False, True]
+
+
+def test_suppression_acts_only_on_the_close_pairs_of_one_label():
+    obj = np.array([1, 1, 2, 1, 2])
+    pos = np.array([[0, 0, 0], [0.01, 0, 0], [0.005, 0, 0], [0.5, 0, 0], [0.6, 0, 0]], dtype=float)
+    radius = {1: 0.05, 2: 0.05}
+    assert close_pairs(obj, pos, radius) == [(0, 1)]  # another label or farther than the radius: no pair
+    assert close_pairs(obj, pos, radius, scale=20.0) == [(0, 1), (0, 3), (1, 3), (2, 4)]
+    rng = np.random.default_rng(3)
+    for _ in range(50):  # without both tracks of the pair confident, every confident track is kept
+        conf = rng.random(5) < 0.6
+        scores = rng.random(5)
+        keep = suppress(obj, pos, scores, conf, radius)
+        if not (conf[0] and conf[1]):
+            assert np.array_equal(keep, conf)
+        else:
+            assert keep.sum() == conf.sum() - 1 and keep[int(np.argmax(scores[:2]))]
