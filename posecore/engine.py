@@ -2,8 +2,9 @@
 pure function of its inputs, so a command maps a picklable function over its items with an :class:`Engine` and
 gets the results back in item order, whatever ran them:
 
-- :class:`LocalEngine` (``--engine local``, the default): in this process for one worker or one item, else a
-  spawn-context process pool of ``workers`` processes on this machine;
+- :class:`LocalEngine` (``--engine local``, the default): in this process for one worker (or one item, unless the
+  engine keeps its pools), else a spawn-context process pool of ``workers`` processes on this machine; the
+  commands' engine keeps one pool per worker environment until it is closed;
 - :class:`RayEngine` (``--engine ray``): one Ray task per item on a Ray cluster (``--address``; none starts a
   local Ray instance with ``workers`` CPUs). Ray is an optional extra (``pip install .[ray]``), imported only here
   and only when this engine is made.
@@ -149,8 +150,8 @@ def _pool_task(fn: Callable[..., Any], item: Any, reports: bool) -> Any:
 
 
 class LocalEngine(Engine):
-    """This machine: in process for one worker or one item (today's behaviour of every command), else a spawn
-    pool of ``min(workers, items)`` processes. With ``keep_pool`` a pool (of ``workers`` processes) per ``env``
+    """This machine: in process for one worker, or for one item unless the pools are kept, else a spawn pool of
+    ``min(workers, items)`` processes. With ``keep_pool`` a pool (of ``workers`` processes) per ``env``
     outlives a :meth:`map` and serves the next ones with that ``env`` until :meth:`close`, so what a worker keeps
     between tasks (the evaluator's renderer and GT renders) serves every call of a command, and a command that
     alternates two kinds of task (tracker runs and their scoring) starts no process after the first of each."""

@@ -333,8 +333,7 @@ def _run_setups(setups: Sequence[ExperimentSetup], first: str, work: Path, engin
     seconds)`` in the setups' order. A dataset's setups run in order (its later estimators try the variants its
     first one chose); with workers in other processes the datasets run side by side, each in a thread that waits
     on the engine, so that one dataset's tasks fill the workers while the other's driver writes, reads and
-    re-thresholds (a dataset alone leaves them idle for a fifth of its time). The results do not depend on it:
-    every task is a pure function of its inputs."""
+    re-thresholds. The results do not depend on it: every task is a pure function of its inputs."""
     by_dataset: dict[str, list[int]] = {}
     for i, setup in enumerate(setups):
         by_dataset.setdefault(setup.name, []).append(i)
@@ -365,6 +364,7 @@ def _run_setups(setups: Sequence[ExperimentSetup], first: str, work: Path, engin
         for g in groups:
             one_dataset(g)
         return out
+
     def tagged(name: str) -> Callable[[str], None]:  # the datasets' lines interleave: each says whose it is
         return lambda line: log(f"[{name}] {line.strip()}")
 
@@ -408,10 +408,11 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
 
                 for prof in profiles or default_profiles():
                     load_profile(prof)
+    engine = as_engine(workers)
     to_measure = [(kind, Path(pair[0]), prof) for kind, pair in (("static", static), ("dynamic", dynamic))
                   if pair is not None and not _detections_of(pair) for prof in profiles or default_profiles()]
     measured = iter(measure([(d, p) for _, d, p in to_measure], list(seeds),
-                            Path(measurements or work / "measurements"), workers, log) if to_measure else [])
+                            Path(measurements or work / "measurements"), engine, log) if to_measure else [])
     for kind, pair in (("static", static), ("dynamic", dynamic)):
         if pair is None:
             continue
@@ -429,7 +430,6 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
     figs = out_dir / "figures"
     figs.mkdir(parents=True, exist_ok=True)
     first = setups[0].estimator if setups else ""
-    engine = as_engine(workers)
     done = _run_setups(setups, first, work, engine, ablation, log, progress)
     results, ablations, written = [], [], []
     for setup, (res, abl, secs) in zip(setups, done, strict=True):  # the outputs in the setups' order
