@@ -2,8 +2,9 @@
 pure function of its inputs, so a command maps a picklable function over its items with an :class:`Engine` and
 gets the results back in item order, whatever ran them:
 
-- :class:`LocalEngine` (``--engine local``, the default): in this process for one worker or one item, else a
-  spawn-context process pool of ``workers`` processes on this machine;
+- :class:`LocalEngine` (``--engine local``, the default): in this process for one worker (or one item, unless the
+  engine keeps its pools), else a spawn-context process pool of ``workers`` processes on this machine; the
+  commands' engine keeps one pool per worker environment until it is closed;
 - :class:`RayEngine` (``--engine ray``): one Ray task per item on a Ray cluster (``--address``; none starts a
   local Ray instance with ``workers`` CPUs). Ray is an optional extra (``pip install .[ray]``), imported only here
   and only when this engine is made.
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 import time
 import uuid
 from collections.abc import Callable, Mapping, Sequence
@@ -109,6 +111,12 @@ class Engine:
         exit 2); another exception propagates (local) or is a :class:`TaskFailed` naming the item (Ray)."""
         raise NotImplementedError
 
+    @property
+    def runs_elsewhere(self) -> bool:
+        """Whether every task runs in another process, so that several threads of this one may call :meth:`map`
+        at once (their tasks share the workers)."""
+        return True
+
     def check_shared(self, folder: Path, read_only: bool = False) -> None:
         """UserError unless the workers see ``folder`` as this process does (nothing to check locally)."""
 
@@ -142,19 +150,24 @@ def _pool_task(fn: Callable[..., Any], item: Any, reports: bool) -> Any:
 
 
 class LocalEngine(Engine):
-    """This machine: in process for one worker or one item (today's behaviour of every command), else a spawn
-    pool of ``min(workers, items)`` processes. With ``keep_pool`` the pool (of ``workers`` processes) outlives a
-    :meth:`map` and serves the next ones with the same ``env`` until :meth:`close`, so what a worker keeps between
-    tasks (the evaluator's renderer and GT renders) serves every call of a command."""
+    """This machine: in process for one worker, or for one item unless the pools are kept, else a spawn pool of
+    ``min(workers, items)`` processes. With ``keep_pool`` a pool (of ``workers`` processes) per ``env``
+    outlives a :meth:`map` and serves the next ones with that ``env`` until :meth:`close`, so what a worker keeps
+    between tasks (the evaluator's renderer and GT renders) serves every call of a command, and a command that
+    alternates two kinds of task (tracker runs and their scoring) starts no process after the first of each."""
 
     name = "local"
 
     def __init__(self, workers: int = 1, keep_pool: bool = False) -> None:
         super().__init__(workers)
         self.keep_pool = keep_pool
-        self._pool = None
-        self._pool_env: dict[str, str] | None = None
-        self._queue = None
+        self._pools: dict[tuple, tuple] = {}  # sorted env items -> (pool, progress queue)
+        self._lock = threading.Lock()
+
+    @property
+    def runs_elsewhere(self) -> bool:
+        # a kept pool runs even a single item in a worker; otherwise one item runs here, in the calling thread
+        return self.workers > 1 and self.keep_pool
 
     def _open_pool(self, env: dict[str, str], n: int, with_queue: bool):
         import multiprocessing as mp
@@ -166,19 +179,19 @@ class LocalEngine(Engine):
     def map(self, fn, items, *, cpus=1.0, env=None, label=str, on_done=None, on_report=None) -> list:
         items = list(items)
         results: list = [None] * len(items)
-        if self.workers <= 1 or len(items) <= 1:
+        if self.workers <= 1 or (len(items) <= 1 and not self.keep_pool):
             for i, item in enumerate(items):
                 results[i] = _call(fn, item, on_report)
                 if on_done is not None:
                     on_done(i, results[i])
             return results
         env = dict(env or {})
+        key = tuple(sorted(env.items()))
         if self.keep_pool:
-            if self._pool is None or self._pool_env != env:
-                self.close()
-                self._pool, self._queue = self._open_pool(env, self.workers, True)
-                self._pool_env = env
-            pool, queue = self._pool, self._queue
+            with self._lock:  # threads of a command may share the engine
+                if key not in self._pools:
+                    self._pools[key] = self._open_pool(env, self.workers, True)
+                pool, queue = self._pools[key]
         else:
             pool, queue = self._open_pool(env, min(self.workers, len(items)), on_report is not None)
         try:
@@ -202,7 +215,7 @@ class LocalEngine(Engine):
             drain()
         except BaseException:
             if self.keep_pool:  # tasks of this call may still run in it: the next call starts a clean pool
-                self.close()
+                self._close_pool(key)
             raise
         finally:
             if not self.keep_pool:
@@ -210,11 +223,16 @@ class LocalEngine(Engine):
                 pool.join()
         return results
 
+    def _close_pool(self, key: tuple) -> None:
+        with self._lock:
+            entry = self._pools.pop(key, None)
+        if entry is not None:
+            entry[0].terminate()
+            entry[0].join()
+
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.terminate()
-            self._pool.join()
-            self._pool = self._queue = self._pool_env = None
+        for key in list(self._pools):
+            self._close_pool(key)
 
 
 # ------------------------------------------------------------------------------------------------------ ray

@@ -310,6 +310,9 @@ def _read_depth_raw(path: Path) -> np.ndarray:
     return raw
 
 
+_TILE = 64  # pixels: the scene depth's conversion to ray distances, made per tile of this side on demand
+
+
 @dataclass
 class ImageEval:
     """Per-image state of the error computation (what :mod:`poseeval.metrics` reads): the scene depth (read
@@ -327,20 +330,43 @@ class ImageEval:
     depth_raw: np.ndarray | None = None
     cache: ScoringCache | None = None
     ren_key: tuple = ()
+    _distance: np.ndarray | None = None  # the scene depth as distance along the ray (mm), tiles made on demand
+    _tiles_done: np.ndarray | None = None
+    _gt_distance: dict = field(default_factory=dict)
 
-    def depth_crop(self, window: tuple[int, int, int, int]) -> np.ndarray:
-        """The scene depth (mm, float64) over ``window`` = (u0, v0, w, h) of this image, its PNG read on first
-        use. Only the crop is scaled to mm (the VSD windows cover a few % of the image; the same values as
-        scaling the whole image: one product per pixel)."""
-        if self.depth_raw is None:
-            self.depth_raw = _read_depth_raw(self.ds.layout.depth(self.scene_id, self.im_id))
+    def test_distance(self, window: tuple[int, int, int, int]) -> np.ndarray:
+        """The scene depth as distance along the ray (mm, float64) over ``window`` = (u0, v0, w, h) of this image,
+        its PNG read on first use. Converted in tiles of ``_TILE`` pixels, each once (the VSD windows of every
+        estimate overlap, and cover a few % of the image): per pixel the same values as converting the window."""
+        if self._distance is None:
+            if self.depth_raw is None:
+                self.depth_raw = _read_depth_raw(self.ds.layout.depth(self.scene_id, self.im_id))
+            h_im, w_im = self.depth_raw.shape
+            self._distance = np.zeros((h_im, w_im))
+            self._tiles_done = np.zeros((-(-h_im // _TILE), -(-w_im // _TILE)), dtype=bool)
         u0, v0, w, h = window
-        return self.depth_raw[v0:v0 + h, u0:u0 + w].astype(np.float64) * self.scene.camera[self.im_id].depth_scale
+        scale = self.scene.camera[self.im_id].depth_scale
+        for ty in range(v0 // _TILE, (v0 + h - 1) // _TILE + 1):
+            for tx in range(u0 // _TILE, (u0 + w - 1) // _TILE + 1):
+                if not self._tiles_done[ty, tx]:
+                    a, b = tx * _TILE, ty * _TILE
+                    tile = self.depth_raw[b:b + _TILE, a:a + _TILE].astype(np.float64) * scale
+                    self._distance[b:b + _TILE, a:a + _TILE] = E.depth_to_distance(tile, self.K, (a, b))
+                    self._tiles_done[ty, tx] = True
+        return self._distance[v0:v0 + h, u0:u0 + w]
 
     def gt_render(self, g: int):
         """``render_cropped`` of GT instance ``g`` of this image (made once per process, :class:`ScoringCache`)."""
         gt = self.scene.gt[self.im_id][g]
         return self.cache.gt_render(self.ren_key, self.ren, gt.obj_id, gt.T_co, self.K)
+
+    def gt_distance(self, g: int):
+        """:meth:`gt_render` as ``(distance along the ray in mm, window)`` (or None), converted once per image."""
+        if g not in self._gt_distance:
+            res = self.gt_render(g)
+            self._gt_distance[g] = None if res is None else (
+                E.depth_to_distance(res[0] * 1000.0, self.K, (res[1][0], res[1][1])), res[1])
+        return self._gt_distance[g]
 
     def error_row(self, m: str, obj_id: int, model: EvalModel, valid_ids: list[int], T_co: np.ndarray) -> np.ndarray:
         """Errors of one estimate ``T_co`` (m) against every valid GT instance of this (image, object), one
@@ -372,10 +398,12 @@ def _group_estimates(files: list[EstimateSet], images: list[int]
 
 def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[EstimateSet],
                    settings: EvalSettings, cache: ScoringCache | None = None,
-                   scene: SceneData | None = None) -> list[SceneTally]:
+                   scene: SceneData | None = None, images: Sequence[int] | None = None) -> list[SceneTally]:
     """Tallies of each results file (``files``, estimates of this scene) for one scene; ``cache``: models,
     renderer and GT renders kept across scenes and calls (default: this process's, :func:`process_cache`);
-    ``scene``: the scene's files as already read (default: read here)."""
+    ``scene``: the scene's files as already read (default: read here); ``images``: only these images of the
+    scene (``files`` then hold the estimates of these images only; the tallies of a scene's parts add up to the
+    scene's, every count being an integer)."""
     cache = cache if cache is not None else process_cache()
     ds = EvalDataset(Path(root), settings.split)
     scene = scene if scene is not None else ds.scene(scene_id)
@@ -388,7 +416,11 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
     inst_by_im: dict[int, dict[int, int]] = {}
     for t in targets:
         inst_by_im.setdefault(t.im_id, {})[t.obj_id] = t.inst_count
-    images = sorted(scene.gt) if settings.targets == "all" else sorted(i for i in inst_by_im if i in scene.gt)
+    evaluated = sorted(scene.gt) if settings.targets == "all" else sorted(i for i in inst_by_im if i in scene.gt)
+    if images is not None:
+        part = {int(i) for i in images}
+        evaluated = [i for i in evaluated if i in part]
+    images = evaluated
     ren_key, ren = cache.renderer(ds, width, height) if any(metric(m).needs_depth for m in metrics) else ((), None)
 
     grouped, out = _group_estimates(files, images)
@@ -459,8 +491,16 @@ _WORKER_ENV = {**thread_env(1), "LP_NUM_THREADS": "0"}
 
 
 def _scene_job(args):
-    root, scene_id, targets, files, settings, scene = args
-    return evaluate_scene(root, scene_id, targets, files, settings, scene=scene)
+    root, scene_id, targets, files, settings, scene, images = args
+    return evaluate_scene(root, scene_id, targets, files, settings, scene=scene, images=images)
+
+
+def _image_parts(image_ids: Sequence[int], n_scenes: int, workers: int) -> list[list[int]]:
+    """A scene's images in contiguous parts, so that a pass has about four tasks per worker: one scene per task
+    leaves a worker idle through the last scenes when there are few (the three tuning scenes on two workers)."""
+    ims = sorted(int(i) for i in image_ids)
+    n = 1 if workers <= 1 else max(1, min(len(ims), -(-4 * workers // max(n_scenes, 1))))
+    return [ims[k * len(ims) // n:(k + 1) * len(ims) // n] for k in range(n)]
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -518,28 +558,56 @@ def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Es
     targets, no_model = _targets_with_models(ds.targets(settings.targets, scene_ids, settings.visib_min), known_objects,
                                    ds.models_root / "models_info.json")
     scene_set = set(scene_ids)
+    engine = engine if engine is not None else LocalEngine(settings.workers)
+    by_scene: list[dict[int, list[Estimate]]] = []
+    for _, _, ests, _, _ in loaded:
+        d: dict[int, list[Estimate]] = {}
+        for e in ests:
+            d.setdefault(e.scene_id, []).append(e)
+        by_scene.append(d)
     jobs = []
     for sid in scene_ids:
-        sets = [EstimateSet.from_estimates([e for e in ests if e.scene_id == sid]) for _, _, ests, _, _ in loaded]
-        # each scene is parsed once, here (the targets read it too), and goes with its job: unpickling it in a
-        # worker costs a quarter of parsing it again
-        jobs.append((str(ds.root), sid, targets[sid], sets, settings, ds.scene(sid)))
-    engine = engine if engine is not None else LocalEngine(settings.workers)
+        scene = ds.scene(sid)  # parsed once, here (the targets read it too): unpickling costs a quarter of parsing
+        for part in _image_parts(known_images[sid], len(scene_ids), engine.workers):
+            ims = set(part)
+            sets = [EstimateSet.from_estimates([e for e in d.get(sid, ()) if e.im_id in ims]) for d in by_scene]
+            jobs.append((str(ds.root), sid, targets[sid], sets, settings, scene, part))
     engine.check_shared(ds.root, read_only=True)
+    parts_left = {sid: sum(1 for j in jobs if j[1] == sid) for sid in scene_ids}
     finished = 0
 
-    def done(*_) -> None:
+    def done(i: int, _result) -> None:
         nonlocal finished
-        finished += 1
-        if progress:
-            progress(finished, len(jobs))
+        parts_left[jobs[i][1]] -= 1
+        if parts_left[jobs[i][1]] == 0:
+            finished += 1
+            if progress:
+                progress(finished, len(scene_ids))
 
     if need_depth and isinstance(engine, LocalEngine):
         # chosen once here: this machine's workers inherit it (MUJOCO_GL) instead of each probing (~0.3 s CPU);
         # a cluster's nodes choose their own
         ensure_backend()
-    # one scene per task; a worker keeps its models, depth renderer and GT renders for its next scenes and calls
-    scene_out = engine.map(_scene_job, jobs, env=_WORKER_ENV, label=lambda job: f"scene {job[1]}", on_done=done)
+    # a part of a scene per task; a worker keeps its models, depth renderer and GT renders for its next tasks and
+    # calls
+    part_out = engine.map(_scene_job, jobs, env=_WORKER_ENV,
+                          label=lambda job: f"scene {job[1]}" + (f" images {job[6][0]}-{job[6][-1]}" if job[6] else ""),
+                          on_done=done)
+    scene_out = []
+    for sid in scene_ids:  # the parts of a scene in image order: its tallies as one pass would have made them
+        merged = [SceneTally({}, {}) for _ in loaded]
+        for job, st in zip(jobs, part_out, strict=True):
+            if job[1] != sid:
+                continue
+            for fi, part in enumerate(st):
+                for o, t in part.tallies.items():
+                    if o in merged[fi].tallies:
+                        merged[fi].tallies[o].add(t)
+                    else:
+                        merged[fi].tallies[o] = t
+                for k, v in part.counts.items():
+                    merged[fi].counts[k] = merged[fi].counts.get(k, 0) + v
+        scene_out.append(merged)
     results_out = []
     for fi, (name, path, ests, problems, n_rows) in enumerate(loaded):
         tallies: dict[tuple[int, int], Tally] = {}
