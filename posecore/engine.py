@@ -2,9 +2,9 @@
 pure function of its inputs, so a command maps a picklable function over its items with an :class:`Engine` and
 gets the results back in item order, whatever ran them:
 
-- :class:`LocalEngine` (``--engine local``, the default): in this process for one worker (or one item, unless the
-  engine keeps its pools), else a spawn-context process pool of ``workers`` processes on this machine; the
-  commands' engine keeps one pool per worker environment until it is closed;
+- :class:`LocalEngine` (``--engine local``, the default): in this process for one worker or one item (from the
+  main thread), else a spawn-context process pool of ``workers`` processes on this machine; the commands' engine
+  keeps one pool per worker environment until it is closed;
 - :class:`RayEngine` (``--engine ray``): one Ray task per item on a Ray cluster (``--address``; none starts a
   local Ray instance with ``workers`` CPUs). Ray is an optional extra (``pip install .[ray]``), imported only here
   and only when this engine is made.
@@ -150,11 +150,12 @@ def _pool_task(fn: Callable[..., Any], item: Any, reports: bool) -> Any:
 
 
 class LocalEngine(Engine):
-    """This machine: in process for one worker, or for one item unless the pools are kept, else a spawn pool of
-    ``min(workers, items)`` processes. With ``keep_pool`` a pool (of ``workers`` processes) per ``env``
-    outlives a :meth:`map` and serves the next ones with that ``env`` until :meth:`close`, so what a worker keeps
-    between tasks (the evaluator's renderer and GT renders) serves every call of a command, and a command that
-    alternates two kinds of task (tracker runs and their scoring) starts no process after the first of each."""
+    """This machine: in process for one worker, or for one item (called from another thread, a kept pool's worker
+    runs it), else a spawn pool of ``min(workers, items)`` processes. With ``keep_pool`` a pool (of ``workers``
+    processes) per ``env`` outlives a :meth:`map` and serves the next ones with that ``env`` until :meth:`close`,
+    so what a worker keeps between tasks (the evaluator's renderer and GT renders) serves every call of a command,
+    and a command that alternates two kinds of task (tracker runs and their scoring) starts no process after the
+    first of each."""
 
     name = "local"
 
@@ -166,7 +167,7 @@ class LocalEngine(Engine):
 
     @property
     def runs_elsewhere(self) -> bool:
-        # a kept pool runs even a single item in a worker; otherwise one item runs here, in the calling thread
+        # called from a thread, a kept pool runs even a single item in a worker (see map)
         return self.workers > 1 and self.keep_pool
 
     def _open_pool(self, env: dict[str, str], n: int, with_queue: bool):
@@ -179,7 +180,10 @@ class LocalEngine(Engine):
     def map(self, fn, items, *, cpus=1.0, env=None, label=str, on_done=None, on_report=None) -> list:
         items = list(items)
         results: list = [None] * len(items)
-        if self.workers <= 1 or (len(items) <= 1 and not self.keep_pool):
+        # one item runs here, in the caller's thread, unless a thread other than the main one calls (threads of
+        # a command share a kept pool's workers, never this process's renderers)
+        in_thread = threading.current_thread() is not threading.main_thread()
+        if self.workers <= 1 or (len(items) <= 1 and not (self.keep_pool and in_thread)):
             for i, item in enumerate(items):
                 results[i] = _call(fn, item, on_report)
                 if on_done is not None:
