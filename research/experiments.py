@@ -409,9 +409,9 @@ def run_experiments(static: tuple[Path, Sequence[Path]] | None, dynamic: tuple[P
                 for prof in profiles or default_profiles():
                     load_profile(prof)
     engine = as_engine(workers)
-    to_measure = [(kind, Path(pair[0]), prof) for kind, pair in (("static", static), ("dynamic", dynamic))
+    to_measure = [(Path(pair[0]), prof) for pair in (static, dynamic)
                   if pair is not None and not _detections_of(pair) for prof in profiles or default_profiles()]
-    measured = iter(measure([(d, p) for _, d, p in to_measure], list(seeds),
+    measured = iter(measure(to_measure, list(seeds),
                             Path(measurements or work / "measurements"), engine, log) if to_measure else [])
     for kind, pair in (("static", static), ("dynamic", dynamic)):
         if pair is None:
