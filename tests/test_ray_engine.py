@@ -123,14 +123,19 @@ def test_a_ray_run_interrupted_is_finished_locally(cluster, config_file, local_d
             "--address", cluster, "-q"]
     proc = subprocess.Popen(argv, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
+    def finished_scenes() -> list[str]:  # Ray runs the tasks in no set order: whichever scene is done first
+        split = out / "test"
+        return sorted(p.name for p in split.iterdir() if not p.name.startswith(".")) if split.is_dir() else []
+
     deadline = time.monotonic() + 60
-    while not (out / "test" / "000000").is_dir() and proc.poll() is None and time.monotonic() < deadline:
+    while not finished_scenes() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)
+    assert proc.poll() is None, "the run ended before a scene was seen finished"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "interrupted: finished scenes are kept" in err
-    finished = sorted(p.name for p in (out / "test").iterdir() if not p.name.startswith("."))
+    finished = finished_scenes()
     assert 1 <= len(finished) < 3, finished
     report = generate_dataset(_config(), out, workers=1, progress=False)
     assert len(report.skipped) == len(finished)
