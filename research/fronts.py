@@ -36,15 +36,20 @@ class ProjectOutputs:
     """The project tracker's per-frame track states of a run (its ``.h5``), with each track's measurement count
     so far: ``frames[(scene_id, im_id)]`` = (T_co (n,4,4), obj_ids (n,), world positions (n,3), vol_t (n,),
     vol_r (n,), n_meas (n,), support ages (n, len(SUPPORT_K)): seconds since the track's k-th newest measurement,
-    inf with fewer), tracks in id order (as ``Tracker.predict``)."""
+    inf with fewer), tracks in id order (as ``Tracker.predict``); ``viewpoints[(scene_id, im_id)]``: the world
+    position of that frame's camera."""
 
     frames: dict[tuple[int, int], tuple] = field(default_factory=dict)
+    viewpoints: dict[tuple[int, int], np.ndarray] = field(default_factory=dict)
 
     @classmethod
     def from_h5(cls, path: Path, scene_ids: Sequence[int] | None = None) -> ProjectOutputs:
         frames: dict[tuple[int, int], tuple] = {}
+        views: dict[tuple[int, int], np.ndarray] = {}
         for scene in iter_scenes(Path(path), scene_ids):
             T_cw = {int(i): invert(T) for i, T in zip(scene.camera_im_id, scene.camera_T_wc, strict=True)}
+            views.update({(scene.scene_id, int(i)): T[:3, 3]
+                          for i, T in zip(scene.camera_im_id, scene.camera_T_wc, strict=True)})
             per_im: dict[int, list] = {}
             for tr in scene.tracks.values():
                 measured = np.asarray(tr.measured, dtype=bool)
@@ -62,18 +67,20 @@ class ProjectOutputs:
                 frames[(scene.scene_id, im)] = (np.stack([T_cw[im] @ T for T in T_wo]),
                                                 np.array([r[0] for r in rows]), T_wo[:, :3, 3], vt, vr,
                                                 np.array([r[3] for r in rows]), np.stack([r[4] for r in rows]))
-        return cls(dict(sorted(frames.items())))
+        return cls(dict(sorted(frames.items())), {k: views[k] for k in sorted(frames)})
 
     def estimates(self, tau_t: float, tau_r: float, radius: Mapping[int, float], min_meas: int = 0,
                   suppress: bool = True, suppress_scale: float = 1.0, support: tuple[int, float] | None = None,
-                  instances: Mapping[int, Mapping[int, int]] | None = None) -> list[Estimate]:
+                  instances: Mapping[int, Mapping[int, int]] | None = None, sight_scale: float = 0.0
+                  ) -> list[Estimate]:
         """The tracker's output rule (``tracker.output.output_flags``) at (tau_t, tau_r) with ``output.min_meas``
         = ``min_meas`` (0: the paper's rule); ``support`` (k, w), an ablation the tracker does not have: only
         tracks with at least k measurements (k in ``SUPPORT_K``) in the last w seconds are confident (the others
         neither output nor suppress, as unconfirmed tracks); ``instances`` (scene_id -> {obj_id: count}): the
-        tracker's limit per label (``tracker run --scene-instances``)."""
+        tracker's limit per label (``tracker run --scene-instances``); ``sight_scale``:
+        ``output.suppress_line_of_sight``."""
         rule = OutputConfig(tau_t=tau_t, tau_r=tau_r, suppress=suppress, suppress_radius_scale=suppress_scale,
-                            min_meas=min_meas)
+                            min_meas=min_meas, suppress_line_of_sight=sight_scale)
         col = None if support is None else SUPPORT_K.index(int(support[0]))
         out = []
         for (sid, im), (T_co, obj, pos, vt, vr, n, ages) in self.frames.items():
@@ -83,7 +90,8 @@ class ProjectOutputs:
                 continue
             scores = confidence_scores(vt, vr, tau_t, tau_r)
             _, keep = output_flags(obj, pos, vt, vr, scores, rule, radius, n_meas=n,
-                                   instances=None if instances is None else instances.get(sid, {}))
+                                   instances=None if instances is None else instances.get(sid, {}),
+                                   viewpoint=self.viewpoints.get((sid, im)))
             out += [Estimate(sid, im, int(obj[i]), float(scores[i]), T_co[i], -1.0) for i in np.nonzero(keep)[0]]
         return out
 

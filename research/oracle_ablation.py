@@ -5,7 +5,8 @@ scenes.
 A row: ``tracker`` (``authors`` / ``project``), ``label``, ``preset`` (project), ``camera`` (``measured`` /
 ``true``), ``run`` (changes that need a new run: their ``GlobalParams`` fields, or the project's
 {section: {key: value}}) and ``output`` (another output rule on the same run: ``min_meas`` (an int, or a list
-whose sweeps are pooled into one front), ``support`` (k, w), ``suppress``, ``reject_overlaps``).
+whose sweeps are pooled into one front), ``support`` (k, w), ``suppress``, ``line_of_sight`` (the project's
+``output.suppress_line_of_sight``), ``reject_overlaps``).
 """
 
 from __future__ import annotations
@@ -16,11 +17,14 @@ from research.fronts import precision_at_recall
 
 # the confirmation counts whose sweeps a pooled row joins (min_meas is an output-rule parameter like the
 # thresholds: its sweep is part of the front)
-POOLED_MIN_MEAS = [0, 5, 10]
+POOLED_MIN_MEAS = [0, 2, 5, 10, 15, 20]
 LOOSE_TWIST = {"init_velocity_sigma_t": 10.0, "init_velocity_sigma_r": 10.0}  # the authors' new-track prior
 # the noise of SynthHOPEDynamic's measured camera poses (synth_hope_dynamic.yaml, camera.trajectory.measured_noise:
 # 1 mm, 0.1 deg per axis), as tracker camera sigmas (m, rad); the tracker's default assumes 0.5 mm, 0.5 mrad
 DATASET_CAMERA_NOISE = {"sigma_t": 0.001, "sigma_r": 0.001745}
+# same-label tracks whose centres lie within half a bounding-sphere radius of one line of sight: duplicates (a
+# gross depth error starts a track on the true one's view ray, farther from it than the 3D radius)
+LINE_OF_SIGHT = 0.5
 
 
 def _authors_rows() -> list[dict]:
@@ -77,14 +81,26 @@ def ablation_rows(model: str, presets: Mapping[str, Sequence[str]]) -> list[dict
             p(f"camera sigmas 1 mm / 0.1 deg, rotation gate 20 deg, {pooled}",
               run={"camera": DATASET_CAMERA_NOISE, "association": {"gate_r_deg": 20.0}}, output=pool),
         ]
+    sight = {**pool, "line_of_sight": LINE_OF_SIGHT}
+    rows += [p(f"tracks on one line of sight suppressed, {pooled}", output=sight)]
+    if velocity:
+        rows += [
+            p(f"camera sigmas 1 mm / 0.1 deg, tracks on one line of sight suppressed, {pooled}",
+              run={"camera": DATASET_CAMERA_NOISE}, output=sight),
+            p(f"camera sigmas 1 mm / 0.1 deg, rotation gate 20 deg, tracks on one line of sight suppressed, {pooled}",
+              run={"camera": DATASET_CAMERA_NOISE, "association": {"gate_r_deg": 20.0}}, output=sight),
+        ]
     return _authors_rows() + rows
 
 
 def pooled_row(model: str, presets: Mapping[str, Sequence[str]], counts: Sequence[int] = (0, 10)) -> dict:
-    """``model``'s recall preset with the confirmation counts ``counts`` pooled: the held-out candidate of a
-    dataset without an ablation (two counts: its sweeps are the slow part)."""
-    return {"tracker": "project", "label": f"output after {'/'.join(map(str, counts))} measurements, pooled",
-            "preset": presets[model][0], "output": {"min_meas": list(counts)}}
+    """``model``'s recall preset with the confirmation counts ``counts`` pooled and same-label tracks on one
+    line of sight suppressed: the held-out candidate of a dataset without an ablation (two counts: its sweeps
+    are the slow part; the line-of-sight rule lay at or above the plain front on SynthHOPEStatic's tuning
+    scenes at every recall)."""
+    return {"tracker": "project", "label": f"tracks on one line of sight suppressed, output after "
+                                           f"{'/'.join(map(str, counts))} measurements, pooled",
+            "preset": presets[model][0], "output": {"min_meas": list(counts), "line_of_sight": LINE_OF_SIGHT}}
 
 
 def front_levels(per_frame_recall: float) -> list[float]:

@@ -362,7 +362,7 @@ def candidate_sweep(runner: Runner, row: Mapping, scenes: Sequence[int], camera:
 
         def make(tt: float, tr: float) -> list[Estimate]:
             return prun.estimates(tt, tr, runner.radius, counts, o.get("suppress", True), support=support,
-                                  instances=inst)
+                                  instances=inst, sight_scale=float(o.get("line_of_sight", 0.0)))
     return runner.sweep(tag, make, scenes)
 
 

@@ -38,22 +38,28 @@ class TrackOutputs:
     """Every track state of one or more runs, per frame: enough to re-apply any output thresholds.
 
     ``frames[(scene_id, im_id)]`` = (T_co (n,4,4) in the frame's camera, obj_ids (n,), world positions (n,3),
-    vol_t (n,), vol_r (n,), measurements of each track so far (n,)), tracks in id order, frames sorted.
+    vol_t (n,), vol_r (n,), measurements of each track so far (n,)), tracks in id order, frames sorted;
+    ``viewpoints[(scene_id, im_id)]``: the world position of that frame's camera (what the line-of-sight
+    duplicate rule measures from).
     Computed with the same operations as the tracker's ``predict`` and ``run_dataset``, so that :meth:`estimates`
     gives the very floats ``tracker run`` writes at those thresholds.
     """
 
     frames: dict[tuple[int, int], tuple] = field(default_factory=dict)
+    viewpoints: dict[tuple[int, int], np.ndarray] = field(default_factory=dict)
     _flat: tuple | None = field(default=None, init=False, repr=False, compare=False)
     _pairs: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @classmethod
     def from_h5(cls, paths: Path | Sequence[Path], scene_ids: Sequence[int] | None = None) -> TrackOutputs:
         frames: dict[tuple[int, int], tuple] = {}
+        views: dict[tuple[int, int], np.ndarray] = {}
         for path in [paths] if isinstance(paths, (str, Path)) else paths:
             for scene in iter_scenes(path, scene_ids):
                 sid = scene.scene_id
                 T_cw = {int(i): invert(T) for i, T in zip(scene.camera_im_id, scene.camera_T_wc, strict=True)}
+                views.update({(sid, int(i)): T[:3, 3] for i, T in zip(scene.camera_im_id, scene.camera_T_wc,
+                                                                         strict=True)})
                 per_im: dict[int, list] = {}
                 for tr in scene.tracks.values():  # track-id order, as predict
                     n_meas = np.cumsum(np.asarray(tr.measured, dtype=np.int64))
@@ -66,28 +72,36 @@ class TrackOutputs:
                     T_co = np.stack([T_cw[im] @ T for T in T_wo])
                     frames[(sid, im)] = (T_co, np.array([r[0] for r in rows]), T_wo[:, :3, 3], vt, vr,
                                          np.array([r[3] for r in rows], dtype=np.int64))
-        return cls(dict(sorted(frames.items())))
+        return cls(dict(sorted(frames.items())), {k: views[k] for k in sorted(frames)})
+
+    def subset(self, scene_ids: Sequence[int]) -> TrackOutputs:
+        """The states of ``scene_ids`` only."""
+        keep = set(scene_ids)
+        return TrackOutputs({k: v for k, v in self.frames.items() if k[0] in keep},
+                            {k: v for k, v in self.viewpoints.items() if k[0] in keep})
 
     def estimates(self, tau_t: float, tau_r: float, radius: dict[int, float], suppress_duplicates: bool = True,
-                  suppress_scale: float = 1.0, min_meas: int = 0) -> list[Estimate]:
+                  suppress_scale: float = 1.0, min_meas: int = 0, sight_scale: float = 0.0) -> list[Estimate]:
         """The tracker's output at thresholds (tau_t, tau_r) and confirmation count ``min_meas``: confident
         tracks, same-label duplicates suppressed, scored as the tracker scores them (``time`` -1).
 
         Over all frames at once (a sweep calls this for every rule of its grid): the thresholds and scores are
         element-wise, and the tracker's output rule (:func:`tracker.output.output_flags`) runs on the frames where
         suppression can act (two confident tracks of one label within its radius); elsewhere it keeps every
-        confident track. The same estimates, in the same order, as the rule applied frame by frame."""
+        confident track. The same estimates, in the same order, as the rule applied frame by frame.
+        ``sight_scale``: ``output.suppress_line_of_sight``."""
         keys, starts, frame_of, T_co, obj, vt, vr, n = self._flattened()
         keep = (vt < tau_t) & (vr < tau_r) & (n >= min_meas)
         if suppress_duplicates:
             rule = OutputConfig(tau_t=tau_t, tau_r=tau_r, suppress=True, suppress_radius_scale=suppress_scale,
-                                min_meas=min_meas)
-            a, b = self._close_pairs(radius, suppress_scale)
+                                min_meas=min_meas, suppress_line_of_sight=sight_scale)
+            a, b = self._close_pairs(radius, suppress_scale, sight_scale)
             for f in np.unique(frame_of[a[keep[a] & keep[b]]]).tolist():  # a confident pair: the rule can act
                 lo, hi = starts[f], starts[f + 1]
                 _, fo, fpos, fvt, fvr, fn = self.frames[keys[f]]
                 scores = confidence_scores(fvt, fvr, tau_t, tau_r)
-                keep[lo:hi] = output_flags(fo, fpos, fvt, fvr, scores, rule, radius, n_meas=fn)[1]
+                keep[lo:hi] = output_flags(fo, fpos, fvt, fvr, scores, rule, radius, n_meas=fn,
+                                           viewpoint=self.viewpoints.get(keys[f]))[1]
         idx = np.nonzero(keep)[0]
         scores = confidence_scores(vt[idx], vr[idx], tau_t, tau_r)
         return [Estimate(*keys[frame_of[i]], int(obj[i]), float(sc), T_co[i], -1.0)
@@ -105,14 +119,16 @@ class TrackOutputs:
             self._flat = (keys, starts, np.repeat(np.arange(len(keys)), counts), *cols)
         return self._flat
 
-    def _close_pairs(self, radius: dict[int, float], scale: float) -> tuple[np.ndarray, np.ndarray]:
+    def _close_pairs(self, radius: dict[int, float], scale: float, sight_scale: float = 0.0
+                     ) -> tuple[np.ndarray, np.ndarray]:
         """Rows (of :meth:`_flattened`) of every pair of same-label tracks of one frame within the suppression
-        radius (:func:`tracker.output.close_pairs`), as two index arrays."""
-        key = (tuple(sorted(radius.items())), scale)
+        radius or on one line of sight (:func:`tracker.output.close_pairs`), as two index arrays."""
+        key = (tuple(sorted(radius.items())), scale, sight_scale)
         if key not in self._pairs:
             _, starts, *_ = self._flattened()
             pairs = [(starts[f] + i, starts[f] + j) for f, k in enumerate(self.frames)
-                     for i, j in close_pairs(self.frames[k][1], self.frames[k][2], radius, scale)]
+                     for i, j in close_pairs(self.frames[k][1], self.frames[k][2], radius, scale,
+                                             self.viewpoints.get(k), sight_scale)]
             self._pairs[key] = (np.array([p[0] for p in pairs], dtype=np.int64),
                                 np.array([p[1] for p in pairs], dtype=np.int64))
         return self._pairs[key]
@@ -126,7 +142,8 @@ class TrackOutputs:
             raise UserError(f"{cfg.name}: re-thresholding stored runs applies the paper's output rule and the "
                             "confirmation count only (output.hold_s 0, output.suppress_prefer confidence); track "
                             "with this config instead")
-        return self.estimates(o.tau_t, o.tau_r, radius, o.suppress, o.suppress_radius_scale, o.min_meas)
+        return self.estimates(o.tau_t, o.tau_r, radius, o.suppress, o.suppress_radius_scale, o.min_meas,
+                              o.suppress_line_of_sight)
 
 
 # ------------------------------------------------------------------------------------------- evaluation
@@ -161,7 +178,7 @@ def sweeps(dataset: Path, outputs: Sequence[TrackOutputs], radius: dict[int, flo
     grid = output_grid()
     points: list[list[OperatingPoint]] = []
     extra_scores: list[tuple[float, float]] = []
-    subs = [TrackOutputs({k: v for k, v in o.frames.items() if k[0] in scene_ids}) for o in outputs]
+    subs = [o.subset(scene_ids) for o in outputs]
     for start in range(0, max(len(subs), 1), batch):
         chunk = subs[start:start + batch]
         items: list = [] if start else list(extra)

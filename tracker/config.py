@@ -154,8 +154,12 @@ class OutputConfig:
     again, when it has at least ``hold_min_meas`` measurements; 0 (the paper's) lets the extrapolated covariance
     alone decide. ``min_meas``: a track is confident only once it has at least this many measurements (a
     confirmation count: most tracks started by a gross error end within a few frames, while their first states
-    can already be under the thresholds); 0 (the paper's) confirms every track at once. See
-    ``tracker.output.output_flags``."""
+    can already be under the thresholds); 0 (the paper's) confirms every track at once.
+    ``suppress_line_of_sight`` (> 0, with ``suppress``): two confident same-label tracks also count as
+    duplicates when the nearer one's centre lies within this many bounding-sphere radii of the line of sight
+    through the farther one's (seen from the camera of the latest frame), whatever their distance along it: one
+    would hide the other, and a gross depth error that started its own track sits on that line; 0 (the paper's)
+    compares 3D distances only. See ``tracker.output.output_flags``."""
 
     tau_t: Float = Field(2.5e-5, ge=0.0)
     tau_r: Float = Field(1.2e-4, ge=0.0)
@@ -169,6 +173,8 @@ class OutputConfig:
     hold_min_meas: Int = Field(5, ge=0)  # only tracks with at least this many measurements are held
     # a track is confident only from this many measurements on (0: at once, the paper's rule)
     min_meas: Int = Field(0, ge=0)
+    # same-label tracks on one line of sight (within this many radii of it) are duplicates too (0: off)
+    suppress_line_of_sight: Float = Field(0.0, ge=0.0)
 
 
 @config_model

@@ -23,8 +23,9 @@ Shared-memory layout (one block, native byte order, all fields 8 bytes)::
     buffer 1  the same
 
 A record (:func:`record_dtype`, all float64 or int64): track_id, obj_id, n_meas, flags (2 = passthrough
-score), t, score, T_wo (4x4), cov (6x6), then the motion model's snapshot fields (``MotionModel.snapshot_fields``:
-none for constant pose; twist (6) and cov_twist (6x6) for constant velocity; 800 bytes a record there).
+score), t, score, T_wo (4x4), cov (6x6), viewpoint (3: the batch's camera centre, NaN for none), then the motion
+model's snapshot fields (``MotionModel.snapshot_fields``: none for constant pose; twist (6) and cov_twist (6x6)
+for constant velocity; 824 bytes a record there).
 
 Consistency (a seqlock on a double buffer, its sequence words behind a process-shared lock): generation g goes
 to buffer ``g % 2``; the worker makes that buffer's ``seq`` odd (under the lock), writes ``n`` and the records
@@ -77,6 +78,7 @@ __all__ = ["RealtimeTracker", "WorkerDied", "record_dtype"]
 _RECORD_FIELDS = [
     ("track_id", np.int64), ("obj_id", np.int64), ("n_meas", np.int64), ("flags", np.int64),
     ("t", np.float64), ("score", np.float64), ("T_wo", np.float64, (4, 4)), ("cov", np.float64, (6, 6)),
+    ("viewpoint", np.float64, (3,)),  # the batch's (the same in every record; NaN for None)
 ]
 _HAS_SCORE = 2  # flags bit (bit 1, "has twist", is gone: every record has its model's fields)
 
@@ -149,6 +151,7 @@ class _Layout:
         r["flags"] = batch.has_score[:n] * _HAS_SCORE
         r["t"], r["score"] = batch.t[:n], batch.score[:n]
         r["T_wo"], r["cov"] = batch.T_wo[:n], batch.cov[:n]
+        r["viewpoint"] = np.nan if batch.viewpoint is None else batch.viewpoint
         if n:  # (the empty batch may lack the fields)
             for name in self.motion_fields:
                 r[name] = batch.motion[name][:n]
@@ -213,8 +216,9 @@ class _Layout:
 def _to_batch(recs: np.ndarray, motion_fields: Sequence[str]) -> SnapshotBatch:
     recs.setflags(write=False)  # the batch's arrays are read-only views of this private copy
     motion = MappingProxyType({name: recs[name] for name in motion_fields})
+    view = recs["viewpoint"][0] if len(recs) and np.isfinite(recs["viewpoint"][0]).all() else None
     return SnapshotBatch(recs["track_id"], recs["obj_id"], recs["t"], recs["T_wo"], recs["cov"], motion,
-                         recs["score"], (recs["flags"] & _HAS_SCORE) != 0, recs["n_meas"])
+                         recs["score"], (recs["flags"] & _HAS_SCORE) != 0, recs["n_meas"], view)
 
 
 # --------------------------------------------------------------------- the worker process

@@ -57,7 +57,8 @@ class SnapshotBatch:
     """Every track's state stacked (n tracks; read-only arrays): ids, ``t`` (n,), ``T_wo`` (n, 4, 4), ``cov``
     (n, 6, 6), ``motion`` (the motion model's snapshot fields stacked, e.g. ``twist`` (n, 6) and ``cov_twist``
     (n, 6, 6); zero for passthrough rows), ``score`` (n,; passthrough, NaN otherwise), ``has_score``,
-    ``n_meas``."""
+    ``n_meas``; ``viewpoint``: the world position (3,) of the camera of the latest frame the tracker took, for
+    the line-of-sight duplicate rule (``output.suppress_line_of_sight``), or None."""
 
     track_id: np.ndarray
     obj_id: np.ndarray
@@ -68,6 +69,7 @@ class SnapshotBatch:
     score: np.ndarray
     has_score: np.ndarray
     n_meas: np.ndarray
+    viewpoint: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -102,7 +104,8 @@ class SnapshotBatch:
         label the same as from the whole batch)."""
         return SnapshotBatch(_ro(self.track_id[keep]), _ro(self.obj_id[keep]), _ro(self.t[keep]), _ro(self.T_wo[keep]),
                              _ro(self.cov[keep]), MappingProxyType({k: _ro(v[keep]) for k, v in self.motion.items()}),
-                             _ro(self.score[keep]), _ro(self.has_score[keep]), _ro(self.n_meas[keep]))
+                             _ro(self.score[keep]), _ro(self.has_score[keep]), _ro(self.n_meas[keep]),
+                             self.viewpoint)
 
     def snapshots(self) -> tuple[TrackSnapshot, ...]:
         """Back to one record per track (passthrough rows without motion fields)."""
@@ -142,7 +145,7 @@ def predict_tracks(snaps: SnapshotBatch | Sequence[TrackSnapshot], t: float, con
         # volumes at the last state, for the hold through missed detections
         vt0, vr0 = ellipsoid_volumes(b.cov) if cfg.output.hold_s > 0.0 else (None, None)
         conf, valid = output_flags(b.obj_id, T[:, :3, 3], vt, vr, score, cfg.output, radius, vt0, vr0, dt, b.n_meas,
-                                   instances)
+                                   instances, b.viewpoint)
     tl, vtl, vrl, cl, vl, sl = b.t.tolist(), vt.tolist(), vr.tolist(), conf.tolist(), valid.tolist(), score.tolist()
     ids, objs, nm = b.track_id.tolist(), b.obj_id.tolist(), b.n_meas.tolist()
     return [TrackState(ids[i], objs[i], t, T[i], cov[i], vtl[i], vrl[i], cl[i], vl[i], sl[i], tl[i], nm[i],

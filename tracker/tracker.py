@@ -156,6 +156,7 @@ class Tracker:
         self._next_id = 1
         self._t_last: float | None = None
         self._snapshot: SnapshotBatch = EMPTY_BATCH
+        self._viewpoint: np.ndarray | None = None  # the camera centre of the latest frame taken (world, m)
         self._update_lock = threading.Lock()
         self._cam_cov = camera_cov(config.camera.sigma_t, config.camera.sigma_r)
         self._motion = motion_model(config.motion)
@@ -298,6 +299,7 @@ class Tracker:
                 return
             self._associate_and_update(t, T_wc, dets)
             self._drop_old(t)
+            self._viewpoint = _readonly(T_wc[:3, 3])  # where this frame was seen from
             self._publish()
 
     def _passthrough(self, t: float, T_wc: np.ndarray, dets) -> None:
@@ -420,7 +422,8 @@ class Tracker:
             no_score = self._no_score[n] = (_stacked([math.nan] * n, (n,)), _stacked([False] * n, (n,), bool))
         self._snapshot = SnapshotBatch(  # atomic publication
             ints[0], ints[1], _stacked([e.t for e in ests], (n,)), _stacked([e.T_wo for e in ests], (n, 4, 4)),
-            _stacked([e.cov for e in ests], (n, 6, 6)), MappingProxyType(motion), no_score[0], no_score[1], ints[2])
+            _stacked([e.cov for e in ests], (n, 6, 6)), MappingProxyType(motion), no_score[0], no_score[1], ints[2],
+            self._viewpoint)
 
     # ----------------------------------------------------------------- predict
     def predict(self, t: float) -> list[TrackState]:

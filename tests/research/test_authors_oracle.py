@@ -74,6 +74,11 @@ def test_project_outputs_give_the_trackers_rule_and_a_confirmation_count(tmp_pat
         a, b = ours.estimates(tt, tr, radius), theirs.estimates(tt, tr, radius)
         assert [(e.scene_id, e.im_id, e.obj_id, e.score) for e in a] == [
             (e.scene_id, e.im_id, e.obj_id, e.score) for e in b]
+    for sight in (0.5, 20.0):  # the line-of-sight rule too, the same outputs by both re-thresholdings
+        a, b = ours.estimates(1e-3, 1e-1, radius, sight_scale=sight), theirs.estimates(1e-3, 1e-1, radius,
+                                                                                        sight_scale=sight)
+        assert [(e.scene_id, e.im_id, e.obj_id, e.score) for e in a] == [
+            (e.scene_id, e.im_id, e.obj_id, e.score) for e in b]
     every = ours.estimates(1e-3, 1e-1, radius)
     confirmed = ours.estimates(1e-3, 1e-1, radius, min_meas=4)
     assert 0 < len(confirmed) < len(every)

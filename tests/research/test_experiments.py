@@ -2,6 +2,7 @@
 tuned configs written under the output folder and reproducible with `tracker run --config` + `tracker eval`,
 the refusal to score on tuning scenes, mean +- std over measurement seeds, a tiny end to end."""
 
+import dataclasses
 import hashlib
 import json
 from pathlib import Path
@@ -160,24 +161,45 @@ def _rows_without_time(csv: Path) -> list[str]:
     return [ln.rsplit(",", 1)[0] for ln in csv.read_text().splitlines()]
 
 
+def _deeper(T_co: np.ndarray, factor: float) -> np.ndarray:
+    T = np.array(T_co, dtype=float)
+    T[:3, 3] *= factor
+    return T
+
+
 def test_rethresholding_a_stored_run_gives_the_trackers_csv_exactly(tmp_path):
     from posebop.models import read_models_info
     from posebop.results import write_results
     from tracker.offline import run_dataset
 
-    root, (csv,) = _tiny(tmp_path)
+    from posebop.results import read_results
+
+    root, (measured,) = _tiny(tmp_path)
     radius = {i: m.bounding_sphere_radius for i, m in read_models_info(root / "models/models_info.json").items()}
+    # every estimate of one object again at 1.4x its depth along the same view ray (a gross depth error: a track
+    # of its own, farther than the 3D radius), so that the line-of-sight rule has duplicates to act on; no sidecar
+    rows, _ = read_results(measured)
+    label = rows[0].obj_id
+    deeper = [dataclasses.replace(e, score=0.5 * e.score, T_co=_deeper(e.T_co, 1.4)) for e in rows if e.obj_id == label]
+    csv = tmp_path / "dup_Exp-test.csv"
+    write_results(csv, rows + deeper)
     loose = with_output(load_preset("authors-const-pose-recall"), 1e-3, 1e-1)
     run_dataset(root, csv, loose, tmp_path / "loose_Exp-test.csv")
     outputs = TrackOutputs.from_h5(tmp_path / "loose_Exp-test.h5")
-    for tau_t, tau_r, n in ((1e-3, 1e-1, 0), (1e-4, 1e-2, 0), (3e-6, 2e-3, 0), (1e-3, 1e-1, 4)):
+    rows = {}
+    for tau_t, tau_r, n, sight in ((1e-3, 1e-1, 0, 0.0), (1e-4, 1e-2, 0, 0.0), (3e-6, 2e-3, 0, 0.0),
+                                   (1e-3, 1e-1, 4, 0.0), (1e-3, 1e-1, 0, 0.5)):
         cfg = with_output(loose, tau_t, tau_r, n)  # n: the confirmation count output.min_meas
+        cfg = dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, suppress_line_of_sight=sight))
         direct = tmp_path / "direct_Exp-test.csv"
         run_dataset(root, csv, cfg, direct)
         again = tmp_path / "again_Exp-test.csv"
         write_results(again, outputs.estimates_of(cfg, radius))
-        assert _rows_without_time(direct) == _rows_without_time(again)  # R, t and score to the last digit
-    assert len(_rows_without_time(direct)) > 1
+        rows[(tau_t, tau_r, n, sight)] = _rows_without_time(direct)
+        assert rows[(tau_t, tau_r, n, sight)] == _rows_without_time(again)  # R, t and score to the last digit
+        assert len(rows[(tau_t, tau_r, n, sight)]) > 1
+    # the line-of-sight rule removed the deeper duplicates' outputs (kept: the 3D rule alone)
+    assert len(rows[(1e-3, 1e-1, 0, 0.5)]) < len(rows[(1e-3, 1e-1, 0, 0.0)])
 
 
 def test_tuning_marks_and_reports_rows_whose_rule_was_not_met(tmp_path):

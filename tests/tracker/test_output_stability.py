@@ -167,3 +167,26 @@ def test_suppression_acts_only_on_the_close_pairs_of_one_label():
             assert np.array_equal(keep, conf)
         else:
             assert keep.sum() == conf.sum() - 1 and keep[int(np.argmax(scores[:2]))]
+
+
+def test_same_label_tracks_on_one_line_of_sight_are_duplicates_when_asked():
+    """A gross depth error starts a track on the true one's view ray, farther away than the 3D radius: with
+    ``output.suppress_line_of_sight`` the less confident of two same-label tracks on one line of sight is dropped,
+    one beside it (off the line by more than the scaled radius) is not, nor another label."""
+    view = np.array([1.0, 2.0, 0.5])  # the camera centre (world)
+    ray = np.array([0.0, 0.6, 0.8])
+    obj = np.array([1, 1, 1, 2])
+    pos = np.stack([view + 0.6 * ray, view + 0.85 * ray + [0.01, 0, 0],  # 0.25 m behind, 1 cm off the ray
+                    view + 0.6 * ray + [0.08, 0, 0],  # beside the first, 8 cm away
+                    view + 0.9 * ray])  # another label on the ray
+    radius = {1: 0.05, 2: 0.05}
+    assert close_pairs(obj, pos, radius) == []
+    assert close_pairs(obj, pos, radius, viewpoint=view, sight_scale=0.5) == [(0, 1)]
+    assert close_pairs(obj, pos, radius, viewpoint=None, sight_scale=0.5) == []  # no camera: 3D only
+    scores = np.array([0.2, 0.9, 0.5, 0.4])
+    rule = OutputConfig(tau_t=1e-5, tau_r=1e-3, suppress_line_of_sight=0.5)
+    vt, vr = np.full(4, 1e-7), np.full(4, 1e-5)
+    _, valid = output_flags(obj, pos, vt, vr, scores, rule, radius, viewpoint=view)
+    assert valid.tolist() == [False, True, True, True]  # the more confident of the pair keeps the output
+    _, valid = output_flags(obj, pos, vt, vr, scores, OutputConfig(tau_t=1e-5, tau_r=1e-3), radius, viewpoint=view)
+    assert valid.all()  # off by default (the paper's rule)

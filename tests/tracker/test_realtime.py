@@ -272,7 +272,7 @@ def test_replay_cli_both_modes(tmp_path, capsys):
         assert ("publish" in out) == (not extra) and ("in-process" in out) == bool(extra)
 
 
-TORN_CAPACITY = 400  # records of 800 bytes: a copy long enough for the writer to lap it now and then
+TORN_CAPACITY = 400  # records of 824 bytes: a copy long enough for the writer to lap it now and then
 
 
 def _torn_dtype() -> np.dtype:
