@@ -299,7 +299,8 @@ class Tracker:
                 return
             self._associate_and_update(t, T_wc, dets)
             self._drop_old(t)
-            self._viewpoint = _readonly(T_wc[:3, 3])  # where this frame was seen from
+            self._viewpoint = T_wc[:3, 3]  # where this frame was seen from (T_wc is clean_pose's own array)
+            self._viewpoint.setflags(write=False)
             self._publish()
 
     def _passthrough(self, t: float, T_wc: np.ndarray, dets) -> None:
