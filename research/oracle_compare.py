@@ -215,6 +215,14 @@ def estimates_label(detections: Path, digest: str) -> str:
     return f"{Path(detections).name} (CSV + sidecar sha256 {digest}{made})"
 
 
+def _own_rule(preset: str) -> dict:
+    """The output-rule options of ``preset`` a threshold sweep keeps (``ProjectOutputs.estimates`` keywords)."""
+    from tracker.config import load_preset
+
+    o = load_preset(preset).output
+    return {"min_meas": o.min_meas, "sight_scale": o.suppress_line_of_sight}
+
+
 def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping] = ()) -> dict:
     """Both trackers on ``scenes`` of one dataset, each with both camera inputs: full output-threshold sweeps
     (fronts), their published points and the project's shipped presets, scored from the CSVs ``tracker eval``
@@ -242,8 +250,9 @@ def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping]
         own = "measured" if camera == "true" and runner.true_is_measured(scenes) else camera
         for preset in PROJECT_PRESETS[inp.model]:
             outs, csv = runner.project(preset, scenes, own)
-            pooled += runner.sweep(f"project {preset} {own} {csv.name}",
-                                   lambda tt, tr, o=outs: o.estimates(tt, tr, runner.radius), scenes)
+            rule = _own_rule(preset)  # each preset's front: its own confirmation count and duplicate rule
+            pooled += runner.sweep(f"project {preset} {own} {csv.name} {rule}",
+                                   lambda tt, tr, o=outs, r=rule: o.estimates(tt, tr, runner.radius, **r), scenes)
             csvs[f"project {preset}{cam}"] = str(csv)
         sweeps[f"project{cam}"] = pooled
         every = list(pooled)
@@ -315,8 +324,11 @@ def told_scene_instances(runner: Runner, scenes: Sequence[int], candidates: Sequ
         csvs[f"authors {kind}, {INSTANCES}"] = str(c)
     pooled: list[OperatingPoint] = []
     for preset in PROJECT_PRESETS[inp.model]:
+        rule = _own_rule(preset)
+        own = {"min_meas": rule["min_meas"]} if rule["min_meas"] else {}
+        own |= {"line_of_sight": rule["sight_scale"]} if rule["sight_scale"] else {}
         pooled += candidate_sweep(runner, {"tracker": "project", "label": preset, "preset": preset,
-                                           "output": told}, scenes, "measured")
+                                           "output": told | own}, scenes, "measured")
         _, run_csv = runner.project(preset, scenes, "measured")
         c = folder / f"{preset.replace('-', '')}instances_{inp.name}-test.csv"
         write_results(c, limit_results(read_results(run_csv)[0], inst))  # the tracker's own rule: its score order
