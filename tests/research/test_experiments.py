@@ -169,10 +169,8 @@ def _deeper(T_co: np.ndarray, factor: float) -> np.ndarray:
 
 def test_rethresholding_a_stored_run_gives_the_trackers_csv_exactly(tmp_path):
     from posebop.models import read_models_info
-    from posebop.results import write_results
+    from posebop.results import read_results, write_results
     from tracker.offline import run_dataset
-
-    from posebop.results import read_results
 
     root, (measured,) = _tiny(tmp_path)
     radius = {i: m.bounding_sphere_radius for i, m in read_models_info(root / "models/models_info.json").items()}

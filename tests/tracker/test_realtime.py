@@ -52,11 +52,13 @@ def same(a, b):
 
 
 @pytest.mark.parametrize("preset", ["const-velocity-recall", "const-pose-recall", "passthrough",
-                                    "const-velocity-recall:constant_acceleration"])
+                                    "const-velocity-recall:constant_acceleration", "const-pose-recall:sight"])
 def test_same_predictions_as_tracker(preset):
     preset, _, model = preset.partition(":")
     cfg = load_preset(preset)
-    if model:  # the model's own snapshot fields travel through shared memory
+    if model == "sight":  # the camera centre the line-of-sight rule needs travels too
+        cfg = dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, suppress_line_of_sight=0.5))
+    elif model:  # the model's own snapshot fields travel through shared memory
         cfg = dataclasses.replace(cfg, motion=dataclasses.replace(cfg.motion, model=model))
     tr = Tracker(cfg, RADIUS)
     frames = stream()
@@ -70,6 +72,7 @@ def test_same_predictions_as_tracker(preset):
         t_end = frames[-1][0]
         for t in (t_end - 0.5, t_end, t_end + 0.01, t_end + 0.5):
             same(tr.predict(t), rt.predict(t))
+        assert np.array_equal(rt.snapshot().viewpoint, tr.snapshot().viewpoint)  # the last frame's camera centre
         assert rt.stats["frames"] == tr.stats["frames"] == len(frames)
         assert rt.stats["tracks_created"] == tr.stats["tracks_created"]
         assert rt.pending == 0 and rt.processed == len(frames)
