@@ -53,8 +53,7 @@ def main() -> None:
     print("| run | states | rules | frame by frame (s) | all frames at once (s) | ratio |")
     print("|---|---|---|---|---|---|")
     for run in args.runs:
-        full = TrackOutputs.from_h5(run)
-        outputs = TrackOutputs({k: v for k, v in full.frames.items() if k[0] in scenes})
+        outputs = TrackOutputs.from_h5(run).subset(scenes)
         ref_s, new_s = [], []
         for _ in range(args.repeats):
             t0 = time.perf_counter()

@@ -216,11 +216,13 @@ def estimates_label(detections: Path, digest: str) -> str:
 
 
 def _own_rule(preset: str) -> dict:
-    """The output-rule options of ``preset`` a threshold sweep keeps (``ProjectOutputs.estimates`` keywords)."""
+    """The output-rule options of ``preset`` that a threshold sweep keeps, as a candidate row's ``output``
+    (:func:`candidate_sweep`): its confirmation count and line-of-sight rule, where set."""
     from tracker.config import load_preset
 
     o = load_preset(preset).output
-    return {"min_meas": o.min_meas, "sight_scale": o.suppress_line_of_sight}
+    return ({"min_meas": o.min_meas} if o.min_meas else {}) | (
+        {"line_of_sight": o.suppress_line_of_sight} if o.suppress_line_of_sight else {})
 
 
 def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping] = ()) -> dict:
@@ -249,11 +251,10 @@ def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping]
         # where the sidecar already carries the true camera poses, the project's runs are the measured ones
         own = "measured" if camera == "true" and runner.true_is_measured(scenes) else camera
         for preset in PROJECT_PRESETS[inp.model]:
-            outs, csv = runner.project(preset, scenes, own)
-            rule = _own_rule(preset)  # each preset's front: its own confirmation count and duplicate rule
-            pooled += runner.sweep(f"project {preset} {own} {csv.name} {rule}",
-                                   lambda tt, tr, o=outs, r=rule: o.estimates(tt, tr, runner.radius, **r), scenes)
-            csvs[f"project {preset}{cam}"] = str(csv)
+            # each preset's front: its own confirmation count and duplicate rule
+            pooled += candidate_sweep(runner, {"tracker": "project", "preset": preset, "output": _own_rule(preset)},
+                                      scenes, own)
+            csvs[f"project {preset}{cam}"] = str(runner.project(preset, scenes, own)[1])
         sweeps[f"project{cam}"] = pooled
         every = list(pooled)
         if camera != "measured":  # the candidates are read with the camera input the project gets
@@ -324,11 +325,8 @@ def told_scene_instances(runner: Runner, scenes: Sequence[int], candidates: Sequ
         csvs[f"authors {kind}, {INSTANCES}"] = str(c)
     pooled: list[OperatingPoint] = []
     for preset in PROJECT_PRESETS[inp.model]:
-        rule = _own_rule(preset)
-        own = {"min_meas": rule["min_meas"]} if rule["min_meas"] else {}
-        own |= {"line_of_sight": rule["sight_scale"]} if rule["sight_scale"] else {}
         pooled += candidate_sweep(runner, {"tracker": "project", "label": preset, "preset": preset,
-                                           "output": told | own}, scenes, "measured")
+                                           "output": told | _own_rule(preset)}, scenes, "measured")
         _, run_csv = runner.project(preset, scenes, "measured")
         c = folder / f"{preset.replace('-', '')}instances_{inp.name}-test.csv"
         write_results(c, limit_results(read_results(run_csv)[0], inst))  # the tracker's own rule: its score order
