@@ -33,6 +33,7 @@ _EXPORTS = {
     "measure_dataset": "synth.measure.dataset",
     "REAL_COSYPOSE": "synth.measure.persistence",
     "persistence_report": "synth.measure.persistence",
+    "load_error_tracks": "synth.measure.persistence",
     "wrong_report": "synth.measure.wrong_outputs",
     "instance_clusters": "synth.measure.wrong_outputs",
 }

@@ -231,7 +231,7 @@ def _first_line(by_line: dict[int, str]) -> str:
     return f"line {line}: {by_line[line]}{more}"
 
 
-def load_tracks(dataset: Path, csv: Path, split: str = "test", scenes: Sequence[int] | None = None,
+def load_error_tracks(dataset: Path, csv: Path, split: str = "test", scenes: Sequence[int] | None = None,
                 reference: str = "auto") -> tuple[list[TrackErrors], MatchCounts, list[int]]:
     """Tracks with their errors, the match counts and the scene ids, for the estimates of ``csv`` in
     ``dataset``. UserError (one line, naming the file) for a dataset without GT, an unknown reference, a CSV
@@ -446,7 +446,7 @@ def persistence_report(dataset: Path, csv: Path, split: str = "test", scenes: Se
                        reference: str = "auto", bootstrap: int = 200, seed: int = 0) -> dict:
     """Everything ``synth measure-report`` prints, as JSON-ready data: inputs, counts, the figures
     (:func:`persistence_figures`) and the real CosyPose figures (REAL_COSYPOSE) beside them."""
-    tracks, counts, scene_ids = load_tracks(dataset, csv, split, scenes, reference)
+    tracks, counts, scene_ids = load_error_tracks(dataset, csv, split, scenes, reference)
     figures = persistence_figures(tracks, bootstrap=bootstrap, seed=seed)
     used = [t for t in tracks if (~t.gross).sum() >= MIN_TRACK_SAMPLES]
     real = {k: v for k, v in REAL_COSYPOSE.items()}
