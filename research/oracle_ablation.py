@@ -93,11 +93,12 @@ def ablation_rows(model: str, presets: Mapping[str, Sequence[str]]) -> list[dict
     return _authors_rows() + rows
 
 
-def pooled_row(model: str, presets: Mapping[str, Sequence[str]], counts: Sequence[int] = (0, 10)) -> dict:
-    """``model``'s recall preset with the confirmation counts ``counts`` pooled and same-label tracks on one
-    line of sight suppressed: the held-out candidate of a dataset without an ablation (two counts: its sweeps
-    are the slow part; the line-of-sight rule lay at or above the plain front on SynthHOPEStatic's tuning
-    scenes at every recall)."""
+def pooled_row(model: str, presets: Mapping[str, Sequence[str]], counts: Sequence[int] = tuple(POOLED_MIN_MEAS)
+               ) -> dict:
+    """``model``'s recall preset with the confirmation counts ``counts`` pooled (those of the ablation's pooled
+    rows) and same-label tracks on one line of sight suppressed: the held-out candidate of a dataset without an
+    ablation (the line-of-sight rule lay at or above the plain front on SynthHOPEStatic's tuning scenes at every
+    recall; pooling more counts can only add points to a front)."""
     return {"tracker": "project", "label": f"tracks on one line of sight suppressed, output after "
                                            f"{'/'.join(map(str, counts))} measurements, pooled",
             "preset": presets[model][0], "output": {"min_meas": list(counts), "line_of_sight": LINE_OF_SIGHT}}
