@@ -19,6 +19,7 @@ import numpy as np
 from posecore.errors import UserError
 from research import oracle_ablation
 from research.authors_tracker import load_authors
+from research.holdout import TOLERANCE
 from research.oracle_compare import (
     ALL,
     INSTANCES,
@@ -28,6 +29,7 @@ from research.oracle_compare import (
     ablation,
     compare,
     number_text,
+    rule_points,
     snapshot_inputs,
 )
 
@@ -87,6 +89,29 @@ def markdown(results: Sequence[dict], ablations: Sequence[dict], commands: Seque
                          f"{number_text(v['recall_at_per_frame_precision'])} |")
         lines += ["", "| point | recall | precision |", "|---|---|---|"]
         lines += [f"| {k} | {v['recall']:.3f} | {v['precision']:.3f} |" for k, v in r["points"].items()]
+        if r.get("candidate_points"):
+            cp = r["candidate_points"]
+            pt = cp["per_frame_tuning"]
+            lines += ["", f"The candidate's operating points by the paper's rule (recall-oriented: the highest recall "
+                      "with precision >= per-frame; precision-oriented: the highest precision with recall >= "
+                      f"per-frame), chosen on its pooled front on the tuning scenes {cp['tuning_scenes']} (per-frame "
+                      f"there {pt['recall']:.3f} / {pt['precision']:.3f}), and the same thresholds and count on "
+                      f"the held-out scenes (per-frame {pf['recall']:.3f} / {pf['precision']:.3f}); flagged where a "
+                      f"held-out figure lies more than {TOLERANCE:g} from its tuning one:", "",
+                      "| point | tau_t, tau_r, output from measurement | tuning recall / precision | held-out recall "
+                      "/ precision | gain over per-frame, tuning / held-out |", "|---|---|---|---|---|"]
+            for kind in ("recall", "precision"):
+                c = cp[kind]
+                t, h = c["tuning"], c["held_out"]
+                met = "" if c["meets_rule"] else " (rule not met: the closest point)"
+                moved = [m for m in ("recall", "precision") if abs(h[m] - t[m]) > TOLERANCE]
+                flag = (f" (flagged: {' and '.join(moved)} {', '.join(f'{h[m] - t[m]:+.3f}' for m in moved)})"
+                        if moved else "")
+                gain = (f"{t['recall'] - pt['recall']:+.3f} / {t['precision'] - pt['precision']:+.3f} against "
+                        f"{h['recall'] - pf['recall']:+.3f} / {h['precision'] - pf['precision']:+.3f}")
+                lines.append(f"| {kind}-oriented{met} | {c['tau_t']:.3g}, {c['tau_r']:.3g}, {c['min_meas']} | "
+                             f"{t['recall']:.3f} / {t['precision']:.3f} | {h['recall']:.3f} / {h['precision']:.3f}"
+                             f"{flag} | {gain} |")
         lines += ["", "Best precision at recall >= R on each front (project / authors):", "",
                   "| R | " + " | ".join(r["gap"]) + " |", "|---|" + "---|" * len(r["gap"])]
         levels = [g["recall"] for g in next(iter(r["gap"].values()))]
@@ -209,6 +234,7 @@ def _run(args) -> int:
         if best is not None:
             print(f"{runner.inputs.name}: held-out scenes {held}, with the candidate {best['label']}")
             results[i] = compare(runner, held, [best])
+            results[i]["candidate_points"] = rule_points(runner, best, tune, held)
         write_outputs(out, results, ablations, command)
     print(f"wrote {out / 'authors_oracle.md'}")
     return 0

@@ -7,7 +7,7 @@ from __future__ import annotations
 import functools
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -353,12 +353,7 @@ def candidate_sweep(runner: Runner, row: Mapping, scenes: Sequence[int], camera:
     o = dict(row.get("output", {}))
     counts = o.get("min_meas", 0)
     if isinstance(counts, (list, tuple)):  # a pooled row: one sweep per confirmation count, one front
-        pts = []
-        for n in counts:  # each as the row of that count alone would be (shared sweeps)
-            rest = {k: v for k, v in o.items() if k != "min_meas"} | ({"min_meas": n} if n else {})
-            sub = {k: v for k, v in row.items() if k != "output"} | ({"output": rest} if rest else {})
-            pts += candidate_sweep(runner, sub, scenes, camera)
-        return pts
+        return [p for _, sub in per_count_rows(row) for p in candidate_sweep(runner, sub, scenes, camera)]
     inst = runner.instances if o.get("instances") else None
     if row["tracker"] == "authors":
         run = runner.authors(scenes, camera, row.get("run"))
@@ -374,6 +369,38 @@ def candidate_sweep(runner: Runner, row: Mapping, scenes: Sequence[int], camera:
             return prun.estimates(tt, tr, runner.radius, counts, o.get("suppress", True), support=support,
                                   instances=inst, sight_scale=float(o.get("line_of_sight", 0.0)))
     return runner.sweep(tag, make, scenes)
+
+
+def per_count_rows(row: Mapping) -> list[tuple[int, dict]]:
+    """(confirmation count, the row of that count alone) for each count of a pooled row (or its one count): the
+    rows whose sweeps a pooled front is made of (shared with the rows of those counts)."""
+    o = dict(row.get("output", {}))
+    counts = o.get("min_meas", 0)
+    out = []
+    for n in counts if isinstance(counts, (list, tuple)) else [counts]:
+        rest = {k: v for k, v in o.items() if k != "min_meas"} | ({"min_meas": n} if n else {})
+        out.append((int(n), {k: v for k, v in row.items() if k != "output"} | ({"output": rest} if rest else {})))
+    return out
+
+
+def rule_points(runner: Runner, row: Mapping, tune: Sequence[int], held: Sequence[int]) -> dict:
+    """The paper's operating-point rule (:func:`research.operating_point.choose`) on ``row``'s tuning front (its
+    counts pooled), and each chosen point's figures on the held-out scenes (the same thresholds and count)."""
+    from research.operating_point import choose, meets_rule
+
+    (per_frame,) = runner.score([Path(runner.inputs.detections)], tune)
+    tuning, held_out = [], {}
+    for n, sub in per_count_rows(row):
+        tuning += [replace(p, min_meas=n) for p in candidate_sweep(runner, sub, tune)]
+        held_out.update({(p.tau_t, p.tau_r, n): p for p in candidate_sweep(runner, sub, held)})
+    out = {"tuning_scenes": list(tune), "per_frame_tuning": {"recall": per_frame[0], "precision": per_frame[1]}}
+    for kind, p in choose(tuning, per_frame).items():
+        h = held_out[(p.tau_t, p.tau_r, p.min_meas)]
+        out[kind] = {"tau_t": p.tau_t, "tau_r": p.tau_r, "min_meas": p.min_meas,
+                     "meets_rule": meets_rule(kind, p, per_frame),
+                     "tuning": {"recall": p.recall, "precision": p.precision},
+                     "held_out": {"recall": h.recall, "precision": h.precision}}
+    return out
 
 
 def ablation(runner: Runner, scenes: Sequence[int], rows: Sequence[dict] | None = None) -> dict:

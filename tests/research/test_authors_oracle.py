@@ -171,3 +171,18 @@ def test_front_diagnostics_count_every_track_birth_and_split_the_false_share(tmp
         v = row[m]
         # the false share of the metric is the wrong outputs plus the partial credit of the matched ones
         assert v["wrong"] + v["partial"] == pytest.approx(1.0 - v["matched"] * v["credit"])
+
+
+def test_a_pooled_row_is_made_of_the_rows_of_its_counts_alone():
+    from research.oracle_compare import per_count_rows
+
+    row = {"tracker": "project", "label": "x", "preset": "const-velocity-recall", "run": {"camera": {"sigma_t": 1e-3}},
+           "output": {"min_meas": [0, 2, 10], "line_of_sight": 0.5}}
+    got = per_count_rows(row)
+    assert [n for n, _ in got] == [0, 2, 10]
+    # count 0 is the row without a count (the reference row's sweep), the others carry theirs; nothing else changes
+    assert got[0][1] == {k: v for k, v in row.items() if k != "output"} | {"output": {"line_of_sight": 0.5}}
+    assert got[2][1]["output"] == {"line_of_sight": 0.5, "min_meas": 10} and got[2][1]["run"] == row["run"]
+    plain = {"tracker": "project", "preset": "p", "output": {"min_meas": [0, 5]}}
+    assert per_count_rows(plain)[0] == (0, {"tracker": "project", "preset": "p"})
+    assert per_count_rows({"tracker": "authors"}) == [(0, {"tracker": "authors"})]
