@@ -10,11 +10,15 @@ averaging can buy; ``(RMS 1 / RMS W)^2`` is the number of independent samples th
 the object to the camera, in the object's frame) is what the errors follow.
 
     .venv/bin/python -m research.error_averaging DATASET ESTIMATES.csv --scenes 3-9 [--windows 1 5 10 30 0]
+    .venv/bin/python -m research.error_averaging DATASET ESTIMATES.csv --scenes 3-9 --figure OUT.png
     .venv/bin/python -m research.error_averaging DATASET ESTIMATES.csv --shuffle-out OUT/NAME.csv
     .venv/bin/python -m research.error_averaging DATASET ESTIMATES.csv --scenes 3-9 --track WORK \
         [--preset const-velocity-recall] [--motion-noise 0.01:0.1 0.1:1 1:2]
 
 ``0`` in ``--windows``: the whole track (what a constant-pose model averages on a static object).
+
+``--figure``: the independent samples against the window (1-60 frames), per axis, for the estimates as they are
+and shuffled in time (below).
 
 ``--shuffle-out``: the same estimates with the correlation over time taken out, to run a tracker on. Each
 correct estimate of ``synth measure`` (its sidecar's ``sim`` record: error ``ok``) is given the error, in the camera
@@ -185,6 +189,50 @@ def format_track_comparison(rows: Sequence[dict]) -> str:
     return "\n".join(out)
 
 
+FIGURE_WINDOWS = (1, 2, 3, 5, 7, 10, 15, 20, 30, 45, 60)
+
+
+def averaging_figure(dataset: Path, csv: Path, scenes: Sequence[int] | None, path: Path, seed: int = 0) -> Path:
+    """The independent samples against the window, per axis, as measured (solid) and shuffled in time (dashed)."""
+    import tempfile
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from synth.api import load_error_tracks
+
+    tables = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        shuffled = Path(tmp) / Path(csv).name
+        shuffle_in_time(dataset, csv, shuffled, seed)
+        for name, src in (("as measured", Path(csv)), ("shuffled in time", shuffled)):
+            tracks, _, _ = load_error_tracks(dataset, src, scenes=scenes, reference="gt")
+            tables[name] = averaging_table(tracks, FIGURE_WINDOWS)
+    fig, ax = plt.subplots(figsize=(7.0, 4.8))
+    for (name, table), ls in zip(tables.items(), ("-", "--"), strict=True):
+        for axis, color in zip(AXES, ("tab:blue", "tab:orange", "tab:green", "tab:red"), strict=True):
+            n = [table["windows"][str(w)]["independent_samples"][axis] for w in FIGURE_WINDOWS]
+            ax.plot(FIGURE_WINDOWS, n, ls, color=color, marker="o", ms=3, label=f"{axis}, {name}")
+    ax.plot(FIGURE_WINDOWS, FIGURE_WINDOWS, ":", color="0.5", label="white errors (= window)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("window (frames)")
+    ax.set_ylabel("independent samples in the window")
+    view = tables["as measured"]["view_change_per_frame_deg"]
+    ax.set_title(f"{Path(dataset).name}, scenes {', '.join(map(str, scenes)) if scenes else 'all'}: "
+                 f"view change {view:.2f} deg / frame", fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, ncol=2)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def _noise_level(text: str) -> tuple[float, float]:
     try:
         t, r = text.split(":")
@@ -201,6 +249,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_scenes_option(ap, what="scenes to analyse")
     ap.add_argument("--windows", type=int, nargs="+", default=[1, 5, 10, 30, 0],
                     help="window lengths in frames (0: the whole track; default 1 5 10 30 0)")
+    ap.add_argument("--figure", type=Path, metavar="PNG", help="draw the independent samples against the window, "
+                    "as measured and shuffled in time, to this PNG")
     ap.add_argument("--shuffle-out", type=Path, help="write the estimates with each instance's correct errors "
                     "permuted over time (and their sidecar) to this CSV instead")
     ap.add_argument("--seed", type=int, default=0, help="seed of the permutations (default 0)")
@@ -221,6 +271,10 @@ def _run(args: argparse.Namespace) -> int:
         check_output_path(args.shuffle_out)
         n = shuffle_in_time(args.dataset, args.estimates, args.shuffle_out, args.seed)
         print(f"wrote {args.shuffle_out} ({n} correct estimates given another frame's error)")
+        return 0
+    if args.figure:
+        check_output_path(args.figure)
+        print(f"wrote {averaging_figure(args.dataset, args.estimates, args.scenes, args.figure, args.seed)}")
         return 0
     if args.track:
         if args.scenes is None:

@@ -75,3 +75,7 @@ def test_shuffle_in_time_moves_only_correct_errors_within_their_instance(tmp_pat
         assert sorted(map(key, before)) == sorted(map(key, after))
         moved += sum(not np.allclose(x, y) for x, y in zip(before, after, strict=True))
     assert moved > 0
+    from research.error_averaging import averaging_figure
+
+    png = averaging_figure(root, csv, None, tmp_path / "fig" / "averaging.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not (tmp_path / "fig" / csv.name).exists()
