@@ -232,7 +232,7 @@ def _first_line(by_line: dict[int, str]) -> str:
 
 
 def load_error_tracks(dataset: Path, csv: Path, split: str = "test", scenes: Sequence[int] | None = None,
-                reference: str = "auto") -> tuple[list[TrackErrors], MatchCounts, list[int]]:
+                      reference: str = "auto") -> tuple[list[TrackErrors], MatchCounts, list[int]]:
     """Tracks with their errors, the match counts and the scene ids, for the estimates of ``csv`` in
     ``dataset``. UserError (one line, naming the file) for a dataset without GT, an unknown reference, a CSV
     that is not a results file, names scenes or images the dataset lacks, or whose estimates mostly lie nowhere
