@@ -48,7 +48,12 @@ def figure_of(result: dict, path: Path) -> Path:
     from research.fronts import figure
 
     pf = result["per_frame"]
-    curves = {f"{k} front": v["front"] for k, v in result["fronts"].items()}
+    # a candidate's label is a sentence (the page gives it): the legend says "candidate"
+    short = {f"{c['tracker']}, {c['label']}": f"{c['tracker']}, candidate" for c in result.get("candidates", [])}
+    curves = {}
+    for k, v in result["fronts"].items():
+        head = next((s for s in short if k.startswith(s)), None)
+        curves[f"{short[head] + k[len(head):] if head else k} front"] = v["front"]
     pts = {k: (v["recall"], v["precision"]) for k, v in result["points"].items() if "true camera" not in k}
     return figure(path, f"{result['dataset']}, held-out scenes {result['scenes']} ({result['model']})",
                   (pf["recall"], pf["precision"]), curves, pts, PAPER_POINTS.get(result["dataset"], {}))

@@ -171,6 +171,8 @@ def figure(path: Path, title: str, per_frame: tuple[float, float], curves: Mappi
         color = next((c for k, c in styles.items() if label.startswith(k)), None)
         if label.startswith(("project, ", "authors, ")) and not label.split(", ", 1)[1].startswith("true camera"):
             color = "tab:purple" if label.startswith("project") else "tab:orange"  # a candidate's own front
+            if "instances" in label:  # the fronts told the scene's instances
+                color = "tab:brown" if label.startswith("project") else "tab:orange"
         ls = "--" if "true camera" in label else "-"
         # the best precision reachable at recall r is that of the next front point at or above r: steps-pre
         ax.plot([f[0] for f in front], [f[1] for f in front], ls, color=color, drawstyle="steps-pre", label=label)
@@ -185,11 +187,11 @@ def figure(path: Path, title: str, per_frame: tuple[float, float], curves: Mappi
     ax.set_xlim(max(0.0, per_frame[0] - 0.25), None)  # the fronts' low-recall ends say little
     ax.set_xlabel("recall (BOP AR)")
     ax.set_ylabel("precision")
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower left")
+    # below the axes, where it hides no front (the figure grows to hold it)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=2, frameon=False)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130, metadata={"Software": None})
+    fig.savefig(path, dpi=130, metadata={"Software": None}, bbox_inches="tight")
     plt.close(fig)
     return path

@@ -257,13 +257,12 @@ def compare(runner: Runner, scenes: Sequence[int], candidates: Sequence[Mapping]
             csvs[f"project {preset}{cam}"] = str(runner.project(preset, scenes, own)[1])
         sweeps[f"project{cam}"] = pooled
         every = list(pooled)
-        if camera != "measured":  # the candidates are read with the camera input the project gets
-            continue
-        for row in candidates:
-            sweeps[f"{row['tracker']}, {row['label']}"] = got = candidate_sweep(runner, row, scenes, camera)
+        for row in candidates:  # each candidate with both camera inputs, as the presets
+            sweeps[f"{row['tracker']}, {row['label']}{cam}"] = got = candidate_sweep(
+                runner, row, scenes, own if row["tracker"] == "project" else camera)
             every += got if row["tracker"] == "project" else []
         if candidates:  # the project's front over its shipped presets and the candidates together
-            sweeps[ALL] = every
+            sweeps[f"{ALL}{cam}"] = every
     inst = runner.instances
     per_frame_inst = None
     if inst is not None:  # the same knowledge for all three: the scene's instances (a BOP targets list)
