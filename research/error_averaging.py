@@ -233,6 +233,16 @@ def averaging_figure(dataset: Path, csv: Path, scenes: Sequence[int] | None, pat
     return path
 
 
+def _window(text: str) -> int:
+    try:
+        w = int(text)
+    except ValueError:
+        w = -1
+    if w < 0:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a window length (frames >= 1, or 0 for the whole track)")
+    return w
+
+
 def _noise_level(text: str) -> tuple[float, float]:
     try:
         t, r = text.split(":")
@@ -247,7 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("dataset", type=Path, help="BOP dataset with ground truth")
     ap.add_argument("estimates", type=Path, help="BOP results CSV of a per-frame estimator on it")
     add_scenes_option(ap, what="scenes to analyse")
-    ap.add_argument("--windows", type=int, nargs="+", default=[1, 5, 10, 30, 0],
+    ap.add_argument("--windows", type=_window, nargs="+", default=[1, 5, 10, 30, 0],
                     help="window lengths in frames (0: the whole track; default 1 5 10 30 0)")
     ap.add_argument("--figure", type=Path, metavar="PNG", help="draw the independent samples against the window, "
                     "as measured and shuffled in time, to this PNG")

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
+from pathlib import Path
 
-from research.error_averaging import averaging_table, window_average
+import numpy as np
+import pytest
+
+from research.error_averaging import averaging_table, main, window_average
 from synth.measure.persistence import TrackErrors
 
 
@@ -42,14 +45,22 @@ def test_white_errors_give_window_samples_and_a_constant_error_gives_one() -> No
     assert averaging_table([white], [5])["view_change_per_frame_deg"] == 0.0
 
 
-def test_shuffle_in_time_moves_only_correct_errors_within_their_instance(tmp_path) -> None:
+@pytest.fixture(scope="module")
+def measured(tmp_path_factory) -> tuple[Path, Path]:
+    """A tiny generated dataset and its simulated estimates (with the simulator's record in the sidecar)."""
+    from tests.research.test_experiments import _tiny
+
+    root, (csv,) = _tiny(tmp_path_factory.mktemp("averaging"), scenes=1)
+    return root, csv
+
+
+def test_shuffle_in_time_moves_only_correct_errors_within_their_instance(measured, tmp_path) -> None:
     from posebop.formats.sidecar import read_sidecar, sidecar_path
     from posebop.results import read_results
     from posebop.scene import read_scene_gt
     from research.error_averaging import shuffle_in_time
-    from tests.research.test_experiments import _tiny
 
-    root, (csv,) = _tiny(tmp_path, scenes=1)
+    root, csv = measured
     out = tmp_path / "shuffled" / csv.name
     changed = shuffle_in_time(root, csv, out, seed=0)
     rows, _ = read_results(csv)
@@ -79,3 +90,26 @@ def test_shuffle_in_time_moves_only_correct_errors_within_their_instance(tmp_pat
 
     png = averaging_figure(root, csv, None, tmp_path / "fig" / "averaging.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not (tmp_path / "fig" / csv.name).exists()
+
+
+def test_bad_input_is_one_line_and_exit_2_with_nothing_written(measured, tmp_path, capsys) -> None:
+    import shutil
+
+    root, csv = measured
+    plain = tmp_path / "plain" / csv.name  # estimates of another estimator: no simulator record to shuffle by
+    plain.parent.mkdir()
+    shutil.copy(csv, plain)
+    out = tmp_path / "out" / "x.csv"
+    cases = [
+        ([str(root), str(plain), "--shuffle-out", str(out)], "sidecar"),
+        ([str(root), str(csv), "--windows", "-5"], "--windows"),
+        ([str(root), str(csv), "--track", str(tmp_path / "work")], "--scenes"),
+        ([str(root), str(csv), "--track", str(tmp_path / "work"), "--scenes", "0", "--motion-noise", "1"],
+         "--motion-noise"),
+        ([str(tmp_path / "nope"), str(csv)], "nope"),
+    ]
+    for argv, named in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert "Traceback" not in err and len(err.splitlines()) == 1 and named in err, (argv, err)
+    assert not out.exists() and not (tmp_path / "work").exists()
