@@ -220,11 +220,18 @@ def _figure_sections(results_dir: Path, rel: str, datasets: list[str], sections:
     oracle = [_figure(f"{rel}/{f.name}", f"{f.stem.removeprefix('authors_oracle_')}: the authors' tracker and this "
                       "one, fronts over their output thresholds on the held-out scenes")
               for f in sorted(figures.glob("authors_oracle_*.png"))]
+    averaging = [_figure(f"{rel}/{f.name}", f"{f.stem.removeprefix('error_averaging_')}: independent samples of "
+                         "the estimator's errors against the window, as measured and shuffled in time")
+                 for f in sorted(figures.glob("error_averaging_*.png"))]
     body.append('<section id="oracle"><h2>Authors\' tracker</h2><p>The authors\' tracker and this one on the same '
                 'estimates: held-out precision-recall fronts.</p>'
                 + ('<p>Tables and commands: authors_oracle.md (<code>python -m research.authors_oracle</code>).</p>'
                    '<div class="grid">' + "".join(oracle) + "</div>" if oracle
-                   else "<p>No authors_oracle figures in this results folder.</p>") + "</section>")
+                   else "<p>No authors_oracle figures in this results folder.</p>")
+                + ('<p>What averaging can buy (authors_oracle_findings.md, <code>python -m research.error_averaging'
+                   '</code>): the independent samples the estimator\'s errors hold over a window of frames, as '
+                   'measured and shuffled in time.</p><div class="grid">' + "".join(averaging) + "</div>"
+                   if averaging else "") + "</section>")
     body.append('<section id="ablation"><h2>Covariance-model ablation</h2>'
                 + markdown_html(sections.get("Covariance-model ablation", "")) + "</section>")
     calibration = results_dir / "calibration.md"
