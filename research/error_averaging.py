@@ -26,7 +26,8 @@ frame, of another correct estimate of the same instance in the same scene (a ran
 seeded); every other row (gross errors, wrong labels, spurious ones), the row order, scores and the sidecar stay
 as they are. Each instance keeps its errors' distribution; only their order in time changes.
 
-``--track WORK``: the tracker (``--preset``, at each ``--motion-noise`` level ``accel_noise_t:accel_noise_r``) on
+``--track WORK``: the tracker (``--preset``, at each ``--motion-noise`` level ``accel_noise_t:accel_noise_r``; a
+constant-pose preset as it is) on
 the estimates as they are and shuffled, and the accuracy of its matched outputs against the per-frame ones
 (``research.front_diagnostics credit``: mean MSSD / MSPD credit of the outputs matched at a threshold). What the
 shuffle changes is what the errors' correlation over time costs the tracker.
@@ -168,14 +169,18 @@ def track_comparison(dataset: Path, csv: Path, scenes: Sequence[int], work: Path
     inputs = {"as measured": Path(csv), "shuffled in time": shuffled}
     folder = {"as measured": "measured", "shuffled in time": "shuffled"}
     rows = [{"estimates": name, "tracker": "per-frame", "csv": path} for name, path in inputs.items()]
-    for nt, nr in noise_levels:
-        cfg = apply_changes(load_preset(preset), {"motion": {"accel_noise_t": nt, "accel_noise_r": nr}})
+    base = load_preset(preset)
+    # the motion-noise levels are a twist random walk's: a constant-pose preset runs as it is
+    variants = ([(f"noise{nt:g}_{nr:g}", f"{preset}, motion noise {nt:g} / {nr:g}",
+                  apply_changes(base, {"motion": {"accel_noise_t": nt, "accel_noise_r": nr}}))
+                 for nt, nr in noise_levels] if base.motion.model != "constant_pose" else [("preset", preset, base)])
+    for tag, label, cfg in variants:
         for name, path in inputs.items():
-            out = work / f"{folder[name]}_noise{nt:g}_{nr:g}" / f"{preset}_{Path(dataset).name}-test.csv"
+            out = work / f"{folder[name]}_{tag}" / f"{preset}_{Path(dataset).name}-test.csv"
             if not out.is_file():
                 out.parent.mkdir(parents=True, exist_ok=True)
                 run_dataset(Path(dataset), path, cfg, out, scene_ids=list(scenes))
-            rows.append({"estimates": name, "tracker": f"{preset}, motion noise {nt:g} / {nr:g}", "csv": out})
+            rows.append({"estimates": name, "tracker": label, "csv": out})
     for row, c in zip(rows, credit(Path(dataset), list(scenes), [r["csv"] for r in rows]), strict=True):
         row.update(recall=c["AR"], precision=c["precision"], mssd=c["mssd"]["credit"], mspd=c["mspd"]["credit"])
     return rows
