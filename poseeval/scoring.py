@@ -377,23 +377,84 @@ class ImageEval:
         return row if col is None else row[:, col]
 
 
-def _group_estimates(files: list[EstimateSet], images: list[int]
-                     ) -> tuple[list[dict[int, dict[int, list[int]]]], list[SceneTally]]:
-    """Each file's estimates grouped image -> object -> row indices, and its empty SceneTally with the count of
-    its estimates on images not evaluated."""
-    grouped = []
-    for f in files:
-        g: dict[int, dict[int, list[int]]] = {}
-        for i, (im, ob) in enumerate(zip(f.im_id.tolist(), f.obj_id.tolist(), strict=True)):
-            g.setdefault(im, {}).setdefault(ob, []).append(i)
-        grouped.append(g)
-    out = [SceneTally({}, dict.fromkeys(("evaluated", "beyond_top", "ignored", "submitted", "not_evaluated"), 0))
-           for _ in files]
-    image_set = set(images)
-    for fi in range(len(files)):
-        out[fi].counts["not_evaluated"] = int(sum(len(ix) for im, d in grouped[fi].items() if im not in image_set
-                                                  for ix in d.values()))
-    return grouped, out
+_COUNT_KEYS = ("evaluated", "beyond_top", "ignored", "submitted", "not_evaluated")
+# per (file, object) accumulator fields ahead of the true positives: targets, submitted (of the tally), and the
+# evaluated / ignored / beyond_top estimates (of the file's counts)
+_TARGETS, _SUBMITTED, _EVALUATED, _IGNORED, _BEYOND = range(5)
+
+
+@dataclass
+class _FileRows:
+    """One results file's estimates of the evaluated images, sorted by image and object (file order kept within
+    an image's object: the order scoring reads them in), each row as its object, score and pose (18 float64):
+    files with the same estimates of an image, or of an (image, object), have the same bytes there, and are
+    scored once for it."""
+
+    rows: np.ndarray   # (n, 18): obj_id, score, T_co (16) of the rows, by image
+    lo: np.ndarray     # rows[lo[i]:hi[i]] are those of images[i]
+    hi: np.ndarray
+    not_evaluated: int
+
+    @classmethod
+    def of(cls, f: EstimateSet, images: np.ndarray) -> _FileRows:
+        by_obj = np.argsort(f.obj_id, kind="stable")
+        order = by_obj[np.argsort(f.im_id[by_obj], kind="stable")]  # by image, then object, then file order
+        rows = np.empty((len(order), 18))
+        rows[:, 0] = f.obj_id[order]  # object ids are small integers: exact in float64
+        rows[:, 1] = f.score[order]
+        rows[:, 2:] = f.T_co[order].reshape(-1, 16)
+        im = f.im_id[order]
+        lo, hi = np.searchsorted(im, images, "left"), np.searchsorted(im, images, "right")
+        return cls(rows, lo, hi, int(len(order) - (hi - lo).sum()))
+
+
+class _ImageSums:
+    """What the estimates of one object in one image (rows of :class:`_FileRows`, file order) add to a results
+    file's sums (targets, submitted, evaluated, ignored, beyond_top, true positives per metric and threshold)."""
+
+    def __init__(self, img: ImageEval, models: dict[int, EvalModel], ths: dict, tp_cols: dict[str, slice],
+                 n_fields: int, gt_by_obj: dict[int, list[int]], valid: np.ndarray, inst: dict[int, int]) -> None:
+        self.img, self.models, self.ths, self.tp_cols, self.n_fields = img, models, ths, tp_cols, n_fields
+        self.gt_by_obj, self.valid, self.inst = gt_by_obj, valid, inst
+        self._errors: dict[tuple, np.ndarray] = {}  # each estimate's errors once (files share estimates)
+        # files often share their evaluated estimates of an (image, object) (a threshold sweep of one tracker
+        # run): the matches depend only on those poses in score order, so match each such list once
+        self._matches: dict[tuple, dict[str, np.ndarray]] = {}
+
+    def of(self, obj_id: int, seg: np.ndarray) -> np.ndarray:
+        gt_ids = self.gt_by_obj.get(obj_id, [])
+        valid_ids = [g for g in gt_ids if self.valid[g]]
+        v = np.zeros(self.n_fields, dtype=np.int64)
+        v[_TARGETS] = len(valid_ids)
+        n_top = self.inst.get(obj_id, 0)
+        score = seg[:, 1]
+        if n_top == 1 and len(seg) and not np.isnan(score).any():  # the common case: the first of the highest
+            evaluated = np.array([int(np.argmax(score))])           # scores, as the stable sort gives
+        else:
+            evaluated = top_estimates(score, n_top) if (n_top > 0 and len(seg)) else np.arange(0)
+        extra = len(seg) - len(evaluated)
+        ignored = min(extra, len(gt_ids) - len(valid_ids))
+        v[_SUBMITTED] = len(seg) - ignored
+        v[_EVALUATED], v[_IGNORED], v[_BEYOND] = len(evaluated), ignored, extra - ignored
+        if not len(evaluated) or not valid_ids:
+            return v
+        poses = tuple(seg[i, 2:].tobytes() for i in evaluated)
+        hits = self._matches.get((obj_id, poses))
+        if hits is None:
+            hits = {}
+            for m, (th, _) in self.ths.items():
+                err = []
+                for i, pose in zip(evaluated, poses, strict=True):
+                    key = (obj_id, m, pose)
+                    if key not in self._errors:
+                        self._errors[key] = self.img.error_row(m, obj_id, self.models[obj_id], valid_ids,
+                                                               seg[i, 2:].reshape(4, 4))
+                    err.append(self._errors[key])
+                hits[m] = (match_greedy(np.stack(err), th) >= 0).sum(axis=0)
+            self._matches[(obj_id, poses)] = hits
+        for m, sl in self.tp_cols.items():
+            v[sl] = hits[m]
+        return v
 
 
 def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[EstimateSet],
@@ -423,64 +484,86 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
     images = evaluated
     ren_key, ren = cache.renderer(ds, width, height) if any(metric(m).needs_depth for m in metrics) else ((), None)
 
-    grouped, out = _group_estimates(files, images)
+    n_files = len(files)
+    image_arr = np.asarray(images, dtype=np.int64)
+    frows = [_FileRows.of(f, image_arr) for f in files]
+    n_rows = np.array([fr.hi - fr.lo for fr in frows]).reshape(n_files, len(images))
+    objects = sorted({int(o) for f in files for o in np.unique(f.obj_id)} | {t.obj_id for t in targets})
+    obj_k = {o: k for k, o in enumerate(objects)}
+    tp_cols: dict[str, slice] = {}
+    for m in metrics:
+        start = 5 + sum(sl.stop - sl.start for sl in tp_cols.values())
+        tp_cols[m] = slice(start, start + len(ths[m][0]))
+    n_fields = 5 + sum(sl.stop - sl.start for sl in tp_cols.values())
+    # integer sums per (file, object), and the image where each (file, object) was first met: the tallies are made
+    # in that order, objects of one image in id order, as scoring file by file makes them
+    acc = np.zeros((n_files, len(objects), n_fields), dtype=np.int64)
+    never = len(images)
+    first = np.full((n_files, len(objects)), never, dtype=np.int64)
 
-    def tally(fi: int, obj_id: int) -> Tally:
-        tl = out[fi].tallies
-        if obj_id not in tl:
-            tl[obj_id] = Tally(tp={m: np.zeros(len(ths[m][0]), dtype=np.int64) for m in metrics})
-        return tl[obj_id]
-
-    for im_id in images:
+    for ii, im_id in enumerate(images):
         gts = scene.gt[im_id]
         visib = [i.visib_fract for i in scene.gt_info[im_id]]
         gt_objs = [g.obj_id for g in gts]
         inst = inst_by_im.get(im_id, {})
         valid = valid_gt_mask(gt_objs, visib, inst)
+        gt_by_obj: dict[int, list[int]] = {}
+        for g, o in enumerate(gt_objs):
+            gt_by_obj.setdefault(o, []).append(g)
         K = scene.camera[im_id].K
         img = ImageEval(ds, scene, scene_id, im_id, K, ren, settings, ths, mspd_scale, cache=cache, ren_key=ren_key)
-        row_cache: dict[tuple, np.ndarray] = {}
-        # files often share their evaluated estimates of an (image, object) (a threshold sweep of one tracker
-        # run): the matches depend only on those poses in score order, so match each such list once
-        match_cache: dict[tuple, dict[str, np.ndarray]] = {}
-        objs_with_targets = {o for o in inst if any(valid[g] for g in range(len(gts)) if gt_objs[g] == o)}
-        for fi, f in enumerate(files):
-            by_obj = grouped[fi].get(im_id, {})
-            for obj_id in sorted(set(by_obj) | objs_with_targets):
-                idx = np.asarray(by_obj.get(obj_id, []), dtype=np.int64)
-                gt_ids = [g for g in range(len(gts)) if gt_objs[g] == obj_id]
-                valid_ids = [g for g in gt_ids if valid[g]]
-                t = tally(fi, obj_id)
-                t.targets += len(valid_ids)
-                n_top = inst.get(obj_id, 0)
-                evaluated = idx[top_estimates(f.score[idx], n_top)] if (n_top > 0 and len(idx)) else idx[:0]
-                extra = len(idx) - len(evaluated)
-                ignored = min(extra, len(gt_ids) - len(valid_ids))
-                t.submitted += len(idx) - ignored
-                c = out[fi].counts
-                c["evaluated"] += len(evaluated)
-                c["ignored"] += ignored
-                c["beyond_top"] += extra - ignored
-                c["submitted"] += len(idx) - ignored
-                if not len(evaluated) or not valid_ids:
-                    continue
-                model = models[obj_id]
-                poses = tuple(f.T_co[i].tobytes() for i in evaluated)
-                hits = match_cache.get((obj_id, poses))
-                if hits is None:
-                    hits = {}
-                    for m in metrics:
-                        th, _ = ths[m]
-                        rows = []
-                        for i, pose in zip(evaluated, poses, strict=True):
-                            key = (obj_id, m, pose)  # each estimate's errors once (files share estimates)
-                            if key not in row_cache:
-                                row_cache[key] = img.error_row(m, obj_id, model, valid_ids, f.T_co[i])
-                            rows.append(row_cache[key])
-                        hits[m] = (match_greedy(np.stack(rows), th) >= 0).sum(axis=0)
-                    match_cache[(obj_id, poses)] = hits
-                for m in metrics:
-                    t.tp[m] += hits[m]
+        objs_with_targets = {o for o in inst if any(valid[g] for g in gt_by_obj.get(o, ()))}
+        sums = _ImageSums(img, models, ths, tp_cols, n_fields, gt_by_obj, valid, inst)
+        # the files with the same estimates of this image (byte for byte, in file order) are scored once
+        groups: dict[bytes, list[int]] = {b"": np.flatnonzero(n_rows[:, ii] == 0).tolist()}
+        for fi in np.flatnonzero(n_rows[:, ii]).tolist():
+            fr = frows[fi]
+            groups.setdefault(fr.rows[fr.lo[ii]:fr.hi[ii]].tobytes(), []).append(fi)
+        member = np.empty(n_files, dtype=np.int64)
+        deltas = []
+        seen: dict[tuple[int, bytes], np.ndarray] = {}  # (object, its rows' bytes) -> the sums it adds
+        for gi, (key, fis) in enumerate(groups.items()):
+            member[fis] = gi
+            fr = frows[fis[0]] if key else None
+            rows = fr.rows[fr.lo[ii]:fr.hi[ii]] if key else np.empty((0, 18))
+            cuts = np.flatnonzero(np.diff(rows[:, 0])) + 1
+            starts = [0, *cuts.tolist()]
+            segs = {int(rows[a, 0]): (a, b) for a, b in zip(starts, [*cuts.tolist(), len(rows)], strict=True)} \
+                if len(rows) else {}
+            d = {}
+            for obj_id in sorted(segs.keys() | objs_with_targets):
+                a, b = segs.get(obj_id, (0, 0))
+                seg = rows[a:b]
+                skey = (obj_id, seg.tobytes())
+                if skey not in seen:
+                    seen[skey] = sums.of(obj_id, seg)
+                d[obj_id] = seen[skey]
+            deltas.append(d)
+        touched = sorted({o for d in deltas for o in d})
+        if not touched:
+            continue
+        ks = np.array([obj_k[o] for o in touched])
+        table = np.zeros((len(deltas), len(touched), n_fields), dtype=np.int64)
+        met = np.zeros((len(deltas), len(touched)), dtype=bool)
+        for gi, d in enumerate(deltas):
+            for j, o in enumerate(touched):
+                if o in d:
+                    table[gi, j] = d[o]
+                    met[gi, j] = True
+        acc[:, ks, :] += table[member]
+        sub = first[:, ks]
+        sub[met[member] & (sub == never)] = ii
+        first[:, ks] = sub
+
+    out = []
+    for fi in range(n_files):
+        order = sorted((int(first[fi, k]), o) for o, k in obj_k.items() if first[fi, k] < never)
+        tallies = {o: Tally(int(acc[fi, obj_k[o], _TARGETS]), int(acc[fi, obj_k[o], _SUBMITTED]),
+                            {m: acc[fi, obj_k[o], sl].copy() for m, sl in tp_cols.items()}) for _, o in order}
+        tot = acc[fi].sum(axis=0)
+        counts = dict(zip(_COUNT_KEYS, (int(tot[_EVALUATED]), int(tot[_BEYOND]), int(tot[_IGNORED]),
+                                        int(tot[_SUBMITTED]), frows[fi].not_evaluated), strict=True))
+        out.append(SceneTally(tallies, counts))
     return out
 
 
