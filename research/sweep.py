@@ -157,8 +157,8 @@ def recall_precision(dataset: Path, items: Sequence[Path | tuple[str, Sequence[E
         return []
     engine = as_engine(workers)
     settings = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scene_ids), workers=engine.workers)
-    return [(r.summary()["AR"], r.summary()["precision"])
-            for r in evaluate(Path(dataset), list(items), settings, engine=engine)]
+    summaries = [r.summary() for r in evaluate(Path(dataset), list(items), settings, engine=engine)]
+    return [(s["AR"], s["precision"]) for s in summaries]
 
 
 def output_grid() -> list[tuple[float, float, int]]:
