@@ -15,7 +15,10 @@ import numpy as np
 
 def top_estimates(scores: np.ndarray, n_top: int | None) -> np.ndarray:
     """Indices of the ``n_top`` highest scores, best first (stable for ties); ``None`` or 0 keeps all."""
-    order = np.argsort(-np.asarray(scores, dtype=np.float64), kind="stable")
+    scores = np.asarray(scores, dtype=np.float64)
+    if n_top == 1 and len(scores) and not np.isnan(scores).any():  # the common case, without a sort: the first
+        return np.array([int(np.argmax(scores))])                   # of the highest scores, as the stable sort
+    order = np.argsort(-scores, kind="stable")
     return order if not n_top else order[:n_top]
 
 

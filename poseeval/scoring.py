@@ -390,7 +390,7 @@ class _FileRows:
     files with the same estimates of an image, or of an (image, object), have the same bytes there, and are
     scored once for it."""
 
-    rows: np.ndarray   # (n, 18): obj_id, score, T_co (16) of the rows, by image
+    rows: np.ndarray   # (n, 18): obj_id, score, T_co (16) of the rows, by image and object
     lo: np.ndarray     # rows[lo[i]:hi[i]] are those of images[i]
     hi: np.ndarray
     not_evaluated: int
@@ -427,11 +427,7 @@ class _ImageSums:
         v = np.zeros(self.n_fields, dtype=np.int64)
         v[_TARGETS] = len(valid_ids)
         n_top = self.inst.get(obj_id, 0)
-        score = seg[:, 1]
-        if n_top == 1 and len(seg) and not np.isnan(score).any():  # the common case: the first of the highest
-            evaluated = np.array([int(np.argmax(score))])           # scores, as the stable sort gives
-        else:
-            evaluated = top_estimates(score, n_top) if (n_top > 0 and len(seg)) else np.arange(0)
+        evaluated = top_estimates(seg[:, 1], n_top) if (n_top > 0 and len(seg)) else np.arange(0)
         extra = len(seg) - len(evaluated)
         ignored = min(extra, len(gt_ids) - len(valid_ids))
         v[_SUBMITTED] = len(seg) - ignored
@@ -491,10 +487,10 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
     objects = sorted({int(o) for f in files for o in np.unique(f.obj_id)} | {t.obj_id for t in targets})
     obj_k = {o: k for k, o in enumerate(objects)}
     tp_cols: dict[str, slice] = {}
+    n_fields = _BEYOND + 1
     for m in metrics:
-        start = 5 + sum(sl.stop - sl.start for sl in tp_cols.values())
-        tp_cols[m] = slice(start, start + len(ths[m][0]))
-    n_fields = 5 + sum(sl.stop - sl.start for sl in tp_cols.values())
+        tp_cols[m] = slice(n_fields, n_fields + len(ths[m][0]))
+        n_fields = tp_cols[m].stop
     # integer sums per (file, object), and the image where each (file, object) was first met: the tallies are made
     # in that order, objects of one image in id order, as scoring file by file makes them
     acc = np.zeros((n_files, len(objects), n_fields), dtype=np.int64)
@@ -514,8 +510,10 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
         img = ImageEval(ds, scene, scene_id, im_id, K, ren, settings, ths, mspd_scale, cache=cache, ren_key=ren_key)
         objs_with_targets = {o for o in inst if any(valid[g] for g in gt_by_obj.get(o, ()))}
         sums = _ImageSums(img, models, ths, tp_cols, n_fields, gt_by_obj, valid, inst)
-        # the files with the same estimates of this image (byte for byte, in file order) are scored once
-        groups: dict[bytes, list[int]] = {b"": np.flatnonzero(n_rows[:, ii] == 0).tolist()}
+        # the files with the same estimates of this image (byte for byte, in _FileRows' order) are scored once
+        groups: dict[bytes, list[int]] = {}
+        if not n_rows[:, ii].all():
+            groups[b""] = np.flatnonzero(n_rows[:, ii] == 0).tolist()
         for fi in np.flatnonzero(n_rows[:, ii]).tolist():
             fr = frows[fi]
             groups.setdefault(fr.rows[fr.lo[ii]:fr.hi[ii]].tobytes(), []).append(fi)
@@ -524,12 +522,10 @@ def evaluate_scene(root: str, scene_id: int, targets: list[Target], files: list[
         seen: dict[tuple[int, bytes], np.ndarray] = {}  # (object, its rows' bytes) -> the sums it adds
         for gi, (key, fis) in enumerate(groups.items()):
             member[fis] = gi
-            fr = frows[fis[0]] if key else None
-            rows = fr.rows[fr.lo[ii]:fr.hi[ii]] if key else np.empty((0, 18))
-            cuts = np.flatnonzero(np.diff(rows[:, 0])) + 1
-            starts = [0, *cuts.tolist()]
-            segs = {int(rows[a, 0]): (a, b) for a, b in zip(starts, [*cuts.tolist(), len(rows)], strict=True)} \
-                if len(rows) else {}
+            fr = frows[fis[0]]
+            rows = fr.rows[fr.lo[ii]:fr.hi[ii]]
+            bounds = [0, *(np.flatnonzero(np.diff(rows[:, 0])) + 1).tolist(), len(rows)]
+            segs = {int(rows[a, 0]): (a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)} if key else {}
             d = {}
             for obj_id in sorted(segs.keys() | objs_with_targets):
                 a, b = segs.get(obj_id, (0, 0))

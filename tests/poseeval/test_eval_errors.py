@@ -180,6 +180,8 @@ def test_match_greedy_by_score_strict_thresholds():
 def test_top_estimates_and_valid_mask():
     assert top_estimates(np.array([0.2, 0.9, 0.9, 0.5]), 2).tolist() == [1, 2]  # stable among equal scores
     assert top_estimates(np.array([0.2, 0.9]), 0).tolist() == [1, 0]
+    assert top_estimates(np.array([0.2, 0.9, 0.9, 0.5]), 1).tolist() == [1]  # the first of the ties
+    assert top_estimates(np.array([np.nan, 0.9]), 1).tolist() == [1]  # as the sort orders NaN: last
     v = valid_gt_mask([1, 1, 2, 1], [0.3, 0.9, 0.5, 0.6], {1: 2})
     assert v.tolist() == [False, True, False, True]
 
