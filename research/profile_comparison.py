@@ -1,6 +1,7 @@
 """``python -m research.profile_comparison NEW.json OLD.json``: the rows of two ``make experiments`` results
 (``experiments.json``) side by side, for estimates of two profiles: recall / precision (mean +- sd over seeds) of
-every method, and the change. Only the setups of ``--estimator`` (default ``cosypose``) are compared."""
+every method, and the change. Only the setups of ``--estimator`` (default ``cosypose``) are compared, in OLD those
+of ``--old-estimator`` (default: the same name)."""
 
 from __future__ import annotations
 
@@ -28,11 +29,13 @@ def _cell(r: dict) -> str:
 
 
 def comparison_table(new: list[dict], old: list[dict], estimator: str = "cosypose", new_name: str = "new",
-                     old_name: str = "old") -> str:
-    """A markdown table: per dataset and method, old and new recall / precision and their change."""
+                     old_name: str = "old", old_estimator: str | None = None) -> str:
+    """A markdown table: per dataset and method, old and new recall / precision and their change (the setups of
+    ``estimator`` in ``new``, of ``old_estimator`` (default ``estimator``) in ``old``)."""
     lines = [f"| dataset | method | {old_name} recall / precision | {new_name} recall / precision | change |",
              "|---|---|---|---|---|"]
-    old_by = {s["dataset"]: s for s in old if s["estimator"] == estimator}
+    old_est = old_estimator or estimator
+    old_by = {s["dataset"]: s for s in old if s["estimator"] == old_est}
     for s in new:
         if s["estimator"] != estimator or s["dataset"] not in old_by:
             continue
@@ -51,13 +54,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("new", type=Path, help="experiments.json of the new estimates")
     p.add_argument("old", type=Path, help="experiments.json of the estimates to compare with")
     p.add_argument("--estimator", default="cosypose", help="the setups' estimator name (default cosypose)")
+    p.add_argument("--old-estimator", default=None, help="the estimator name in OLD (default: --estimator)")
     p.add_argument("--names", nargs=2, default=["new", "old"], metavar=("NEW", "OLD"), help="column names")
     add_common_options(p)
     return p
 
 
 def _run(args: argparse.Namespace) -> int:
-    print(comparison_table(_load(args.new), _load(args.old), args.estimator, *args.names))
+    new, old = _load(args.new), _load(args.old)
+    old_est = args.old_estimator or args.estimator
+    for path, data, est in ((args.new, new, args.estimator), (args.old, old, old_est)):
+        if not any(s["estimator"] == est for s in data):
+            raise UserError(f"{path}: no setup of estimator '{est}' (it has: "
+                            f"{', '.join(sorted({s['estimator'] for s in data}))})")
+    print(comparison_table(new, old, args.estimator, *args.names, old_estimator=args.old_estimator))
     return 0
 
 
