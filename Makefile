@@ -3,6 +3,9 @@ PY := .venv/bin/python
 SEED ?=
 WORKERS ?= 2
 DATA ?= data
+# test processes (pytest-xdist; 0: in this process). Whole files go to one process (--dist loadfile): a module's
+# fixtures (one Ray instance, one wheel build) are made once per run, not once per process
+TEST_WORKERS ?= 2
 
 .PHONY: install test test-perf test-all demo datasets datasets-noisy static dynamic measurements experiments authors-oracle real-streams bench lint \
 	assets clean docs
@@ -11,7 +14,7 @@ install:
 	@bash scripts/setup.sh
 
 test: install
-	LP_NUM_THREADS=1 $(PY) -m pytest
+	LP_NUM_THREADS=1 $(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 test-perf: install  # timing assertions (excluded from `make test`): run on an idle machine
 	$(PY) -m pytest -m perf
