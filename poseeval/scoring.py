@@ -700,3 +700,55 @@ def evaluate(dataset_root: Path, results: Sequence[Path | tuple[str, Sequence[Es
                 counts[k] = counts.get(k, 0) + v
         results_out.append(FileResult(name, path, tuple(settings.metrics), tallies, counts, problems))
     return results_out
+
+
+def credit_bounds(dataset_root: Path, estimates: Sequence[Estimate], settings: EvalSettings = EvalSettings()
+                  ) -> tuple[list[tuple[tuple[int, int, int], int, float]], int]:
+    """An upper bound of the credit each estimate can get in any results file that holds it: the share of the
+    metrics' (metric, threshold) pairs at which it is correct against at least one valid GT instance of its object
+    in its image (its credit in a file is the share at which matching gives it one; recall is the sum of credits
+    over the targets, precision over the submitted estimates). Returns, per estimate of ``settings.scene_ids``
+    (all scenes when None) in the given order, ``((scene, image, object), valid GT instances of that object
+    there, bound)``, and the number of targets. In this process (no workers); the errors are the evaluator's."""
+    ds = EvalDataset(Path(dataset_root), settings.split)
+    scene_ids = ds.check(list(settings.scene_ids) if settings.scene_ids is not None else None,
+                         need_depth=any(metric(m).needs_depth for m in settings.metrics),
+                         need_targets=settings.targets == "bop19")
+    cache = process_cache()
+    models = cache.models(ds)
+    cam = ds.camera()
+    ren_key, ren = cache.renderer(ds, cam.width, cam.height) if any(
+        metric(m).needs_depth for m in settings.metrics) else ((), None)
+    ths = {m: metric_thresholds(m) for m in settings.metrics}
+    targets = ds.targets(settings.targets, scene_ids, settings.visib_min)
+    by_image: dict[tuple[int, int], list[int]] = {}
+    for i, e in enumerate(estimates):
+        by_image.setdefault((e.scene_id, e.im_id), []).append(i)
+    out: list = [None] * len(estimates)
+    for sid in scene_ids:
+        scene = ds.scene(sid)
+        inst_by_im: dict[int, dict[int, int]] = {}
+        for t in targets[sid]:
+            inst_by_im.setdefault(t.im_id, {})[t.obj_id] = t.inst_count
+        for im_id in sorted(scene.gt):
+            idx = by_image.get((sid, im_id), [])
+            if not idx:
+                continue
+            gt_objs = [g.obj_id for g in scene.gt[im_id]]
+            valid = valid_gt_mask(gt_objs, [i.visib_fract for i in scene.gt_info[im_id]], inst_by_im.get(im_id, {}))
+            img = ImageEval(ds, scene, sid, im_id, scene.camera[im_id].K, ren, settings, ths, 640.0 / cam.width,
+                            cache=cache, ren_key=ren_key)
+            for i in idx:
+                e = estimates[i]
+                ids = [g for g, o in enumerate(gt_objs) if o == e.obj_id and valid[g]]
+                bound = 0.0
+                if ids and e.obj_id in models:
+                    shares = []
+                    for m, (th, _) in ths.items():
+                        err = img.error_row(m, e.obj_id, models[e.obj_id], ids, np.asarray(e.T_co, dtype=float))
+                        err = err[:, None] if err.ndim == 1 else err
+                        shares.append(float((err < th[None, :]).any(axis=0).mean()))
+                    bound = float(np.mean(shares))
+                out[i] = ((sid, im_id, e.obj_id), len(ids), bound)
+    n_targets = sum(t.inst_count for sid in scene_ids for t in targets[sid])
+    return [b for b in out if b is not None], n_targets

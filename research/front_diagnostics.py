@@ -19,6 +19,14 @@ offset along the camera ray.
     .venv/bin/python -m research.front_diagnostics births RUN.h5
     .venv/bin/python -m research.front_diagnostics credit DATASET 3,4,5,6,7,8,9 A.csv B.csv
     .venv/bin/python -m research.front_diagnostics duplicates DATASET 3,4,5,6,7,8,9 RUN.csv --run RUN.h5
+    .venv/bin/python -m research.front_diagnostics ceiling DATASET 3,4,5,6,7,8,9 RUN.h5 --recalls 0.445 0.545
+
+``ceiling DATASET SCENES RUN.h5|ESTIMATES.csv``: the highest precision any choice of outputs can reach at a
+recall, for every output a tracker run holds (each track's state at each frame, none suppressed: an output rule
+only chooses among them) or every estimate of a results file. Each output's credit is bounded by the share of
+the metrics' thresholds at which it is correct against some valid GT instance of its object
+(:func:`poseeval.scoring.credit_bounds`), an (image, object) gives at most as much credit as it has instances,
+and the outputs with the most credit are taken first: no output rule on those outputs lies above it.
 """
 
 from __future__ import annotations
@@ -81,6 +89,59 @@ def credit(dataset: Path, scenes: list[int], csvs: list[Path]) -> list[dict]:
                       "wrong": 1.0 - matched, "partial": matched - float(prec.mean())}
         out.append(row)
     return out
+
+
+def precision_ceiling(bounds: list[tuple[tuple[int, int, int], int, float]], n_targets: int,
+                      recalls: list[float]) -> dict:
+    """From :func:`poseeval.scoring.credit_bounds`: the most recall any choice of the outputs reaches, and per
+    recall in ``recalls`` the fewest outputs that can reach it and the precision bound there (None: out of
+    reach). An (image, object)'s outputs add their bounds, most first, up to its number of instances."""
+    groups: dict[tuple[int, int, int], tuple[int, list[float]]] = {}
+    gains: list[float] = []
+    for key, n, b in bounds:
+        if n == 0:
+            gains.append(0.0)
+            continue
+        groups.setdefault(key, (n, []))[1].append(b)
+    for n, bs in groups.values():
+        left = float(n)
+        for b in sorted(bs, reverse=True):
+            gains.append(min(b, max(0.0, left)))
+            left -= b
+    g = np.sort(np.asarray(gains, dtype=float))[::-1]
+    cum = np.cumsum(g)
+    total = float(cum[-1]) if len(cum) else 0.0
+    points = {}
+    for r in recalls:
+        need = r * n_targets
+        if n_targets == 0 or total < need:
+            points[r] = None
+            continue
+        k = int(np.searchsorted(cum, need, side="left")) + 1
+        points[r] = {"outputs": k, "precision": float(cum[k - 1]) / k}
+    return {"outputs": len(gains), "targets": n_targets, "max_recall": total / n_targets if n_targets else 0.0,
+            "points": points}
+
+
+def ceiling(dataset: Path, scenes: list[int], source: Path, recalls: list[float]) -> dict:
+    """:func:`precision_ceiling` of every output of a tracker run (``source`` .h5) or every estimate of a results
+    file (``source`` .csv) on ``scenes``."""
+    from poseeval.scoring import EvalSettings, credit_bounds
+
+    source = Path(source)
+    if source.suffix == ".h5":
+        from research.protocol import object_radii
+        from research.sweep import TrackOutputs
+
+        ests = TrackOutputs.from_h5(source).subset(scenes).estimates(np.inf, np.inf, object_radii(dataset),
+                                                                     suppress_duplicates=False)
+    else:
+        from posebop.results import read_results
+
+        ests = [e for e in read_results(source)[0] if e.scene_id in set(scenes)]
+    st = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scenes), workers=1)
+    bounds, n_targets = credit_bounds(Path(dataset), ests, st)
+    return precision_ceiling(bounds, n_targets, recalls)
 
 
 def duplicates(dataset: Path, scenes: list[int], csv: Path, near: float = 0.02) -> tuple[Counter, list]:
@@ -155,7 +216,19 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("csv", type=Path)
     d.add_argument("--run", type=Path, default=None, help="the tracker run's .h5 behind CSV")
     d.add_argument("--near", type=float, default=0.02, help="m (default 0.02)")
+    e = sub.add_parser("ceiling")
+    e.add_argument("dataset", type=Path)
+    e.add_argument("scenes", help="comma-separated scene ids")
+    e.add_argument("source", type=Path, help="a tracker run's .h5 (all its outputs) or a results CSV")
+    e.add_argument("--recalls", type=float, nargs="+", default=[0.5], help="recalls to bound precision at")
     args = ap.parse_args(argv)
+    if args.what == "ceiling":
+        res = ceiling(args.dataset, [int(x) for x in args.scenes.split(",")], args.source, args.recalls)
+        print(f"{res['outputs']} outputs, {res['targets']} targets: at most recall {res['max_recall']:.3f}")
+        for r, pt in res["points"].items():
+            print(f"recall {r:.3f}: " + ("out of reach" if pt is None else
+                                         f"at least {pt['outputs']} outputs, precision <= {pt['precision']:.3f}"))
+        return 0
     if args.what == "duplicates":
         kinds, dups = duplicates(args.dataset, [int(x) for x in args.scenes.split(",")], args.csv, args.near)
         print(f"{sum(kinds.values())} outputs")

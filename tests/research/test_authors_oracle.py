@@ -173,6 +173,52 @@ def test_front_diagnostics_count_every_track_birth_and_split_the_false_share(tmp
         assert v["wrong"] + v["partial"] == pytest.approx(1.0 - v["matched"] * v["credit"])
 
 
+def test_precision_ceiling_caps_an_image_objects_credit_at_its_instances():
+    from research.front_diagnostics import precision_ceiling
+
+    bounds = [((0, 1, 5), 1, 0.8), ((0, 1, 5), 1, 0.7), ((0, 2, 5), 1, 0.5), ((0, 2, 6), 0, 0.0)]
+    got = precision_ceiling(bounds, 4, [0.2, 0.3, 0.4])
+    # gains 0.8, 0.5, then the second output of (0, 1, 5) adds only 0.2 (one instance), the one without GT 0
+    assert got["outputs"] == 4 and got["max_recall"] == pytest.approx(1.5 / 4)
+    assert got["points"][0.2] == {"outputs": 1, "precision": pytest.approx(0.8)}
+    assert got["points"][0.3] == {"outputs": 2, "precision": pytest.approx(0.65)}
+    assert got["points"][0.4] is None
+
+
+def test_no_output_rule_lies_above_the_ceiling_of_its_run_and_the_truth_reaches_one(tmp_path):
+    from posebop.results import Estimate, write_results
+    from posebop.scene import read_scene_gt, read_scene_gt_info
+    from poseeval.scoring import EvalSettings, evaluate
+    from research.front_diagnostics import ceiling
+    from tracker.offline import run_dataset
+
+    root, (csv,) = _tiny(tmp_path)
+    out = tmp_path / "cp_Exp-test.csv"
+    run_dataset(root, csv, load_preset("const-pose-recall"), out)  # outputs from the first measurement (8 frames)
+    st = EvalSettings(visib_min=0.05, targets="all", scene_ids=(0, 1), workers=1)
+    tracked, per_frame = (r.summary() for r in evaluate(root, [out, csv], st))
+    assert tracked["AR"] > 0
+    # the preset's output rule chose among the run's outputs: its point lies on or under their ceiling
+    run = ceiling(root, [0, 1], out.with_suffix(".h5"), [tracked["AR"]])
+    assert run["max_recall"] >= tracked["AR"] - 1e-9
+    assert tracked["precision"] <= run["points"][tracked["AR"]]["precision"] + 1e-9
+    # every per-frame estimate taken is one choice of them
+    own = ceiling(root, [0, 1], csv, [per_frame["AR"]])
+    assert per_frame["precision"] <= own["points"][per_frame["AR"]]["precision"] + 1e-9
+    # one estimate per object and image mostly: the bound is the credit the evaluator gives, but for duplicates
+    assert per_frame["AR"] - 1e-9 <= own["max_recall"] <= per_frame["AR"] + 0.02, (own, per_frame["AR"])
+    # the true poses of every visible instance: credit 1 each, recall and precision 1
+    truth = []
+    for sid in (0, 1):
+        folder = root / "test" / f"{sid:06d}"
+        gt, info = read_scene_gt(folder / "scene_gt.json"), read_scene_gt_info(folder / "scene_gt_info.json")
+        truth += [Estimate(sid, im, g.obj_id, 1.0, g.T_co) for im in gt for g, i in zip(gt[im], info[im], strict=True)
+                  if i.visib_fract >= 0.05]
+    write_results(tmp_path / "truth_Exp-test.csv", truth)
+    best = ceiling(root, [0, 1], tmp_path / "truth_Exp-test.csv", [1.0])
+    assert best["max_recall"] == pytest.approx(1.0) and best["points"][1.0]["precision"] == pytest.approx(1.0)
+
+
 def test_a_pooled_row_is_made_of_the_rows_of_its_counts_alone():
     from research.oracle_compare import per_count_rows
 
