@@ -21,6 +21,10 @@ offset along the camera ray.
     .venv/bin/python -m research.front_diagnostics duplicates DATASET 3,4,5,6,7,8,9 RUN.csv --run RUN.h5
     .venv/bin/python -m research.front_diagnostics ceiling DATASET 3,4,5,6,7,8,9 RUN.h5 --recalls 0.445 0.545
 
+``ranking DATASET SCENES RUN.h5 --recall R``: the same bound with the outputs taken in the order of scores
+made of what a track holds (its covariance volumes, measurement counts, recency, distance, speed) instead of
+by their credit: how much of the ceiling a rule on one such score could reach.
+
 ``ceiling DATASET SCENES RUN.h5|ESTIMATES.csv``: the highest precision any choice of outputs can reach at a
 recall, for every output a tracker run holds (each track's state at each frame, none suppressed: an output rule
 only chooses among them) or every estimate of a results file. Each output's credit is bounded by the share of
@@ -123,6 +127,78 @@ def precision_ceiling(bounds: list[tuple[tuple[int, int, int], int, float]], n_t
             "points": points}
 
 
+def precision_in_order(bounds: list[tuple[tuple[int, int, int], int, float]], n_targets: int,
+                       order: np.ndarray, recall: float) -> float | None:
+    """The precision bound when the outputs are taken in ``order`` (indices into ``bounds``) until their credit
+    bounds reach ``recall`` (an (image, object) adding at most its number of instances); None: out of reach."""
+    used: dict[tuple[int, int, int], float] = {}
+    need, total = recall * n_targets, 0.0
+    for k, i in enumerate(order, 1):
+        key, n, b = bounds[i]
+        if n:
+            total += min(b, max(0.0, n - used.get(key, 0.0)))
+            used[key] = used.get(key, 0.0) + b
+        if n_targets and total >= need:
+            return total / k
+    return None
+
+
+def _state_scores(run: Path, dataset: Path, scenes: list[int]) -> tuple[list, dict[str, np.ndarray]]:
+    """Every track state of ``run`` on ``scenes`` as an estimate (the frame's camera), and scores of them from
+    what a track holds (low first = output first)."""
+    import json
+
+    from posebop.formats.tracks import iter_scenes
+    from posebop.layout import DatasetLayout
+    from posebop.results import Estimate
+    from posecore.geometry import invert
+    from tracker.output import ellipsoid_volumes
+
+    info = json.loads((DatasetLayout(Path(dataset)).models_dir / "models_info.json").read_text())
+    diameter = {int(k): v["diameter"] / 1000.0 for k, v in info.items()}
+    ests, rows = [], []
+    for sc in iter_scenes(Path(run), scenes):
+        T_cw = {int(i): invert(T) for i, T in zip(sc.camera_im_id, sc.camera_T_wc, strict=True)}
+        for tr in sc.tracks.values():
+            measured = np.asarray(tr.measured, dtype=bool)
+            n_meas = np.cumsum(measured)
+            vt, vr = ellipsoid_volumes(np.asarray(tr.cov))
+            last = None
+            for j, im in enumerate(tr.im_id):
+                last = j if measured[j] else last
+                T_co = T_cw[int(im)] @ tr.T_wo[j]
+                ests.append(Estimate(sc.scene_id, int(im), tr.obj_id, 1.0, T_co))
+                speed = float(np.linalg.norm(tr.T_wo[j, :3, 3] - tr.T_wo[j - 1, :3, 3])) if j else np.inf
+                rows.append((vt[j], vr[j], n_meas[j], np.inf if last is None else j - last,
+                             measured[max(0, j - 9):j + 1].sum(), T_co[2, 3], speed, diameter[tr.obj_id]))
+    f = np.array(rows, dtype=float).reshape(-1, 8)
+    return ests, {
+        "translation volume (vt)": f[:, 0],
+        "rotation volume (vr)": f[:, 1],
+        "vt x vr": f[:, 0] * f[:, 1],
+        "(vt / diameter^3)^(1/3) + vr^(1/3)": np.cbrt(f[:, 0] / f[:, 7] ** 3) + np.cbrt(f[:, 1]),
+        "measurements so far (most first)": -f[:, 2],
+        "frames since the last measurement": f[:, 3],
+        "measurements in the last 10 frames (most first)": -f[:, 4],
+        "camera distance": f[:, 5],
+        "speed per frame": f[:, 6],
+    }
+
+
+def ranking(dataset: Path, scenes: list[int], run: Path, recall: float) -> dict:
+    """The precision bound at ``recall`` with a run's outputs taken by each score of what a track holds, against
+    the ceiling (taken by their credit bounds): how much of the ceiling a rule on that score could reach."""
+    from poseeval.scoring import EvalSettings, credit_bounds
+
+    ests, scores = _state_scores(run, dataset, scenes)
+    st = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scenes), workers=1)
+    bounds, n_targets = credit_bounds(Path(dataset), ests, st)
+    best = np.argsort([-b[2] for b in bounds], kind="stable")
+    return {"outputs": len(bounds), "ceiling": precision_in_order(bounds, n_targets, best, recall),
+            "scores": {name: precision_in_order(bounds, n_targets, np.argsort(s, kind="stable"), recall)
+                       for name, s in scores.items()}}
+
+
 def ceiling(dataset: Path, scenes: list[int], source: Path, recalls: list[float]) -> dict:
     """:func:`precision_ceiling` of every output of a tracker run (``source`` .h5) or every estimate of a results
     file (``source`` .csv) on ``scenes``."""
@@ -221,7 +297,20 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("scenes", help="comma-separated scene ids")
     e.add_argument("source", type=Path, help="a tracker run's .h5 (all its outputs) or a results CSV")
     e.add_argument("--recalls", type=float, nargs="+", default=[0.5], help="recalls to bound precision at")
+    r = sub.add_parser("ranking")
+    r.add_argument("dataset", type=Path)
+    r.add_argument("scenes", help="comma-separated scene ids")
+    r.add_argument("run", type=Path, help="a tracker run's .h5")
+    r.add_argument("--recall", type=float, required=True, help="the recall to bound precision at")
     args = ap.parse_args(argv)
+    if args.what == "ranking":
+        res = ranking(args.dataset, [int(x) for x in args.scenes.split(",")], args.run, args.recall)
+        fmt = lambda v: "out of reach" if v is None else f"{v:.3f}"  # noqa: E731
+        print(f"{res['outputs']} outputs; precision bound at recall {args.recall:.3f}, taken by their credit "
+              f"(the ceiling): {fmt(res['ceiling'])}")
+        for name, v in res["scores"].items():
+            print(f"  by {name}: {fmt(v)}")
+        return 0
     if args.what == "ceiling":
         res = ceiling(args.dataset, [int(x) for x in args.scenes.split(",")], args.source, args.recalls)
         print(f"{res['outputs']} outputs, {res['targets']} targets: at most recall {res['max_recall']:.3f}")

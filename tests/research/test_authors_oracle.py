@@ -189,7 +189,7 @@ def test_no_output_rule_lies_above_the_ceiling_of_its_run_and_the_truth_reaches_
     from posebop.results import Estimate, write_results
     from posebop.scene import read_scene_gt, read_scene_gt_info
     from poseeval.scoring import EvalSettings, evaluate
-    from research.front_diagnostics import ceiling
+    from research.front_diagnostics import ceiling, ranking
     from tracker.offline import run_dataset
 
     root, (csv,) = _tiny(tmp_path)
@@ -207,6 +207,11 @@ def test_no_output_rule_lies_above_the_ceiling_of_its_run_and_the_truth_reaches_
     assert per_frame["precision"] <= own["points"][per_frame["AR"]]["precision"] + 1e-9
     # one estimate per object and image mostly: the bound is the credit the evaluator gives, but for duplicates
     assert per_frame["AR"] - 1e-9 <= own["max_recall"] <= per_frame["AR"] + 0.02, (own, per_frame["AR"])
+    # taken in any order the outputs stay under the ceiling; taken by their credit they reach it
+    order = ranking(root, [0, 1], out.with_suffix(".h5"), tracked["AR"])
+    top = run["points"][tracked["AR"]]["precision"]
+    assert order["outputs"] == run["outputs"] and order["ceiling"] == pytest.approx(top, abs=0.01)
+    assert order["scores"] and all(v is None or v <= top + 1e-9 for v in order["scores"].values())
     # the true poses of every visible instance: credit 1 each, recall and precision 1
     truth = []
     for sid in (0, 1):
