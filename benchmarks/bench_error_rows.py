@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import time
 from collections import defaultdict
 from pathlib import Path
 
 import poseeval.scoring as scoring
+from posebop.layout import DatasetLayout
+from posebop.scene import read_scene_gt, read_scene_gt_info
+from posecore.cli import parse_scene_list
 from poseeval.scoring import EvalSettings, evaluate
 from poserender.alone import ModelDepthRenderer
 
@@ -36,23 +38,15 @@ def _timed(name_of, fn):
     return wrapper
 
 
-def _scenes(text: str) -> list[int]:
-    out: list[int] = []
-    for part in text.split(","):
-        a, _, b = part.partition("-")
-        out += list(range(int(a), int(b or a) + 1))
-    return out
-
-
 def distinct_estimates(dataset: Path, scenes: list[int], files: list[Path]) -> tuple[int, int]:
     """(rows with a visible GT instance of their object in their image, distinct such estimates)."""
+    lay = DatasetLayout(dataset)
     visible: dict[tuple[int, int], set[int]] = {}
     for s in scenes:
-        folder = dataset / "test" / f"{s:06d}"
-        gt, info = (json.loads((folder / n).read_text()) for n in ("scene_gt.json", "scene_gt_info.json"))
+        gt = read_scene_gt(lay.scene_file(s, "scene_gt.json"))
+        info = read_scene_gt_info(lay.scene_file(s, "scene_gt_info.json"))
         for im, insts in gt.items():
-            visible[(s, int(im))] = {g["obj_id"] for g, i in zip(insts, info[im], strict=True)
-                                     if i["visib_fract"] >= 0.05}
+            visible[(s, im)] = {g.obj_id for g, i in zip(insts, info[im], strict=True) if i.visib_fract >= 0.05}
     keys, rows = set(), 0
     for f in files:
         with open(f, newline="") as fh:
@@ -73,7 +67,7 @@ def main() -> None:
     a = p.parse_args()
     scoring.ImageEval.error_row = _timed(lambda args: args[1], scoring.ImageEval.error_row)
     ModelDepthRenderer.render_cropped = _timed(lambda args: "render", ModelDepthRenderer.render_cropped)
-    scenes = _scenes(a.scenes)
+    scenes = parse_scene_list(a.scenes)
     settings = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scenes), workers=1)
     t0 = time.process_time()
     evaluate(a.dataset, a.files, settings)
@@ -86,7 +80,7 @@ def main() -> None:
     rows = max((_CALLS[m] for m in metrics), default=0)
     print(f"error rows {rows}, all metrics {1e3 * sum(_CPU[m] for m in metrics) / max(rows, 1):.2f} ms per row; "
           f"GT renders made {scoring.process_cache().misses}")
-    count_scenes = _scenes(a.count_scenes or a.scenes)
+    count_scenes = parse_scene_list(a.count_scenes or a.scenes)
     n_rows, n_distinct = distinct_estimates(a.dataset, count_scenes, a.files)
     print(f"scenes {a.count_scenes or a.scenes}: {n_rows} rows with a visible GT of their object, "
           f"{n_distinct} distinct")

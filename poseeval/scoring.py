@@ -711,14 +711,13 @@ def credit_bounds(dataset_root: Path, estimates: Sequence[Estimate], settings: E
     (all scenes when None) in the given order, ``((scene, image, object), valid GT instances of that object
     there, bound)``, and the number of targets. In this process (no workers); the errors are the evaluator's."""
     ds = EvalDataset(Path(dataset_root), settings.split)
+    need_depth = any(metric(m).needs_depth for m in settings.metrics)
     scene_ids = ds.check(list(settings.scene_ids) if settings.scene_ids is not None else None,
-                         need_depth=any(metric(m).needs_depth for m in settings.metrics),
-                         need_targets=settings.targets == "bop19")
+                         need_depth=need_depth, need_targets=settings.targets == "bop19")
     cache = process_cache()
     models = cache.models(ds)
     cam = ds.camera()
-    ren_key, ren = cache.renderer(ds, cam.width, cam.height) if any(
-        metric(m).needs_depth for m in settings.metrics) else ((), None)
+    ren_key, ren = cache.renderer(ds, cam.width, cam.height) if need_depth else ((), None)
     ths = {m: metric_thresholds(m) for m in settings.metrics}
     targets = ds.targets(settings.targets, scene_ids, settings.visib_min)
     by_image: dict[tuple[int, int], list[int]] = {}

@@ -146,16 +146,15 @@ def precision_in_order(bounds: list[tuple[tuple[int, int, int], int, float]], n_
 def _state_scores(run: Path, dataset: Path, scenes: list[int]) -> tuple[list, dict[str, np.ndarray]]:
     """Every track state of ``run`` on ``scenes`` as an estimate (the frame's camera), and scores of them from
     what a track holds (low first = output first)."""
-    import json
-
     from posebop.formats.tracks import iter_scenes
     from posebop.layout import DatasetLayout
+    from posebop.models import read_models_info
     from posebop.results import Estimate
     from posecore.geometry import invert
     from tracker.output import ellipsoid_volumes
 
-    info = json.loads((DatasetLayout(Path(dataset)).models_dir / "models_info.json").read_text())
-    diameter = {int(k): v["diameter"] / 1000.0 for k, v in info.items()}
+    infos = read_models_info(DatasetLayout(Path(dataset)).models_dir / "models_info.json")
+    diameter = {i: m.diameter for i, m in infos.items()}  # m
     ests, rows = [], []
     for sc in iter_scenes(Path(run), scenes):
         T_cw = {int(i): invert(T) for i, T in zip(sc.camera_im_id, sc.camera_T_wc, strict=True)}
