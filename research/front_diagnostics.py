@@ -20,10 +20,30 @@ offset along the camera ray.
     .venv/bin/python -m research.front_diagnostics credit DATASET 3,4,5,6,7,8,9 A.csv B.csv
     .venv/bin/python -m research.front_diagnostics duplicates DATASET 3,4,5,6,7,8,9 RUN.csv --run RUN.h5
     .venv/bin/python -m research.front_diagnostics ceiling DATASET 3,4,5,6,7,8,9 RUN.h5 --recalls 0.445 0.545
+    .venv/bin/python -m research.front_diagnostics rivals DATASET 3,4,5,6,7,8,9 RUN.h5 ESTIMATES.csv
+    .venv/bin/python -m research.front_diagnostics lookahead DATASET 0,1,2 ESTIMATES.csv --preset P --lags 0 5 29
 
-``ranking DATASET SCENES RUN.h5 --recall R``: the same bound with the outputs taken in the order of scores
-made of what a track holds (its covariance volumes, measurement counts, recency, distance, speed) instead of
-by their credit: how much of the ceiling a rule on one such score could reach.
+``ranking DATASET SCENES RUN.h5 --recall R [--estimates ESTIMATES.csv]``: the same bound with the outputs taken
+in the order of scores made of what a track holds (its covariance volumes, measurement counts, recency,
+distance, speed) instead of by their credit: how much of the ceiling a rule on one such score could reach; with
+the run's input estimates also scores from the measurements each track took (their pixels, the credit the
+covariance model predicts from them, the state's residuals to them).
+
+``rivals DATASET SCENES RUN.h5 ESTIMATES.csv``: the outputs of a run that are wrong (no MSSD credit at any
+threshold while a valid instance of their object is in the image) and why the tracker chose them: whether the run
+held a state of that object in that image with MSSD credit that it did not output, and what that state lacked
+(confidence, or it lost the same-label rule to the wrong one's measurement count or score); per (scene, object)
+the wrong outputs and the share of the per-frame estimates (ESTIMATES.csv, the run's input) with no MSSD credit;
+and the MSSD precision a perfect choice among the run's own states of those images would add. With the CSV's
+sidecar (its pixel counts) it also tries the one other signal the real estimator's behaviour offers (its wrong
+outputs fall on objects that show few pixels): each state's mean pixel count over its measurements so far (each
+measured frame's nearest same-object estimate), and counts where preferring the state with more pixels would
+turn a wrong output into a credited one, and where it would turn a credited output into a wrong one.
+
+``lookahead DATASET SCENES ESTIMATES.csv --preset P --lags 0 5 29``: how much more accurate the outputs get
+when each measured state is taken as the smoother estimates it ``lag`` frames later (later measurements
+included; the tracker's horizon bounds how far) instead of when it was new. The same outputs (the tracker's
+causal rule decides which), only their poses differ; AR and precision per lag. Lag 0 is `tracker run`'s output.
 
 ``ceiling DATASET SCENES RUN.h5|ESTIMATES.csv``: the highest precision any choice of outputs can reach at a
 recall, for every output a tracker run holds (each track's state at each frame, none suppressed: an output rule
@@ -143,9 +163,35 @@ def precision_in_order(bounds: list[tuple[tuple[int, int, int], int, float]], n_
     return None
 
 
-def _state_scores(run: Path, dataset: Path, scenes: list[int]) -> tuple[list, dict[str, np.ndarray]]:
+def _estimates_by_image(estimates: Path) -> tuple[dict[tuple[int, int, int], list[tuple[np.ndarray, float]]], bool]:
+    """(scene, image, object) -> [(T_co, visible pixels or NaN)] of a results CSV (pixels from its sidecar, when
+    it has one), and whether it had one."""
+    from posebop.formats.sidecar import read_sidecar, sidecar_path
+    from posebop.results import read_results
+
+    rows = read_results(Path(estimates))[0]
+    side = sidecar_path(estimates)
+    n_px = read_sidecar(side, len(rows)).n_px if side.exists() else None
+    out: dict[tuple[int, int, int], list[tuple[np.ndarray, float]]] = {}
+    for r, e in enumerate(rows):
+        out.setdefault((e.scene_id, e.im_id, e.obj_id), []).append(
+            (np.asarray(e.T_co, dtype=float), np.nan if n_px is None else float(n_px[r])))
+    return out, n_px is not None
+
+
+def _nearest(candidates: list[tuple[np.ndarray, float]], T_co: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """The candidate (T_co, pixels) whose centre is nearest ``T_co``'s: the estimate a measured state took (the
+    run does not store which; the nearest of its object's estimates in that image)."""
+    if not candidates:
+        return None
+    return min(candidates, key=lambda c: float(np.linalg.norm(c[0][:3, 3] - T_co[:3, 3])))
+
+
+def _state_scores(run: Path, dataset: Path, scenes: list[int], estimates: Path | None = None
+                  ) -> tuple[list, dict[str, np.ndarray]]:
     """Every track state of ``run`` on ``scenes`` as an estimate (the frame's camera), and scores of them from
-    what a track holds (low first = output first)."""
+    what a track holds (low first = output first); with ``estimates`` (the run's input CSV) also scores from
+    the measurements each state took (see :func:`_measurement_scores`)."""
     from posebop.formats.tracks import iter_scenes
     from posebop.layout import DatasetLayout
     from posebop.models import read_models_info
@@ -155,7 +201,8 @@ def _state_scores(run: Path, dataset: Path, scenes: list[int]) -> tuple[list, di
 
     infos = read_models_info(DatasetLayout(Path(dataset)).models_dir / "models_info.json")
     diameter = {i: m.diameter for i, m in infos.items()}  # m
-    ests, rows = [], []
+    frame_px = _estimates_by_image(estimates)[0] if estimates is not None else {}
+    ests, rows, taken = [], [], []
     for sc in iter_scenes(Path(run), scenes):
         T_cw = {int(i): invert(T) for i, T in zip(sc.camera_im_id, sc.camera_T_wc, strict=True)}
         for tr in sc.tracks.values():
@@ -167,10 +214,14 @@ def _state_scores(run: Path, dataset: Path, scenes: list[int]) -> tuple[list, di
                 last = j if measured[j] else last
                 T_co = T_cw[int(im)] @ tr.T_wo[j]
                 ests.append(Estimate(sc.scene_id, int(im), tr.obj_id, 1.0, T_co))
+                if estimates is not None:
+                    near = _nearest(frame_px.get((sc.scene_id, int(im), tr.obj_id), []), T_co) if measured[j] else None
+                    taken.append((tr.track_id, sc.scene_id, T_co, near))
                 speed = float(np.linalg.norm(tr.T_wo[j, :3, 3] - tr.T_wo[j - 1, :3, 3])) if j else np.inf
                 rows.append((vt[j], vr[j], n_meas[j], np.inf if last is None else j - last,
                              measured[max(0, j - 9):j + 1].sum(), T_co[2, 3], speed, diameter[tr.obj_id]))
     f = np.array(rows, dtype=float).reshape(-1, 8)
+    extra = _measurement_scores(taken, f[:, 1], f[:, 7], dataset) if estimates is not None else {}
     return ests, {
         "translation volume (vt)": f[:, 0],
         "rotation volume (vr)": f[:, 1],
@@ -181,15 +232,64 @@ def _state_scores(run: Path, dataset: Path, scenes: list[int]) -> tuple[list, di
         "measurements in the last 10 frames (most first)": -f[:, 4],
         "camera distance": f[:, 5],
         "speed per frame": f[:, 6],
+    } | extra
+
+
+def _measurement_scores(taken: list, vol_r: np.ndarray, diameter: np.ndarray, dataset: Path
+                        ) -> dict[str, np.ndarray]:
+    """Scores of each state (in ``taken``'s order: (track, scene, T_co, the estimate it took or None)) from the
+    measurements its track took so far: the last one's pixels; the credit the paper's covariance model
+    (tracker.config.CovarianceConfig's fit) predicts at the mean pixels of the last 10 (MSSD and VSD from the
+    error over the diameter, MSPD from its projection, each threshold passed with a Rayleigh probability); the
+    mean translation (over the diameter) and rotation residual of the state to its last 5; and each combined
+    with the rotation volume ``vol_r``."""
+    import json
+
+    from posebop.layout import DatasetLayout
+    from posecore.geometry import relative_rotation_angle
+    from tracker.config import CovarianceConfig
+
+    cam = json.loads(DatasetLayout(Path(dataset)).camera_json.read_text())
+    cm = CovarianceConfig()
+    last_px, mean_px, res_t, res_r = (np.full(len(taken), np.nan) for _ in range(4))
+    history: dict[tuple[int, int], list[tuple[float, float, float]]] = {}  # (scene, track) -> (px, dt, dr)
+    for i, (tid, sid, T_co, near) in enumerate(taken):
+        h = history.setdefault((sid, tid), [])
+        if near is not None:
+            h.append((near[1], float(np.linalg.norm(near[0][:3, 3] - T_co[:3, 3])),
+                      float(np.degrees(relative_rotation_angle(near[0][:3, :3], T_co[:3, :3])))))
+        if h:
+            last_px[i] = h[-1][0]
+            mean_px[i] = np.mean([x[0] for x in h[-10:]])
+            res_t[i] = np.mean([x[1] for x in h[-5:]]) / diameter[i]
+            res_r[i] = np.mean([x[2] for x in h[-5:]])
+    z = np.array([t[2][2, 3] for t in taken])
+    px = np.nan_to_num(mean_px, nan=0.0)
+    s_xy, s_z, s_r = (a * np.exp(-b * px) for a, b in ((cm.xy_a, cm.xy_b), (cm.z_a, cm.z_b), (cm.rot_a, cm.rot_b)))
+    e_3d = np.sqrt(2 * s_xy**2 + s_z**2) + s_r * diameter / 2  # m
+    e_px = cam["fx"] / np.maximum(z, 0.05) * (np.sqrt(2) * s_xy + s_r * diameter / 2)
+    passed = lambda th, e: 1.0 - np.exp(-0.5 * (th / np.maximum(e, 1e-12)) ** 2)  # noqa: E731
+    c_3d = np.mean([passed(k * diameter, e_3d) for k in np.arange(1, 11) * 0.05], axis=0)
+    c_px = np.mean([passed(k, e_px) for k in np.arange(5, 51, 5)], axis=0)
+    predicted = (2 * c_3d + c_px) / 3
+    inf = lambda a: np.where(np.isnan(a), np.inf, a)  # noqa: E731
+    return {
+        "pixels of the last measurement (most first)": -np.nan_to_num(last_px, nan=-np.inf),
+        "predicted credit at the last 10 measurements' pixels (most first)": -predicted,
+        "rotation volume x (1 - predicted credit)": vol_r * (1.0 + 1e-4 - predicted),
+        "residual to the last 5 measurements, translation / diameter": inf(res_t),
+        "residual to the last 5 measurements, rotation": inf(res_r),
+        "rotation volume x (1 + rotation residual / 5 deg)": vol_r * (1.0 + inf(res_r) / 5.0),
     }
 
 
-def ranking(dataset: Path, scenes: list[int], run: Path, recall: float) -> dict:
-    """The precision bound at ``recall`` with a run's outputs taken by each score of what a track holds, against
-    the ceiling (taken by their credit bounds): how much of the ceiling a rule on that score could reach."""
+def ranking(dataset: Path, scenes: list[int], run: Path, recall: float, estimates: Path | None = None) -> dict:
+    """The precision bound at ``recall`` with a run's outputs taken by each score of what a track holds (and,
+    with ``estimates``, the run's input CSV, of the measurements it took), against the ceiling (taken by their
+    credit bounds): how much of the ceiling a rule on that score could reach."""
     from poseeval.scoring import EvalSettings, credit_bounds
 
-    ests, scores = _state_scores(run, dataset, scenes)
+    ests, scores = _state_scores(run, dataset, scenes, estimates)
     st = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scenes), workers=1)
     bounds, n_targets = credit_bounds(Path(dataset), ests, st)
     best = np.argsort([-b[2] for b in bounds], kind="stable")
@@ -217,6 +317,139 @@ def ceiling(dataset: Path, scenes: list[int], source: Path, recalls: list[float]
     st = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scenes), workers=1)
     bounds, n_targets = credit_bounds(Path(dataset), ests, st)
     return precision_ceiling(bounds, n_targets, recalls)
+
+
+def rivals(dataset: Path, scenes: list[int], run: Path, estimates: Path) -> dict:
+    """The run's wrong outputs (valid states with no MSSD credit while their object has a valid instance in the
+    image) by why they were output (see the module docstring); per (scene, object) their count and the per-frame
+    estimates' wrong share there; ``mssd_gain``: the MSSD precision that taking, for each wrong output, the run's
+    best credited state of that object in that image instead would add (an upper bound)."""
+    from posebop.formats.tracks import iter_scenes
+    from posebop.results import Estimate, read_results
+    from posecore.geometry import invert, relative_rotation_angle
+    from poseeval.scoring import EvalSettings, credit_bounds
+
+    frame_px, has_px = _estimates_by_image(estimates)
+    ests, states = [], []  # states: (valid, confident, measurements so far, score, mean pixels of those)
+    for sc in iter_scenes(Path(run), scenes):
+        T_cw = {int(i): invert(T) for i, T in zip(sc.camera_im_id, sc.camera_T_wc, strict=True)}
+        for tr in sc.tracks.values():
+            n_meas = np.cumsum(np.asarray(tr.measured, dtype=bool))
+            px_sum, px_n = 0.0, 0
+            for j, im in enumerate(tr.im_id):
+                T_co = T_cw[int(im)] @ tr.T_wo[j]
+                near = _nearest(frame_px.get((sc.scene_id, int(im), tr.obj_id), []), T_co) if tr.measured[j] else None
+                if near is not None:
+                    px_sum += near[1]
+                    px_n += 1
+                ests.append(Estimate(sc.scene_id, int(im), tr.obj_id, 1.0, T_co))
+                states.append((bool(tr.valid[j]), bool(tr.confident[j]), int(n_meas[j]), float(tr.score[j]),
+                               px_sum / px_n if px_n else np.nan))
+    per_frame = [e for e in read_results(Path(estimates))[0] if e.scene_id in set(scenes)]
+    st = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scenes), workers=1, metrics=("mssd",))
+    bounds, _ = credit_bounds(Path(dataset), ests + per_frame, st)
+    run_b, frame_b = bounds[:len(ests)], bounds[len(ests):]
+    frame_right = {key for key, _, b in frame_b if b > 0.0}  # (scene, image, object) with a credited estimate
+    by_key: dict[tuple[int, int, int], list[int]] = {}
+    for i, (key, _, _) in enumerate(run_b):
+        by_key.setdefault(key, []).append(i)
+    kinds: Counter = Counter()
+    where: Counter = Counter()
+    pixels: Counter = Counter()
+    apart: list[float] = []  # deg, each wrong output to the best credited state left out
+    gain = 0.0
+    n_out = sum(s[0] for s in states)
+    for i, ((key, n_inst, b), (valid, _, n_meas, score, px)) in enumerate(zip(run_b, states, strict=True)):
+        if not valid or n_inst == 0:
+            continue
+        # the confident states of that object there left out, the other way round from this output
+        others = [k for k in by_key[key] if k != i and not states[k][0] and states[k][1]
+                  and (run_b[k][2] > 0.0) == (b == 0.0)]
+        if others and has_px:
+            side_of = "wrong" if b == 0.0 else "credited"
+            pixels[f"{side_of} outputs with a confident {'credited' if b == 0.0 else 'wrong'} state left out"] += 1
+            pixels[f"{side_of} outputs: that state with more pixels"] += int(max(states[k][4] for k in others) > px)
+        if b > 0.0:
+            continue
+        where[key[0], key[2]] += 1
+        right = [k for k in by_key[key] if k != i and run_b[k][2] > 0.0 and not states[k][0]]
+        if not right:
+            kinds["no state of it there with credit that was not output" + (
+                ", but a per-frame estimate with credit" if key in frame_right else "")] += 1
+            continue
+        k = max(right, key=lambda k: run_b[k][2])
+        gain += run_b[k][2]
+        apart.append(float(np.degrees(relative_rotation_angle(ests[k].T_co[:3, :3], ests[i].T_co[:3, :3]))))
+        if not states[k][1]:
+            kinds["a credited state there, not confident"] += 1
+        elif states[k][2] < n_meas:
+            kinds["a credited state there, confident, with fewer measurements"] += 1
+        elif states[k][3] < score:
+            kinds["a credited state there, confident, with as many measurements or more but a lower score"] += 1
+        else:
+            kinds["a credited state there, confident, with as many measurements and as high a score"] += 1
+    wrong_frame: dict[tuple[int, int], list[int]] = {}
+    for (key, n_inst, b) in frame_b:
+        if n_inst:
+            wrong_frame.setdefault((key[0], key[2]), []).append(int(b == 0.0))
+    objects = [{"scene_id": sid, "obj_id": obj, "wrong_outputs": n,
+                "per_frame_estimates": len(wrong_frame.get((sid, obj), [])),
+                "per_frame_wrong_share": float(np.mean(wrong_frame[sid, obj])) if wrong_frame.get((sid, obj)) else None}
+               for (sid, obj), n in where.most_common()]
+    return {"outputs": n_out, "wrong": sum(where.values()), "kinds": dict(kinds.most_common()),
+            "objects": objects, "mssd_gain": gain / n_out if n_out else 0.0, "pixels": dict(pixels),
+            "rotation_apart_deg": apart}
+
+
+def lookahead_estimates(dataset: Path, scenes: list[int], estimates: Path, config, lags: list[int]
+                        ) -> dict[int, list]:
+    """Per lag, the tracker's valid outputs (``config``, a TrackerConfig) with each measured state's pose as
+    the smoother holds it ``lag`` frames later (or when it last held it, if the state left the horizon or the
+    track ended before); outputs at frames without a measurement keep their extrapolated pose."""
+    from posebop.layout import DatasetLayout
+    from posebop.models import read_models_info
+    from posebop.results import Estimate
+    from posecore.geometry import invert
+    from tracker.measurements import read_measurements
+    from tracker.tracker import Tracker
+
+    infos = read_models_info(DatasetLayout(Path(dataset)).models_dir / "models_info.json")
+    frames_by_scene, _ = read_measurements(Path(dataset), Path(estimates), scene_ids=scenes)
+    top = max(lags)
+    out: dict[int, list] = {lag: [] for lag in lags}
+    for sid, frames in frames_by_scene.items():
+        tracker = Tracker(config, infos)
+        frame_of = {fr.t: i for i, fr in enumerate(frames)}
+        later: dict[tuple[int, float], dict[int, np.ndarray]] = {}  # (track, state time) -> lag -> T_wo
+        outputs = []
+        for i, fr in enumerate(frames):
+            tracker.update(fr.t, fr.T_wc, fr.detections)
+            for tid, states in tracker.window_poses().items():
+                for t, T_wo in states:
+                    lag = i - frame_of.get(t, i)
+                    if lag <= top:
+                        later.setdefault((tid, t), {})[lag] = T_wo
+            T_cw = invert(fr.T_wc)
+            outputs += [(fr, T_cw, s) for s in tracker.predict(fr.t) if s.valid]
+        for fr, T_cw, s in outputs:
+            held = later.get((s.track_id, s.t)) if s.t_last == s.t else None
+            for lag in lags:
+                T_wo = s.T_wo
+                if held:
+                    T_wo = held[max(k for k in held if k <= lag)]
+                out[lag].append(Estimate(sid, fr.im_id, s.obj_id, s.score, T_cw @ T_wo, 0.0))
+    return out
+
+
+def lookahead(dataset: Path, scenes: list[int], estimates: Path, config, lags: list[int]) -> list[dict]:
+    """AR and precision of :func:`lookahead_estimates` per lag (scored together, in this process)."""
+    from poseeval.scoring import EvalSettings, evaluate
+
+    ests = lookahead_estimates(dataset, scenes, estimates, config, lags)
+    st = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scenes), workers=1)
+    res = evaluate(Path(dataset), [(f"lag{lag}", ests[lag]) for lag in lags], st)
+    return [{"lag": lag, "outputs": len(ests[lag]), "AR": r.summary()["AR"], "precision": r.summary()["precision"]}
+            for lag, r in zip(lags, res, strict=True)]
 
 
 def duplicates(dataset: Path, scenes: list[int], csv: Path, near: float = 0.02) -> tuple[Counter, list]:
@@ -301,9 +534,54 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("scenes", help="comma-separated scene ids")
     r.add_argument("run", type=Path, help="a tracker run's .h5")
     r.add_argument("--recall", type=float, required=True, help="the recall to bound precision at")
+    r.add_argument("--estimates", type=Path, default=None,
+                   help="the run's input CSV (with its sidecar): also scores from the measurements taken")
+    v = sub.add_parser("rivals")
+    v.add_argument("dataset", type=Path)
+    v.add_argument("scenes", help="comma-separated scene ids")
+    v.add_argument("run", type=Path, help="a tracker run's .h5")
+    v.add_argument("estimates", type=Path, help="the per-frame estimates the run took (results CSV)")
+    v.add_argument("--top", type=int, default=8, help="(scene, object) pairs to list (default 8)")
+    la = sub.add_parser("lookahead")
+    la.add_argument("dataset", type=Path)
+    la.add_argument("scenes", help="comma-separated scene ids")
+    la.add_argument("estimates", type=Path, help="the per-frame estimates to track (results CSV)")
+    la.add_argument("--preset", required=True, help="the tracker preset (tracker presets lists them)")
+    la.add_argument("--lags", type=int, nargs="+", default=[0, 5, 29], help="frames of look-ahead")
     args = ap.parse_args(argv)
+    if args.what == "lookahead":
+        from tracker.config import load_preset
+
+        if min(args.lags) < 0:
+            ap.error("--lags: frames of look-ahead are 0 or more")
+        rows = lookahead(args.dataset, [int(x) for x in args.scenes.split(",")], args.estimates,
+                         load_preset(args.preset), sorted(set(args.lags)))
+        print("| look-ahead (frames) | outputs | recall (AR) | precision |\n|---|---|---|---|")
+        for r in rows:
+            print(f"| {r['lag']} | {r['outputs']} | {r['AR']:.4f} | {r['precision']:.4f} |")
+        return 0
+    if args.what == "rivals":
+        res = rivals(args.dataset, [int(x) for x in args.scenes.split(",")], args.run, args.estimates)
+        print(f"{res['outputs']} outputs, {res['wrong']} wrong (no MSSD credit, a valid instance of their object in "
+              f"the image: {res['wrong'] / max(res['outputs'], 1):.3f})")
+        for k, n in res["kinds"].items():
+            print(f"{n:6d}  {k}")
+        print(f"a perfect choice among the run's states would add at most {res['mssd_gain']:.3f} MSSD precision")
+        if res["rotation_apart_deg"]:
+            q = np.percentile(res["rotation_apart_deg"], [10, 50, 90])
+            print(f"rotation between a wrong output and that state: 10/50/90 % {q[0]:.0f} / {q[1]:.0f} / "
+                  f"{q[2]:.0f} deg")
+        if res["pixels"]:
+            print("preferring the state whose measurements showed more pixels (mean over its measurements):")
+            for k, n in sorted(res["pixels"].items()):
+                print(f"{n:6d}  {k}")
+        for o in res["objects"][:args.top]:
+            share = "-" if o["per_frame_wrong_share"] is None else f"{o['per_frame_wrong_share']:.2f}"
+            print(f"scene {o['scene_id']} object {o['obj_id']}: {o['wrong_outputs']} wrong outputs; per-frame "
+                  f"estimates {o['per_frame_estimates']}, wrong share {share}")
+        return 0
     if args.what == "ranking":
-        res = ranking(args.dataset, [int(x) for x in args.scenes.split(",")], args.run, args.recall)
+        res = ranking(args.dataset, [int(x) for x in args.scenes.split(",")], args.run, args.recall, args.estimates)
         fmt = lambda v: "out of reach" if v is None else f"{v:.3f}"  # noqa: E731
         print(f"{res['outputs']} outputs; precision bound at recall {args.recall:.3f}, taken by their credit "
               f"(the ceiling): {fmt(res['ceiling'])}")

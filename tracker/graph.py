@@ -165,6 +165,7 @@ class SmootherGraph(_Base):
             self.isam = self._new_isam()
             self.k = 0
             self.window: deque[int] = deque([0])
+            self._times: deque[float] = deque([float(t)])  # each window state's time (s)
             graph = gtsam.NonlinearFactorGraph()
             values = gtsam.Values()
             graph.add(gtsam.PriorFactorPose3(X(0), gtsam.Pose3(T_wo), _gaussian(cov)))
@@ -248,6 +249,7 @@ class SmootherGraph(_Base):
         """Marginalise the oldest state into a linear prior on the next one (iSAM2 marginalizeLeaves). Should
         it not be a leaf (not expected with the time-ordered elimination), restart from the newest marginal."""
         leaves = gtsam.KeyList()
+        self._times.popleft()
         for key in self._keys(self.window.popleft()):
             leaves.push_back(key)
         try:
@@ -294,7 +296,18 @@ class SmootherGraph(_Base):
             raise GraphError(str(exc)) from exc
         self.k = k
         self.window.append(k)
+        self._times.append(float(t))
         return graph, values, (k + self.phase) % self._relin_skip == 0, keys
+
+    def window_poses(self) -> list[tuple[float, np.ndarray]]:
+        """(time s, smoothed pose T_wo 4x4) of every state in the window, oldest first: each state's estimate
+        given every measurement so far, later ones included (what a smoother with look-ahead would output)."""
+        isam = self.isam
+        try:
+            return [(t, isam.calculateEstimatePose3(self._keys(j)[0]).matrix())
+                    for j, t in zip(self.window, self._times, strict=True)]
+        except (RuntimeError, ValueError) as exc:
+            raise GraphError(str(exc)) from exc
 
 
 def add_many(graphs: Sequence[SmootherGraph | WindowGraph], t: float, T_wo: Sequence[np.ndarray],
@@ -386,6 +399,10 @@ class WindowGraph(_Base):
         self.values = result
         self.n_states += 1
         self.estimate = GraphEstimate(t, T, np.asarray(cov), _motion_state(self.model, derivs, blocks))
+
+    def window_poses(self) -> list[tuple[float, np.ndarray]]:
+        """(time s, pose T_wo 4x4) of every state in the window, oldest first, from the last solve."""
+        return [(float(t), self.values.atPose3(X(k)).matrix()) for k, t, _, _ in self.states]
 
     def add(self, t: float, T_wo: np.ndarray, cov: np.ndarray) -> GraphEstimate:
         """Add a measurement ``T_wo`` (4x4) with covariance ``cov`` (6x6, object frame) at time ``t`` (s)."""

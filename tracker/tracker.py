@@ -427,6 +427,14 @@ class Tracker:
             self._viewpoint)
 
     # ----------------------------------------------------------------- predict
+    def window_poses(self) -> dict[int, list[tuple[float, np.ndarray]]]:
+        """track id -> (time s, pose T_wo 4x4) of each state on the track's horizon, oldest first: the states of
+        past measurements as the smoother now estimates them, later measurements included. ``predict`` gives
+        the newest state only; this is what an offline pass with look-ahead would output for the earlier ones.
+        Empty for per-frame passthrough (it keeps no states)."""
+        with self._update_lock:
+            return {tid: tr.graph.window_poses() for tid, tr in self._tracks.items()}
+
     def predict(self, t: float) -> list[TrackState]:
         """Every live track extrapolated to time ``t`` (s) with its motion model: pose, covariance (grown for
         the time since its last measurement), confidence, validity after suppression and score. Times before a

@@ -208,10 +208,13 @@ def test_no_output_rule_lies_above_the_ceiling_of_its_run_and_the_truth_reaches_
     # one estimate per object and image mostly: the bound is the credit the evaluator gives, but for duplicates
     assert per_frame["AR"] - 1e-9 <= own["max_recall"] <= per_frame["AR"] + 0.02, (own, per_frame["AR"])
     # taken in any order the outputs stay under the ceiling; taken by their credit they reach it
-    order = ranking(root, [0, 1], out.with_suffix(".h5"), tracked["AR"])
+    order = ranking(root, [0, 1], out.with_suffix(".h5"), tracked["AR"], csv)
     top = run["points"][tracked["AR"]]["precision"]
     assert order["outputs"] == run["outputs"] and order["ceiling"] == pytest.approx(top, abs=0.01)
     assert order["scores"] and all(v is None or v <= top + 1e-9 for v in order["scores"].values())
+    # the scores from the measurements the tracks took are among them (the input CSV given)
+    assert {"pixels of the last measurement (most first)", "rotation volume x (1 + rotation residual / 5 deg)"} <= set(
+        order["scores"])
     # the true poses of every visible instance: credit 1 each, recall and precision 1
     truth = []
     for sid in (0, 1):
@@ -237,3 +240,74 @@ def test_a_pooled_row_is_made_of_the_rows_of_its_counts_alone():
     plain = {"tracker": "project", "preset": "p", "output": {"min_meas": [0, 5]}}
     assert per_count_rows(plain)[0] == (0, {"tracker": "project", "preset": "p"})
     assert per_count_rows({"tracker": "authors"}) == [(0, {"tracker": "authors"})]
+
+
+def test_rivals_count_every_wrong_output_and_find_an_object_the_estimator_always_flips(tmp_path):
+    import shutil
+    from dataclasses import replace
+
+    from posebop.formats.sidecar import sidecar_path
+    from posebop.models import read_models_info
+    from posebop.results import read_results, write_results
+    from research.front_diagnostics import rivals
+    from tracker.offline import run_dataset
+
+    root, (csv,) = _tiny(tmp_path)
+    rows = read_results(csv)[0]
+    obj = rows[0].obj_id
+    info = read_models_info(root / "models" / "models_info.json")[obj]
+    # half a turn about the object's shortest axis: a box seen from the front looks alike, every model point but
+    # those on that axis moves, the farthest by more than any MSSD threshold (at most half the diameter)
+    flip = np.eye(4)
+    flip[:3, :3] = -np.eye(3)
+    axis = int(np.argmin(info.bbox_size))
+    flip[axis, axis] = 1.0
+    flipped = tmp_path / "flipped_Exp-test.csv"
+    write_results(flipped, [replace(e, T_co=np.asarray(e.T_co) @ flip) if e.obj_id == obj else e for e in rows])
+    shutil.copy(sidecar_path(csv), sidecar_path(flipped))
+    got = {}
+    for name, source in (("measured", csv), ("flipped", flipped)):
+        out = tmp_path / f"run-{name}_Exp-test.csv"
+        run_dataset(root, source, load_preset("const-pose-recall"), out)
+        got[name] = rivals(root, [0, 1], out.with_suffix(".h5"), source)
+    for res in got.values():
+        # every wrong output is counted once by why it was output and once by its (scene, object)
+        assert sum(res["kinds"].values()) == res["wrong"] == sum(o["wrong_outputs"] for o in res["objects"])
+        assert 0 <= res["wrong"] <= res["outputs"] and 0.0 <= res["mssd_gain"] <= 1.0
+        for side in ("wrong", "credited"):  # of the outputs with a rival the other way round, some had more pixels
+            assert 0 <= res["pixels"].get(f"{side} outputs: that state with more pixels", 0) <= res["pixels"].get(
+                f"{side} outputs with a confident {'credited' if side == 'wrong' else 'wrong'} state left out", 0)
+    mine = [o for o in got["flipped"]["objects"] if o["obj_id"] == obj]
+    # the estimator is wrong on every estimate of that object, and so is every output of it: no credited state
+    # of it was there to choose instead
+    assert mine and all(o["per_frame_wrong_share"] == 1.0 for o in mine)
+    before = sum(o["wrong_outputs"] for o in got["measured"]["objects"] if o["obj_id"] == obj)
+    assert sum(o["wrong_outputs"] for o in mine) > before
+    assert got["flipped"]["kinds"]["no state of it there with credit that was not output"] >= sum(
+        o["wrong_outputs"] for o in mine)
+
+
+def test_lookahead_at_lag_zero_is_the_trackers_output_and_later_lags_move_only_measured_states(tmp_path):
+    from posebop.results import read_results
+    from poseeval.scoring import EvalSettings, evaluate
+    from research.front_diagnostics import lookahead, lookahead_estimates
+    from tracker.offline import run_dataset
+
+    root, (csv,) = _tiny(tmp_path)
+    cfg = load_preset("const-pose-recall")
+    run_dataset(root, csv, cfg, tmp_path / "cp_Exp-test.csv")
+    ran = read_results(tmp_path / "cp_Exp-test.csv")[0]
+    ests = lookahead_estimates(root, [0, 1], csv, cfg, [0, 3])
+    assert len(ests[0]) == len(ests[3]) == len(ran) > 0
+    for a, b, c in zip(ran, ests[0], ests[3], strict=True):
+        assert (a.scene_id, a.im_id, a.obj_id, a.score) == (b.scene_id, b.im_id, b.obj_id, b.score) == (
+            c.scene_id, c.im_id, c.obj_id, c.score)
+        np.testing.assert_allclose(b.T_co, a.T_co, atol=1e-6)  # the CSV's rounding
+    # the smoother moves states it saw again with later measurements
+    assert any(not np.allclose(b.T_co, c.T_co) for b, c in zip(ests[0], ests[3], strict=True))
+    rows = lookahead(root, [0, 1], csv, cfg, [0, 3])
+    st = EvalSettings(visib_min=0.05, targets="all", scene_ids=(0, 1), workers=1)
+    (own,) = (r.summary() for r in evaluate(root, [tmp_path / "cp_Exp-test.csv"], st))
+    assert [r["lag"] for r in rows] == [0, 3]
+    assert rows[0]["AR"] == pytest.approx(own["AR"], abs=1e-3) and rows[0]["precision"] == pytest.approx(
+        own["precision"], abs=1e-3)

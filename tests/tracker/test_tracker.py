@@ -195,3 +195,30 @@ def test_predict_from_another_thread_while_updating():
     a[0].cov[0, 0] = 5.0
     b = tr.predict(2.0)
     assert b[0].T_wo[0, 0] != 5.0 and b[0].cov[0, 0] != 5.0
+
+
+@pytest.mark.parametrize("preset", ["const-pose-recall", "short-horizon"])
+def test_window_poses_hold_every_state_on_the_horizon_and_later_measurements_improve_the_early_ones(preset):
+    # short-horizon forgets what leaves its 3 states (no marginal kept): the states only, no improvement asked
+    smoothed = filtered = 0.0
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        tr = Tracker(load_preset(preset), RADIUS)
+        horizon = tr.config.graph.horizon
+        T_wo = pose((0.05, -0.03, 0.6), (0.2, 0.1, -0.3))
+        when_new = {}
+        for k in range(horizon + 2):
+            tr.update(k / FPS, np.eye(4), [det(1, noisy(T_wo, 40000.0, rng), 40000.0)])
+            (s,) = tr.predict(k / FPS)
+            when_new[k / FPS] = s.T_wo
+        ((_, states),) = tr.window_poses().items()
+        times = [t for t, _ in states]
+        # one state per measurement, the newest `horizon` of them, oldest first; the newest is predict's pose
+        assert times == [k / FPS for k in range(2, horizon + 2)]
+        np.testing.assert_allclose(states[-1][1], when_new[times[-1]], atol=1e-9)
+        smoothed += sum(np.linalg.norm(T[:3, 3] - T_wo[:3, 3]) for _, T in states[:5])
+        filtered += sum(np.linalg.norm(when_new[t][:3, 3] - T_wo[:3, 3]) for t in times[:5])
+    if tr.config.graph.marginalize:
+        # a static object: the early states (3-7 measurements when new), seen again with every later one, are
+        # nearer the truth than they were when new (pooled over the seeds: 0.28-0.57 in blocks of 10 seeds)
+        assert smoothed < 0.75 * filtered
