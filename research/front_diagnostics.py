@@ -507,61 +507,77 @@ def _duplicate_tracks(run: Path, dups: list) -> dict:
     return {"n_meas": n_meas, "distance": dist, "along_ray": along}
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def build_parser() -> argparse.ArgumentParser:
+    from posecore.cli import ArgumentParser, add_common_options, parse_scene_list
+
+    ap = ArgumentParser(prog="python -m research.front_diagnostics", description=__doc__,
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="what", required=True)
+    scenes_help = "scene ids: 0,1,2 or 3-9"
     b = sub.add_parser("births")
     b.add_argument("run", type=Path)
     b.add_argument("--gate-t", type=float, default=0.1)
     b.add_argument("--gate-deg", type=float, default=10.0)
     c = sub.add_parser("credit")
     c.add_argument("dataset", type=Path)
-    c.add_argument("scenes", help="comma-separated scene ids")
+    c.add_argument("scenes", type=parse_scene_list, help=scenes_help)
     c.add_argument("csvs", type=Path, nargs="+")
     d = sub.add_parser("duplicates")
     d.add_argument("dataset", type=Path)
-    d.add_argument("scenes", help="comma-separated scene ids")
+    d.add_argument("scenes", type=parse_scene_list, help=scenes_help)
     d.add_argument("csv", type=Path)
     d.add_argument("--run", type=Path, default=None, help="the tracker run's .h5 behind CSV")
     d.add_argument("--near", type=float, default=0.02, help="m (default 0.02)")
     e = sub.add_parser("ceiling")
     e.add_argument("dataset", type=Path)
-    e.add_argument("scenes", help="comma-separated scene ids")
+    e.add_argument("scenes", type=parse_scene_list, help=scenes_help)
     e.add_argument("source", type=Path, help="a tracker run's .h5 (all its outputs) or a results CSV")
     e.add_argument("--recalls", type=float, nargs="+", default=[0.5], help="recalls to bound precision at")
     r = sub.add_parser("ranking")
     r.add_argument("dataset", type=Path)
-    r.add_argument("scenes", help="comma-separated scene ids")
+    r.add_argument("scenes", type=parse_scene_list, help=scenes_help)
     r.add_argument("run", type=Path, help="a tracker run's .h5")
     r.add_argument("--recall", type=float, required=True, help="the recall to bound precision at")
     r.add_argument("--estimates", type=Path, default=None,
                    help="the run's input CSV (with its sidecar): also scores from the measurements taken")
     v = sub.add_parser("rivals")
     v.add_argument("dataset", type=Path)
-    v.add_argument("scenes", help="comma-separated scene ids")
+    v.add_argument("scenes", type=parse_scene_list, help=scenes_help)
     v.add_argument("run", type=Path, help="a tracker run's .h5")
     v.add_argument("estimates", type=Path, help="the per-frame estimates the run took (results CSV)")
     v.add_argument("--top", type=int, default=8, help="(scene, object) pairs to list (default 8)")
     la = sub.add_parser("lookahead")
     la.add_argument("dataset", type=Path)
-    la.add_argument("scenes", help="comma-separated scene ids")
+    la.add_argument("scenes", type=parse_scene_list, help=scenes_help)
     la.add_argument("estimates", type=Path, help="the per-frame estimates to track (results CSV)")
     la.add_argument("--preset", required=True, help="the tracker preset (tracker presets lists them)")
     la.add_argument("--lags", type=int, nargs="+", default=[0, 5, 29], help="frames of look-ahead")
-    args = ap.parse_args(argv)
+    add_common_options(ap)
+    return ap
+
+
+def _run(args: argparse.Namespace) -> int:
+    from posecore.errors import UserError
+
+    for name in ("dataset", "run", "source", "estimates", "csv"):
+        path = getattr(args, name, None)
+        if path is not None and not Path(path).exists():
+            raise UserError(f"{path}: no such file or folder ({name})")
+    for path in getattr(args, "csvs", None) or []:
+        if not Path(path).is_file():
+            raise UserError(f"{path}: no such file (csvs)")
     if args.what == "lookahead":
         from tracker.config import load_preset
 
         if min(args.lags) < 0:
-            ap.error("--lags: frames of look-ahead are 0 or more")
-        rows = lookahead(args.dataset, [int(x) for x in args.scenes.split(",")], args.estimates,
-                         load_preset(args.preset), sorted(set(args.lags)))
+            raise UserError(f"--lags: frames of look-ahead are 0 or more, got {min(args.lags)}")
+        rows = lookahead(args.dataset, args.scenes, args.estimates, load_preset(args.preset), sorted(set(args.lags)))
         print("| look-ahead (frames) | outputs | recall (AR) | precision |\n|---|---|---|---|")
         for r in rows:
             print(f"| {r['lag']} | {r['outputs']} | {r['AR']:.4f} | {r['precision']:.4f} |")
         return 0
     if args.what == "rivals":
-        res = rivals(args.dataset, [int(x) for x in args.scenes.split(",")], args.run, args.estimates)
+        res = rivals(args.dataset, args.scenes, args.run, args.estimates)
         print(f"{res['outputs']} outputs, {res['wrong']} wrong (no MSSD credit, a valid instance of their object in "
               f"the image: {res['wrong'] / max(res['outputs'], 1):.3f})")
         for k, n in res["kinds"].items():
@@ -581,7 +597,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"estimates {o['per_frame_estimates']}, wrong share {share}")
         return 0
     if args.what == "ranking":
-        res = ranking(args.dataset, [int(x) for x in args.scenes.split(",")], args.run, args.recall, args.estimates)
+        res = ranking(args.dataset, args.scenes, args.run, args.recall, args.estimates)
         fmt = lambda v: "out of reach" if v is None else f"{v:.3f}"  # noqa: E731
         print(f"{res['outputs']} outputs; precision bound at recall {args.recall:.3f}, taken by their credit "
               f"(the ceiling): {fmt(res['ceiling'])}")
@@ -589,14 +605,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  by {name}: {fmt(v)}")
         return 0
     if args.what == "ceiling":
-        res = ceiling(args.dataset, [int(x) for x in args.scenes.split(",")], args.source, args.recalls)
+        res = ceiling(args.dataset, args.scenes, args.source, args.recalls)
         print(f"{res['outputs']} outputs, {res['targets']} targets: at most recall {res['max_recall']:.3f}")
         for r, pt in res["points"].items():
             print(f"recall {r:.3f}: " + ("out of reach" if pt is None else
                                          f"at least {pt['outputs']} outputs, precision <= {pt['precision']:.3f}"))
         return 0
     if args.what == "duplicates":
-        kinds, dups = duplicates(args.dataset, [int(x) for x in args.scenes.split(",")], args.csv, args.near)
+        kinds, dups = duplicates(args.dataset, args.scenes, args.csv, args.near)
         print(f"{sum(kinds.values())} outputs")
         for k, n in kinds.most_common():
             print(f"{n:6d}  {k}")
@@ -615,11 +631,17 @@ def main(argv: list[str] | None = None) -> int:
             print(f"outside the rotation gate only: median angle {np.median(angles):.0f} deg, "
                   f"share over 150 deg {np.mean(np.asarray(angles) > 150):.2f}")
         return 0
-    for r in credit(args.dataset, [int(x) for x in args.scenes.split(",")], args.csvs):
+    for r in credit(args.dataset, args.scenes, args.csvs):
         cells = [f"{m}: matched {v['matched']:.3f}, credit {v['credit']:.3f}, wrong {v['wrong']:.3f}, partial "
                  f"{v['partial']:.3f}" for m, v in ((m, r[m]) for m in ("mssd", "mspd"))]
         print(f"{r['file']}: AR {r['AR']:.3f}, precision {r['precision']:.3f} | " + " | ".join(cells))
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from posecore.cli import run_cli
+
+    return run_cli("front_diagnostics", build_parser(), argv, _run)
 
 
 if __name__ == "__main__":

@@ -311,3 +311,20 @@ def test_lookahead_at_lag_zero_is_the_trackers_output_and_later_lags_move_only_m
     assert [r["lag"] for r in rows] == [0, 3]
     assert rows[0]["AR"] == pytest.approx(own["AR"], abs=1e-3) and rows[0]["precision"] == pytest.approx(
         own["precision"], abs=1e-3)
+
+
+@pytest.mark.parametrize("argv, names", [
+    (["rivals", "DATA", "0,1", "missing.h5", "x.csv"], "missing.h5"),
+    (["ranking", "DATA", "0,x", "run.h5", "--recall", "0.5"], "'0,x'"),
+    (["lookahead", "DATA", "0", "x.csv", "--preset", "const-pose-recall", "--lags", "-1"], "--lags"),
+])
+def test_front_diagnostics_refuse_bad_input_in_one_line(tmp_path, capsys, argv, names):
+    from research.front_diagnostics import main
+
+    for name in ("run.h5", "x.csv"):
+        (tmp_path / name).write_text("")
+    (tmp_path / "DATA").mkdir()
+    argv = [str(tmp_path / a) if a in ("DATA", "run.h5", "x.csv", "missing.h5") else a for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("front_diagnostics: ") and names in err
