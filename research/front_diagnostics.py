@@ -34,7 +34,8 @@ threshold while a valid instance of their object is in the image) and why the tr
 held a state of that object in that image with MSSD credit that it did not output, and what that state lacked
 (confidence, or it lost the same-label rule to the wrong one's measurement count or score); per (scene, object)
 the wrong outputs and the share of the per-frame estimates (ESTIMATES.csv, the run's input) with no MSSD credit;
-and the MSSD precision a perfect choice among the run's own states of those images would add. With the CSV's
+and the MSSD precision a perfect choice among the run's own states of those images would add (``--figure PNG``:
+per (scene, object) the tracker's wrong share against the estimator's). With the CSV's
 sidecar (its pixel counts) it also tries the one other signal the real estimator's behaviour offers (its wrong
 outputs fall on objects that show few pixels): each state's mean pixel count over its measurements so far (each
 measured frame's nearest same-object estimate), and counts where preferring the state with more pixels would
@@ -359,9 +360,11 @@ def rivals(dataset: Path, scenes: list[int], run: Path, estimates: Path) -> dict
     apart: list[float] = []  # deg, each wrong output to the best credited state left out
     gain = 0.0
     n_out = sum(s[0] for s in states)
+    shown: Counter = Counter()  # outputs per (scene, object) with a valid instance of it in their image
     for i, ((key, n_inst, b), (valid, _, n_meas, score, px)) in enumerate(zip(run_b, states, strict=True)):
         if not valid or n_inst == 0:
             continue
+        shown[key[0], key[2]] += 1
         # the confident states of that object there left out, the other way round from this output
         others = [k for k in by_key[key] if k != i and not states[k][0] and states[k][1]
                   and (run_b[k][2] > 0.0) == (b == 0.0)]
@@ -392,13 +395,67 @@ def rivals(dataset: Path, scenes: list[int], run: Path, estimates: Path) -> dict
     for (key, n_inst, b) in frame_b:
         if n_inst:
             wrong_frame.setdefault((key[0], key[2]), []).append(int(b == 0.0))
+    share = lambda v: float(np.mean(v)) if v else None  # noqa: E731
     objects = [{"scene_id": sid, "obj_id": obj, "wrong_outputs": n,
                 "per_frame_estimates": len(wrong_frame.get((sid, obj), [])),
-                "per_frame_wrong_share": float(np.mean(wrong_frame[sid, obj])) if wrong_frame.get((sid, obj)) else None}
+                "per_frame_wrong_share": share(wrong_frame.get((sid, obj)))}
                for (sid, obj), n in where.most_common()]
+    # every (scene, object) with outputs or estimates: the tracker's wrong share beside the estimator's
+    pairs = [{"scene_id": sid, "obj_id": obj, "outputs": shown[sid, obj], "wrong_outputs": where[sid, obj],
+              "per_frame_estimates": len(wrong_frame.get((sid, obj), [])),
+              "per_frame_wrong_share": share(wrong_frame.get((sid, obj)))}
+             for sid, obj in sorted(set(shown) | set(wrong_frame))]
     return {"outputs": n_out, "wrong": sum(where.values()), "kinds": dict(kinds.most_common()),
             "objects": objects, "mssd_gain": gain / n_out if n_out else 0.0, "pixels": dict(pixels),
-            "rotation_apart_deg": apart}
+            "rotation_apart_deg": apart, "pairs": pairs, "split": _split_by_estimator(pairs, SPLIT_SHARE)}
+
+
+SPLIT_SHARE = 0.25  # the per-frame wrong share that splits the (scene, object) pairs in rivals' summary
+
+
+def _split_by_estimator(pairs: list[dict], at: float) -> dict[str, dict]:
+    """The (scene, object) pairs with outputs, split by the per-frame wrong share there (below ``at``, at or
+    above): per side the pairs, the tracker's wrong share of their outputs and the estimator's of its
+    estimates."""
+    out = {}
+    for side, test in ((f"below {at:g}", lambda w: w < at), (f"{at:g} or more", lambda w: w >= at)):
+        ps = [p for p in pairs if p["outputs"] and p["per_frame_wrong_share"] is not None
+              and test(p["per_frame_wrong_share"])]
+        n_out, n_est = sum(p["outputs"] for p in ps), sum(p["per_frame_estimates"] for p in ps)
+        out[side] = {"pairs": len(ps),
+                     "tracker_wrong_share": sum(p["wrong_outputs"] for p in ps) / n_out if n_out else None,
+                     "per_frame_wrong_share": sum(p["per_frame_wrong_share"] * p["per_frame_estimates"]
+                                                  for p in ps) / n_est if n_est else None}
+    return out
+
+
+def rivals_figure(res: dict, path: Path, title: str) -> Path:
+    """Per (scene, object) of :func:`rivals`: the tracker's wrong share of its outputs against the per-frame
+    estimator's wrong share of its estimates (marker area: outputs), with the diagonal."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = [p for p in res["pairs"] if p["outputs"] and p["per_frame_wrong_share"] is not None]
+    fig, ax = plt.subplots(figsize=(6.0, 5.0))
+    ax.plot([0, 1], [0, 1], ":", color="0.5", label="as often wrong as the estimator")
+    ax.scatter([p["per_frame_wrong_share"] for p in pts], [p["wrong_outputs"] / p["outputs"] for p in pts],
+               s=[max(4.0, p["outputs"] / 4) for p in pts], alpha=0.5, color="tab:red",
+               label="(scene, object); area: the tracker's outputs")
+    ax.set_xlim(-0.02, 1.02)
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("per-frame estimates of the object there with no MSSD credit (share)")
+    ax.set_ylabel("tracker outputs of it with no MSSD credit (share)")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def lookahead_estimates(dataset: Path, scenes: list[int], estimates: Path, config, lags: list[int]
@@ -546,6 +603,8 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("run", type=Path, help="a tracker run's .h5")
     v.add_argument("estimates", type=Path, help="the per-frame estimates the run took (results CSV)")
     v.add_argument("--top", type=int, default=8, help="(scene, object) pairs to list (default 8)")
+    v.add_argument("--figure", type=Path, default=None,
+                   help="PNG: per (scene, object) the tracker's wrong share against the estimator's")
     la = sub.add_parser("lookahead")
     la.add_argument("dataset", type=Path)
     la.add_argument("scenes", type=parse_scene_list, help=scenes_help)
@@ -577,6 +636,10 @@ def _run(args: argparse.Namespace) -> int:
             print(f"| {r['lag']} | {r['outputs']} | {r['AR']:.4f} | {r['precision']:.4f} |")
         return 0
     if args.what == "rivals":
+        if args.figure is not None:
+            from posecore.cli import check_output_path
+
+            check_output_path(args.figure, "--figure")
         res = rivals(args.dataset, args.scenes, args.run, args.estimates)
         print(f"{res['outputs']} outputs, {res['wrong']} wrong (no MSSD credit, a valid instance of their object in "
               f"the image: {res['wrong'] / max(res['outputs'], 1):.3f})")
@@ -595,6 +658,14 @@ def _run(args: argparse.Namespace) -> int:
             share = "-" if o["per_frame_wrong_share"] is None else f"{o['per_frame_wrong_share']:.2f}"
             print(f"scene {o['scene_id']} object {o['obj_id']}: {o['wrong_outputs']} wrong outputs; per-frame "
                   f"estimates {o['per_frame_estimates']}, wrong share {share}")
+        for side, v in res["split"].items():
+            if v["pairs"]:
+                print(f"(scene, object) pairs with the per-frame wrong share {side}: {v['pairs']}; wrong share of "
+                      f"the tracker's outputs {v['tracker_wrong_share']:.3f}, of the estimates "
+                      f"{v['per_frame_wrong_share']:.3f}")
+        if args.figure is not None:
+            scenes = ", ".join(map(str, args.scenes))
+            print(rivals_figure(res, args.figure, f"{Path(args.dataset).name}, scenes {scenes}: {Path(args.run).name}"))
         return 0
     if args.what == "ranking":
         res = ranking(args.dataset, args.scenes, args.run, args.recall, args.estimates)

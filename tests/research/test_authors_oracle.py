@@ -285,6 +285,16 @@ def test_rivals_count_every_wrong_output_and_find_an_object_the_estimator_always
     assert sum(o["wrong_outputs"] for o in mine) > before
     assert got["flipped"]["kinds"]["no state of it there with credit that was not output"] >= sum(
         o["wrong_outputs"] for o in mine)
+    for res in got.values():  # every output of an image with an instance of its object, once per (scene, object)
+        assert sum(p["wrong_outputs"] for p in res["pairs"]) == res["wrong"]
+        assert sum(v["pairs"] for v in res["split"].values()) == sum(
+            1 for p in res["pairs"] if p["outputs"] and p["per_frame_wrong_share"] is not None)
+    flipped_pairs = [p for p in got["flipped"]["pairs"] if p["obj_id"] == obj and p["outputs"]]
+    assert flipped_pairs and all(p["wrong_outputs"] == p["outputs"] for p in flipped_pairs)
+    from research.front_diagnostics import rivals_figure
+
+    png = rivals_figure(got["flipped"], tmp_path / "rivals.png", "flipped")
+    assert png.stat().st_size > 1000
 
 
 def test_lookahead_at_lag_zero_is_the_trackers_output_and_later_lags_move_only_measured_states(tmp_path):
