@@ -223,6 +223,9 @@ def _figure_sections(results_dir: Path, rel: str, datasets: list[str], sections:
     averaging = [_figure(f"{rel}/{f.name}", f"{f.stem.removeprefix('error_averaging_')}: independent samples of "
                          "the estimator's errors against the window, as measured and shuffled in time")
                  for f in sorted(figures.glob("error_averaging_*.png"))]
+    wrong = [_figure(f"{rel}/{f.name}", f"{f.stem.removeprefix('rivals_')}: per scene and object, the tracker's "
+                     "wrong share of its outputs against the per-frame estimator's of its estimates (held-out)")
+             for f in sorted(figures.glob("rivals_*.png"))]
     body.append('<section id="oracle"><h2>Authors\' tracker</h2><p>The authors\' tracker and this one on the same '
                 'estimates: held-out precision-recall fronts.</p>'
                 + ('<p>Tables and commands: authors_oracle.md (<code>python -m research.authors_oracle</code>).</p>'
@@ -231,7 +234,11 @@ def _figure_sections(results_dir: Path, rel: str, datasets: list[str], sections:
                 + ('<p>What averaging can buy (authors_oracle_findings.md, <code>python -m research.error_averaging'
                    '</code>): the independent samples the estimator\'s errors hold over a window of frames, as '
                    'measured and shuffled in time.</p><div class="grid">' + "".join(averaging) + "</div>"
-                   if averaging else "") + "</section>")
+                   if averaging else "")
+                + ('<p>Where the wrong outputs come from (authors_oracle_findings.md, <code>python -m '
+                   'research.front_diagnostics rivals</code>): objects the estimator gets wrong more often than right, '
+                   'where the tracker follows its measurements.</p><div class="grid">' + "".join(wrong) + "</div>"
+                   if wrong else "") + "</section>")
     body.append('<section id="ablation"><h2>Covariance-model ablation</h2>'
                 + markdown_html(sections.get("Covariance-model ablation", "")) + "</section>")
     calibration = results_dir / "calibration.md"
