@@ -230,12 +230,9 @@ def averaging_figure(dataset: Path, csv: Path, scenes: Sequence[int] | None, pat
                  f"view change {view:.2f} deg / frame", fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, ncol=2)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    from research.pictures import save_figure
+
+    return save_figure(fig, path)
 
 
 def _window(text: str) -> int:

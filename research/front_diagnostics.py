@@ -450,12 +450,9 @@ def rivals_figure(res: dict, path: Path, title: str) -> Path:
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    from research.pictures import save_figure
+
+    return save_figure(fig, path)
 
 
 def lookahead_estimates(dataset: Path, scenes: list[int], estimates: Path, config, lags: list[int]
@@ -570,44 +567,39 @@ def build_parser() -> argparse.ArgumentParser:
     ap = ArgumentParser(prog="python -m research.front_diagnostics", description=__doc__,
                         formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="what", required=True)
-    scenes_help = "scene ids: 0,1,2 or 3-9"
+
+    def on_scenes(name: str) -> argparse.ArgumentParser:
+        """A subcommand that reads a dataset's scenes: its DATASET and SCENES arguments."""
+        sp = sub.add_parser(name)
+        sp.add_argument("dataset", type=Path)
+        sp.add_argument("scenes", type=parse_scene_list, help="scene ids: 0,1,2 or 3-9")
+        return sp
+
     b = sub.add_parser("births")
     b.add_argument("run", type=Path)
     b.add_argument("--gate-t", type=float, default=0.1)
     b.add_argument("--gate-deg", type=float, default=10.0)
-    c = sub.add_parser("credit")
-    c.add_argument("dataset", type=Path)
-    c.add_argument("scenes", type=parse_scene_list, help=scenes_help)
+    c = on_scenes("credit")
     c.add_argument("csvs", type=Path, nargs="+")
-    d = sub.add_parser("duplicates")
-    d.add_argument("dataset", type=Path)
-    d.add_argument("scenes", type=parse_scene_list, help=scenes_help)
+    d = on_scenes("duplicates")
     d.add_argument("csv", type=Path)
     d.add_argument("--run", type=Path, default=None, help="the tracker run's .h5 behind CSV")
     d.add_argument("--near", type=float, default=0.02, help="m (default 0.02)")
-    e = sub.add_parser("ceiling")
-    e.add_argument("dataset", type=Path)
-    e.add_argument("scenes", type=parse_scene_list, help=scenes_help)
+    e = on_scenes("ceiling")
     e.add_argument("source", type=Path, help="a tracker run's .h5 (all its outputs) or a results CSV")
     e.add_argument("--recalls", type=float, nargs="+", default=[0.5], help="recalls to bound precision at")
-    r = sub.add_parser("ranking")
-    r.add_argument("dataset", type=Path)
-    r.add_argument("scenes", type=parse_scene_list, help=scenes_help)
+    r = on_scenes("ranking")
     r.add_argument("run", type=Path, help="a tracker run's .h5")
     r.add_argument("--recall", type=float, required=True, help="the recall to bound precision at")
     r.add_argument("--estimates", type=Path, default=None,
                    help="the run's input CSV (with its sidecar): also scores from the measurements taken")
-    v = sub.add_parser("rivals")
-    v.add_argument("dataset", type=Path)
-    v.add_argument("scenes", type=parse_scene_list, help=scenes_help)
+    v = on_scenes("rivals")
     v.add_argument("run", type=Path, help="a tracker run's .h5")
     v.add_argument("estimates", type=Path, help="the per-frame estimates the run took (results CSV)")
     v.add_argument("--top", type=int, default=8, help="(scene, object) pairs to list (default 8)")
     v.add_argument("--figure", type=Path, default=None,
                    help="PNG: per (scene, object) the tracker's wrong share against the estimator's")
-    la = sub.add_parser("lookahead")
-    la.add_argument("dataset", type=Path)
-    la.add_argument("scenes", type=parse_scene_list, help=scenes_help)
+    la = on_scenes("lookahead")
     la.add_argument("estimates", type=Path, help="the per-frame estimates to track (results CSV)")
     la.add_argument("--preset", required=True, help="the tracker preset (tracker presets lists them)")
     la.add_argument("--lags", type=int, nargs="+", default=[0, 5, 29], help="frames of look-ahead")

@@ -11,6 +11,19 @@ from research.protocol import ExperimentSetup
 
 
 # ----------------------------------------------------------------------------------------------- pictures
+def save_figure(fig, path: Path, dpi: int = 120) -> Path:
+    """Write the matplotlib figure ``fig`` as a PNG at ``path`` (its folder made, the layout tightened) and close
+    it; returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def figures(tuning: dict, out: Path) -> Path:
     """PR figure of one dataset: the Pareto front of each group's pooled sweep and the chosen operating points."""
     from poseview.overlays import plot_pr_curves
