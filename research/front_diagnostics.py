@@ -164,9 +164,10 @@ def precision_in_order(bounds: list[tuple[tuple[int, int, int], int, float]], n_
     return None
 
 
-def _estimates_by_image(estimates: Path) -> tuple[dict[tuple[int, int, int], list[tuple[np.ndarray, float]]], bool]:
+def _estimates_by_image(estimates: Path) -> tuple[dict[tuple[int, int, int], list[tuple[np.ndarray, float]]], bool,
+                                                  list]:
     """(scene, image, object) -> [(T_co, visible pixels or NaN)] of a results CSV (pixels from its sidecar, when
-    it has one), and whether it had one."""
+    it has one), whether it had one, and its estimates."""
     from posebop.formats.sidecar import read_sidecar, sidecar_path
     from posebop.results import read_results
 
@@ -177,7 +178,7 @@ def _estimates_by_image(estimates: Path) -> tuple[dict[tuple[int, int, int], lis
     for r, e in enumerate(rows):
         out.setdefault((e.scene_id, e.im_id, e.obj_id), []).append(
             (np.asarray(e.T_co, dtype=float), np.nan if n_px is None else float(n_px[r])))
-    return out, n_px is not None
+    return out, n_px is not None, rows
 
 
 def _nearest(candidates: list[tuple[np.ndarray, float]], T_co: np.ndarray) -> tuple[np.ndarray, float] | None:
@@ -244,13 +245,12 @@ def _measurement_scores(taken: list, vol_r: np.ndarray, diameter: np.ndarray, da
     error over the diameter, MSPD from its projection, each threshold passed with a Rayleigh probability); the
     mean translation (over the diameter) and rotation residual of the state to its last 5; and each combined
     with the rotation volume ``vol_r``."""
-    import json
-
     from posebop.layout import DatasetLayout
+    from posebop.scene import read_camera_json
     from posecore.geometry import relative_rotation_angle
     from tracker.config import CovarianceConfig
 
-    cam = json.loads(DatasetLayout(Path(dataset)).camera_json.read_text())
+    fx = read_camera_json(DatasetLayout(Path(dataset)).camera_json).fx
     cm = CovarianceConfig()
     last_px, mean_px, res_t, res_r = (np.full(len(taken), np.nan) for _ in range(4))
     history: dict[tuple[int, int], list[tuple[float, float, float]]] = {}  # (scene, track) -> (px, dt, dr)
@@ -268,7 +268,7 @@ def _measurement_scores(taken: list, vol_r: np.ndarray, diameter: np.ndarray, da
     px = np.nan_to_num(mean_px, nan=0.0)
     s_xy, s_z, s_r = (a * np.exp(-b * px) for a, b in ((cm.xy_a, cm.xy_b), (cm.z_a, cm.z_b), (cm.rot_a, cm.rot_b)))
     e_3d = np.sqrt(2 * s_xy**2 + s_z**2) + s_r * diameter / 2  # m
-    e_px = cam["fx"] / np.maximum(z, 0.05) * (np.sqrt(2) * s_xy + s_r * diameter / 2)
+    e_px = fx / np.maximum(z, 0.05) * (np.sqrt(2) * s_xy + s_r * diameter / 2)
     passed = lambda th, e: 1.0 - np.exp(-0.5 * (th / np.maximum(e, 1e-12)) ** 2)  # noqa: E731
     c_3d = np.mean([passed(k * diameter, e_3d) for k in np.arange(1, 11) * 0.05], axis=0)
     c_px = np.mean([passed(k, e_px) for k in np.arange(5, 51, 5)], axis=0)
@@ -326,11 +326,11 @@ def rivals(dataset: Path, scenes: list[int], run: Path, estimates: Path) -> dict
     estimates' wrong share there; ``mssd_gain``: the MSSD precision that taking, for each wrong output, the run's
     best credited state of that object in that image instead would add (an upper bound)."""
     from posebop.formats.tracks import iter_scenes
-    from posebop.results import Estimate, read_results
+    from posebop.results import Estimate
     from posecore.geometry import invert, relative_rotation_angle
     from poseeval.scoring import EvalSettings, credit_bounds
 
-    frame_px, has_px = _estimates_by_image(estimates)
+    frame_px, has_px, rows = _estimates_by_image(estimates)
     ests, states = [], []  # states: (valid, confident, measurements so far, score, mean pixels of those)
     for sc in iter_scenes(Path(run), scenes):
         T_cw = {int(i): invert(T) for i, T in zip(sc.camera_im_id, sc.camera_T_wc, strict=True)}
@@ -346,7 +346,7 @@ def rivals(dataset: Path, scenes: list[int], run: Path, estimates: Path) -> dict
                 ests.append(Estimate(sc.scene_id, int(im), tr.obj_id, 1.0, T_co))
                 states.append((bool(tr.valid[j]), bool(tr.confident[j]), int(n_meas[j]), float(tr.score[j]),
                                px_sum / px_n if px_n else np.nan))
-    per_frame = [e for e in read_results(Path(estimates))[0] if e.scene_id in set(scenes)]
+    per_frame = [e for e in rows if e.scene_id in set(scenes)]
     st = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scenes), workers=1, metrics=("mssd",))
     bounds, _ = credit_bounds(Path(dataset), ests + per_frame, st)
     run_b, frame_b = bounds[:len(ests)], bounds[len(ests):]
@@ -497,13 +497,12 @@ def lookahead_estimates(dataset: Path, scenes: list[int], estimates: Path, confi
 
 def lookahead(dataset: Path, scenes: list[int], estimates: Path, config, lags: list[int]) -> list[dict]:
     """AR and precision of :func:`lookahead_estimates` per lag (scored together, in this process)."""
-    from poseeval.scoring import EvalSettings, evaluate
+    from research.sweep import recall_precision
 
     ests = lookahead_estimates(dataset, scenes, estimates, config, lags)
-    st = EvalSettings(visib_min=0.05, targets="all", scene_ids=tuple(scenes), workers=1)
-    res = evaluate(Path(dataset), [(f"lag{lag}", ests[lag]) for lag in lags], st)
-    return [{"lag": lag, "outputs": len(ests[lag]), "AR": r.summary()["AR"], "precision": r.summary()["precision"]}
-            for lag, r in zip(lags, res, strict=True)]
+    scores = recall_precision(Path(dataset), [(f"lag{lag}", ests[lag]) for lag in lags], scenes, 1)
+    return [{"lag": lag, "outputs": len(ests[lag]), "AR": r, "precision": p}
+            for lag, (r, p) in zip(lags, scores, strict=True)]
 
 
 def duplicates(dataset: Path, scenes: list[int], csv: Path, near: float = 0.02) -> tuple[Counter, list]:
